@@ -1,0 +1,24 @@
+"""cislunar_nav: robust bearing-only navigation in cislunar space.
+
+A Rust core (dynamics, integrators, sensing, LMI synthesis, observers) with a Python API in the
+vocabulary of scipy, filterpy and python-control. The paper this package starts from is
+"Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
+"""
+
+from . import events
+from ._core import Cr3bp, InputError, IntegrationError, SolverError
+from ._core import __version__ as __version__
+from .integration import PropagationResult, propagate, propagate_batch
+from .units import Units
+
+__all__ = [
+    "Cr3bp",
+    "InputError",
+    "IntegrationError",
+    "PropagationResult",
+    "SolverError",
+    "Units",
+    "events",
+    "propagate",
+    "propagate_batch",
+]

@@ -1,0 +1,116 @@
+"""Normalized CR3BP units and their physical values.
+
+The CR3BP is written in units where the primaries' distance, their total mass, G and the mean
+motion are 1. `Units` converts between those and km, s, days, km/s, m/s and m/s². The default is
+the Earth–Moon system: L* = 384 400 km and GM_E + GM_M = 403 503.2418 km³/s², which give
+T* = sqrt(L*³ / GM) ≈ 375 190 s ≈ 4.3425 days, V* ≈ 1.02455 km/s and A* ≈ 2.7307e-3 m/s².
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+SECONDS_PER_DAY = 86_400.0
+
+
+@dataclass(frozen=True)
+class Units:
+    """Characteristic length and gravitational parameter of a CR3BP, and the derived scales.
+
+    Parameters
+    ----------
+    length_km : float
+        Distance between the primaries, L*, in km.
+    gm_km3_s2 : float
+        Sum of the primaries' gravitational parameters, in km³/s².
+
+    Examples
+    --------
+    >>> u = Units()
+    >>> round(u.time_to_days(1.60995), 3)
+    6.991
+    """
+
+    length_km: float = 384_400.0
+    gm_km3_s2: float = 403_503.2418
+    time_s: float = field(init=False)
+    velocity_km_s: float = field(init=False)
+    acceleration_m_s2: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        for name in ("length_km", "gm_km3_s2"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be positive and finite, got {v!r}")
+        t = math.sqrt(self.length_km**3 / self.gm_km3_s2)
+        object.__setattr__(self, "time_s", t)
+        object.__setattr__(self, "velocity_km_s", self.length_km / t)
+        object.__setattr__(self, "acceleration_m_s2", 1e3 * self.length_km / t**2)
+
+    @classmethod
+    def earth_moon(cls) -> Units:
+        """The Earth–Moon units of shared conventions (the default)."""
+        return cls()
+
+    @property
+    def time_days(self) -> float:
+        """T* in days."""
+        return self.time_s / SECONDS_PER_DAY
+
+    # Length
+    def length_to_km(self, x: ArrayLike) -> np.ndarray | float:
+        """Normalized length → km."""
+        return _scale(x, self.length_km)
+
+    def km_to_length(self, km: ArrayLike) -> np.ndarray | float:
+        """km → normalized length."""
+        return _scale(km, 1.0 / self.length_km)
+
+    # Time
+    def time_to_s(self, t: ArrayLike) -> np.ndarray | float:
+        """Normalized time → seconds."""
+        return _scale(t, self.time_s)
+
+    def s_to_time(self, s: ArrayLike) -> np.ndarray | float:
+        """Seconds → normalized time."""
+        return _scale(s, 1.0 / self.time_s)
+
+    def time_to_days(self, t: ArrayLike) -> np.ndarray | float:
+        """Normalized time → days."""
+        return _scale(t, self.time_days)
+
+    def days_to_time(self, days: ArrayLike) -> np.ndarray | float:
+        """Days → normalized time."""
+        return _scale(days, 1.0 / self.time_days)
+
+    # Velocity
+    def velocity_to_km_s(self, v: ArrayLike) -> np.ndarray | float:
+        """Normalized velocity → km/s."""
+        return _scale(v, self.velocity_km_s)
+
+    def velocity_to_m_s(self, v: ArrayLike) -> np.ndarray | float:
+        """Normalized velocity → m/s."""
+        return _scale(v, 1e3 * self.velocity_km_s)
+
+    def m_s_to_velocity(self, v: ArrayLike) -> np.ndarray | float:
+        """m/s → normalized velocity."""
+        return _scale(v, 1.0 / (1e3 * self.velocity_km_s))
+
+    # Acceleration
+    def acceleration_to_m_s2(self, a: ArrayLike) -> np.ndarray | float:
+        """Normalized acceleration → m/s²."""
+        return _scale(a, self.acceleration_m_s2)
+
+    def m_s2_to_acceleration(self, a: ArrayLike) -> np.ndarray | float:
+        """m/s² → normalized acceleration."""
+        return _scale(a, 1.0 / self.acceleration_m_s2)
+
+
+def _scale(x: ArrayLike, factor: float) -> np.ndarray | float:
+    arr = np.asarray(x, dtype=float)
+    out = arr * factor
+    return float(out) if out.ndim == 0 else out

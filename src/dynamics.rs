@@ -1,0 +1,292 @@
+//! Circular restricted three-body problem in the normalized rotating frame.
+//!
+//! Paper eqs. `cr3bp_dynamics` / `normalized_dynamics`: barycentre at the origin, Earth at
+//! (−μ, 0, 0), Moon at (1−μ, 0, 0), unit distance, unit mean motion. The state is
+//! (x, y, z, ẋ, ẏ, ż). Also the analytic Jacobian of the vector field (for the variational
+//! equations and the EKF), the Jacobi constant and the five libration points.
+
+use nalgebra::{SMatrix, SVector, Matrix3, Matrix6, Vector3, Vector6};
+
+use crate::error::{ensure, CoreError, Result};
+use crate::integration::OdeSystem;
+
+/// The paper's Earth–Moon mass ratio.
+pub const MU_EARTH_MOON: f64 = 0.01215;
+
+/// Size of the state augmented with the state transition matrix (6 + 36).
+pub const STM_DIM: usize = 42;
+
+/// A CR3BP with mass ratio μ = m₂ / (m₁ + m₂).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cr3bp {
+    mu: f64,
+}
+
+/// Which primary an event or a measurement refers to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Body {
+    /// The larger primary, at (−μ, 0, 0).
+    Earth,
+    /// The smaller primary, at (1−μ, 0, 0).
+    Moon,
+}
+
+impl Body {
+    /// Name used in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Body::Earth => "Earth",
+            Body::Moon => "Moon",
+        }
+    }
+}
+
+impl Cr3bp {
+    /// A system with mass ratio `mu`, which must lie in (0, 0.5].
+    pub fn new(mu: f64) -> Result<Self> {
+        ensure(mu.is_finite() && mu > 0.0 && mu <= 0.5, || {
+            format!("mu must lie in (0, 0.5], got {mu}")
+        })?;
+        Ok(Self { mu })
+    }
+
+    /// The mass ratio μ.
+    pub fn mu(&self) -> f64 {
+        self.mu
+    }
+
+    /// Position of a primary in the rotating frame.
+    pub fn primary(&self, body: Body) -> Vector3<f64> {
+        match body {
+            Body::Earth => Vector3::new(-self.mu, 0.0, 0.0),
+            Body::Moon => Vector3::new(1.0 - self.mu, 0.0, 0.0),
+        }
+    }
+
+    /// Distances (r₁, r₂) to the Earth and the Moon, paper eq. `r1r2`.
+    #[inline]
+    pub fn ranges(&self, x: &Vector6<f64>) -> (f64, f64) {
+        let mu = self.mu;
+        let yz2 = x[1] * x[1] + x[2] * x[2];
+        let r1 = ((x[0] + mu).powi(2) + yz2).sqrt();
+        let r2 = ((x[0] - 1.0 + mu).powi(2) + yz2).sqrt();
+        (r1, r2)
+    }
+
+    /// Checks that a state is finite and away from both primaries' centres.
+    pub fn check_state(&self, x: &Vector6<f64>) -> Result<()> {
+        ensure(x.iter().all(|v| v.is_finite()), || {
+            format!("state must be finite, got {:?}", x.as_slice())
+        })?;
+        let (r1, r2) = self.ranges(x);
+        // 1e-10 DU is 3.8 cm: no trajectory of interest comes this close to a centre (both
+        // primaries are far larger), and below it 1/r³ is too large for any step size to follow.
+        const SINGULAR: f64 = 1e-10;
+        if r1 < SINGULAR {
+            return Err(CoreError::Singularity { body: "Earth", distance: r1 });
+        }
+        if r2 < SINGULAR {
+            return Err(CoreError::Singularity { body: "Moon", distance: r2 });
+        }
+        Ok(())
+    }
+
+    /// The state derivative, paper eq. `normalized_dynamics`. Unchecked: at a primary's centre
+    /// the result is not finite (see [`Cr3bp::check_state`]).
+    #[inline]
+    pub fn eom(&self, x: &Vector6<f64>) -> Vector6<f64> {
+        let mu = self.mu;
+        let (r1, r2) = self.ranges(x);
+        let k1 = (1.0 - mu) / (r1 * r1 * r1);
+        let k2 = mu / (r2 * r2 * r2);
+        let ux = x[0] - k1 * (x[0] + mu) - k2 * (x[0] - 1.0 + mu);
+        let uy = x[1] - (k1 + k2) * x[1];
+        let uz = -(k1 + k2) * x[2];
+        Vector6::new(x[3], x[4], x[5], 2.0 * x[4] + ux, -2.0 * x[3] + uy, uz)
+    }
+
+    /// Hessian of the effective potential U at a position.
+    pub fn potential_hessian(&self, x: &Vector6<f64>) -> Matrix3<f64> {
+        let mu = self.mu;
+        let (r1, r2) = self.ranges(x);
+        let d1 = Vector3::new(x[0] + mu, x[1], x[2]);
+        let d2 = Vector3::new(x[0] - 1.0 + mu, x[1], x[2]);
+        let a1 = (1.0 - mu) / r1.powi(3);
+        let a2 = mu / r2.powi(3);
+        let b1 = 3.0 * (1.0 - mu) / r1.powi(5);
+        let b2 = 3.0 * mu / r2.powi(5);
+        let mut h = d1 * d1.transpose() * b1 + d2 * d2.transpose() * b2;
+        for i in 0..3 {
+            h[(i, i)] -= a1 + a2;
+        }
+        h[(0, 0)] += 1.0;
+        h[(1, 1)] += 1.0;
+        h
+    }
+
+    /// Analytic Jacobian ∂f/∂x of the vector field (6×6).
+    pub fn jacobian(&self, x: &Vector6<f64>) -> Matrix6<f64> {
+        let h = self.potential_hessian(x);
+        let mut j = Matrix6::zeros();
+        for i in 0..3 {
+            j[(i, i + 3)] = 1.0;
+            for k in 0..3 {
+                j[(i + 3, k)] = h[(i, k)];
+            }
+        }
+        j[(3, 4)] = 2.0;
+        j[(4, 3)] = -2.0;
+        j
+    }
+
+    /// Effective potential U(x, y, z) = (x² + y²)/2 + (1−μ)/r₁ + μ/r₂.
+    pub fn potential(&self, x: &Vector6<f64>) -> f64 {
+        let (r1, r2) = self.ranges(x);
+        0.5 * (x[0] * x[0] + x[1] * x[1]) + (1.0 - self.mu) / r1 + self.mu / r2
+    }
+
+    /// Jacobi constant C = 2U − |v|².
+    pub fn jacobi(&self, x: &Vector6<f64>) -> f64 {
+        2.0 * self.potential(x) - (x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
+    }
+
+    /// The five libration points L1..L5. The collinear points are the zeros of ∂U/∂x on the
+    /// x-axis; ∂U/∂x is strictly increasing on each of the three intervals cut by the primaries
+    /// (its derivative there is 1 + 2(1−μ)/r₁³ + 2μ/r₂³ > 0), so bisection is guaranteed to find
+    /// each one to the last bit.
+    pub fn lagrange_points(&self) -> [Vector3<f64>; 5] {
+        let mu = self.mu;
+        let ux = |x: f64| {
+            let d1 = x + mu;
+            let d2 = x - 1.0 + mu;
+            x - (1.0 - mu) * d1 / d1.abs().powi(3) - mu * d2 / d2.abs().powi(3)
+        };
+        let bisect = |mut lo: f64, mut hi: f64| {
+            // ∂U/∂x < 0 at lo, > 0 at hi.
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if mid <= lo || mid >= hi {
+                    break;
+                }
+                if ux(mid) < 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        };
+        let tiny = 1e-12;
+        let l1 = bisect(-mu + tiny, 1.0 - mu - tiny);
+        let l2 = bisect(1.0 - mu + tiny, 3.0);
+        let l3 = bisect(-3.0, -mu - tiny);
+        let h = 3f64.sqrt() / 2.0;
+        [
+            Vector3::new(l1, 0.0, 0.0),
+            Vector3::new(l2, 0.0, 0.0),
+            Vector3::new(l3, 0.0, 0.0),
+            Vector3::new(0.5 - mu, h, 0.0),
+            Vector3::new(0.5 - mu, -h, 0.0),
+        ]
+    }
+}
+
+impl OdeSystem<6> for Cr3bp {
+    #[inline]
+    fn rhs(&self, _t: f64, y: &SVector<f64, 6>) -> SVector<f64, 6> {
+        self.eom(y)
+    }
+}
+
+/// The CR3BP with its variational equations: the state (6) followed by the state transition
+/// matrix Φ (36, column-major), with Φ' = J(x) Φ and Φ(t₀) = I.
+#[derive(Debug, Clone, Copy)]
+pub struct Variational<'a>(pub &'a Cr3bp);
+
+impl OdeSystem<STM_DIM> for Variational<'_> {
+    #[inline]
+    fn rhs(&self, _t: f64, y: &SVector<f64, STM_DIM>) -> SVector<f64, STM_DIM> {
+        let x: Vector6<f64> = y.fixed_rows::<6>(0).into_owned();
+        let phi = SMatrix::<f64, 6, 6>::from_column_slice(&y.as_slice()[6..]);
+        let dphi = self.0.jacobian(&x) * phi;
+        let mut out = SVector::<f64, STM_DIM>::zeros();
+        out.fixed_rows_mut::<6>(0).copy_from(&self.0.eom(&x));
+        out.as_mut_slice()[6..].copy_from_slice(dphi.as_slice());
+        out
+    }
+}
+
+/// Packs a state and the identity STM into the augmented 42-vector.
+pub fn augment_with_identity(x: &Vector6<f64>) -> SVector<f64, STM_DIM> {
+    let mut y = SVector::<f64, STM_DIM>::zeros();
+    y.fixed_rows_mut::<6>(0).copy_from(x);
+    for i in 0..6 {
+        y[6 + i * 6 + i] = 1.0;
+    }
+    y
+}
+
+/// Splits an augmented 42-vector into the state and the STM.
+pub fn split_augmented(y: &SVector<f64, STM_DIM>) -> (Vector6<f64>, Matrix6<f64>) {
+    (
+        y.fixed_rows::<6>(0).into_owned(),
+        Matrix6::from_column_slice(&y.as_slice()[6..]),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_state() -> Vector6<f64> {
+        Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0)
+    }
+
+    #[test]
+    fn rejects_bad_mu() {
+        for mu in [0.0, -0.1, 0.6, f64::NAN, f64::INFINITY] {
+            assert!(Cr3bp::new(mu).is_err(), "mu = {mu}");
+        }
+        assert!(Cr3bp::new(0.5).is_ok());
+    }
+
+    #[test]
+    fn jacobian_matches_central_differences() {
+        let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
+        let x = paper_state();
+        let j = sys.jacobian(&x);
+        let h = 1e-6;
+        for k in 0..6 {
+            let mut xp = x;
+            let mut xm = x;
+            xp[k] += h;
+            xm[k] -= h;
+            let col = (sys.eom(&xp) - sys.eom(&xm)) / (2.0 * h);
+            for i in 0..6 {
+                // Central differences are O(h²) accurate: third derivatives here are O(10³).
+                assert!((col[i] - j[(i, k)]).abs() < 1e-6, "J[{i},{k}]");
+            }
+        }
+    }
+
+    #[test]
+    fn lagrange_points_are_equilibria() {
+        let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
+        for p in sys.lagrange_points() {
+            let x = Vector6::new(p[0], p[1], p[2], 0.0, 0.0, 0.0);
+            let f = sys.eom(&x);
+            assert!(f.norm() < 1e-12, "{p:?}: {f:?}");
+        }
+        let l = sys.lagrange_points();
+        assert!(((1.0 - MU_EARTH_MOON - l[0][0]) - 0.1509).abs() < 2e-4);
+        assert!(((l[1][0] - 1.0 + MU_EARTH_MOON) - 0.1678).abs() < 2e-4);
+    }
+
+    #[test]
+    fn singular_state_is_an_error() {
+        let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
+        let x = Vector6::new(1.0 - MU_EARTH_MOON, 0.0, 0.0, 0.0, 0.0, 0.0);
+        assert!(matches!(sys.check_state(&x), Err(CoreError::Singularity { body: "Moon", .. })));
+        assert!(sys.check_state(&paper_state()).is_ok());
+    }
+}

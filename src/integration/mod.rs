@@ -1,0 +1,446 @@
+//! Integrators for the CR3BP and its variational equations.
+//!
+//! - [`solve_dop853`]: adaptive DOP853 with rtol/atol control, dense output at requested times
+//!   and event location (the workhorse; scipy's `solve_ivp(method="DOP853")` semantics).
+//! - [`solve_rk4`]: classical fixed-step RK4 (a reference of known order 4).
+//! - [`propagate_batch`]: many initial states in parallel with rayon; each run is independent,
+//!   so results are bit-identical whatever the number of threads.
+//!
+//! Any [`OdeSystem`] of fixed dimension N works: the 6-state CR3BP and the 42-state CR3BP with
+//! its state transition matrix (paper eq. `normalized_dynamics` and its linearization).
+
+mod dop853;
+mod dop853_coefficients;
+pub mod events;
+
+use nalgebra::SVector;
+use rayon::prelude::*;
+
+use crate::dynamics::Cr3bp;
+use crate::error::{ensure, CoreError, Result};
+pub use events::{Event, EventKind};
+
+/// A first-order ODE y' = f(t, y) of fixed dimension N.
+pub trait OdeSystem<const N: usize>: Sync {
+    /// The derivative f(t, y).
+    fn rhs(&self, t: f64, y: &SVector<f64, N>) -> SVector<f64, N>;
+}
+
+/// Step-control settings of the adaptive integrator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    /// Relative tolerance on each component.
+    pub rtol: f64,
+    /// Absolute tolerance on each component.
+    pub atol: f64,
+    /// Largest step allowed (may be infinite).
+    pub max_step: f64,
+    /// Give up after this many accepted and rejected steps.
+    pub max_steps: usize,
+}
+
+impl Default for Tolerances {
+    fn default() -> Self {
+        Self { rtol: 1e-12, atol: 1e-12, max_step: f64::INFINITY, max_steps: 10_000_000 }
+    }
+}
+
+impl Tolerances {
+    /// Checks the settings. rtol below 100 ε cannot be met in double precision.
+    pub fn validate(&self) -> Result<()> {
+        let min_rtol = 100.0 * f64::EPSILON;
+        ensure(self.rtol.is_finite() && self.rtol >= min_rtol, || {
+            format!("rtol must be finite and at least 100 machine epsilon ({min_rtol:e}), got {}", self.rtol)
+        })?;
+        ensure(self.atol.is_finite() && self.atol > 0.0, || {
+            format!("atol must be positive and finite, got {}", self.atol)
+        })?;
+        ensure(!self.max_step.is_nan() && self.max_step > 0.0, || {
+            format!("max_step must be positive, got {}", self.max_step)
+        })?;
+        ensure(self.max_steps > 0, || "max_steps must be positive".to_string())
+    }
+}
+
+/// How an integration ended (scipy's `status`: 0, 1, −1).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Status {
+    /// Reached the end of the time span.
+    Finished,
+    /// Stopped by a terminal event.
+    TerminalEvent,
+    /// The step control failed; the message says why. Output up to the failure is kept.
+    Failed(String),
+}
+
+impl Status {
+    /// scipy's numeric status code.
+    pub fn code(&self) -> i32 {
+        match self {
+            Status::Finished => 0,
+            Status::TerminalEvent => 1,
+            Status::Failed(_) => -1,
+        }
+    }
+
+    /// scipy-like message.
+    pub fn message(&self) -> String {
+        match self {
+            Status::Finished => "The solver successfully reached the end of the integration interval.".into(),
+            Status::TerminalEvent => "A termination event occurred.".into(),
+            Status::Failed(m) => m.clone(),
+        }
+    }
+}
+
+/// The output of one integration.
+#[derive(Debug, Clone)]
+pub struct Solution<const N: usize> {
+    /// Output times: every accepted step, or the requested times.
+    pub t: Vec<f64>,
+    /// States at the output times.
+    pub y: Vec<SVector<f64, N>>,
+    /// For each event, the times at which it occurred.
+    pub t_events: Vec<Vec<f64>>,
+    /// For each event, the states at those times.
+    pub y_events: Vec<Vec<SVector<f64, N>>>,
+    /// Evaluations of the vector field.
+    pub nfev: usize,
+    /// Accepted steps.
+    pub n_steps: usize,
+    /// How the integration ended.
+    pub status: Status,
+}
+
+impl<const N: usize> Solution<N> {
+    fn new(n_events: usize) -> Self {
+        Self {
+            t: Vec::new(),
+            y: Vec::new(),
+            t_events: vec![Vec::new(); n_events],
+            y_events: vec![Vec::new(); n_events],
+            nfev: 0,
+            n_steps: 0,
+            status: Status::Finished,
+        }
+    }
+}
+
+/// Checks a time span and optional output times (inside the span, monotone in the direction of
+/// integration).
+pub fn check_times(t0: f64, tf: f64, t_eval: Option<&[f64]>) -> Result<()> {
+    ensure(t0.is_finite() && tf.is_finite(), || format!("t_span must be finite, got ({t0}, {tf})"))?;
+    ensure(t0 != tf, || format!("t_span must have nonzero length, got ({t0}, {tf})"))?;
+    if let Some(te) = t_eval {
+        let dir = (tf - t0).signum();
+        let (lo, hi) = if dir > 0.0 { (t0, tf) } else { (tf, t0) };
+        for (i, &t) in te.iter().enumerate() {
+            ensure(t.is_finite() && t >= lo && t <= hi, || {
+                format!("t_eval[{i}] = {t} lies outside t_span ({t0}, {tf})")
+            })?;
+            if i > 0 {
+                ensure((t - te[i - 1]) * dir > 0.0, || {
+                    "t_eval must be strictly monotone in the direction of integration".to_string()
+                })?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn all_finite<const N: usize>(y: &SVector<f64, N>) -> bool {
+    y.iter().all(|v| v.is_finite())
+}
+
+/// Integrates y' = f(t, y) from (t0, y0) to tf with DOP853.
+///
+/// `t_eval`: output times (dense output); `None` gives every accepted step. `events` are
+/// evaluated on the first six components of y with the geometry of `geometry`.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
+    sys: &S,
+    t0: f64,
+    y0: SVector<f64, N>,
+    tf: f64,
+    tol: &Tolerances,
+    t_eval: Option<&[f64]>,
+    events: &[Event],
+    geometry: &Cr3bp,
+) -> Result<Solution<N>> {
+    assert!(N >= 6 || events.is_empty(), "events need the 6-state in the first components");
+    tol.validate()?;
+    check_times(t0, tf, t_eval)?;
+    ensure(all_finite(&y0), || "initial state must be finite".to_string())?;
+
+    let direction = (tf - t0).signum();
+    let mut sol = Solution::new(events.len());
+    let mut stages = dop853::Stages::<N>::new();
+    let mut t = t0;
+    let mut y = y0;
+    let mut f = sys.rhs(t, &y);
+    sol.nfev += 1;
+    ensure(all_finite(&f), || "the vector field is not finite at the initial state".to_string())?;
+    let mut h_abs = dop853::initial_step(
+        sys,
+        t0,
+        &y0,
+        &f,
+        (tf - t0).abs(),
+        direction,
+        tol.max_step,
+        tol.rtol,
+        tol.atol,
+    );
+    sol.nfev += 1;
+
+    // Output bookkeeping.
+    let mut next_eval = 0usize;
+    match t_eval {
+        None => {
+            sol.t.push(t0);
+            sol.y.push(y0);
+        }
+        Some(te) => {
+            while next_eval < te.len() && te[next_eval] == t0 {
+                sol.t.push(t0);
+                sol.y.push(y0);
+                next_eval += 1;
+            }
+        }
+    }
+    let mut g_old: Vec<f64> = events.iter().map(|e| e.g(geometry, &y.as_slice()[..6])).collect();
+    let mut counts = vec![0u32; events.len()];
+    let mut attempts = 0usize;
+
+    loop {
+        // One accepted step.
+        let min_step = 10.0 * ((t + direction * f64::EPSILON * t.abs().max(f64::MIN_POSITIVE)) - t).abs();
+        let min_step = min_step.max(10.0 * f64::MIN_POSITIVE);
+        let mut h_abs_try = h_abs.min(tol.max_step);
+        let mut rejected = false;
+        let (t_new, y_new, h) = loop {
+            attempts += 1;
+            if attempts > tol.max_steps {
+                sol.status = Status::Failed(format!("too many steps ({}) before t = {tf}", tol.max_steps));
+                return Ok(sol);
+            }
+            if h_abs_try < min_step {
+                sol.status = Status::Failed(format!(
+                    "Required step size is less than spacing between numbers (t = {t})."
+                ));
+                return Ok(sol);
+            }
+            let mut h = h_abs_try * direction;
+            let mut t_new = t + h;
+            if direction * (t_new - tf) > 0.0 {
+                t_new = tf;
+            }
+            h = t_new - t;
+            let h_used = h.abs();
+            let y_new = stages.step(sys, t, &y, &f, h);
+            sol.nfev += 11 + 1;
+            let scale = y.zip_map(&y_new, |a, b| tol.atol + a.abs().max(b.abs()) * tol.rtol);
+            let err = stages.error_norm(h, &scale);
+            if err.is_finite() && err < 1.0 && all_finite(&y_new) {
+                let mut factor = if err == 0.0 {
+                    dop853::MAX_FACTOR
+                } else {
+                    dop853::MAX_FACTOR.min(dop853::SAFETY * err.powf(dop853::ERROR_EXPONENT))
+                };
+                if rejected {
+                    factor = factor.min(1.0);
+                }
+                h_abs = h_used * factor;
+                break (t_new, y_new, h);
+            }
+            let factor = if err.is_finite() {
+                dop853::MIN_FACTOR.max(dop853::SAFETY * err.powf(dop853::ERROR_EXPONENT))
+            } else {
+                dop853::MIN_FACTOR
+            };
+            h_abs_try = h_used * factor;
+            rejected = true;
+        };
+        sol.n_steps += 1;
+        let f_new = stages.k[dop853_coefficients::N_STAGES];
+
+        // Events on this step.
+        let mut dense: Option<dop853::DenseStep<N>> = None;
+        let mut stop_at: Option<f64> = None;
+        if !events.is_empty() {
+            let g_new: Vec<f64> = events.iter().map(|e| e.g(geometry, &y_new.as_slice()[..6])).collect();
+            let mut found: Vec<(f64, usize)> = Vec::new();
+            for (i, ev) in events.iter().enumerate() {
+                if ev.triggered(g_old[i], g_new[i]) {
+                    let d = *dense.get_or_insert_with(|| {
+                        sol.nfev += 3;
+                        stages.dense(sys, t, &y, &y_new, h)
+                    });
+                    let root = events::brent(
+                        |s| ev.g(geometry, &d.eval(s).as_slice()[..6]),
+                        t,
+                        t_new,
+                        g_old[i],
+                        g_new[i],
+                    );
+                    found.push((root, i));
+                }
+            }
+            // Record in time order; a terminal event cuts off the later ones.
+            found.sort_by(|a, b| ((a.0 - b.0) * direction).partial_cmp(&0.0).unwrap_or(std::cmp::Ordering::Equal));
+            let d = dense;
+            for (root, i) in found {
+                let yr = if root == t_new { y_new } else { d.as_ref().map_or(y_new, |d| d.eval(root)) };
+                sol.t_events[i].push(root);
+                sol.y_events[i].push(yr);
+                counts[i] += 1;
+                if events[i].terminal > 0 && counts[i] >= events[i].terminal {
+                    stop_at = Some(root);
+                    break;
+                }
+            }
+            g_old = g_new;
+        }
+
+        // Output on this step.
+        let t_end = stop_at.unwrap_or(t_new);
+        match t_eval {
+            None => {
+                sol.t.push(t_end);
+                sol.y.push(match stop_at {
+                    Some(ts) => dense.as_ref().map_or(y_new, |d| d.eval(ts)),
+                    None => y_new,
+                });
+            }
+            Some(te) => {
+                while next_eval < te.len() && (te[next_eval] - t_end) * direction <= 0.0 {
+                    let ts = te[next_eval];
+                    let ys = if ts == t_new {
+                        y_new
+                    } else {
+                        let d = *dense.get_or_insert_with(|| {
+                            sol.nfev += 3;
+                            stages.dense(sys, t, &y, &y_new, h)
+                        });
+                        d.eval(ts)
+                    };
+                    sol.t.push(ts);
+                    sol.y.push(ys);
+                    next_eval += 1;
+                }
+            }
+        }
+        if stop_at.is_some() {
+            sol.status = Status::TerminalEvent;
+            return Ok(sol);
+        }
+        t = t_new;
+        y = y_new;
+        f = f_new;
+        if (t - tf) * direction >= 0.0 {
+            sol.status = Status::Finished;
+            return Ok(sol);
+        }
+    }
+}
+
+/// Classical RK4 with steps of at most `step`: each interval between consecutive output times
+/// (or the whole span when `t_eval` is `None`) is cut into equal steps, so outputs fall on step
+/// ends and need no interpolation.
+pub fn solve_rk4<S: OdeSystem<N>, const N: usize>(
+    sys: &S,
+    t0: f64,
+    y0: SVector<f64, N>,
+    tf: f64,
+    step: f64,
+    t_eval: Option<&[f64]>,
+) -> Result<Solution<N>> {
+    check_times(t0, tf, t_eval)?;
+    ensure(step.is_finite() && step > 0.0, || format!("RK4 needs a positive finite step, got {step}"))?;
+    ensure(all_finite(&y0), || "initial state must be finite".to_string())?;
+    let mut sol = Solution::new(0);
+    let span = (tf - t0).abs();
+    ensure(span / step <= 1e9, || format!("RK4 step {step} is too small for a span of {span}"))?;
+    let mut nodes: Vec<f64> = match t_eval {
+        None => vec![t0, tf],
+        Some(te) => {
+            let mut v = vec![t0];
+            v.extend(te.iter().copied().filter(|&t| t != t0));
+            v
+        }
+    };
+    nodes.dedup();
+    let keep_all = t_eval.is_none();
+    let starts_at_t0 = t_eval.is_some_and(|te| te.first() == Some(&t0));
+    if keep_all || starts_at_t0 {
+        sol.t.push(t0);
+        sol.y.push(y0);
+    }
+    let mut y = y0;
+    for w in nodes.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let n = ((b - a).abs() / step).ceil().max(1.0) as usize;
+        let h = (b - a) / n as f64;
+        for i in 0..n {
+            let t = a + h * i as f64;
+            let k1 = sys.rhs(t, &y);
+            let k2 = sys.rhs(t + 0.5 * h, &(y + k1 * (0.5 * h)));
+            let k3 = sys.rhs(t + 0.5 * h, &(y + k2 * (0.5 * h)));
+            let k4 = sys.rhs(t + h, &(y + k3 * h));
+            y += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+            sol.nfev += 4;
+            sol.n_steps += 1;
+            if !all_finite(&y) {
+                sol.status = Status::Failed(format!("state became non-finite at t = {}", t + h));
+                return Ok(sol);
+            }
+            if keep_all {
+                sol.t.push(if i + 1 == n { b } else { t + h });
+                sol.y.push(y);
+            }
+        }
+        if !keep_all {
+            sol.t.push(b);
+            sol.y.push(y);
+        }
+    }
+    Ok(sol)
+}
+
+/// Propagates many initial states to `t_final` with DOP853, in parallel. Each run is a
+/// separate, deterministic integration: the result does not depend on the thread count.
+/// `n_threads = None` uses rayon's global pool.
+pub fn propagate_batch<S: OdeSystem<N>, const N: usize>(
+    sys: &S,
+    y0s: &[SVector<f64, N>],
+    t0: f64,
+    t_final: f64,
+    tol: &Tolerances,
+    n_threads: Option<usize>,
+    geometry: &Cr3bp,
+) -> Result<Vec<SVector<f64, N>>> {
+    tol.validate()?;
+    check_times(t0, t_final, None)?;
+    let run = |y0: &SVector<f64, N>| -> Result<SVector<f64, N>> {
+        let s = solve_dop853(sys, t0, *y0, t_final, tol, Some(&[t_final]), &[], geometry)?;
+        match s.status {
+            Status::Finished => Ok(s.y[s.y.len() - 1]),
+            other => Err(CoreError::IntegrationFailed {
+                t: s.t.last().copied().unwrap_or(t0),
+                reason: other.message(),
+            }),
+        }
+    };
+    let work = || y0s.par_iter().map(run).collect::<Result<Vec<_>>>();
+    match n_threads {
+        None => work(),
+        Some(n) => {
+            ensure(n > 0, || "n_threads must be positive".to_string())?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| CoreError::InvalidInput(format!("cannot build a thread pool: {e}")))?;
+            pool.install(work)
+        }
+    }
+}

@@ -1,0 +1,18 @@
+//! cislunar_nav core: the numerical parts of bearing-only cislunar navigation, free of Python.
+//!
+//! Modules follow the data flow of the paper ("Robust Cislunar Navigation via LFT-Based H∞
+//! Filtering with Bearing-Only Measurements"): CR3BP dynamics, integration.
+//! The pyo3 bindings sit in `python/` behind the `python` feature.
+
+// Link the system OpenBLAS that Clarabel's SDP support needs.
+extern crate openblas_src;
+
+pub mod dynamics;
+pub mod error;
+pub mod integration;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use dynamics::Cr3bp;
+pub use error::CoreError;

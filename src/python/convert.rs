@@ -1,0 +1,63 @@
+//! Conversions at the NumPy boundary. NumPy arrays are row-major and nalgebra matrices
+//! column-major: every copy here indexes explicitly by (row, column), never by raw buffer.
+
+use nalgebra::{Matrix6, SMatrix, Vector6};
+use numpy::ndarray::{Array1, Array2, Array3, ArrayViewD};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
+use pyo3::prelude::*;
+
+use super::errors::input_error;
+
+/// One 6-state from a (6,) array, checked for finiteness.
+pub fn state6(a: &ArrayViewD<'_, f64>, what: &str) -> PyResult<Vector6<f64>> {
+    if a.shape() != [6] {
+        return Err(input_error(format!("{what} must have shape (6,), got {:?}", a.shape())));
+    }
+    let v = Vector6::from_iterator(a.iter().copied());
+    if !v.iter().all(|x| x.is_finite()) {
+        return Err(input_error(format!("{what} must be finite, got {:?}", v.as_slice())));
+    }
+    Ok(v)
+}
+
+/// States from a (6,) or (N, 6) array. Returns the states and whether the input was one state.
+pub fn states6(a: &ArrayViewD<'_, f64>, what: &str) -> PyResult<(Vec<Vector6<f64>>, bool)> {
+    match a.shape() {
+        [6] => Ok((vec![state6(a, what)?], true)),
+        [_, 6] => {
+            let mut out = Vec::with_capacity(a.shape()[0]);
+            for (i, row) in a.outer_iter().enumerate() {
+                let v = Vector6::from_iterator(row.iter().copied());
+                if !v.iter().all(|x| x.is_finite()) {
+                    return Err(input_error(format!("{what}[{i}] must be finite, got {:?}", v.as_slice())));
+                }
+                out.push(v);
+            }
+            Ok((out, false))
+        }
+        s => Err(input_error(format!("{what} must have shape (6,) or (N, 6), got {s:?}"))),
+    }
+}
+
+/// A (6,) array.
+pub fn vec6_out<'py>(py: Python<'py>, v: &Vector6<f64>) -> Bound<'py, PyArray1<f64>> {
+    Array1::from_iter(v.iter().copied()).into_pyarray(py)
+}
+
+/// An (N, 6) array, one state per row.
+pub fn rows6_out<'py>(py: Python<'py>, v: &[Vector6<f64>]) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((v.len(), 6), |(i, j)| v[i][j]).into_pyarray(py)
+}
+
+/// An (R, C) array from a nalgebra matrix.
+pub fn mat_out<'py, const R: usize, const C: usize>(
+    py: Python<'py>,
+    m: &SMatrix<f64, R, C>,
+) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((R, C), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+/// An (N, 6, 6) array from matrices.
+pub fn mats6_out<'py>(py: Python<'py>, m: &[Matrix6<f64>]) -> Bound<'py, PyArray3<f64>> {
+    Array3::from_shape_fn((m.len(), 6, 6), |(k, i, j)| m[k][(i, j)]).into_pyarray(py)
+}

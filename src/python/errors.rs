@@ -1,0 +1,51 @@
+//! The one place where core errors become Python exceptions. Bad input is a `ValueError`
+//! subclass (as python-control does), numerical failures are `RuntimeError` subclasses.
+
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+
+use crate::error::CoreError;
+
+create_exception!(
+    cislunar_nav,
+    InputError,
+    PyValueError,
+    "An argument is outside its domain: a shape, a sign, a non-finite value, a range."
+);
+create_exception!(
+    cislunar_nav,
+    IntegrationError,
+    PyRuntimeError,
+    "The integrator could not follow the trajectory within tolerance."
+);
+create_exception!(
+    cislunar_nav,
+    SolverError,
+    PyRuntimeError,
+    "A conic solve ended without a solution."
+);
+
+impl From<CoreError> for PyErr {
+    fn from(e: CoreError) -> Self {
+        match e {
+            CoreError::InvalidInput(_) | CoreError::Singularity { .. } => InputError::new_err(e.to_string()),
+            CoreError::IntegrationFailed { .. } => IntegrationError::new_err(e.to_string()),
+            CoreError::Solver(_) => SolverError::new_err(e.to_string()),
+        }
+    }
+}
+
+/// Registers the exception classes on the module.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("InputError", py.get_type::<InputError>())?;
+    m.add("IntegrationError", py.get_type::<IntegrationError>())?;
+    m.add("SolverError", py.get_type::<SolverError>())?;
+    Ok(())
+}
+
+/// An input error with a message.
+pub fn input_error(msg: impl Into<String>) -> PyErr {
+    InputError::new_err(msg.into())
+}

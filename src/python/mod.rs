@@ -1,0 +1,20 @@
+//! The binding layer: only conversions and argument checks live here; the numerics are in the
+//! core modules. Compiled with the `python` feature into `cislunar_nav._core`.
+
+mod convert;
+mod dynamics;
+mod errors;
+mod integration;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    m.add_class::<dynamics::PyCr3bp>()?;
+    m.add_class::<integration::PyEvent>()?;
+    m.add_function(wrap_pyfunction!(integration::propagate_py, m)?)?;
+    m.add_function(wrap_pyfunction!(integration::propagate_batch_py, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
