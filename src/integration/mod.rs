@@ -444,3 +444,68 @@ pub fn propagate_batch<S: OdeSystem<N>, const N: usize>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector1;
+
+    /// y' = y², y(0) = 1 blows up at t = 1: the step size must collapse into a reported failure.
+    struct BlowUp;
+    impl OdeSystem<1> for BlowUp {
+        fn rhs(&self, _t: f64, y: &SVector<f64, 1>) -> SVector<f64, 1> {
+            Vector1::new(y[0] * y[0])
+        }
+    }
+
+    /// y' = −y: the exact solution is e^(−t).
+    struct Decay;
+    impl OdeSystem<1> for Decay {
+        fn rhs(&self, _t: f64, y: &SVector<f64, 1>) -> SVector<f64, 1> {
+            -y
+        }
+    }
+
+    fn geometry() -> Cr3bp {
+        Cr3bp::new(0.01215).unwrap()
+    }
+
+    #[test]
+    fn blow_up_is_a_failure_not_a_hang() {
+        let tol = Tolerances::default();
+        let s = solve_dop853(&BlowUp, 0.0, Vector1::new(1.0), 2.0, &tol, None, &[], &geometry()).unwrap();
+        assert!(matches!(s.status, Status::Failed(_)), "{:?}", s.status);
+        let t_last = *s.t.last().unwrap();
+        assert!((t_last - 1.0).abs() < 1e-9, "{t_last}");
+    }
+
+    #[test]
+    fn decay_meets_tolerance_with_dense_output() {
+        let tol = Tolerances { rtol: 1e-12, atol: 1e-14, ..Default::default() };
+        let te: Vec<f64> = (0..=20).map(|i| i as f64 * 0.25).collect();
+        let s = solve_dop853(&Decay, 0.0, Vector1::new(1.0), 5.0, &tol, Some(&te), &[], &geometry()).unwrap();
+        assert_eq!(s.t, te);
+        for (t, y) in s.t.iter().zip(&s.y) {
+            assert!((y[0] - (-t).exp()).abs() < 1e-12, "t = {t}");
+        }
+    }
+
+    #[test]
+    fn bad_settings_are_errors() {
+        let g = geometry();
+        let y0 = Vector1::new(1.0);
+        for tol in [
+            Tolerances { rtol: 0.0, ..Default::default() },
+            Tolerances { atol: -1.0, ..Default::default() },
+            Tolerances { rtol: f64::NAN, ..Default::default() },
+            Tolerances { max_step: 0.0, ..Default::default() },
+        ] {
+            assert!(solve_dop853(&Decay, 0.0, y0, 1.0, &tol, None, &[], &g).is_err());
+        }
+        let tol = Tolerances::default();
+        assert!(solve_dop853(&Decay, 1.0, y0, 1.0, &tol, None, &[], &g).is_err());
+        assert!(solve_dop853(&Decay, 0.0, y0, 1.0, &tol, Some(&[0.5, 0.2]), &[], &g).is_err());
+        assert!(solve_dop853(&Decay, 0.0, y0, 1.0, &tol, Some(&[2.0]), &[], &g).is_err());
+        assert!(solve_rk4(&Decay, 0.0, y0, 1.0, 0.0, None).is_err());
+    }
+}
