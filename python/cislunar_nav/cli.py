@@ -1,0 +1,109 @@
+"""Command line: ``cislunar-nav``.
+
+``cislunar-nav propagate`` propagates the paper's NRHO state and prints its y = 0 crossings,
+the Jacobi constant drift and the time taken (the main job until the navigation scenario lands).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from . import events
+from ._core import Cr3bp
+from .integration import propagate
+from .units import Units
+
+# The paper's initial state (Simulation Setup): an L2 southern NRHO at a y = 0 crossing.
+PAPER_X0 = np.array([1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0])
+PAPER_MU = 0.01215
+# Approximate revolution of PAPER_X0 (its second y = 0 crossing, shared/DOMAIN.md).
+PAPER_PERIOD_GUESS = 1.60997
+
+
+def _propagate_cmd(args: argparse.Namespace) -> int:
+    system = Cr3bp(args.mu)
+    units = Units()
+    x0 = PAPER_X0
+    t_end = args.periods * PAPER_PERIOD_GUESS
+    crossing = events.plane_crossing("y", 0.0)
+    start = time.perf_counter()
+    sol = propagate(system, x0, (0.0, t_end), rtol=args.rtol, atol=args.atol, events=crossing)
+    elapsed = time.perf_counter() - start
+    if not sol.success:
+        print(f"propagation failed: {sol.message}", file=sys.stderr)
+        return 1
+    t_cross = sol.t_events[0]
+    y_cross = sol.y_events[0]
+    table = pd.DataFrame(
+        {
+            "crossing": np.arange(1, t_cross.size + 1),
+            "t [TU]": t_cross,
+            "t [days]": units.time_to_days(t_cross),
+            "dt since previous [TU]": np.diff(t_cross, prepend=0.0),
+            "direction": np.where(y_cross[:, 4] > 0, "+y", "-y"),
+            "x [DU]": y_cross[:, 0],
+            "z [DU]": y_cross[:, 2],
+            "z [km]": units.length_to_km(y_cross[:, 2]),
+        }
+    )
+    jacobi = system.jacobi(sol.y.T)
+    drift = float(np.abs(jacobi - jacobi[0]).max())
+    print(
+        f"The paper's NRHO state x(0) = {np.array2string(x0, precision=8)} "
+        f"(mu = {args.mu}), {args.periods} revolutions, DOP853 rtol = {args.rtol:g}, "
+        f"atol = {args.atol:g}\n"
+    )
+    print("y = 0 crossings (odd: perilune side, ydot > 0; even: apolune, back at x(0)):")
+    print(table.to_string(index=False, float_format=lambda v: f"{v:.8f}"))
+    revs = t_cross[1::2]
+    if revs.size:
+        print(
+            f"\nrevolution time from the crossings: {np.diff(revs, prepend=0.0).mean():.6f} TU "
+            f"= {units.time_to_days(np.diff(revs, prepend=0.0).mean()):.4f} days"
+        )
+    print(
+        "x(0) is periodic to 8 digits only: the orbit's unstable mode (|lambda| ~ 2.63 per "
+        "revolution) grows that offset, which is why the crossings drift."
+    )
+    print(f"Jacobi constant C(0) = {jacobi[0]:.12f}, max |C(t) - C(0)| = {drift:.2e}")
+    print(
+        f"accepted steps {sol.n_steps}, vector-field evaluations {sol.nfev}, "
+        f"time taken {elapsed * 1e3:.3f} ms"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cislunar-nav", description="Robust bearing-only cislunar navigation."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("propagate", help="propagate the paper's NRHO and tabulate it")
+    p.add_argument("--periods", type=int, default=10, help="revolutions (default 10)")
+    p.add_argument("--rtol", type=float, default=1e-12)
+    p.add_argument("--atol", type=float, default=1e-12)
+    p.add_argument("--mu", type=float, default=PAPER_MU)
+    p.set_defaults(func=_propagate_cmd)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "periods", 1) < 1:
+        parser.error("--periods must be at least 1")
+    try:
+        return int(args.func(args))
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
