@@ -27,7 +27,8 @@ lint: setup
 	cargo clippy --release --all-targets -- -D warnings
 	cargo clippy --release --features python -- -D warnings
 	$(VENV)/bin/ruff check python tests
-	$(PY) -m mypy.stubtest cislunar_nav._core
+	$(VENV)/bin/ruff format --check python tests
+	$(PY) -m mypy.stubtest cislunar_nav._core --allowlist stubtest_allowlist.txt
 
 setup: system-deps venv
 	$(PY) -m pip install -q 'maturin>=1.9,<2'

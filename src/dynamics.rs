@@ -5,7 +5,7 @@
 //! (x, y, z, ẋ, ẏ, ż). Also the analytic Jacobian of the vector field (for the variational
 //! equations and the EKF), the Jacobi constant and the five libration points.
 
-use nalgebra::{SMatrix, SVector, Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::error::{ensure, CoreError, Result};
 use crate::integration::OdeSystem;
@@ -83,10 +83,16 @@ impl Cr3bp {
         // primaries are far larger), and below it 1/r³ is too large for any step size to follow.
         const SINGULAR: f64 = 1e-10;
         if r1 < SINGULAR {
-            return Err(CoreError::Singularity { body: "Earth", distance: r1 });
+            return Err(CoreError::Singularity {
+                body: "Earth",
+                distance: r1,
+            });
         }
         if r2 < SINGULAR {
-            return Err(CoreError::Singularity { body: "Moon", distance: r2 });
+            return Err(CoreError::Singularity {
+                body: "Moon",
+                distance: r2,
+            });
         }
         Ok(())
     }
@@ -286,7 +292,10 @@ mod tests {
     fn singular_state_is_an_error() {
         let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
         let x = Vector6::new(1.0 - MU_EARTH_MOON, 0.0, 0.0, 0.0, 0.0, 0.0);
-        assert!(matches!(sys.check_state(&x), Err(CoreError::Singularity { body: "Moon", .. })));
+        assert!(matches!(
+            sys.check_state(&x),
+            Err(CoreError::Singularity { body: "Moon", .. })
+        ));
         assert!(sys.check_state(&paper_state()).is_ok());
     }
 }

@@ -25,8 +25,8 @@ fn min_eigenvalue_by_matrix_variable() {
     let p = CscMatrix::<f64>::zeros((3, 3));
     let q = [2.0, 2.0 / s2, 2.0];
     let a = CscMatrix::from(&[
-        [1.0, 0.0, 1.0],   // tr X = 1 (zero cone)
-        [-1.0, 0.0, 0.0],  // s = x in the PSD triangle cone
+        [1.0, 0.0, 1.0],  // tr X = 1 (zero cone)
+        [-1.0, 0.0, 0.0], // s = x in the PSD triangle cone
         [0.0, -1.0, 0.0],
         [0.0, 0.0, -1.0],
     ]);
@@ -35,12 +35,19 @@ fn min_eigenvalue_by_matrix_variable() {
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, quiet()).unwrap();
     solver.solve();
     assert_eq!(solver.solution.status, SolverStatus::Solved);
-    assert!((solver.solution.obj_val - 1.0).abs() < 1e-8, "{}", solver.solution.obj_val);
+    assert!(
+        (solver.solution.obj_val - 1.0).abs() < 1e-8,
+        "{}",
+        solver.solution.obj_val
+    );
     let x = &solver.solution.x;
-    assert!((x[0] - 0.5).abs() < 1e-6 && (x[1] / s2 + 0.5).abs() < 1e-6 && (x[2] - 0.5).abs() < 1e-6);
+    assert!(
+        (x[0] - 0.5).abs() < 1e-6 && (x[1] / s2 + 0.5).abs() < 1e-6 && (x[2] - 0.5).abs() < 1e-6
+    );
 }
 
 /// min t s.t. t I − M ⪰ 0 equals λ_max(M). For M = [[2, 1, 0], [1, 2, 0], [0, 0, −1]]: 3.
+#[allow(clippy::needless_range_loop)] // (i, j) are the matrix indices of the triangle order
 #[test]
 fn max_eigenvalue_by_lmi() {
     let s2 = 2f64.sqrt();
@@ -62,5 +69,9 @@ fn max_eigenvalue_by_lmi() {
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, quiet()).unwrap();
     solver.solve();
     assert_eq!(solver.solution.status, SolverStatus::Solved);
-    assert!((solver.solution.x[0] - 3.0).abs() < 1e-8, "{}", solver.solution.x[0]);
+    assert!(
+        (solver.solution.x[0] - 3.0).abs() < 1e-8,
+        "{}",
+        solver.solution.x[0]
+    );
 }

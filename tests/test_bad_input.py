@@ -18,8 +18,14 @@ fast = settings(max_examples=40, deadline=None)
 
 
 @fast
-@given(st.one_of(st.floats(max_value=0.0), st.floats(min_value=0.5, exclude_min=True),
-                 st.just(math.nan), st.just(math.inf)))
+@given(
+    st.one_of(
+        st.floats(max_value=0.0),
+        st.floats(min_value=0.5, exclude_min=True),
+        st.just(math.nan),
+        st.just(math.inf),
+    )
+)
 def test_mu_outside_domain(mu):
     with pytest.raises(ValueError, match="mu must lie in"):
         cn.Cr3bp(mu)
@@ -53,8 +59,10 @@ def test_non_finite_state(i, v):
 
 
 @fast
-@given(st.sampled_from(["rtol", "atol"]),
-       st.one_of(st.floats(max_value=0.0), st.just(math.nan), st.just(math.inf)))
+@given(
+    st.sampled_from(["rtol", "atol"]),
+    st.one_of(st.floats(max_value=0.0), st.just(math.nan), st.just(math.inf)),
+)
 def test_non_positive_tolerance(name, v):
     with pytest.raises(ValueError, match=name):
         cn.propagate(SYS, GOOD, (0, 1), **{name: v})

@@ -144,9 +144,7 @@ def test_batch_equals_one_by_one_bit_for_bit(system, x0):
     rng = np.random.default_rng(7)
     y0s = x0 + rng.normal(scale=1e-5, size=(64, 6))
     t_end = PAPER_PERIOD
-    one = np.array(
-        [cn.propagate(system, y, (0, t_end), t_eval=[t_end]).y[:, -1] for y in y0s]
-    )
+    one = np.array([cn.propagate(system, y, (0, t_end), t_eval=[t_end]).y[:, -1] for y in y0s])
     b1 = cn.propagate_batch(system, y0s, t_end, n_threads=1)
     b2 = cn.propagate_batch(system, y0s, t_end, n_threads=2)
     bg = cn.propagate_batch(system, y0s, t_end)

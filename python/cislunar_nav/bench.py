@@ -166,16 +166,28 @@ def bench_propagation(repeats: int = 30) -> tuple[pd.DataFrame, pd.DataFrame, di
         e = float(np.abs(ours(tol) - ref).max())
         errs_ours.append(e)
         times_ours.append(t)
-        wp_rows.append({"integrator": "cislunar_nav DOP853", "tol": tol, "time [ms]": t * 1e3,
-                        "final error [DU]": e})
+        wp_rows.append(
+            {
+                "integrator": "cislunar_nav DOP853",
+                "tol": tol,
+                "time [ms]": t * 1e3,
+                "final error [DU]": e,
+            }
+        )
     matched: dict[str, float] = {"reference": 0.0}
     if hy is not None:
         for tol in (1e-10, 1e-11, 1e-12, 1e-13, 1e-14):
             hy.final_state(tol)
             t = best_time(lambda tol=tol: hy.final_state(tol), repeats)
             e = float(np.abs(hy.final_state(tol) - ref).max())
-            wp_rows.append({"integrator": "heyoka Taylor", "tol": tol, "time [ms]": t * 1e3,
-                            "final error [DU]": e})
+            wp_rows.append(
+                {
+                    "integrator": "heyoka Taylor",
+                    "tol": tol,
+                    "time [ms]": t * 1e3,
+                    "final error [DU]": e,
+                }
+            )
         e_hy = float(table.loc[table["integrator"] == "heyoka Taylor", "final error [DU]"].iloc[0])
         t_match = _interp_time(errs_ours, times_ours, e_hy)
         matched = {"heyoka error": e_hy, "heyoka time": t_hy, "ours at that error": t_match}
@@ -195,10 +207,17 @@ def bench_batch(n: int = 10_000) -> pd.DataFrame:
     y0s = PAPER_X0 + rng.normal(scale=1e-6, size=(n, 6))
     rows = []
     for threads in (1, None):
-        t = best_time(lambda th=threads: propagate_batch(system, y0s, PAPER_PERIOD_GUESS,
-                                                         n_threads=th), 2)
-        rows.append({"batch": f"{n} states x 1 revolution, rtol=atol=1e-12",
-                     "threads": threads or "all", "time [s]": t, "per state [us]": t / n * 1e6})
+        t = best_time(
+            lambda th=threads: propagate_batch(system, y0s, PAPER_PERIOD_GUESS, n_threads=th), 2
+        )
+        rows.append(
+            {
+                "batch": f"{n} states x 1 revolution, rtol=atol=1e-12",
+                "threads": threads or "all",
+                "time [s]": t,
+                "per state [us]": t / n * 1e6,
+            }
+        )
     return pd.DataFrame(rows)
 
 

@@ -3,6 +3,10 @@
 //! follow Hairer, Nørsett & Wanner, Sec. II.4 and II.10, as scipy's `DOP853` does, so an
 //! analyst's rtol/atol mean the same thing here; only the safety factor differs (see SAFETY).
 
+// Stage loops index the coefficient table and the stage array with the same j: index loops
+// say that more plainly than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::SVector;
 
 use super::dop853_coefficients::{A, C, D, E3, E5, N_STAGES, N_STAGES_EXTENDED};
@@ -28,7 +32,9 @@ pub(super) struct Stages<const N: usize> {
 
 impl<const N: usize> Stages<N> {
     pub fn new() -> Self {
-        Self { k: [SVector::<f64, N>::zeros(); N_STAGES_EXTENDED] }
+        Self {
+            k: [SVector::<f64, N>::zeros(); N_STAGES_EXTENDED],
+        }
     }
 
     /// Takes the step of size `h` from (t, y) with f = f(t, y). Fills stages 0..=12 (stage 12 is
@@ -141,7 +147,12 @@ impl<const N: usize> Stages<N> {
             }
             f[3 + i] = acc * h;
         }
-        DenseStep { t_old, h, y_old: *y_old, f }
+        DenseStep {
+            t_old,
+            h,
+            y_old: *y_old,
+            f,
+        }
     }
 }
 
@@ -196,7 +207,11 @@ pub(super) fn initial_step<S: OdeSystem<N>, const N: usize>(
     let scale = y0.map(|v| atol + v.abs() * rtol);
     let d0 = rms(&y0.component_div(&scale));
     let d1 = rms(&f0.component_div(&scale));
-    let mut h0 = if d0 < 1e-5 || d1 < 1e-5 { 1e-6 } else { 0.01 * d0 / d1 };
+    let mut h0 = if d0 < 1e-5 || d1 < 1e-5 {
+        1e-6
+    } else {
+        0.01 * d0 / d1
+    };
     h0 = h0.min(interval);
     let y1 = y0 + f0 * (h0 * direction);
     let f1 = sys.rhs(t0 + h0 * direction, &y1);

@@ -37,8 +37,12 @@ impl Event {
         })?;
         match kind {
             EventKind::Component { index, value } => {
-                ensure(index < 6, || format!("state component index must be 0..5, got {index}"))?;
-                ensure(value.is_finite(), || format!("event value must be finite, got {value}"))?;
+                ensure(index < 6, || {
+                    format!("state component index must be 0..5, got {index}")
+                })?;
+                ensure(value.is_finite(), || {
+                    format!("event value must be finite, got {value}")
+                })?;
             }
             EventKind::Distance { radius, .. } => {
                 ensure(radius.is_finite() && radius > 0.0, || {
@@ -47,7 +51,11 @@ impl Event {
             }
             EventKind::RangeRate { .. } => {}
         }
-        Ok(Self { kind, direction, terminal })
+        Ok(Self {
+            kind,
+            direction,
+            terminal,
+        })
     }
 
     /// The event function at a state (first six components of `y`).
@@ -168,11 +176,35 @@ mod tests {
 
     #[test]
     fn direction_filter() {
-        let e = Event::new(EventKind::Component { index: 1, value: 0.0 }, 1, 0).unwrap();
+        let e = Event::new(
+            EventKind::Component {
+                index: 1,
+                value: 0.0,
+            },
+            1,
+            0,
+        )
+        .unwrap();
         assert!(e.triggered(-1.0, 1.0));
         assert!(!e.triggered(1.0, -1.0));
         assert!(!e.triggered(0.0, 1.0));
-        assert!(Event::new(EventKind::Component { index: 6, value: 0.0 }, 0, 0).is_err());
-        assert!(Event::new(EventKind::Component { index: 0, value: 0.0 }, 2, 0).is_err());
+        assert!(Event::new(
+            EventKind::Component {
+                index: 6,
+                value: 0.0
+            },
+            0,
+            0
+        )
+        .is_err());
+        assert!(Event::new(
+            EventKind::Component {
+                index: 0,
+                value: 0.0
+            },
+            2,
+            0
+        )
+        .is_err());
     }
 }

@@ -41,7 +41,12 @@ pub struct Tolerances {
 
 impl Default for Tolerances {
     fn default() -> Self {
-        Self { rtol: 1e-12, atol: 1e-12, max_step: f64::INFINITY, max_steps: 10_000_000 }
+        Self {
+            rtol: 1e-12,
+            atol: 1e-12,
+            max_step: f64::INFINITY,
+            max_steps: 10_000_000,
+        }
     }
 }
 
@@ -50,7 +55,10 @@ impl Tolerances {
     pub fn validate(&self) -> Result<()> {
         let min_rtol = 100.0 * f64::EPSILON;
         ensure(self.rtol.is_finite() && self.rtol >= min_rtol, || {
-            format!("rtol must be finite and at least 100 machine epsilon ({min_rtol:e}), got {}", self.rtol)
+            format!(
+                "rtol must be finite and at least 100 machine epsilon ({min_rtol:e}), got {}",
+                self.rtol
+            )
         })?;
         ensure(self.atol.is_finite() && self.atol > 0.0, || {
             format!("atol must be positive and finite, got {}", self.atol)
@@ -58,7 +66,9 @@ impl Tolerances {
         ensure(!self.max_step.is_nan() && self.max_step > 0.0, || {
             format!("max_step must be positive, got {}", self.max_step)
         })?;
-        ensure(self.max_steps > 0, || "max_steps must be positive".to_string())
+        ensure(self.max_steps > 0, || {
+            "max_steps must be positive".to_string()
+        })
     }
 }
 
@@ -86,7 +96,9 @@ impl Status {
     /// scipy-like message.
     pub fn message(&self) -> String {
         match self {
-            Status::Finished => "The solver successfully reached the end of the integration interval.".into(),
+            Status::Finished => {
+                "The solver successfully reached the end of the integration interval.".into()
+            }
             Status::TerminalEvent => "A termination event occurred.".into(),
             Status::Failed(m) => m.clone(),
         }
@@ -129,8 +141,12 @@ impl<const N: usize> Solution<N> {
 /// Checks a time span and optional output times (inside the span, monotone in the direction of
 /// integration).
 pub fn check_times(t0: f64, tf: f64, t_eval: Option<&[f64]>) -> Result<()> {
-    ensure(t0.is_finite() && tf.is_finite(), || format!("t_span must be finite, got ({t0}, {tf})"))?;
-    ensure(t0 != tf, || format!("t_span must have nonzero length, got ({t0}, {tf})"))?;
+    ensure(t0.is_finite() && tf.is_finite(), || {
+        format!("t_span must be finite, got ({t0}, {tf})")
+    })?;
+    ensure(t0 != tf, || {
+        format!("t_span must have nonzero length, got ({t0}, {tf})")
+    })?;
     if let Some(te) = t_eval {
         let dir = (tf - t0).signum();
         let (lo, hi) = if dir > 0.0 { (t0, tf) } else { (tf, t0) };
@@ -167,10 +183,15 @@ pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
     events: &[Event],
     geometry: &Cr3bp,
 ) -> Result<Solution<N>> {
-    assert!(N >= 6 || events.is_empty(), "events need the 6-state in the first components");
+    assert!(
+        N >= 6 || events.is_empty(),
+        "events need the 6-state in the first components"
+    );
     tol.validate()?;
     check_times(t0, tf, t_eval)?;
-    ensure(all_finite(&y0), || "initial state must be finite".to_string())?;
+    ensure(all_finite(&y0), || {
+        "initial state must be finite".to_string()
+    })?;
 
     let direction = (tf - t0).signum();
     let mut sol = Solution::new(events.len());
@@ -179,7 +200,9 @@ pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
     let mut y = y0;
     let mut f = sys.rhs(t, &y);
     sol.nfev += 1;
-    ensure(all_finite(&f), || "the vector field is not finite at the initial state".to_string())?;
+    ensure(all_finite(&f), || {
+        "the vector field is not finite at the initial state".to_string()
+    })?;
     let mut h_abs = dop853::initial_step(
         sys,
         t0,
@@ -208,20 +231,27 @@ pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
             }
         }
     }
-    let mut g_old: Vec<f64> = events.iter().map(|e| e.g(geometry, &y.as_slice()[..6])).collect();
+    let mut g_old: Vec<f64> = events
+        .iter()
+        .map(|e| e.g(geometry, &y.as_slice()[..6]))
+        .collect();
     let mut counts = vec![0u32; events.len()];
     let mut attempts = 0usize;
 
     loop {
         // One accepted step.
-        let min_step = 10.0 * ((t + direction * f64::EPSILON * t.abs().max(f64::MIN_POSITIVE)) - t).abs();
+        let min_step =
+            10.0 * ((t + direction * f64::EPSILON * t.abs().max(f64::MIN_POSITIVE)) - t).abs();
         let min_step = min_step.max(10.0 * f64::MIN_POSITIVE);
         let mut h_abs_try = h_abs.min(tol.max_step);
         let mut rejected = false;
         let (t_new, y_new, h) = loop {
             attempts += 1;
             if attempts > tol.max_steps {
-                sol.status = Status::Failed(format!("too many steps ({}) before t = {tf}", tol.max_steps));
+                sol.status = Status::Failed(format!(
+                    "too many steps ({}) before t = {tf}",
+                    tol.max_steps
+                ));
                 return Ok(sol);
             }
             if h_abs_try < min_step {
@@ -268,7 +298,10 @@ pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
         let mut dense: Option<dop853::DenseStep<N>> = None;
         let mut stop_at: Option<f64> = None;
         if !events.is_empty() {
-            let g_new: Vec<f64> = events.iter().map(|e| e.g(geometry, &y_new.as_slice()[..6])).collect();
+            let g_new: Vec<f64> = events
+                .iter()
+                .map(|e| e.g(geometry, &y_new.as_slice()[..6]))
+                .collect();
             let mut found: Vec<(f64, usize)> = Vec::new();
             for (i, ev) in events.iter().enumerate() {
                 if ev.triggered(g_old[i], g_new[i]) {
@@ -287,10 +320,18 @@ pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
                 }
             }
             // Record in time order; a terminal event cuts off the later ones.
-            found.sort_by(|a, b| ((a.0 - b.0) * direction).partial_cmp(&0.0).unwrap_or(std::cmp::Ordering::Equal));
+            found.sort_by(|a, b| {
+                ((a.0 - b.0) * direction)
+                    .partial_cmp(&0.0)
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
             let d = dense;
             for (root, i) in found {
-                let yr = if root == t_new { y_new } else { d.as_ref().map_or(y_new, |d| d.eval(root)) };
+                let yr = if root == t_new {
+                    y_new
+                } else {
+                    d.as_ref().map_or(y_new, |d| d.eval(root))
+                };
                 sol.t_events[i].push(root);
                 sol.y_events[i].push(yr);
                 counts[i] += 1;
@@ -356,11 +397,17 @@ pub fn solve_rk4<S: OdeSystem<N>, const N: usize>(
     t_eval: Option<&[f64]>,
 ) -> Result<Solution<N>> {
     check_times(t0, tf, t_eval)?;
-    ensure(step.is_finite() && step > 0.0, || format!("RK4 needs a positive finite step, got {step}"))?;
-    ensure(all_finite(&y0), || "initial state must be finite".to_string())?;
+    ensure(step.is_finite() && step > 0.0, || {
+        format!("RK4 needs a positive finite step, got {step}")
+    })?;
+    ensure(all_finite(&y0), || {
+        "initial state must be finite".to_string()
+    })?;
     let mut sol = Solution::new(0);
     let span = (tf - t0).abs();
-    ensure(span / step <= 1e9, || format!("RK4 step {step} is too small for a span of {span}"))?;
+    ensure(span / step <= 1e9, || {
+        format!("RK4 step {step} is too small for a span of {span}")
+    })?;
     let mut nodes: Vec<f64> = match t_eval {
         None => vec![t0, tf],
         Some(te) => {
@@ -473,7 +520,17 @@ mod tests {
     #[test]
     fn blow_up_is_a_failure_not_a_hang() {
         let tol = Tolerances::default();
-        let s = solve_dop853(&BlowUp, 0.0, Vector1::new(1.0), 2.0, &tol, None, &[], &geometry()).unwrap();
+        let s = solve_dop853(
+            &BlowUp,
+            0.0,
+            Vector1::new(1.0),
+            2.0,
+            &tol,
+            None,
+            &[],
+            &geometry(),
+        )
+        .unwrap();
         assert!(matches!(s.status, Status::Failed(_)), "{:?}", s.status);
         let t_last = *s.t.last().unwrap();
         assert!((t_last - 1.0).abs() < 1e-9, "{t_last}");
@@ -481,9 +538,23 @@ mod tests {
 
     #[test]
     fn decay_meets_tolerance_with_dense_output() {
-        let tol = Tolerances { rtol: 1e-12, atol: 1e-14, ..Default::default() };
+        let tol = Tolerances {
+            rtol: 1e-12,
+            atol: 1e-14,
+            ..Default::default()
+        };
         let te: Vec<f64> = (0..=20).map(|i| i as f64 * 0.25).collect();
-        let s = solve_dop853(&Decay, 0.0, Vector1::new(1.0), 5.0, &tol, Some(&te), &[], &geometry()).unwrap();
+        let s = solve_dop853(
+            &Decay,
+            0.0,
+            Vector1::new(1.0),
+            5.0,
+            &tol,
+            Some(&te),
+            &[],
+            &geometry(),
+        )
+        .unwrap();
         assert_eq!(s.t, te);
         for (t, y) in s.t.iter().zip(&s.y) {
             assert!((y[0] - (-t).exp()).abs() < 1e-12, "t = {t}");
@@ -495,10 +566,22 @@ mod tests {
         let g = geometry();
         let y0 = Vector1::new(1.0);
         for tol in [
-            Tolerances { rtol: 0.0, ..Default::default() },
-            Tolerances { atol: -1.0, ..Default::default() },
-            Tolerances { rtol: f64::NAN, ..Default::default() },
-            Tolerances { max_step: 0.0, ..Default::default() },
+            Tolerances {
+                rtol: 0.0,
+                ..Default::default()
+            },
+            Tolerances {
+                atol: -1.0,
+                ..Default::default()
+            },
+            Tolerances {
+                rtol: f64::NAN,
+                ..Default::default()
+            },
+            Tolerances {
+                max_step: 0.0,
+                ..Default::default()
+            },
         ] {
             assert!(solve_dop853(&Decay, 0.0, y0, 1.0, &tol, None, &[], &g).is_err());
         }

@@ -11,11 +11,17 @@ use super::errors::input_error;
 /// One 6-state from a (6,) array, checked for finiteness.
 pub fn state6(a: &ArrayViewD<'_, f64>, what: &str) -> PyResult<Vector6<f64>> {
     if a.shape() != [6] {
-        return Err(input_error(format!("{what} must have shape (6,), got {:?}", a.shape())));
+        return Err(input_error(format!(
+            "{what} must have shape (6,), got {:?}",
+            a.shape()
+        )));
     }
     let v = Vector6::from_iterator(a.iter().copied());
     if !v.iter().all(|x| x.is_finite()) {
-        return Err(input_error(format!("{what} must be finite, got {:?}", v.as_slice())));
+        return Err(input_error(format!(
+            "{what} must be finite, got {:?}",
+            v.as_slice()
+        )));
     }
     Ok(v)
 }
@@ -29,13 +35,18 @@ pub fn states6(a: &ArrayViewD<'_, f64>, what: &str) -> PyResult<(Vec<Vector6<f64
             for (i, row) in a.outer_iter().enumerate() {
                 let v = Vector6::from_iterator(row.iter().copied());
                 if !v.iter().all(|x| x.is_finite()) {
-                    return Err(input_error(format!("{what}[{i}] must be finite, got {:?}", v.as_slice())));
+                    return Err(input_error(format!(
+                        "{what}[{i}] must be finite, got {:?}",
+                        v.as_slice()
+                    )));
                 }
                 out.push(v);
             }
             Ok((out, false))
         }
-        s => Err(input_error(format!("{what} must have shape (6,) or (N, 6), got {s:?}"))),
+        s => Err(input_error(format!(
+            "{what} must have shape (6,) or (N, 6), got {s:?}"
+        ))),
     }
 }
 

@@ -33,9 +33,11 @@ impl PyCr3bp {
 #[pymethods]
 impl PyCr3bp {
     #[new]
-    #[pyo3(signature = (mu = MU_EARTH_MOON))]
+    #[pyo3(signature = (mu = MU_EARTH_MOON), text_signature = "(mu=0.01215)")]
     fn new(mu: f64) -> PyResult<Self> {
-        Ok(Self { inner: Cr3bp::new(mu)? })
+        Ok(Self {
+            inner: Cr3bp::new(mu)?,
+        })
     }
 
     /// Mass ratio μ = m₂ / (m₁ + m₂).
@@ -45,7 +47,11 @@ impl PyCr3bp {
     }
 
     /// State derivative (paper eq. `normalized_dynamics`) of one state (6,) or many (N, 6).
-    fn eom<'py>(&self, py: Python<'py>, state: PyArrayLikeDyn<'py, f64, AllowTypeChange>) -> PyResult<Py<PyAny>> {
+    fn eom<'py>(
+        &self,
+        py: Python<'py>,
+        state: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    ) -> PyResult<Py<PyAny>> {
         let (xs, single) = self.checked_states(&state, "state")?;
         let out: Vec<_> = xs.iter().map(|x| self.inner.eom(x)).collect();
         if single {
@@ -56,7 +62,11 @@ impl PyCr3bp {
     }
 
     /// Analytic Jacobian of the vector field: (6, 6) for one state, (N, 6, 6) for many.
-    fn jacobian<'py>(&self, py: Python<'py>, state: PyArrayLikeDyn<'py, f64, AllowTypeChange>) -> PyResult<Py<PyAny>> {
+    fn jacobian<'py>(
+        &self,
+        py: Python<'py>,
+        state: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    ) -> PyResult<Py<PyAny>> {
         let (xs, single) = self.checked_states(&state, "state")?;
         let out: Vec<_> = xs.iter().map(|x| self.inner.jacobian(x)).collect();
         if single {
@@ -67,12 +77,18 @@ impl PyCr3bp {
     }
 
     /// Jacobi constant C = 2U − |v|²: a float for one state, an (N,) array for many.
-    fn jacobi<'py>(&self, py: Python<'py>, states: PyArrayLikeDyn<'py, f64, AllowTypeChange>) -> PyResult<Py<PyAny>> {
+    fn jacobi<'py>(
+        &self,
+        py: Python<'py>,
+        states: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    ) -> PyResult<Py<PyAny>> {
         let (xs, single) = self.checked_states(&states, "states")?;
         if single {
             self.inner.jacobi(&xs[0]).into_py_any(py)
         } else {
-            Array1::from_iter(xs.iter().map(|x| self.inner.jacobi(x))).into_pyarray(py).into_py_any(py)
+            Array1::from_iter(xs.iter().map(|x| self.inner.jacobi(x)))
+                .into_pyarray(py)
+                .into_py_any(py)
         }
     }
 
@@ -86,7 +102,8 @@ impl PyCr3bp {
     fn primaries<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
         let e = self.inner.primary(Body::Earth);
         let m = self.inner.primary(Body::Moon);
-        numpy::ndarray::Array2::from_shape_fn((2, 3), |(i, j)| if i == 0 { e[j] } else { m[j] }).into_pyarray(py)
+        numpy::ndarray::Array2::from_shape_fn((2, 3), |(i, j)| if i == 0 { e[j] } else { m[j] })
+            .into_pyarray(py)
     }
 
     fn __repr__(&self) -> String {
@@ -94,7 +111,9 @@ impl PyCr3bp {
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
-        other.cast::<PyCr3bp>().is_ok_and(|o| o.get().inner == self.inner)
+        other
+            .cast::<PyCr3bp>()
+            .is_ok_and(|o| o.get().inner == self.inner)
     }
 
     fn __hash__(&self) -> u64 {

@@ -29,7 +29,9 @@ create_exception!(
 impl From<CoreError> for PyErr {
     fn from(e: CoreError) -> Self {
         match e {
-            CoreError::InvalidInput(_) | CoreError::Singularity { .. } => InputError::new_err(e.to_string()),
+            CoreError::InvalidInput(_) | CoreError::Singularity { .. } => {
+                InputError::new_err(e.to_string())
+            }
             CoreError::IntegrationFailed { .. } => IntegrationError::new_err(e.to_string()),
             CoreError::Solver(_) => SolverError::new_err(e.to_string()),
         }

@@ -17,7 +17,9 @@ fn parse_body(name: &str) -> PyResult<Body> {
     match name.to_ascii_lowercase().as_str() {
         "earth" => Ok(Body::Earth),
         "moon" => Ok(Body::Moon),
-        _ => Err(input_error(format!("body must be 'earth' or 'moon', got {name:?}"))),
+        _ => Err(input_error(format!(
+            "body must be 'earth' or 'moon', got {name:?}"
+        ))),
     }
 }
 
@@ -34,15 +36,22 @@ impl PyEvent {
     #[staticmethod]
     #[pyo3(signature = (index, value, direction = 0, terminal = 0))]
     fn component(index: usize, value: f64, direction: i8, terminal: u32) -> PyResult<Self> {
-        Ok(Self { inner: Event::new(EventKind::Component { index, value }, direction, terminal)? })
+        Ok(Self {
+            inner: Event::new(EventKind::Component { index, value }, direction, terminal)?,
+        })
     }
 
     /// Distance to a primary crossing `radius`.
     #[staticmethod]
-    #[pyo3(signature = (body, radius, direction = -1, terminal = 0))]
+    #[pyo3(
+        signature = (body, radius, direction = -1, terminal = 0),
+        text_signature = "(body, radius, direction=-1, terminal=0)"
+    )]
     fn distance(body: &str, radius: f64, direction: i8, terminal: u32) -> PyResult<Self> {
         let body = parse_body(body)?;
-        Ok(Self { inner: Event::new(EventKind::Distance { body, radius }, direction, terminal)? })
+        Ok(Self {
+            inner: Event::new(EventKind::Distance { body, radius }, direction, terminal)?,
+        })
     }
 
     /// Extremum of the range to a primary (dr/dt = 0); direction +1 finds minima, −1 maxima.
@@ -50,7 +59,9 @@ impl PyEvent {
     #[pyo3(signature = (body, direction = 0, terminal = 0))]
     fn range_extremum(body: &str, direction: i8, terminal: u32) -> PyResult<Self> {
         let body = parse_body(body)?;
-        Ok(Self { inner: Event::new(EventKind::RangeRate { body }, direction, terminal)? })
+        Ok(Self {
+            inner: Event::new(EventKind::RangeRate { body }, direction, terminal)?,
+        })
     }
 
     /// +1, −1 or 0.
@@ -66,7 +77,11 @@ impl PyEvent {
     }
 
     /// Value of the event function at a state.
-    fn __call__(&self, system: &PyCr3bp, state: PyArrayLike1<'_, f64, AllowTypeChange>) -> PyResult<f64> {
+    fn __call__(
+        &self,
+        system: &PyCr3bp,
+        state: PyArrayLike1<'_, f64, AllowTypeChange>,
+    ) -> PyResult<f64> {
         let x = state6(&state.as_array().into_dyn(), "state")?;
         Ok(self.inner.g(&system.inner, x.as_slice()))
     }
@@ -77,17 +92,24 @@ impl PyEvent {
                 let names = ["x", "y", "z", "vx", "vy", "vz"];
                 format!("plane_crossing({:?}, {value})", names[index])
             }
-            EventKind::Distance { body, radius } => format!("distance({:?}, {radius})", body.name().to_lowercase()),
-            EventKind::RangeRate { body } => format!("range_extremum({:?})", body.name().to_lowercase()),
+            EventKind::Distance { body, radius } => {
+                format!("distance({:?}, {radius})", body.name().to_lowercase())
+            }
+            EventKind::RangeRate { body } => {
+                format!("range_extremum({:?})", body.name().to_lowercase())
+            }
         };
-        format!("Event.{kind} [direction={}, terminal={}]", self.inner.direction, self.inner.terminal)
+        format!(
+            "Event.{kind} [direction={}, terminal={}]",
+            self.inner.direction, self.inner.terminal
+        )
     }
 }
 
-fn times(
-    t_eval: &Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
-) -> Option<Vec<f64>> {
-    t_eval.as_ref().map(|a| a.as_array().iter().copied().collect())
+fn times(t_eval: &Option<PyArrayLike1<'_, f64, AllowTypeChange>>) -> Option<Vec<f64>> {
+    t_eval
+        .as_ref()
+        .map(|a| a.as_array().iter().copied().collect())
 }
 
 /// Puts a solution into the dict that `cislunar_nav.propagate` turns into its result.
@@ -100,7 +122,10 @@ fn solution_dict<'py, const N: usize>(
     let n = sol.t.len();
     d.set_item("t", Array1::from_vec(sol.t.clone()).into_pyarray(py))?;
     // solve_ivp's layout: y has shape (6, n), one column per output time.
-    d.set_item("y", Array2::from_shape_fn((6, n), |(i, k)| sol.y[k][i]).into_pyarray(py))?;
+    d.set_item(
+        "y",
+        Array2::from_shape_fn((6, n), |(i, k)| sol.y[k][i]).into_pyarray(py),
+    )?;
     if with_stm {
         let mats: Vec<_> = sol
             .y
@@ -111,7 +136,11 @@ fn solution_dict<'py, const N: usize>(
     } else {
         d.set_item("stm", py.None())?;
     }
-    let te: Vec<_> = sol.t_events.iter().map(|v| Array1::from_vec(v.clone()).into_pyarray(py)).collect();
+    let te: Vec<_> = sol
+        .t_events
+        .iter()
+        .map(|v| Array1::from_vec(v.clone()).into_pyarray(py))
+        .collect();
     let ye: Vec<Bound<'py, PyArray2<f64>>> = sol
         .y_events
         .iter()
@@ -150,38 +179,64 @@ pub fn propagate_py<'py>(
     sys.check_state(&x0)?;
     let te = times(&t_eval);
     let evs: Vec<Event> = events.iter().map(|e| e.inner).collect();
-    let tol = Tolerances { rtol, atol, max_step, ..Default::default() };
+    let tol = Tolerances {
+        rtol,
+        atol,
+        max_step,
+        ..Default::default()
+    };
     match method.to_ascii_uppercase().as_str() {
         "DOP853" => {
             if step.is_some() {
-                return Err(input_error("step is for method='RK4'; DOP853 chooses its own steps"));
+                return Err(input_error(
+                    "step is for method='RK4'; DOP853 chooses its own steps",
+                ));
             }
             if stm {
                 let y = augment_with_identity(&x0);
                 let sol = py.detach(|| {
-                    integration::solve_dop853(&Variational(&sys), t0, y, tf, &tol, te.as_deref(), &evs, &sys)
+                    integration::solve_dop853(
+                        &Variational(&sys),
+                        t0,
+                        y,
+                        tf,
+                        &tol,
+                        te.as_deref(),
+                        &evs,
+                        &sys,
+                    )
                 })?;
                 solution_dict(py, &sol, true)
             } else {
-                let sol = py.detach(|| integration::solve_dop853(&sys, t0, x0, tf, &tol, te.as_deref(), &evs, &sys))?;
+                let sol = py.detach(|| {
+                    integration::solve_dop853(&sys, t0, x0, tf, &tol, te.as_deref(), &evs, &sys)
+                })?;
                 solution_dict(py, &sol, false)
             }
         }
         "RK4" => {
-            let h = step.ok_or_else(|| input_error("method='RK4' needs a fixed step: pass step=..."))?;
+            let h =
+                step.ok_or_else(|| input_error("method='RK4' needs a fixed step: pass step=..."))?;
             if !evs.is_empty() {
-                return Err(input_error("events need method='DOP853' (dense output); RK4 has none"));
+                return Err(input_error(
+                    "events need method='DOP853' (dense output); RK4 has none",
+                ));
             }
             if stm {
                 let y: SVector<f64, STM_DIM> = augment_with_identity(&x0);
-                let sol = py.detach(|| integration::solve_rk4(&Variational(&sys), t0, y, tf, h, te.as_deref()))?;
+                let sol = py.detach(|| {
+                    integration::solve_rk4(&Variational(&sys), t0, y, tf, h, te.as_deref())
+                })?;
                 solution_dict(py, &sol, true)
             } else {
-                let sol = py.detach(|| integration::solve_rk4(&sys, t0, x0, tf, h, te.as_deref()))?;
+                let sol =
+                    py.detach(|| integration::solve_rk4(&sys, t0, x0, tf, h, te.as_deref()))?;
                 solution_dict(py, &sol, false)
             }
         }
-        other => Err(input_error(format!("method must be 'DOP853' or 'RK4', got {other:?}"))),
+        other => Err(input_error(format!(
+            "method must be 'DOP853' or 'RK4', got {other:?}"
+        ))),
     }
 }
 
@@ -203,18 +258,31 @@ pub fn propagate_batch_py<'py>(
     let sys = system.inner;
     let a = y0s.as_array();
     if a.ncols() != 6 {
-        return Err(input_error(format!("y0s must have shape (N, 6), got {:?}", a.shape())));
+        return Err(input_error(format!(
+            "y0s must have shape (N, 6), got {:?}",
+            a.shape()
+        )));
     }
     let mut xs = Vec::with_capacity(a.nrows());
     for (i, row) in a.outer_iter().enumerate() {
         let x = Vector6::from_iterator(row.iter().copied());
         if !x.iter().all(|v| v.is_finite()) {
-            return Err(input_error(format!("y0s[{i}] must be finite, got {:?}", x.as_slice())));
+            return Err(input_error(format!(
+                "y0s[{i}] must be finite, got {:?}",
+                x.as_slice()
+            )));
         }
-        sys.check_state(&x).map_err(|e| input_error(format!("y0s[{i}]: {e}")))?;
+        sys.check_state(&x)
+            .map_err(|e| input_error(format!("y0s[{i}]: {e}")))?;
         xs.push(x);
     }
-    let tol = Tolerances { rtol, atol, max_step, ..Default::default() };
-    let out = py.detach(|| integration::propagate_batch(&sys, &xs, t0, tf, &tol, n_threads, &sys))?;
+    let tol = Tolerances {
+        rtol,
+        atol,
+        max_step,
+        ..Default::default()
+    };
+    let out =
+        py.detach(|| integration::propagate_batch(&sys, &xs, t0, tf, &tol, n_threads, &sys))?;
     Ok(Array2::from_shape_fn((out.len(), 6), |(i, j)| out[i][j]).into_pyarray(py))
 }
