@@ -41,14 +41,17 @@ def best_time(fn: Callable[[], object], repeats: int) -> float:
     return best
 
 
-def _scipy_rhs(mu: float) -> Callable[[float, np.ndarray], list[float]]:
-    def rhs(t: float, s: np.ndarray) -> list[float]:
+def _scipy_rhs(mu: float, as_array: bool) -> Callable[[float, np.ndarray], object]:
+    """The CR3BP as an analyst writes it for solve_ivp: scalar math, returning a NumPy array
+    (the common style) or a list (the fastest plain-Python style)."""
+
+    def rhs(t: float, s: np.ndarray) -> object:
         x, y, z, vx, vy, vz = s
         r1 = math.sqrt((x + mu) ** 2 + y * y + z * z)
         r2 = math.sqrt((x - 1 + mu) ** 2 + y * y + z * z)
         k1 = (1 - mu) / r1**3
         k2 = mu / r2**3
-        return [
+        out = [
             vx,
             vy,
             vz,
@@ -56,6 +59,7 @@ def _scipy_rhs(mu: float) -> Callable[[float, np.ndarray], list[float]]:
             -2 * vx + y - (k1 + k2) * y,
             -(k1 + k2) * z,
         ]
+        return np.array(out) if as_array else out
 
     return rhs
 
@@ -129,18 +133,21 @@ def bench_propagation(repeats: int = 30) -> tuple[pd.DataFrame, pd.DataFrame, di
 
     from scipy.integrate import solve_ivp
 
-    rhs = _scipy_rhs(PAPER_MU)
     rows = []
     t_ours = best_time(lambda: ours(1e-12), repeats)
     rows.append(("cislunar_nav DOP853", "rtol=atol=1e-12", t_ours, ours(1e-12)))
-    scipy_sol: list[np.ndarray] = []
+    t_scipy = {}
+    for style, as_array in (("np.array", True), ("list", False)):
+        rhs = _scipy_rhs(PAPER_MU, as_array)
+        finals: list[np.ndarray] = []
 
-    def run_scipy() -> None:
-        s = solve_ivp(rhs, (0, T_END), PAPER_X0, method="DOP853", rtol=1e-12, atol=1e-12)
-        scipy_sol.append(s.y[:, -1])
+        def run_scipy(rhs=rhs, finals=finals) -> None:
+            s = solve_ivp(rhs, (0, T_END), PAPER_X0, method="DOP853", rtol=1e-12, atol=1e-12)
+            finals.append(s.y[:, -1])
 
-    t_scipy = best_time(run_scipy, 3)
-    rows.append(("scipy solve_ivp DOP853", "rtol=atol=1e-12", t_scipy, scipy_sol[-1]))
+        t_scipy[style] = best_time(run_scipy, 3)
+        name = f"scipy solve_ivp DOP853, rhs returns {style}"
+        rows.append((name, "rtol=atol=1e-12", t_scipy[style], finals[-1]))
     t_hy = math.nan
     if hy is not None:
         hy.final_state(1e-13)  # compile outside the timing
@@ -192,7 +199,8 @@ def bench_propagation(repeats: int = 30) -> tuple[pd.DataFrame, pd.DataFrame, di
         t_match = _interp_time(errs_ours, times_ours, e_hy)
         matched = {"heyoka error": e_hy, "heyoka time": t_hy, "ours at that error": t_match}
     summary = {
-        "scipy / cislunar_nav": t_scipy / t_ours,
+        "scipy (np.array rhs) / cislunar_nav": t_scipy["np.array"] / t_ours,
+        "scipy (list rhs) / cislunar_nav": t_scipy["list"] / t_ours,
         "heyoka(1e-13) / cislunar_nav(1e-12)": t_hy / t_ours,
         "heyoka / cislunar_nav at heyoka's accuracy": matched.get("heyoka time", math.nan)
         / matched.get("ours at that error", math.nan),
