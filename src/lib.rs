@@ -10,6 +10,7 @@ extern crate openblas_src;
 pub mod dynamics;
 pub mod error;
 pub mod integration;
+pub mod lmi;
 
 #[cfg(feature = "python")]
 mod python;
