@@ -71,7 +71,7 @@ impl Var {
                 // Scalars in upper-triangle column order: (0,0), (0,1), (1,1), (0,2), ...
                 let mut j = 0;
                 let mut start = 0;
-                while start + j + 1 <= k {
+                while start + j < k {
                     start += j + 1;
                     j += 1;
                 }
