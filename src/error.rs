@@ -28,6 +28,9 @@ pub enum CoreError {
     /// A conic solve ended without a solution.
     #[error("solver finished with status {0}")]
     Solver(String),
+    /// An observer synthesis is infeasible or its solve failed.
+    #[error("synthesis failed: {0}")]
+    Synthesis(String),
 }
 
 /// Shorthand for results of the core.

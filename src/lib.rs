@@ -11,6 +11,8 @@ pub mod dynamics;
 pub mod error;
 pub mod integration;
 pub mod lmi;
+pub mod model;
+pub mod synthesis;
 
 #[cfg(feature = "python")]
 mod python;

@@ -21,6 +21,12 @@ create_exception!(
 );
 create_exception!(
     cislunar_nav,
+    SynthesisError,
+    PyRuntimeError,
+    "An observer synthesis is infeasible or its LMI solve failed; the message has the solver status."
+);
+create_exception!(
+    cislunar_nav,
     SolverError,
     PyRuntimeError,
     "A conic solve ended without a solution."
@@ -34,6 +40,7 @@ impl From<CoreError> for PyErr {
             }
             CoreError::IntegrationFailed { .. } => IntegrationError::new_err(e.to_string()),
             CoreError::Solver(_) => SolverError::new_err(e.to_string()),
+            CoreError::Synthesis(_) => SynthesisError::new_err(e.to_string()),
         }
     }
 }
@@ -44,6 +51,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InputError", py.get_type::<InputError>())?;
     m.add("IntegrationError", py.get_type::<IntegrationError>())?;
     m.add("SolverError", py.get_type::<SolverError>())?;
+    m.add("SynthesisError", py.get_type::<SynthesisError>())?;
     Ok(())
 }
 

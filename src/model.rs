@@ -1,0 +1,364 @@
+//! The paper's linear parameter-varying model of the CR3BP with bearing measurements.
+//!
+//! Eqs. `lft_dynamics`, `sensor` and `lft_system` with the simulation section's B_w, D_w and
+//! C_z: x' = A(ρ) x + B_w w + b(ρ), y = C_y(ρ) x + D_w(ρ) w + d(ρ), z = C_z x, with
+//! ρ = (r₁, r₂) and w = (d_x, d_y, d_z, n₁, …, n₆). A, C_y and D_w are affine in
+//! θ = (s, 1/r₁, 1/r₂, W₁(r₁), W₂(r₂)), s = (1−μ)/r₁³ + μ/r₂³, which is what the synthesis
+//! uses; b and d cancel in the estimation error (eq. `estim-error`).
+
+use nalgebra::{Matrix3x6, Matrix6, SMatrix, Vector6};
+
+use crate::error::{ensure, Result};
+
+/// 6×9 input matrices (B_w, D_w).
+pub type Matrix6x9 = SMatrix<f64, 6, 9>;
+
+/// The box of ranges (r₁, r₂) over which a design holds (the paper's Table I).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeBox {
+    /// Smallest Earth range.
+    pub r1_min: f64,
+    /// Largest Earth range.
+    pub r1_max: f64,
+    /// Smallest Moon range.
+    pub r2_min: f64,
+    /// Largest Moon range.
+    pub r2_max: f64,
+}
+
+impl RangeBox {
+    /// A checked box: finite, positive, min < max.
+    pub fn new(r1_min: f64, r1_max: f64, r2_min: f64, r2_max: f64) -> Result<Self> {
+        for (name, v) in [
+            ("r1_min", r1_min),
+            ("r1_max", r1_max),
+            ("r2_min", r2_min),
+            ("r2_max", r2_max),
+        ] {
+            ensure(v.is_finite() && v > 0.0, || {
+                format!("{name} must be positive and finite, got {v}")
+            })?;
+        }
+        ensure(r1_min < r1_max, || {
+            format!("r1_min ({r1_min}) must be below r1_max ({r1_max})")
+        })?;
+        ensure(r2_min < r2_max, || {
+            format!("r2_min ({r2_min}) must be below r2_max ({r2_max})")
+        })?;
+        Ok(Self {
+            r1_min,
+            r1_max,
+            r2_min,
+            r2_max,
+        })
+    }
+
+    /// The paper's Table I.
+    pub fn paper() -> Self {
+        Self {
+            r1_min: 0.9495,
+            r1_max: 1.1112,
+            r2_min: 0.0111,
+            r2_max: 0.2010,
+        }
+    }
+
+    /// Whether (r₁, r₂) lies in the box.
+    pub fn contains(&self, r1: f64, r2: f64) -> bool {
+        (self.r1_min..=self.r1_max).contains(&r1) && (self.r2_min..=self.r2_max).contains(&r2)
+    }
+}
+
+/// A measurement channel's noise weight W_k(r_k), in radians (1-σ per component).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ChannelWeight {
+    /// W = σ whatever the range.
+    Constant {
+        /// The weight.
+        sigma: f64,
+    },
+    /// Paper eq. `sensor-noises`: W rises linearly from η_min at r_min to η_max at r_max.
+    RangeLinear {
+        /// Weight at r_min.
+        eta_min: f64,
+        /// Weight at r_max.
+        eta_max: f64,
+        /// Range where W = η_min.
+        r_min: f64,
+        /// Range where W = η_max.
+        r_max: f64,
+    },
+    /// Paper eq. `noise_model`: W = √α · r.
+    Proportional {
+        /// √α.
+        sqrt_alpha: f64,
+    },
+}
+
+impl ChannelWeight {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            ChannelWeight::Constant { sigma } => ensure(sigma.is_finite() && sigma >= 0.0, || {
+                format!("sigma must be finite and >= 0, got {sigma}")
+            }),
+            ChannelWeight::RangeLinear {
+                eta_min,
+                eta_max,
+                r_min,
+                r_max,
+            } => {
+                ensure(eta_min.is_finite() && eta_min >= 0.0, || {
+                    format!("eta_min must be finite and >= 0, got {eta_min}")
+                })?;
+                ensure(eta_max.is_finite() && eta_max >= eta_min, || {
+                    format!("eta_min ({eta_min}) must not exceed eta_max ({eta_max})")
+                })?;
+                ensure(
+                    r_min.is_finite() && r_max.is_finite() && r_min < r_max,
+                    || {
+                        format!("the weight's range interval needs r_min < r_max, got [{r_min}, {r_max}]")
+                    },
+                )
+            }
+            ChannelWeight::Proportional { sqrt_alpha } => {
+                ensure(sqrt_alpha.is_finite() && sqrt_alpha >= 0.0, || {
+                    format!("sqrt_alpha must be finite and >= 0, got {sqrt_alpha}")
+                })
+            }
+        }
+    }
+
+    /// W(r).
+    #[inline]
+    pub fn eval(&self, r: f64) -> f64 {
+        match *self {
+            ChannelWeight::Constant { sigma } => sigma,
+            ChannelWeight::RangeLinear {
+                eta_min,
+                eta_max,
+                r_min,
+                r_max,
+            } => eta_min + (r - r_min) / (r_max - r_min) * (eta_max - eta_min),
+            ChannelWeight::Proportional { sqrt_alpha } => sqrt_alpha * r,
+        }
+    }
+
+    /// The same weight multiplied by a factor (for unit or sample-interval conversions).
+    pub fn scaled(&self, k: f64) -> Self {
+        match *self {
+            ChannelWeight::Constant { sigma } => ChannelWeight::Constant { sigma: sigma * k },
+            ChannelWeight::RangeLinear {
+                eta_min,
+                eta_max,
+                r_min,
+                r_max,
+            } => ChannelWeight::RangeLinear {
+                eta_min: eta_min * k,
+                eta_max: eta_max * k,
+                r_min,
+                r_max,
+            },
+            ChannelWeight::Proportional { sqrt_alpha } => ChannelWeight::Proportional {
+                sqrt_alpha: sqrt_alpha * k,
+            },
+        }
+    }
+}
+
+/// The parameter vector θ in which the LPV matrices are affine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Theta {
+    /// s = (1−μ)/r₁³ + μ/r₂³.
+    pub s: f64,
+    /// 1/r₁.
+    pub u1: f64,
+    /// 1/r₂.
+    pub u2: f64,
+    /// W₁(r₁).
+    pub w1: f64,
+    /// W₂(r₂).
+    pub w2: f64,
+}
+
+impl Theta {
+    /// As an array (s, 1/r₁, 1/r₂, W₁, W₂).
+    pub fn to_array(&self) -> [f64; 5] {
+        [self.s, self.u1, self.u2, self.w1, self.w2]
+    }
+}
+
+/// The LPV model: the CR3BP mass ratio, the process-noise weight on the acceleration channel
+/// and the two measurement channels' weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LpvModel {
+    /// Mass ratio μ.
+    pub mu: f64,
+    /// Weight of the process disturbance d on the accelerations (the paper: 1).
+    pub process_weight: f64,
+    /// Earth channel weight W₁(r₁).
+    pub w1: ChannelWeight,
+    /// Moon channel weight W₂(r₂).
+    pub w2: ChannelWeight,
+}
+
+impl LpvModel {
+    /// A checked model.
+    pub fn new(mu: f64, process_weight: f64, w1: ChannelWeight, w2: ChannelWeight) -> Result<Self> {
+        ensure(mu.is_finite() && mu > 0.0 && mu <= 0.5, || {
+            format!("mu must lie in (0, 0.5], got {mu}")
+        })?;
+        ensure(process_weight.is_finite() && process_weight >= 0.0, || {
+            format!("process_weight must be finite and >= 0, got {process_weight}")
+        })?;
+        w1.validate()?;
+        w2.validate()?;
+        Ok(Self {
+            mu,
+            process_weight,
+            w1,
+            w2,
+        })
+    }
+
+    /// The parameter vector at ranges (r₁, r₂).
+    #[inline]
+    pub fn theta(&self, r1: f64, r2: f64) -> Theta {
+        let mu = self.mu;
+        Theta {
+            s: (1.0 - mu) / (r1 * r1 * r1) + mu / (r2 * r2 * r2),
+            u1: 1.0 / r1,
+            u2: 1.0 / r2,
+            w1: self.w1.eval(r1),
+            w2: self.w2.eval(r2),
+        }
+    }
+
+    /// A(θ) of eq. `lft_dynamics`: a₄₁ = a₅₂ = 1 − s, a₆₃ = −s, the Coriolis block A₂₂.
+    #[inline]
+    pub fn a(&self, th: &Theta) -> Matrix6<f64> {
+        let mut a = Matrix6::zeros();
+        a[(0, 3)] = 1.0;
+        a[(1, 4)] = 1.0;
+        a[(2, 5)] = 1.0;
+        a[(3, 0)] = 1.0 - th.s;
+        a[(4, 1)] = 1.0 - th.s;
+        a[(5, 2)] = -th.s;
+        a[(3, 4)] = 2.0;
+        a[(4, 3)] = -2.0;
+        a
+    }
+
+    /// b(ρ) of eq. `lft_dynamics`: b₄ = μ(1−μ)(1/r₂³ − 1/r₁³).
+    #[inline]
+    pub fn b(&self, r1: f64, r2: f64) -> Vector6<f64> {
+        let mu = self.mu;
+        let mut b = Vector6::zeros();
+        b[3] = mu * (1.0 - mu) * (1.0 / (r2 * r2 * r2) - 1.0 / (r1 * r1 * r1));
+        b
+    }
+
+    /// C_y(θ) of eq. `sensor`: −[I/r₁ 0; I/r₂ 0].
+    #[inline]
+    pub fn c_y(&self, th: &Theta) -> Matrix6<f64> {
+        let mut c = Matrix6::zeros();
+        for i in 0..3 {
+            c[(i, i)] = -th.u1;
+            c[(i + 3, i)] = -th.u2;
+        }
+        c
+    }
+
+    /// d(ρ) of eq. `sensor`: (−μ/r₁, 0, 0, (1−μ)/r₂, 0, 0).
+    #[inline]
+    pub fn d(&self, r1: f64, r2: f64) -> Vector6<f64> {
+        Vector6::new(-self.mu / r1, 0.0, 0.0, (1.0 - self.mu) / r2, 0.0, 0.0)
+    }
+
+    /// B_w: the process disturbance enters the accelerations, scaled by the process weight.
+    pub fn b_w(&self) -> Matrix6x9 {
+        let mut b = Matrix6x9::zeros();
+        for i in 0..3 {
+            b[(3 + i, i)] = self.process_weight;
+        }
+        b
+    }
+
+    /// D_w(θ) = [0 blkdiag(W₁ I₃, W₂ I₃)].
+    #[inline]
+    pub fn d_w(&self, th: &Theta) -> Matrix6x9 {
+        let mut d = Matrix6x9::zeros();
+        for i in 0..3 {
+            d[(i, 3 + i)] = th.w1;
+            d[(3 + i, 6 + i)] = th.w2;
+        }
+        d
+    }
+
+    /// C_z = [I₃ 0]: the position is the quantity estimated.
+    pub fn c_z(&self) -> Matrix3x6<f64> {
+        let mut c = Matrix3x6::zeros();
+        for i in 0..3 {
+            c[(i, i)] = 1.0;
+        }
+        c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::Cr3bp;
+
+    fn paper_model() -> LpvModel {
+        let arc = std::f64::consts::PI / 648_000.0;
+        let b = RangeBox::paper();
+        let w = |lo, hi| ChannelWeight::RangeLinear {
+            eta_min: 50.0 * arc,
+            eta_max: 500.0 * arc,
+            r_min: lo,
+            r_max: hi,
+        };
+        LpvModel::new(0.01215, 1.0, w(b.r1_min, b.r1_max), w(b.r2_min, b.r2_max)).unwrap()
+    }
+
+    /// A(ρ)x + b(ρ) is the CR3BP vector field and C_y(ρ)x + d(ρ) the LOS vectors when ρ is the
+    /// true range.
+    #[test]
+    fn lpv_matches_cr3bp_and_los() {
+        let m = paper_model();
+        let sys = Cr3bp::new(m.mu).unwrap();
+        let x = Vector6::new(1.0295, 0.01, -0.1868, 0.002, -0.119, 0.003);
+        let (r1, r2) = sys.ranges(&x);
+        let th = m.theta(r1, r2);
+        let f = m.a(&th) * x + m.b(r1, r2);
+        assert!((f - sys.eom(&x)).amax() < 1e-14);
+        let y = m.c_y(&th) * x + m.d(r1, r2);
+        let e1 = -(x.fixed_rows::<3>(0) - sys.primary(crate::dynamics::Body::Earth)) / r1;
+        let e2 = -(x.fixed_rows::<3>(0) - sys.primary(crate::dynamics::Body::Moon)) / r2;
+        for i in 0..3 {
+            assert!((y[i] - e1[i]).abs() < 1e-15);
+            assert!((y[3 + i] - e2[i]).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn weights_and_box_are_checked() {
+        assert!(RangeBox::new(1.0, 0.9, 0.1, 0.2).is_err());
+        assert!(RangeBox::new(0.9, 1.0, -0.1, 0.2).is_err());
+        let bad = ChannelWeight::RangeLinear {
+            eta_min: 2.0,
+            eta_max: 1.0,
+            r_min: 0.1,
+            r_max: 0.2,
+        };
+        assert!(bad.validate().is_err());
+        let w = ChannelWeight::RangeLinear {
+            eta_min: 1.0,
+            eta_max: 3.0,
+            r_min: 1.0,
+            r_max: 2.0,
+        };
+        assert_eq!(w.eval(1.5), 2.0);
+    }
+}

@@ -1,0 +1,472 @@
+//! H∞ observer synthesis by LMIs (replacing the paper's hinfstruct step).
+//!
+//! The error system of eq. `estim-error`, e' = (A(θ) + L C_y(θ)) e + (B_w + L D_w(θ)) w,
+//! z̃ = C_z e, has ‖z̃‖₂ ≤ γ ‖w‖₂ for every parameter trajectory in a polytope Θ — however fast
+//! it varies — if there is one P ≻ 0 with, at every vertex of Θ (bounded real lemma, Y = P L):
+//!
+//! ```text
+//! ⎡ He(P A + Y C_y)   P B_w + Y D_w   C_zᵀ ⎤
+//! ⎢       *              −γ I          0   ⎥ ≺ 0
+//! ⎣       *               *          −γ I  ⎦
+//! ```
+//!
+//! affine in (P, Y, γ) and in θ, so the vertices suffice (quadratic stability). Optional pole
+//! regions on the same P (Chilali–Gahinet): a decay rate α, He(P A_cl) + 2αP ≺ 0, and a disk of
+//! radius R about the origin, [−R P, P A_cl; A_clᵀ P, −R P] ≺ 0, both with P A_cl = P A + Y C_y;
+//! and a bound κ on the gain through P ≽ I, ‖Y‖ ≤ κ (then ‖L‖ ≤ ‖P⁻¹‖‖Y‖ ≤ κ).
+//!
+//! Scaling: over the paper's box s spans 2.2 … 8900 and the paper's weights are 2.4e-4 …
+//! 2.4e-3 rad against a unit process channel, so the optimal observer is fast (poles of order
+//! 1e6 per TU) and, posed as it stands, the LMIs make Clarabel stop 20 % or more short of the
+//! optimum while reporting success. They are posed instead in balanced units ([`Scaling`]):
+//! time τ = ω t with ω = √s_max, states x̄ = T⁻¹x with T = p·diag(I, ω I), measurements
+//! y/η, position output z/p. Time scaling leaves the H∞ norm unchanged, the rest is a
+//! congruence of every LMI, so the results map back exactly: L = ω T L̄ / η, γ = p γ̄,
+//! P = (p/ω) T⁻ᵀ P̄ T⁻¹, pole regions α/ω and R/ω.
+
+use nalgebra::{DMatrix, Matrix6};
+
+use crate::error::{ensure, CoreError, Result};
+use crate::lmi::{BlockExpr, LmiProblem, Sense, SolveSettings};
+use crate::model::{LpvModel, RangeBox, Theta};
+
+/// Which polytope of θ values the LMIs are imposed on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Polytope {
+    /// The box of θ's component ranges: 2⁵ = 32 vertices.
+    Box,
+    /// The hull of per-segment boxes along each range (see [`vertices`]): tighter, it keeps
+    /// large s (near perilune) together with small r₂.
+    Segments {
+        /// Segments of [r1_min, r1_max].
+        r1: usize,
+        /// Segments of [r2_min, r2_max] (geometric spacing).
+        r2: usize,
+    },
+}
+
+/// Options of a synthesis.
+#[derive(Debug, Clone, Copy)]
+pub struct SynthesisOptions {
+    /// Eigenvalues left of −α (per TU).
+    pub decay_rate: Option<f64>,
+    /// Eigenvalues inside the disk |λ| < R (per TU).
+    pub disk_radius: Option<f64>,
+    /// ‖Y‖ ≤ κ with P ≽ I, so ‖L‖ ≤ κ.
+    pub gain_bound: Option<f64>,
+    /// Margin of the strict LMIs (in the scaled problem).
+    pub epsilon: f64,
+    /// Polytope of θ.
+    pub polytope: Polytope,
+    /// Pose the LMIs in scaled states (see the module notes).
+    pub scale_states: bool,
+    /// Interior-point settings.
+    pub settings: SolveSettings,
+}
+
+impl Default for SynthesisOptions {
+    fn default() -> Self {
+        Self {
+            decay_rate: None,
+            disk_radius: None,
+            gain_bound: None,
+            epsilon: 1e-7,
+            polytope: Polytope::Box,
+            scale_states: true,
+            settings: SolveSettings::default(),
+        }
+    }
+}
+
+/// The result of a synthesis.
+#[derive(Debug, Clone)]
+pub struct ObserverDesign {
+    /// Observer gain of eq. `obs`.
+    pub l: Matrix6<f64>,
+    /// Lyapunov matrix of the bounded real lemma (original coordinates).
+    pub p: Matrix6<f64>,
+    /// Certified L2 gain from w to the position error.
+    pub gamma: f64,
+    /// The θ vertices the LMIs were imposed on.
+    pub vertices: Vec<Theta>,
+    /// Clarabel's status.
+    pub status: String,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Setup plus solve time, seconds.
+    pub solve_time: f64,
+    /// The scaling the LMIs were posed in.
+    pub scaling: Scaling,
+}
+
+/// Units in which the LMIs are posed (see the module notes): time τ = ω t, states
+/// x̄ = T⁻¹ x with T = p·diag(I₃, σ I₃), measurements ỹ = y/η, output z̄ = z/p.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scaling {
+    /// Time scale ω (per TU).
+    pub omega: f64,
+    /// Diagonal of T.
+    pub t: [f64; 6],
+    /// Length scale p of the position error (DU).
+    pub p: f64,
+    /// Measurement scale η (rad).
+    pub eta: f64,
+}
+
+impl Scaling {
+    /// ω = σ = √s_max (the fastest natural frequency of the CR3BP part), η the geometric mean
+    /// of the weights and p = η / ū with ū the geometric mean of 1/r (the position error a
+    /// bearing error of η makes at range 1/ū). `enabled = false` gives the identity.
+    fn new(verts: &[Theta], enabled: bool) -> Self {
+        if !enabled {
+            return Self {
+                omega: 1.0,
+                t: [1.0; 6],
+                p: 1.0,
+                eta: 1.0,
+            };
+        }
+        let gmean = |v: &mut dyn Iterator<Item = f64>| -> Option<f64> {
+            let (mut sum, mut n) = (0.0, 0usize);
+            for x in v.filter(|x| *x > 0.0 && x.is_finite()) {
+                sum += x.ln();
+                n += 1;
+            }
+            (n > 0).then(|| (sum / n as f64).exp())
+        };
+        let s_max = verts.iter().map(|t| t.s).fold(0.0, f64::max);
+        let sigma = s_max.sqrt().max(1.0);
+        let eta = gmean(&mut verts.iter().flat_map(|t| [t.w1, t.w2])).unwrap_or(1.0);
+        let u = gmean(&mut verts.iter().flat_map(|t| [t.u1, t.u2])).unwrap_or(1.0);
+        let p = if eta == 1.0 { 1.0 } else { eta / u };
+        Self {
+            omega: sigma,
+            t: [p, p, p, p * sigma, p * sigma, p * sigma],
+            p,
+            eta,
+        }
+    }
+}
+
+/// The extreme values of the s-terms and weights along one range: (u, s_k, W) per corner.
+fn segment_corners(
+    lo: f64,
+    hi: f64,
+    segments: usize,
+    geometric: bool,
+    s_coef: f64,
+    w: &crate::model::ChannelWeight,
+) -> Vec<[f64; 3]> {
+    let mut pts = Vec::with_capacity(segments + 1);
+    for i in 0..=segments {
+        let f = i as f64 / segments as f64;
+        pts.push(if geometric {
+            lo * (hi / lo).powf(f)
+        } else {
+            lo + (hi - lo) * f
+        });
+    }
+    pts[segments] = hi;
+    let mut out: Vec<[f64; 3]> = Vec::new();
+    for seg in pts.windows(2) {
+        let (a, b) = (seg[0], seg[1]);
+        // On [a, b], 1/r and s_coef/r³ are decreasing and W is monotone, so each lies between
+        // its endpoint values: the curve on the segment lies in this box.
+        for &u in &[1.0 / a, 1.0 / b] {
+            for &s in &[s_coef / (a * a * a), s_coef / (b * b * b)] {
+                for &wv in &[w.eval(a), w.eval(b)] {
+                    let c = [u, s, wv];
+                    if !out.contains(&c) {
+                        out.push(c);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Vertices of a polytope that contains θ(r₁, r₂) for every (r₁, r₂) in the box.
+///
+/// `Box`: the product of the component ranges (s is decreasing in both ranges, so its extremes
+/// are s(r1_max, r2_max) and s(r1_min, r2_min); the weights are monotone). `Segments`: θ is
+/// the image of (r₁-curve) × (r₂-curve) with s = s₁(r₁) + s₂(r₂); on each segment of a range
+/// the curve (1/r, s_k(r), W(r)) lies in the box of its endpoint values (all three are
+/// monotone), so the hull of all segment boxes' corners contains the curve, and pairing the
+/// corners of both ranges gives a polytope containing every reachable θ.
+pub fn vertices(model: &LpvModel, bx: &RangeBox, polytope: Polytope) -> Result<Vec<Theta>> {
+    let mu = model.mu;
+    let (n1, n2, geo) = match polytope {
+        Polytope::Box => (1, 1, false),
+        Polytope::Segments { r1, r2 } => {
+            ensure(r1 >= 1 && r2 >= 1 && r1 * r2 <= 64, || {
+                format!("segments must be at least 1 each and r1·r2 ≤ 64, got ({r1}, {r2})")
+            })?;
+            (r1, r2, true)
+        }
+    };
+    let c1 = segment_corners(bx.r1_min, bx.r1_max, n1, false, 1.0 - mu, &model.w1);
+    let c2 = segment_corners(bx.r2_min, bx.r2_max, n2, geo, mu, &model.w2);
+    let mut out: Vec<Theta> = Vec::with_capacity(c1.len() * c2.len());
+    for a in &c1 {
+        for b in &c2 {
+            let th = Theta {
+                s: a[1] + b[1],
+                u1: a[0],
+                u2: b[0],
+                w1: a[2],
+                w2: b[2],
+            };
+            if !out.contains(&th) {
+                out.push(th);
+            }
+        }
+    }
+    if polytope == Polytope::Box {
+        // The plain box: every combination of component extremes (a superset of the pairs).
+        let s_lo = model.theta(bx.r1_max, bx.r2_max).s;
+        let s_hi = model.theta(bx.r1_min, bx.r2_min).s;
+        let w1 = [model.w1.eval(bx.r1_min), model.w1.eval(bx.r1_max)];
+        let w2 = [model.w2.eval(bx.r2_min), model.w2.eval(bx.r2_max)];
+        out.clear();
+        for s in [s_lo, s_hi] {
+            for u1 in [1.0 / bx.r1_max, 1.0 / bx.r1_min] {
+                for u2 in [1.0 / bx.r2_max, 1.0 / bx.r2_min] {
+                    for a in w1 {
+                        for b in w2 {
+                            let th = Theta {
+                                s,
+                                u1,
+                                u2,
+                                w1: a,
+                                w2: b,
+                            };
+                            if !out.contains(&th) {
+                                out.push(th);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn dm<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> DMatrix<f64> {
+    DMatrix::from_iterator(R, C, m.iter().copied())
+}
+
+/// Solves the LMIs of the module notes and returns the design.
+pub fn synthesize(
+    model: &LpvModel,
+    bx: &RangeBox,
+    opts: &SynthesisOptions,
+) -> Result<ObserverDesign> {
+    for (name, v) in [
+        ("decay_rate", opts.decay_rate),
+        ("disk_radius", opts.disk_radius),
+        ("gain_bound", opts.gain_bound),
+    ] {
+        if let Some(v) = v {
+            ensure(v.is_finite() && v > 0.0, || {
+                format!("{name} must be positive and finite, got {v}")
+            })?;
+        }
+    }
+    ensure(opts.epsilon.is_finite() && opts.epsilon >= 0.0, || {
+        format!("epsilon must be finite and >= 0, got {}", opts.epsilon)
+    })?;
+    let verts = vertices(model, bx, opts.polytope)?;
+    let sc = Scaling::new(&verts, opts.scale_states);
+    let t = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&sc.t));
+    let t_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+        6,
+        sc.t.iter().map(|v| 1.0 / v),
+    ));
+    let (omega, eta, p_len) = (sc.omega, sc.eta, sc.p);
+
+    let mut pb = LmiProblem::new();
+    let p = pb.symmetric(6);
+    let y = pb.full(6, 6);
+    let gamma = pb.scalar();
+    let eye6 = DMatrix::<f64>::identity(6, 6);
+    let cz = dm(&model.c_z()) * &t / p_len;
+    let bw = &t_inv * dm(&model.b_w()) / omega;
+    let eps = opts.epsilon;
+
+    // P ≻ 0 (P ≽ I when the gain is bounded).
+    let mut pos = BlockExpr::new(&[6]);
+    pos.symmetric_var(0, p, 1.0)?;
+    if opts.gain_bound.is_some() {
+        pos.constant(0, 0, &(-&eye6))?;
+    }
+    pb.constrain("P > 0", pos, Sense::PositiveDefinite, eps)?;
+
+    for (k, th) in verts.iter().enumerate() {
+        let a = &t_inv * dm(&model.a(th)) * &t / omega;
+        let c = dm(&model.c_y(th)) * &t / eta;
+        let dw = dm(&model.d_w(th)) / eta;
+        // Bounded real lemma, blocks (e: 6, w: 9, z: 3).
+        let mut brl = BlockExpr::new(&[6, 9, 3]);
+        brl.product(0, 0, &eye6, p, &a)?; // He(P A)
+        brl.product(0, 0, &eye6, y, &c)?; // He(Y C)
+        brl.product(0, 1, &eye6, p, &bw)?; // P B_w
+        brl.product(0, 1, &eye6, y, &dw)?; // Y D_w
+        brl.constant(0, 2, &cz.transpose())?;
+        brl.scaled(1, gamma, &(-DMatrix::<f64>::identity(9, 9)))?;
+        brl.scaled(2, gamma, &(-DMatrix::<f64>::identity(3, 3)))?;
+        pb.constrain(
+            &format!("BRL vertex {k}"),
+            brl,
+            Sense::NegativeDefinite,
+            eps,
+        )?;
+
+        if let Some(alpha) = opts.decay_rate {
+            let mut e = BlockExpr::new(&[6]);
+            e.product(0, 0, &eye6, p, &a)?;
+            e.product(0, 0, &eye6, y, &c)?;
+            e.symmetric_var(0, p, 2.0 * alpha / omega)?;
+            pb.constrain(
+                &format!("decay vertex {k}"),
+                e,
+                Sense::NegativeDefinite,
+                eps,
+            )?;
+        }
+        if let Some(r) = opts.disk_radius {
+            let mut e = BlockExpr::new(&[6, 6]);
+            e.symmetric_var(0, p, -r / omega)?;
+            e.symmetric_var(1, p, -r / omega)?;
+            // Block (1, 0) = P A_cl = P A + Y C; block (0, 1) its transpose.
+            e.product(1, 0, &eye6, p, &a)?;
+            e.product(1, 0, &eye6, y, &c)?;
+            pb.constrain(&format!("disk vertex {k}"), e, Sense::NegativeDefinite, eps)?;
+        }
+    }
+    if let Some(kappa) = opts.gain_bound {
+        // ‖L‖ = (ω/η)‖T P̄⁻¹ Ȳ‖ ≤ (ω/η) max(T) ‖Ȳ‖ when P̄ ≽ I.
+        let t_max = sc.t.iter().copied().fold(0.0, f64::max);
+        let kappa_bar = kappa * eta / (omega * t_max);
+        let mut e = BlockExpr::new(&[6, 6]);
+        e.constant(0, 0, &(&eye6 * kappa_bar))?;
+        e.constant(1, 1, &(&eye6 * kappa_bar))?;
+        e.product(1, 0, &eye6, y, &eye6)?;
+        pb.constrain("gain bound", e, Sense::PositiveDefinite, 0.0)?;
+    }
+    pb.minimize(gamma, 1.0)?;
+
+    let sol = pb.solve(&opts.settings)?;
+    if !sol.solved {
+        return Err(CoreError::Synthesis(format!(
+            "Clarabel finished with status {} after {} iterations",
+            sol.status, sol.iterations
+        )));
+    }
+    let p_bar = p.value(&sol.x);
+    let y_bar = y.value(&sol.x);
+    let l_bar = p_bar
+        .clone()
+        .lu()
+        .solve(&y_bar)
+        .ok_or_else(|| CoreError::Synthesis("P is singular at the solution".to_string()))?;
+    let gamma_bar = gamma.value(&sol.x)[(0, 0)];
+    // Back to the original coordinates (module notes): L = ω T L̄ / η, γ = p γ̄ and
+    // P = (p/ω) T⁻ᵀ P̄ T⁻¹, which satisfies the unscaled bounded real lemma with that γ.
+    let l = &t * l_bar * (omega / eta);
+    let p_orig = t_inv.transpose() * &p_bar * &t_inv * (p_len / omega);
+    let gamma_val = gamma_bar * p_len;
+    Ok(ObserverDesign {
+        l: Matrix6::from_iterator(l.iter().copied()),
+        p: Matrix6::from_iterator(p_orig.iter().copied()),
+        gamma: gamma_val,
+        vertices: verts,
+        status: sol.status,
+        iterations: sol.iterations,
+        solve_time: sol.solve_time,
+        scaling: sc,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ChannelWeight;
+
+    fn paper_model() -> LpvModel {
+        let arc = std::f64::consts::PI / 648_000.0;
+        let b = RangeBox::paper();
+        let w = |lo, hi| ChannelWeight::RangeLinear {
+            eta_min: 50.0 * arc,
+            eta_max: 500.0 * arc,
+            r_min: lo,
+            r_max: hi,
+        };
+        LpvModel::new(0.01215, 1.0, w(b.r1_min, b.r1_max), w(b.r2_min, b.r2_max)).unwrap()
+    }
+
+    #[test]
+    fn paper_design_is_certified() {
+        let m = paper_model();
+        let bx = RangeBox::paper();
+        let d = synthesize(&m, &bx, &SynthesisOptions::default()).unwrap();
+        assert_eq!(d.vertices.len(), 32);
+        assert!(d.gamma > 0.0 && d.gamma < 1.0, "{}", d.gamma);
+        eprintln!(
+            "gamma {} iters {} time {}",
+            d.gamma, d.iterations, d.solve_time
+        );
+    }
+}
+
+#[cfg(test)]
+mod explore {
+    use super::*;
+    use crate::model::ChannelWeight;
+
+    #[test]
+    #[ignore]
+    fn variants() {
+        let arc = std::f64::consts::PI / 648_000.0;
+        let b = RangeBox::paper();
+        let w = |lo, hi| ChannelWeight::RangeLinear {
+            eta_min: 50.0 * arc,
+            eta_max: 500.0 * arc,
+            r_min: lo,
+            r_max: hi,
+        };
+        let m = LpvModel::new(0.01215, 1.0, w(b.r1_min, b.r1_max), w(b.r2_min, b.r2_max)).unwrap();
+        for (scale, eps, disk, poly) in [
+            (true, 1e-7, None, Polytope::Box),
+            (true, 0.0, None, Polytope::Box),
+            (true, 1e-7, Some(1e6), Polytope::Box),
+            (true, 1e-7, Some(1e4), Polytope::Box),
+            (true, 1e-7, None, Polytope::Segments { r1: 1, r2: 2 }),
+            (true, 1e-7, None, Polytope::Segments { r1: 1, r2: 4 }),
+            (true, 1e-7, None, Polytope::Segments { r1: 2, r2: 4 }),
+            (true, 1e-7, Some(1e4), Polytope::Segments { r1: 1, r2: 4 }),
+        ] {
+            let o = SynthesisOptions {
+                scale_states: scale,
+                epsilon: eps,
+                disk_radius: disk,
+                polytope: poly,
+                ..Default::default()
+            };
+            match synthesize(&m, &b, &o) {
+                Ok(d) => {
+                    let th = m.theta(b.r1_min, b.r2_min);
+                    let acl = m.a(&th) + d.l * m.c_y(&th);
+                    let ev = acl.complex_eigenvalues();
+                    let fastest = ev.iter().map(|z| z.norm()).fold(0.0, f64::max);
+                    let slowest = ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+                    let pe = d.p.symmetric_eigenvalues();
+                    eprintln!("   P eig min {:.3e} max {:.3e}", pe.min(), pe.max());
+                    eprintln!("scale {scale} eps {eps} disk {disk:?} {poly:?}: gamma {:.6e} iters {} t {:.3} status {} |L| {:.3e} fastest {:.3e} slowest re {:.3e} nv {}", d.gamma, d.iterations, d.solve_time, d.status, d.l.norm(), fastest, slowest, d.vertices.len());
+                }
+                Err(e) => eprintln!("scale {scale} eps {eps} disk {disk:?}: {e}"),
+            }
+        }
+    }
+}
