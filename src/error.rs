@@ -28,6 +28,17 @@ pub enum CoreError {
     /// A conic solve ended without a solution.
     #[error("solver finished with status {0}")]
     Solver(String),
+    /// An iterative method (differential correction, continuation, a 1-D search) stopped
+    /// without meeting its tolerance.
+    #[error("no convergence after {iterations} iterations (last residual {residual:e}): {reason}")]
+    Convergence {
+        /// Newton (or search) updates applied before giving up.
+        iterations: usize,
+        /// The residual at the last evaluation (infinite if nothing could be evaluated).
+        residual: f64,
+        /// Why it stopped: the iteration limit, an integration failure, a missing crossing.
+        reason: String,
+    },
 }
 
 /// Shorthand for results of the core.
