@@ -88,3 +88,57 @@ def _propagate_batch(
     max_step: float,
     n_threads: int | None,
 ) -> NDArray[np.float64]: ...
+
+# --- orbits ---
+# Periodic orbits (src/python/orbits.rs); the public API is cislunar_nav.orbits.
+
+class ConvergenceError(RuntimeError):
+    """An iterative method (differential correction, continuation, a family search) stopped
+    without meeting its tolerance. Attributes: `iterations` (updates applied) and `residual`
+    (the last one)."""
+
+    iterations: int
+    residual: float
+
+def _correct_periodic(
+    system: Cr3bp, y0: ArrayLike, *, fix: str, tol: float, max_iter: int
+) -> dict[str, Any]:
+    """Differential correction of a symmetric periodic orbit: an orbit dict."""
+
+def _range_extremes(
+    system: Cr3bp, y0: ArrayLike, duration: float, *, rtol: float, atol: float
+) -> tuple[float, float, float, float]:
+    """(r1_min, r1_max, r2_min, r2_max) along the trajectory from y0 over duration."""
+
+@final
+class _HaloFamily:
+    """The L2 halo family computed by pseudo-arclength continuation."""
+
+    def __new__(
+        cls,
+        system: Cr3bp,
+        seed: ArrayLike,
+        *,
+        ds0: float,
+        ds_max: float,
+        ds_min: float,
+        max_members: int,
+        perilune_min: float,
+        z_planar: float,
+        tol: float,
+    ) -> _HaloFamily: ...
+    def __len__(self) -> int: ...
+    @property
+    def seed_index(self) -> int:
+        """Index of the seed orbit among the members."""
+    @property
+    def stop_reasons(self) -> tuple[str, str]:
+        """Why the continuation stopped at the near-planar and at the low-perilune end."""
+    def orbit(self, i: int) -> dict[str, Any]:
+        """Member i as an orbit dict."""
+    def table(self) -> dict[str, NDArray[Any]]:
+        """Columns of the member table."""
+    def search(self, kind: str, value: float) -> dict[str, Any]:
+        """The orbit with exactly this period (TU) or perilune (DU)."""
+
+# --- end orbits ---

@@ -25,6 +25,13 @@ create_exception!(
     PyRuntimeError,
     "A conic solve ended without a solution."
 );
+create_exception!(
+    cislunar_nav,
+    ConvergenceError,
+    PyRuntimeError,
+    "An iterative method (differential correction, continuation, a family search) stopped without \
+meeting its tolerance. Attributes: `iterations` (updates applied) and `residual` (the last one)."
+);
 
 impl From<CoreError> for PyErr {
     fn from(e: CoreError) -> Self {
@@ -34,6 +41,21 @@ impl From<CoreError> for PyErr {
             }
             CoreError::IntegrationFailed { .. } => IntegrationError::new_err(e.to_string()),
             CoreError::Solver(_) => SolverError::new_err(e.to_string()),
+            CoreError::Convergence {
+                iterations,
+                residual,
+                ..
+            } => {
+                let err = ConvergenceError::new_err(e.to_string());
+                // The attributes let callers react (retry from another guess, report the
+                // residual) without parsing the message.
+                Python::attach(|py| {
+                    let v = err.value(py);
+                    let _ = v.setattr("iterations", iterations);
+                    let _ = v.setattr("residual", residual);
+                });
+                err
+            }
         }
     }
 }
@@ -44,6 +66,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InputError", py.get_type::<InputError>())?;
     m.add("IntegrationError", py.get_type::<IntegrationError>())?;
     m.add("SolverError", py.get_type::<SolverError>())?;
+    m.add("ConvergenceError", py.get_type::<ConvergenceError>())?;
     Ok(())
 }
 

@@ -5,6 +5,7 @@ mod convert;
 mod dynamics;
 mod errors;
 mod integration;
+mod orbits;
 
 use pyo3::prelude::*;
 
@@ -15,6 +16,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<integration::PyEvent>()?;
     m.add_function(wrap_pyfunction!(integration::propagate_py, m)?)?;
     m.add_function(wrap_pyfunction!(integration::propagate_batch_py, m)?)?;
+    m.add_class::<orbits::PyHaloFamily>()?;
+    m.add_function(wrap_pyfunction!(orbits::correct_periodic_py, m)?)?;
+    m.add_function(wrap_pyfunction!(orbits::range_extremes_py, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
