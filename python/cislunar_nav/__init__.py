@@ -5,13 +5,14 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 "Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
 """
 
-from . import events
-from ._core import Cr3bp, InputError, IntegrationError, SolverError
+from . import events, orbits
+from ._core import ConvergenceError, Cr3bp, InputError, IntegrationError, SolverError
 from ._core import __version__ as __version__
 from .integration import PropagationResult, propagate, propagate_batch
 from .units import Units
 
 __all__ = [
+    "ConvergenceError",
     "Cr3bp",
     "InputError",
     "IntegrationError",
@@ -19,6 +20,7 @@ __all__ = [
     "SolverError",
     "Units",
     "events",
+    "orbits",
     "propagate",
     "propagate_batch",
 ]
