@@ -239,7 +239,16 @@ pub fn correct_periodic(
         reason,
     };
     for it in 0..=s.max_iter {
-        let c = first_crossing(sys, &x, s).map_err(|e| fail(it, residual, e.to_string()))?;
+        let c = first_crossing(sys, &x, s).map_err(|e| {
+            let why = match e {
+                // The integrator's own message says where it stopped.
+                CoreError::IntegrationFailed { reason, .. } => {
+                    format!("integration failed: {reason}")
+                }
+                other => other.to_string(),
+            };
+            fail(it, residual, why)
+        })?;
         residual = c.x[3].abs().max(c.x[5].abs());
         if residual < s.tol {
             return finish(sys, &x, 2.0 * c.tau, it, residual, s);
@@ -910,11 +919,14 @@ impl HaloFamily {
             )?;
             let gm = self.value(target, &orbit);
             last = gm.abs();
-            if gm.abs() < tol || (b - a).abs() < 1e-15 {
+            if gm.abs() < tol {
                 return Ok(PeriodicOrbit {
                     iterations: it + 1,
                     ..orbit
                 });
+            }
+            if (b - a).abs() < 1e-15 {
+                break;
             }
             if (gm > 0.0) == (gb > 0.0) {
                 b = m;
