@@ -708,6 +708,10 @@ fn run_branch(
     let mut cur = start;
     let mut ds = s.ds0;
     let mut last_perilune = f64::INFINITY;
+    // The family stays on its side of the x–y plane: a step that lands at z0 of the other sign
+    // has jumped past the bifurcation with the planar Lyapunov family into the mirror family,
+    // and is retried shorter (so the branch ends with |z0| < z_planar on the seed's side).
+    let side = start.u[1].signum();
     // Successive tangents may turn by at most ~25°: a larger turn means the step jumped across
     // a fold or onto another branch.
     const MIN_COS: f64 = 0.9;
@@ -729,7 +733,7 @@ fn run_branch(
                     ..
                 },
                 t,
-            )) if t.dot(&cur.tangent) >= MIN_COS => {
+            )) if t.dot(&cur.tangent) >= MIN_COS && u[1] * side > 0.0 => {
                 let rp = perilune_proxy(sys, &u, &xh);
                 let z0 = u[1];
                 cur = FamilyPoint {
@@ -1072,6 +1076,14 @@ mod tests {
             assert!(w[1].period < w[0].period);
             assert!((w[1].jacobi - w[0].jacobi).abs() < 0.02);
         }
+        // A coarse step must not jump past the bifurcation into the northern family.
+        let coarse = ContinuationSettings {
+            ds_max: 2e-2,
+            ..Default::default()
+        };
+        let fam2 = HaloFamily::continue_from(&sys(), &paper_state(), &coarse).unwrap();
+        assert!(fam2.members.iter().all(|m| m.state0[2] < 0.0));
+        assert!(fam2.members[0].state0[2].abs() < coarse.z_planar);
         let target = 1.55;
         let o = fam
             .search(&sys(), FamilyTarget::Period(target), &s)

@@ -431,3 +431,18 @@ def test_bench_rows():
     rows = bench_orbits.run(repeats=1, n_members=40)
     assert rows and all({"name", "seconds"} <= set(r) for r in rows)
     assert all(r["seconds"] > 0 for r in rows)
+
+
+def test_northern_seed_gives_the_mirrored_family(system, family):
+    north_seed = PAPER_X0 * [1, 1, -1, 1, 1, -1]
+    north = orbits.HaloFamily(system, north_seed, northern=True, ds_max=0.02)
+    assert len(north) == len(family)
+    np.testing.assert_allclose(north.state0, family.state0 * [1, 1, -1, 1, 1, -1], atol=1e-12)
+    np.testing.assert_allclose(north.period, family.period, rtol=1e-13)
+    assert np.all(north.state0[:, 2] > 0)
+
+
+def test_public_exports():
+    assert cn.ConvergenceError is orbits.ConvergenceError
+    assert issubclass(cn.ConvergenceError, RuntimeError)
+    assert cn.orbits is orbits
