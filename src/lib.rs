@@ -1,7 +1,8 @@
 //! cislunar_nav core: the numerical parts of bearing-only cislunar navigation, free of Python.
 //!
 //! Modules follow the data flow of the paper ("Robust Cislunar Navigation via LFT-Based H∞
-//! Filtering with Bearing-Only Measurements"): CR3BP dynamics, integration.
+//! Filtering with Bearing-Only Measurements"): CR3BP dynamics, integration, sensing (with the
+//! seeded random numbers in `random`).
 //! The pyo3 bindings sit in `python/` behind the `python` feature.
 
 // Link the system OpenBLAS that Clarabel's SDP support needs.
@@ -10,6 +11,8 @@ extern crate openblas_src;
 pub mod dynamics;
 pub mod error;
 pub mod integration;
+pub mod random;
+pub mod sensing;
 
 #[cfg(feature = "python")]
 mod python;

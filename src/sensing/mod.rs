@@ -1,0 +1,178 @@
+//! Bearing-only sensing: what the optical sensor sees and what can be recovered from it.
+//!
+//! - here: the line-of-sight unit vectors from the spacecraft to the Earth and the Moon (paper
+//!   eq. `unit_vectors`), the 6-vector y_m = (ê₁, ê₂), and the same measurement in the paper's
+//!   linear-in-state form y = C_y(ρ) x + d(ρ) with ρ = (r₁, r₂) (eq. `sensor`);
+//! - [`noise`]: the range-weighted noise models (eqs. `noise_model`, `sensor-noises`), applied
+//!   additively (the paper) or as a rotation in the tangent plane, white or Gauss–Markov;
+//! - [`range`]: the closed-form range solver (eq. `range-formula`) with its diagnostics;
+//! - [`visibility`]: occultations, Sun exclusion and outage windows.
+//!
+//! Batch functions validate every sample first (sequentially, so the first bad index is the
+//! one reported) and then compute in parallel with rayon; each sample is independent, so the
+//! results do not depend on the thread count. Per-sample work uses nalgebra's static types only.
+
+pub mod noise;
+pub mod range;
+pub mod visibility;
+
+use nalgebra::{Matrix6, Vector3, Vector6};
+use rayon::prelude::*;
+
+use crate::dynamics::Cr3bp;
+use crate::error::{ensure, CoreError, Result};
+
+/// Prefixes an error with the index of the sample it came from.
+pub(crate) fn at_index(what: &str, i: usize, e: CoreError) -> CoreError {
+    match e {
+        CoreError::InvalidInput(m) => CoreError::InvalidInput(format!("{what}[{i}]: {m}")),
+        CoreError::Singularity { body, distance } => CoreError::InvalidInput(format!(
+            "{what}[{i}]: state is at the centre of the {body} (distance {distance:e}); the line of sight is undefined"
+        )),
+        other => other,
+    }
+}
+
+/// Line-of-sight unit vectors (ê₁ to the Earth, ê₂ to the Moon) at a state, paper eq.
+/// `unit_vectors`: ê₁ = −r₁/r₁, ê₂ = −r₂/r₂ with r_k the vector from the body to the spacecraft.
+/// Unchecked: at a primary's centre the result is not finite (see [`Cr3bp::check_state`]).
+#[inline]
+pub fn line_of_sight_unchecked(sys: &Cr3bp, x: &Vector6<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let mu = sys.mu();
+    let (r1, r2) = sys.ranges(x);
+    let e1 = Vector3::new(-(x[0] + mu) / r1, -x[1] / r1, -x[2] / r1);
+    let e2 = Vector3::new(-(x[0] - 1.0 + mu) / r2, -x[1] / r2, -x[2] / r2);
+    (e1, e2)
+}
+
+/// Checked line-of-sight unit vectors: the state must be finite and away from both centres.
+pub fn line_of_sight(sys: &Cr3bp, x: &Vector6<f64>) -> Result<(Vector3<f64>, Vector3<f64>)> {
+    sys.check_state(x)?;
+    Ok(line_of_sight_unchecked(sys, x))
+}
+
+/// The measurement y_m = (ê₁, ê₂) as a 6-vector (eq. `sensor` without noise).
+#[inline]
+pub fn measurement_unchecked(sys: &Cr3bp, x: &Vector6<f64>) -> Vector6<f64> {
+    let (e1, e2) = line_of_sight_unchecked(sys, x);
+    Vector6::new(e1[0], e1[1], e1[2], e2[0], e2[1], e2[2])
+}
+
+/// Checked measurement y_m of one state.
+pub fn measurement(sys: &Cr3bp, x: &Vector6<f64>) -> Result<Vector6<f64>> {
+    sys.check_state(x)?;
+    Ok(measurement_unchecked(sys, x))
+}
+
+/// Checks that a range pair ρ = (r₁, r₂) is finite and positive.
+pub fn check_rho(r1: f64, r2: f64) -> Result<()> {
+    ensure(r1.is_finite() && r1 > 0.0, || {
+        format!("r1 must be positive and finite, got {r1}")
+    })?;
+    ensure(r2.is_finite() && r2 > 0.0, || {
+        format!("r2 must be positive and finite, got {r2}")
+    })
+}
+
+/// The paper's linear-in-state measurement form (eq. `sensor`): y = C_y(ρ) x + d(ρ) with
+/// C_y(ρ) = −[I₃/r₁ 0; I₃/r₂ 0] and d(ρ) = (−μ/r₁, 0, 0, (1−μ)/r₂, 0, 0).
+pub fn linear_form(sys: &Cr3bp, r1: f64, r2: f64) -> Result<(Matrix6<f64>, Vector6<f64>)> {
+    check_rho(r1, r2)?;
+    Ok(linear_form_unchecked(sys, r1, r2))
+}
+
+/// [`linear_form`] without the range check.
+#[inline]
+pub fn linear_form_unchecked(sys: &Cr3bp, r1: f64, r2: f64) -> (Matrix6<f64>, Vector6<f64>) {
+    let mu = sys.mu();
+    let mut c = Matrix6::zeros();
+    for i in 0..3 {
+        c[(i, i)] = -1.0 / r1;
+        c[(i + 3, i)] = -1.0 / r2;
+    }
+    let d = Vector6::new(-mu / r1, 0.0, 0.0, (1.0 - mu) / r2, 0.0, 0.0);
+    (c, d)
+}
+
+/// Validates a batch of states (finite, off the primaries' centres); the first bad one is named.
+pub fn check_states(sys: &Cr3bp, xs: &[Vector6<f64>], what: &str) -> Result<()> {
+    for (i, x) in xs.iter().enumerate() {
+        sys.check_state(x).map_err(|e| at_index(what, i, e))?;
+    }
+    Ok(())
+}
+
+/// Measurements y_m of many states, in parallel.
+pub fn measurements(sys: &Cr3bp, xs: &[Vector6<f64>]) -> Result<Vec<Vector6<f64>>> {
+    check_states(sys, xs, "states")?;
+    Ok(xs
+        .par_iter()
+        .map(|x| measurement_unchecked(sys, x))
+        .collect())
+}
+
+/// Ranges ρ = (r₁, r₂) of many states, in parallel.
+pub fn ranges(sys: &Cr3bp, xs: &[Vector6<f64>]) -> Result<Vec<(f64, f64)>> {
+    check_states(sys, xs, "states")?;
+    Ok(xs.par_iter().map(|x| sys.ranges(x)).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::MU_EARTH_MOON;
+    use crate::random::Rng;
+
+    fn random_state(rng: &mut Rng) -> Vector6<f64> {
+        Vector6::from_fn(|i, _| {
+            if i < 3 {
+                1.5 * (2.0 * rng.uniform() - 1.0)
+            } else {
+                rng.normal()
+            }
+        })
+    }
+
+    #[test]
+    fn two_measurement_forms_agree() {
+        let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
+        let mut rng = Rng::new(3);
+        for _ in 0..1000 {
+            let x = random_state(&mut rng);
+            let y = measurement(&sys, &x).unwrap();
+            let (r1, r2) = sys.ranges(&x);
+            let (c, d) = linear_form(&sys, r1, r2).unwrap();
+            let y2 = c * x + d;
+            // Both forms are a few roundings of the same quotients: |y| ≤ 1, so 1e-14 is
+            // about 45 ulp of margin.
+            assert!((y - y2).amax() < 1e-14, "{y:?} vs {y2:?}");
+            assert!((y.fixed_rows::<3>(0).norm() - 1.0).abs() < 1e-15);
+            assert!((y.fixed_rows::<3>(3).norm() - 1.0).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn lines_of_sight_point_at_the_bodies() {
+        let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
+        let x = Vector6::new(0.5, 0.3, -0.2, 0.0, 0.0, 0.0);
+        let (e1, e2) = line_of_sight(&sys, &x).unwrap();
+        let s = x.fixed_rows::<3>(0).into_owned();
+        let (r1, r2) = sys.ranges(&x);
+        let earth = sys.primary(crate::dynamics::Body::Earth);
+        let moon = sys.primary(crate::dynamics::Body::Moon);
+        assert!((s + e1 * r1 - earth).norm() < 1e-15);
+        assert!((s + e2 * r2 - moon).norm() < 1e-15);
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
+        assert!(linear_form(&sys, -1.0, 0.1).is_err());
+        assert!(linear_form(&sys, 1.0, f64::NAN).is_err());
+        let at_moon = Vector6::new(1.0 - MU_EARTH_MOON, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let err = measurements(&sys, &[Vector6::repeat(0.1), at_moon]).unwrap_err();
+        assert!(err.to_string().contains("states[1]"), "{err}");
+        let nan = Vector6::repeat(f64::NAN);
+        assert!(measurement(&sys, &nan).is_err());
+    }
+}
