@@ -5,7 +5,7 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 "Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
 """
 
-from . import events
+from . import events, sensing
 from ._core import Cr3bp, InputError, IntegrationError, SolverError
 from ._core import __version__ as __version__
 from .integration import PropagationResult, propagate, propagate_batch
@@ -21,4 +21,5 @@ __all__ = [
     "events",
     "propagate",
     "propagate_batch",
+    "sensing",
 ]

@@ -5,6 +5,7 @@ mod convert;
 mod dynamics;
 mod errors;
 mod integration;
+mod sensing;
 
 use pyo3::prelude::*;
 
@@ -15,6 +16,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<integration::PyEvent>()?;
     m.add_function(wrap_pyfunction!(integration::propagate_py, m)?)?;
     m.add_function(wrap_pyfunction!(integration::propagate_batch_py, m)?)?;
+    sensing::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -94,12 +94,16 @@ pub fn linear_form_unchecked(sys: &Cr3bp, r1: f64, r2: f64) -> (Matrix6<f64>, Ve
     (c, d)
 }
 
-/// Validates a batch of states (finite, off the primaries' centres); the first bad one is named.
+/// Validates a batch of states (finite, off the primaries' centres), in parallel; the first
+/// bad one (lowest index, whatever the thread count) is named.
 pub fn check_states(sys: &Cr3bp, xs: &[Vector6<f64>], what: &str) -> Result<()> {
-    for (i, x) in xs.iter().enumerate() {
-        sys.check_state(x).map_err(|e| at_index(what, i, e))?;
+    match xs
+        .par_iter()
+        .position_first(|x| sys.check_state(x).is_err())
+    {
+        None => Ok(()),
+        Some(i) => sys.check_state(&xs[i]).map_err(|e| at_index(what, i, e)),
     }
-    Ok(())
 }
 
 /// Measurements y_m of many states, in parallel.
@@ -115,6 +119,58 @@ pub fn measurements(sys: &Cr3bp, xs: &[Vector6<f64>]) -> Result<Vec<Vector6<f64>
 pub fn ranges(sys: &Cr3bp, xs: &[Vector6<f64>]) -> Result<Vec<(f64, f64)>> {
     check_states(sys, xs, "states")?;
     Ok(xs.par_iter().map(|x| sys.ranges(x)).collect())
+}
+
+/// Measurements of states held row-major as NumPy holds an (N, 6) array, written row-major
+/// into `out` (same length). The bindings use this form: it reads and writes the arrays in
+/// place, with no intermediate copies (at 10⁶ samples the copies cost more than the numerics).
+pub fn measurements_into(sys: &Cr3bp, xs: &[f64], out: &mut [f64]) -> Result<()> {
+    ensure(xs.len().is_multiple_of(6) && out.len() == xs.len(), || {
+        format!(
+            "row-major (N, 6) buffers expected, got lengths {} and {}",
+            xs.len(),
+            out.len()
+        )
+    })?;
+    check_rows(sys, xs, "states")?;
+    out.par_chunks_exact_mut(6)
+        .zip(xs.par_chunks_exact(6))
+        .for_each(|(o, x)| {
+            o.copy_from_slice(measurement_unchecked(sys, &Vector6::from_row_slice(x)).as_slice());
+        });
+    Ok(())
+}
+
+/// Ranges (r₁, r₂) of row-major (N, 6) states into a row-major (N, 2) buffer.
+pub fn ranges_into(sys: &Cr3bp, xs: &[f64], out: &mut [f64]) -> Result<()> {
+    ensure(
+        xs.len().is_multiple_of(6) && out.len() * 3 == xs.len(),
+        || {
+            format!(
+                "row-major (N, 6) and (N, 2) buffers expected, got lengths {} and {}",
+                xs.len(),
+                out.len()
+            )
+        },
+    )?;
+    check_rows(sys, xs, "states")?;
+    out.par_chunks_exact_mut(2)
+        .zip(xs.par_chunks_exact(6))
+        .for_each(|(o, x)| {
+            let (r1, r2) = sys.ranges(&Vector6::from_row_slice(x));
+            o[0] = r1;
+            o[1] = r2;
+        });
+    Ok(())
+}
+
+/// Validates row-major states in parallel; the first bad row (lowest index) is named.
+fn check_rows(sys: &Cr3bp, xs: &[f64], what: &str) -> Result<()> {
+    let check = |x: &[f64]| sys.check_state(&Vector6::from_row_slice(x));
+    match xs.par_chunks_exact(6).position_first(|x| check(x).is_err()) {
+        None => Ok(()),
+        Some(i) => check(&xs[6 * i..6 * i + 6]).map_err(|e| at_index(what, i, e)),
+    }
 }
 
 #[cfg(test)]
@@ -148,6 +204,13 @@ mod tests {
             assert!((y - y2).amax() < 1e-14, "{y:?} vs {y2:?}");
             assert!((y.fixed_rows::<3>(0).norm() - 1.0).abs() < 1e-15);
             assert!((y.fixed_rows::<3>(3).norm() - 1.0).abs() < 1e-15);
+            // The row-major batch form gives the same numbers bit for bit.
+            let mut out = [0.0; 6];
+            measurements_into(&sys, x.as_slice(), &mut out).unwrap();
+            assert_eq!(&out[..], y.as_slice());
+            let mut rho = [0.0; 2];
+            ranges_into(&sys, x.as_slice(), &mut rho).unwrap();
+            assert_eq!((rho[0], rho[1]), (r1, r2));
         }
     }
 
@@ -174,5 +237,11 @@ mod tests {
         assert!(err.to_string().contains("states[1]"), "{err}");
         let nan = Vector6::repeat(f64::NAN);
         assert!(measurement(&sys, &nan).is_err());
+        let mut out = [0.0; 12];
+        let mut flat = [0.1; 12];
+        flat[6..].copy_from_slice(at_moon.as_slice());
+        let err = measurements_into(&sys, &flat, &mut out).unwrap_err();
+        assert!(err.to_string().contains("states[1]"), "{err}");
+        assert!(measurements_into(&sys, &flat[..7], &mut out[..7]).is_err());
     }
 }

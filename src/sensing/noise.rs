@@ -37,6 +37,7 @@
 //! right. For a cutoff f_c, τ = 1/(2π f_c) (the −3 dB point of the process's spectrum).
 
 use nalgebra::{Vector3, Vector6};
+use rayon::prelude::*;
 
 use crate::error::{ensure, Result};
 use crate::random::Rng;
@@ -249,20 +250,70 @@ fn apply_one(e: Vector3<f64>, sigma: f64, g: Vector3<f64>, mode: NoiseMode) -> V
     }
 }
 
-/// Checks a batch of measurements: finite, each line of sight of non-zero length.
+/// Checks one measurement: finite, each line of sight of non-zero length.
+pub fn check_measurement(y: &Vector6<f64>) -> Result<()> {
+    ensure(y.iter().all(|v| v.is_finite()), || {
+        format!("must be finite, got {:?}", y.as_slice())
+    })?;
+    ensure(y.fixed_rows::<3>(0).norm() > 0.0, || {
+        "the Earth line-of-sight vector is zero".to_string()
+    })?;
+    ensure(y.fixed_rows::<3>(3).norm() > 0.0, || {
+        "the Moon line-of-sight vector is zero".to_string()
+    })
+}
+
+/// Checks a batch of measurements in parallel; the first bad one (lowest index) is named.
 pub fn check_measurements(ym: &[Vector6<f64>], what: &str) -> Result<()> {
-    for (i, y) in ym.iter().enumerate() {
-        ensure(y.iter().all(|v| v.is_finite()), || {
-            format!("{what}[{i}] must be finite, got {:?}", y.as_slice())
-        })?;
-        let n1 = y.fixed_rows::<3>(0).norm();
-        let n2 = y.fixed_rows::<3>(3).norm();
-        ensure(n1 > 0.0, || {
-            format!("{what}[{i}]: the Earth line-of-sight vector is zero")
-        })?;
-        ensure(n2 > 0.0, || {
-            format!("{what}[{i}]: the Moon line-of-sight vector is zero")
-        })?;
+    match ym
+        .par_iter()
+        .position_first(|y| check_measurement(y).is_err())
+    {
+        None => Ok(()),
+        Some(i) => check_measurement(&ym[i]).map_err(|e| super::at_index(what, i, e)),
+    }
+}
+
+/// Draws the six driving normals of sample `k` into `g` (white, or the Gauss–Markov update).
+#[inline]
+fn next_driving(g: &mut Vector6<f64>, k: usize, correlation: Option<GaussMarkov>, rng: &mut Rng) {
+    match correlation {
+        Some(gm) if k > 0 => {
+            for gj in g.iter_mut() {
+                *gj = gm.phi * *gj + gm.gain * rng.normal();
+            }
+        }
+        _ => {
+            for gj in g.iter_mut() {
+                *gj = rng.normal();
+            }
+        }
+    }
+}
+
+/// Noise on one 6-row (Earth then Moon vector), in place.
+#[inline]
+fn noisy_row(y: &mut [f64], s1: f64, s2: f64, g: &Vector6<f64>, mode: NoiseMode) {
+    let e1 = apply_one(
+        Vector3::new(y[0], y[1], y[2]),
+        s1,
+        g.fixed_rows::<3>(0).into_owned(),
+        mode,
+    );
+    let e2 = apply_one(
+        Vector3::new(y[3], y[4], y[5]),
+        s2,
+        g.fixed_rows::<3>(3).into_owned(),
+        mode,
+    );
+    y[..3].copy_from_slice(e1.as_slice());
+    y[3..].copy_from_slice(e2.as_slice());
+}
+
+fn check_sigmas(sigmas: impl Iterator<Item = (f64, f64)>) -> Result<()> {
+    for (i, (s1, s2)) in sigmas.enumerate() {
+        check_nonneg(&format!("sigma[{i}][0]"), s1)?;
+        check_nonneg(&format!("sigma[{i}][1]"), s2)?;
     }
     Ok(())
 }
@@ -285,38 +336,51 @@ pub fn apply_noise(
         )
     })?;
     check_measurements(ym, "y_m")?;
-    for (i, &(s1, s2)) in sigmas.iter().enumerate() {
-        check_nonneg(&format!("sigma[{i}][0]"), s1)?;
-        check_nonneg(&format!("sigma[{i}][1]"), s2)?;
-    }
+    check_sigmas(sigmas.iter().copied())?;
     let mut g = Vector6::<f64>::zeros();
     for (k, (y, &(s1, s2))) in ym.iter_mut().zip(sigmas).enumerate() {
-        match correlation {
-            Some(gm) if k > 0 => {
-                for j in 0..6 {
-                    g[j] = gm.phi * g[j] + gm.gain * rng.normal();
-                }
-            }
-            _ => {
-                for j in 0..6 {
-                    g[j] = rng.normal();
-                }
-            }
-        }
-        let e1 = apply_one(
-            y.fixed_rows::<3>(0).into_owned(),
-            s1,
-            g.fixed_rows::<3>(0).into_owned(),
-            mode,
-        );
-        let e2 = apply_one(
-            y.fixed_rows::<3>(3).into_owned(),
-            s2,
-            g.fixed_rows::<3>(3).into_owned(),
-            mode,
-        );
-        y.fixed_rows_mut::<3>(0).copy_from(&e1);
-        y.fixed_rows_mut::<3>(3).copy_from(&e2);
+        next_driving(&mut g, k, correlation, rng);
+        noisy_row(y.as_mut_slice(), s1, s2, &g, mode);
+    }
+    Ok(())
+}
+
+/// [`apply_noise`] on row-major buffers as NumPy holds them: `ym` (N, 6), `sigmas` (N, 2).
+/// Same draws in the same order, so the same numbers.
+pub fn apply_noise_into(
+    ym: &mut [f64],
+    sigmas: &[f64],
+    mode: NoiseMode,
+    correlation: Option<GaussMarkov>,
+    rng: &mut Rng,
+) -> Result<()> {
+    ensure(
+        ym.len().is_multiple_of(6) && sigmas.len() * 3 == ym.len(),
+        || {
+            format!(
+                "row-major (N, 6) and (N, 2) buffers expected, got lengths {} and {}",
+                ym.len(),
+                sigmas.len()
+            )
+        },
+    )?;
+    let n = ym.len() / 6;
+    let row = |i: usize| Vector6::from_row_slice(&ym[6 * i..6 * i + 6]);
+    if let Some(i) = (0..n)
+        .into_par_iter()
+        .position_first(|i| check_measurement(&row(i)).is_err())
+    {
+        return check_measurement(&row(i)).map_err(|e| super::at_index("y_m", i, e));
+    }
+    check_sigmas(sigmas.chunks_exact(2).map(|p| (p[0], p[1])))?;
+    let mut g = Vector6::<f64>::zeros();
+    for (k, (y, s)) in ym
+        .chunks_exact_mut(6)
+        .zip(sigmas.chunks_exact(2))
+        .enumerate()
+    {
+        next_driving(&mut g, k, correlation, rng);
+        noisy_row(y, s[0], s[1], &g, mode);
     }
     Ok(())
 }

@@ -27,7 +27,7 @@
 use nalgebra::{Vector3, Vector6};
 use rayon::prelude::*;
 
-use super::noise::check_measurements;
+use super::noise::{check_measurement, check_measurements};
 use crate::error::{ensure, Result};
 
 /// What happened to a sample.
@@ -61,7 +61,7 @@ pub struct RangeSettings {
 impl RangeSettings {
     /// Default threshold: 1 − c² = 1e-3, an angle Earth–spacecraft–Moon of 1.8°. Noise of σ rad
     /// per axis gives range errors of order σ/sin∠ESM relative, so at 500″ and the threshold the
-    /// ranges would carry ~8 % errors; along the paper's NRHO 1 − c² stays above 0.47.
+    /// ranges would carry ~8 % errors; along the paper's NRHO 1 − c² stays above 0.85 (∠ESM ≥ 67°).
     pub const DEFAULT_THRESHOLD: f64 = 1e-3;
 
     /// Checked settings: threshold in [0, 1), residual bound positive.
@@ -223,6 +223,96 @@ pub fn solve_batch(
         .collect())
 }
 
+/// Output columns of [`solve_into`], one entry per sample (the fields of [`RangeSample`]).
+#[derive(Debug)]
+pub struct RangeColumns<'a> {
+    /// r₁.
+    pub r1: &'a mut [f64],
+    /// r₂.
+    pub r2: &'a mut [f64],
+    /// 1 − c².
+    pub one_minus_c2: &'a mut [f64],
+    /// Closure residual.
+    pub residual: &'a mut [f64],
+    /// Both closed-form ranges positive.
+    pub positive: &'a mut [bool],
+    /// [`RangeStatus`] as its code.
+    pub status: &'a mut [u8],
+}
+
+/// [`solve_batch`] on row-major buffers, as NumPy holds them: `ym` is (N, 6), `visible` (N, 2)
+/// with non-zero for seen, `fallback` (N, 2) ranges. Writes the columns in place (no copies).
+pub fn solve_into(
+    ym: &[f64],
+    settings: &RangeSettings,
+    visible: Option<&[u8]>,
+    fallback: Option<&[f64]>,
+    out: RangeColumns<'_>,
+) -> Result<()> {
+    let n = ym.len() / 6;
+    ensure(ym.len().is_multiple_of(6), || {
+        format!(
+            "y_m must be a row-major (N, 6) buffer, got length {}",
+            ym.len()
+        )
+    })?;
+    let lens = [
+        out.r1.len(),
+        out.r2.len(),
+        out.one_minus_c2.len(),
+        out.residual.len(),
+    ];
+    ensure(
+        lens.iter().all(|&l| l == n) && out.positive.len() == n && out.status.len() == n,
+        || format!("output columns must have {n} entries"),
+    )?;
+    let row = |i: usize| Vector6::from_row_slice(&ym[6 * i..6 * i + 6]);
+    if let Some(i) = (0..n)
+        .into_par_iter()
+        .position_first(|i| check_measurement(&row(i)).is_err())
+    {
+        return check_measurement(&row(i)).map_err(|e| super::at_index("y_m", i, e));
+    }
+    if let Some(v) = visible {
+        ensure(v.len() == 2 * n, || {
+            format!("visible has {} rows for {n} samples", v.len() / 2)
+        })?;
+    }
+    if let Some(f) = fallback {
+        ensure(f.len() == 2 * n, || {
+            format!("fallback has {} rows for {n} samples", f.len() / 2)
+        })?;
+        for i in 0..n {
+            super::check_rho(f[2 * i], f[2 * i + 1])
+                .map_err(|e| super::at_index("fallback", i, e))?;
+        }
+    }
+    const CHUNK: usize = 4096;
+    out.r1
+        .par_chunks_mut(CHUNK)
+        .zip(out.r2.par_chunks_mut(CHUNK))
+        .zip(out.one_minus_c2.par_chunks_mut(CHUNK))
+        .zip(out.residual.par_chunks_mut(CHUNK))
+        .zip(out.positive.par_chunks_mut(CHUNK))
+        .zip(out.status.par_chunks_mut(CHUNK))
+        .enumerate()
+        .for_each(|(k, (((((r1, r2), s), res), pos), st))| {
+            for j in 0..r1.len() {
+                let i = k * CHUNK + j;
+                let vis = visible.map_or((true, true), |v| (v[2 * i] != 0, v[2 * i + 1] != 0));
+                let fb = fallback.map(|f| (f[2 * i], f[2 * i + 1]));
+                let sample = solve_sample(&row(i), settings, vis, fb);
+                r1[j] = sample.r1;
+                r2[j] = sample.r2;
+                s[j] = sample.one_minus_c2;
+                res[j] = sample.residual;
+                pos[j] = sample.positive;
+                st[j] = sample.status as u8;
+            }
+        });
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -293,6 +383,33 @@ mod tests {
         let s = solve_sample(&ys, &RangeSettings::default(), (true, true), None);
         assert_eq!(s.status, RangeStatus::NonPositive);
         assert!(RangeSettings::new(1.0, None).is_err());
+        // The row-major form agrees with the per-sample one.
+        let ys = [y, ys, y];
+        let flat: Vec<f64> = ys.iter().flat_map(|v| v.iter().copied()).collect();
+        let (mut r1, mut r2, mut s, mut res) = ([0.0; 3], [0.0; 3], [0.0; 3], [0.0; 3]);
+        let (mut pos, mut status) = ([false; 3], [0u8; 3]);
+        let cols = RangeColumns {
+            r1: &mut r1,
+            r2: &mut r2,
+            one_minus_c2: &mut s,
+            residual: &mut res,
+            positive: &mut pos,
+            status: &mut status,
+        };
+        solve_into(
+            &flat,
+            &RangeSettings::default(),
+            Some(&[1, 1, 1, 1, 0, 1]),
+            None,
+            cols,
+        )
+        .unwrap();
+        for (i, y) in ys.iter().enumerate() {
+            let vis = if i == 2 { (false, true) } else { (true, true) };
+            let e = solve_sample(y, &RangeSettings::default(), vis, None);
+            assert_eq!(status[i], e.status as u8);
+            assert!(r1[i] == e.r1 || (r1[i].is_nan() && e.r1.is_nan()));
+        }
         assert!(solve_batch(&[Vector6::zeros()], &RangeSettings::default(), None, None).is_err());
     }
 }

@@ -211,6 +211,47 @@ pub fn visibility_batch(
         .collect())
 }
 
+/// [`visibility_batch`] on a row-major (N, 6) state buffer, codes written into `out` (N).
+pub fn visibility_into(
+    sys: &Cr3bp,
+    settings: &VisibilitySettings,
+    t: &[f64],
+    xs: &[f64],
+    out: &mut [u8],
+) -> Result<()> {
+    settings.validate()?;
+    let n = t.len();
+    ensure(xs.len() == 6 * n && out.len() == n, || {
+        format!(
+            "t has {n} samples, states {} values (need 6 per sample)",
+            xs.len()
+        )
+    })?;
+    let row = |i: usize| Vector6::from_row_slice(&xs[6 * i..6 * i + 6]);
+    let check = |i: usize| -> Result<()> {
+        let x = row(i);
+        ensure(t[i].is_finite(), || {
+            format!("t[{i}] must be finite, got {}", t[i])
+        })?;
+        sys.check_state(&x)
+            .map_err(|e| super::at_index("states", i, e))?;
+        let (r1, r2) = sys.ranges(&x);
+        ensure(r1 > settings.earth_radius, || {
+            format!("states[{i}] is inside the Earth (r1 = {r1})")
+        })?;
+        ensure(r2 > settings.moon_radius, || {
+            format!("states[{i}] is inside the Moon (r2 = {r2})")
+        })
+    };
+    if let Some(i) = (0..n).into_par_iter().position_first(|i| check(i).is_err()) {
+        return check(i);
+    }
+    out.par_iter_mut()
+        .enumerate()
+        .for_each(|(i, o)| *o = visibility_code(sys, settings, t[i], &row(i)));
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -258,6 +299,17 @@ mod tests {
         st.outages = vec![(1.0, 2.0)];
         assert_eq!(visibility_code(&sys, &st, 1.5, &x) & OUTAGE, OUTAGE);
         assert_eq!(visibility_code(&sys, &st, 2.0, &x) & OUTAGE, 0);
+        // The row-major batch form gives the same codes; a state inside the Moon is an error.
+        let ts = [0.0, t_half, 1.5];
+        let flat = x.as_slice().repeat(3);
+        let mut out = [0u8; 3];
+        visibility_into(&sys, &st, &ts, &flat, &mut out).unwrap();
+        for (k, &t) in ts.iter().enumerate() {
+            assert_eq!(out[k], visibility_code(&sys, &st, t, &x));
+        }
+        let inside = [1.0 - MU_EARTH_MOON + 1e-3, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let err = visibility_into(&sys, &st, &[0.0], &inside, &mut out[..1]).unwrap_err();
+        assert!(err.to_string().contains("inside the Moon"), "{err}");
         st.outages = vec![(2.0, 1.0)];
         assert!(st.validate().is_err());
     }

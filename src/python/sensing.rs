@@ -1,0 +1,388 @@
+//! Bindings of the sensing core (`cislunar_nav.sensing` is the Python API on top): lines of
+//! sight, the linear measurement form, noise, the range solver, visibility and the generator.
+//! Every batch is copied into owned nalgebra values first, then computed with the interpreter
+//! lock released.
+
+use nalgebra::Vector6;
+use numpy::ndarray::{Array1, Array2, Array3, ArrayView2};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
+};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::dynamics::PyCr3bp;
+use super::errors::input_error;
+use crate::random::Rng;
+use crate::sensing::noise::{self, GaussMarkov, NoiseMode, NoiseModel, RangeBox};
+use crate::sensing::range::{self, RangeSettings};
+use crate::sensing::{self as core, visibility};
+
+/// Rows of an (N, 2) array as pairs.
+fn rows2(a: ArrayView2<'_, f64>, what: &str) -> PyResult<Vec<(f64, f64)>> {
+    if a.ncols() != 2 {
+        return Err(input_error(format!(
+            "{what} must have shape (N, 2), got {:?}",
+            a.shape()
+        )));
+    }
+    Ok(match a.as_slice() {
+        Some(flat) => flat.chunks_exact(2).map(|r| (r[0], r[1])).collect(),
+        None => a.outer_iter().map(|r| (r[0], r[1])).collect(),
+    })
+}
+
+/// An (N, 6) array, one vector per row (built flat, row-major, then handed over without copy).
+fn out6<'py>(py: Python<'py>, v: &[Vector6<f64>]) -> Bound<'py, PyArray2<f64>> {
+    let mut flat = Vec::with_capacity(6 * v.len());
+    for r in v {
+        flat.extend_from_slice(r.as_slice());
+    }
+    Array2::from_shape_vec((v.len(), 6), flat)
+        .expect("6 values per row")
+        .into_pyarray(py)
+}
+
+fn out2<'py>(py: Python<'py>, v: &[(f64, f64)]) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((v.len(), 2), |(i, j)| if j == 0 { v[i].0 } else { v[i].1 })
+        .into_pyarray(py)
+}
+
+/// The row-major buffer of a C-contiguous (N, `width`) array.
+fn flat<'a>(a: &'a PyReadonlyArray2<'_, f64>, width: usize, what: &str) -> PyResult<&'a [f64]> {
+    let shape = a.shape();
+    if shape[1] != width {
+        return Err(input_error(format!(
+            "{what} must have shape (N, {width}), got {shape:?}"
+        )));
+    }
+    a.as_slice()
+        .map_err(|_| input_error(format!("{what} must be C-contiguous")))
+}
+
+/// Measurements y_m = (ê₁, ê₂) of states (N, 6), eq. `unit_vectors`. The output is allocated
+/// by NumPy and filled in place with the interpreter lock released.
+#[pyfunction(name = "_measurement")]
+pub fn measurement_py<'py>(
+    py: Python<'py>,
+    system: &PyCr3bp,
+    states: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let sys = system.inner;
+    let xs = flat(&states, 6, "states")?;
+    let out = PyArray2::<f64>::zeros(py, [xs.len() / 6, 6], false);
+    {
+        let mut rw = out.readwrite();
+        let o = rw
+            .as_slice_mut()
+            .map_err(|_| input_error("output array is not contiguous"))?;
+        py.detach(|| core::measurements_into(&sys, xs, o))?;
+    }
+    Ok(out)
+}
+
+/// Ranges (r₁, r₂) of states (N, 6) as (N, 2).
+#[pyfunction(name = "_ranges")]
+pub fn ranges_py<'py>(
+    py: Python<'py>,
+    system: &PyCr3bp,
+    states: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let sys = system.inner;
+    let xs = flat(&states, 6, "states")?;
+    let out = PyArray2::<f64>::zeros(py, [xs.len() / 6, 2], false);
+    {
+        let mut rw = out.readwrite();
+        let o = rw
+            .as_slice_mut()
+            .map_err(|_| input_error("output array is not contiguous"))?;
+        py.detach(|| core::ranges_into(&sys, xs, o))?;
+    }
+    Ok(out)
+}
+
+/// C_y (N, 6, 6) and d (N, 6) as NumPy arrays.
+type LinearForm<'py> = (Bound<'py, PyArray3<f64>>, Bound<'py, PyArray2<f64>>);
+
+/// C_y(ρ) (N, 6, 6) and d(ρ) (N, 6) of eq. `sensor` for ρ (N, 2).
+#[pyfunction(name = "_linear_form")]
+pub fn linear_form_py<'py>(
+    py: Python<'py>,
+    system: &PyCr3bp,
+    rho: PyReadonlyArray2<'py, f64>,
+) -> PyResult<LinearForm<'py>> {
+    let sys = system.inner;
+    let rs = rows2(rho.as_array(), "rho")?;
+    let mut cs = Vec::with_capacity(rs.len());
+    let mut ds = Vec::with_capacity(rs.len());
+    for (i, &(r1, r2)) in rs.iter().enumerate() {
+        let (c, d) = core::linear_form(&sys, r1, r2).map_err(|e| core::at_index("rho", i, e))?;
+        cs.push(c);
+        ds.push(d);
+    }
+    let c = Array3::from_shape_fn((cs.len(), 6, 6), |(k, i, j)| cs[k][(i, j)]).into_pyarray(py);
+    Ok((c, out6(py, &ds)))
+}
+
+fn parse_model(kind: &str, p: &[f64]) -> PyResult<NoiseModel> {
+    let need = |n: usize| {
+        if p.len() == n {
+            Ok(())
+        } else {
+            Err(input_error(format!(
+                "noise model {kind:?} takes {n} parameters, got {}",
+                p.len()
+            )))
+        }
+    };
+    Ok(match kind {
+        "range_linear" => {
+            need(7)?;
+            let bounds = RangeBox::new(p[2], p[3], p[4], p[5])?;
+            NoiseModel::range_linear(p[0], p[1], bounds, p[6] != 0.0)?
+        }
+        "sqrt_alpha" => {
+            need(2)?;
+            NoiseModel::sqrt_alpha(p[0], p[1])?
+        }
+        "constant" => {
+            need(2)?;
+            NoiseModel::constant(p[0], p[1])?
+        }
+        other => return Err(input_error(format!("unknown noise model {other:?}"))),
+    })
+}
+
+/// Checks noise-model parameters without evaluating anything.
+#[pyfunction(name = "_check_noise_model")]
+pub fn check_noise_model_py(kind: &str, params: Vec<f64>) -> PyResult<()> {
+    parse_model(kind, &params).map(|_| ())
+}
+
+/// Weights (W₁(r₁), W₂(r₂)) in radians, (N, 2), of a noise model at ρ (N, 2).
+#[pyfunction(name = "_noise_sigmas")]
+pub fn noise_sigmas_py<'py>(
+    py: Python<'py>,
+    kind: &str,
+    params: Vec<f64>,
+    rho: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let model = parse_model(kind, &params)?;
+    let rs = rows2(rho.as_array(), "rho")?;
+    let mut out = Vec::with_capacity(rs.len());
+    for (i, &(r1, r2)) in rs.iter().enumerate() {
+        out.push(
+            model
+                .sigmas(r1, r2)
+                .map_err(|e| core::at_index("rho", i, e))?,
+        );
+    }
+    Ok(out2(py, &out))
+}
+
+/// Noisy measurements: `y_m` (N, 6) with weights `sigmas` (N, 2), from stream (seed, stream).
+#[pyfunction(name = "_add_noise")]
+#[pyo3(signature = (y_m, sigmas, *, mode, seed, stream, correlation_time, dt))]
+#[allow(clippy::too_many_arguments)]
+pub fn add_noise_py<'py>(
+    py: Python<'py>,
+    y_m: PyReadonlyArray2<'py, f64>,
+    sigmas: PyReadonlyArray2<'py, f64>,
+    mode: &str,
+    seed: u64,
+    stream: u64,
+    correlation_time: Option<f64>,
+    dt: Option<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let mode = match mode {
+        "additive" => NoiseMode::Additive,
+        "tangent" => NoiseMode::Tangent,
+        other => {
+            return Err(input_error(format!(
+                "mode must be 'additive' or 'tangent', got {other:?}"
+            )))
+        }
+    };
+    let corr = match (correlation_time, dt) {
+        (None, _) => None,
+        (Some(tau), Some(dt)) => Some(GaussMarkov::new(tau, dt)?),
+        (Some(_), None) => {
+            return Err(input_error("correlation_time needs the sample interval dt"));
+        }
+    };
+    let ym = flat(&y_m, 6, "y_m")?;
+    let sig = flat(&sigmas, 2, "sigmas")?;
+    let out = PyArray2::<f64>::zeros(py, [ym.len() / 6, 6], false);
+    {
+        let mut rw = out.readwrite();
+        let o = rw
+            .as_slice_mut()
+            .map_err(|_| input_error("output array is not contiguous"))?;
+        py.detach(|| {
+            o.copy_from_slice(ym);
+            let mut rng = Rng::stream(seed, stream);
+            noise::apply_noise_into(o, sig, mode, corr, &mut rng)
+        })?;
+    }
+    Ok(out)
+}
+
+/// The range solver on y_m (N, 6); returns a dict of arrays (filled in place, lock released).
+#[pyfunction(name = "_solve_ranges")]
+#[pyo3(signature = (y_m, *, threshold, max_residual, visible, fallback))]
+pub fn solve_ranges_py<'py>(
+    py: Python<'py>,
+    y_m: PyReadonlyArray2<'py, f64>,
+    threshold: f64,
+    max_residual: Option<f64>,
+    visible: Option<PyReadonlyArray2<'py, u8>>,
+    fallback: Option<PyReadonlyArray2<'py, f64>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let settings = RangeSettings::new(threshold, max_residual)?;
+    let ym = flat(&y_m, 6, "y_m")?;
+    let n = ym.len() / 6;
+    let vis = match &visible {
+        None => None,
+        Some(v) => {
+            if v.shape() != [n, 2] {
+                return Err(input_error(format!(
+                    "visible must have shape ({n}, 2), got {:?}",
+                    v.shape()
+                )));
+            }
+            Some(
+                v.as_slice()
+                    .map_err(|_| input_error("visible must be C-contiguous"))?,
+            )
+        }
+    };
+    let fb = match &fallback {
+        None => None,
+        Some(f) => Some(flat(f, 2, "fallback")?),
+    };
+    let r1 = PyArray1::<f64>::zeros(py, n, false);
+    let r2 = PyArray1::<f64>::zeros(py, n, false);
+    let s = PyArray1::<f64>::zeros(py, n, false);
+    let res = PyArray1::<f64>::zeros(py, n, false);
+    let pos = PyArray1::<bool>::zeros(py, n, false);
+    let st = PyArray1::<u8>::zeros(py, n, false);
+    {
+        let (mut w1, mut w2, mut ws, mut wr) = (
+            r1.readwrite(),
+            r2.readwrite(),
+            s.readwrite(),
+            res.readwrite(),
+        );
+        let (mut wp, mut wst) = (pos.readwrite(), st.readwrite());
+        let contiguous = || input_error("output array is not contiguous");
+        let cols = range::RangeColumns {
+            r1: w1.as_slice_mut().map_err(|_| contiguous())?,
+            r2: w2.as_slice_mut().map_err(|_| contiguous())?,
+            one_minus_c2: ws.as_slice_mut().map_err(|_| contiguous())?,
+            residual: wr.as_slice_mut().map_err(|_| contiguous())?,
+            positive: wp.as_slice_mut().map_err(|_| contiguous())?,
+            status: wst.as_slice_mut().map_err(|_| contiguous())?,
+        };
+        py.detach(|| range::solve_into(ym, &settings, vis, fb, cols))?;
+    }
+    let d = PyDict::new(py);
+    d.set_item("r1", r1)?;
+    d.set_item("r2", r2)?;
+    d.set_item("one_minus_c2", s)?;
+    d.set_item("residual", res)?;
+    d.set_item("positive", pos)?;
+    d.set_item("status", st)?;
+    Ok(d)
+}
+
+/// Visibility codes (N,) u8 of (t, state) samples; see `visibility` for the bits.
+#[pyfunction(name = "_visibility")]
+#[pyo3(signature = (system, t, states, *, earth_radius, moon_radius, sun_exclusion, sun_phase, sun_rate, outages))]
+#[allow(clippy::too_many_arguments)]
+pub fn visibility_py<'py>(
+    py: Python<'py>,
+    system: &PyCr3bp,
+    t: PyReadonlyArray1<'py, f64>,
+    states: PyReadonlyArray2<'py, f64>,
+    earth_radius: f64,
+    moon_radius: f64,
+    sun_exclusion: Option<f64>,
+    sun_phase: f64,
+    sun_rate: f64,
+    outages: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<u8>>> {
+    let sys = system.inner;
+    let settings = visibility::VisibilitySettings {
+        earth_radius,
+        moon_radius,
+        sun_exclusion,
+        sun_phase,
+        sun_rate,
+        outages: rows2(outages.as_array(), "outages")?,
+    };
+    let ts = t
+        .as_slice()
+        .map_err(|_| input_error("t must be C-contiguous"))?;
+    let xs = flat(&states, 6, "states")?;
+    let out = PyArray1::<u8>::zeros(py, ts.len(), false);
+    {
+        let mut rw = out.readwrite();
+        let o = rw
+            .as_slice_mut()
+            .map_err(|_| input_error("output array is not contiguous"))?;
+        py.detach(|| visibility::visibility_into(&sys, &settings, ts, xs, o))?;
+    }
+    Ok(out)
+}
+
+/// The first `n` 64-bit outputs of stream (seed, stream) of the generator.
+#[pyfunction(name = "_rng_u64")]
+pub fn rng_u64_py(py: Python<'_>, seed: u64, stream: u64, n: usize) -> Bound<'_, PyArray1<u64>> {
+    let mut rng = Rng::stream(seed, stream);
+    Array1::from_iter((0..n).map(|_| rng.next_u64())).into_pyarray(py)
+}
+
+/// The first `n` standard normals of stream (seed, stream).
+#[pyfunction(name = "_rng_normal")]
+pub fn rng_normal_py(py: Python<'_>, seed: u64, stream: u64, n: usize) -> Bound<'_, PyArray1<f64>> {
+    let mut rng = Rng::stream(seed, stream);
+    Array1::from_iter((0..n).map(|_| rng.normal())).into_pyarray(py)
+}
+
+/// The physical constants and defaults of the sensing core.
+#[pyfunction(name = "_sensing_constants")]
+pub fn sensing_constants_py(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("L_STAR_KM", visibility::L_STAR_KM)?;
+    d.set_item("GM_KM3_S2", visibility::GM_KM3_S2)?;
+    d.set_item("EARTH_RADIUS_KM", visibility::EARTH_RADIUS_KM)?;
+    d.set_item("MOON_RADIUS_KM", visibility::MOON_RADIUS_KM)?;
+    d.set_item("SYNODIC_MONTH_DAYS", visibility::SYNODIC_MONTH_DAYS)?;
+    d.set_item("TIME_UNIT_S", visibility::time_unit_s())?;
+    d.set_item("SUN_RATE", visibility::sun_rate())?;
+    d.set_item("ARCSEC", noise::ARCSEC)?;
+    d.set_item("DEFAULT_THRESHOLD", RangeSettings::DEFAULT_THRESHOLD)?;
+    d.set_item("EARTH_OCCULTED", visibility::EARTH_OCCULTED)?;
+    d.set_item("MOON_OCCULTED", visibility::MOON_OCCULTED)?;
+    d.set_item("EARTH_SUN", visibility::EARTH_SUN)?;
+    d.set_item("MOON_SUN", visibility::MOON_SUN)?;
+    d.set_item("OUTAGE", visibility::OUTAGE)?;
+    Ok(d)
+}
+
+/// Registers the sensing functions on the module.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(measurement_py, m)?)?;
+    m.add_function(wrap_pyfunction!(ranges_py, m)?)?;
+    m.add_function(wrap_pyfunction!(linear_form_py, m)?)?;
+    m.add_function(wrap_pyfunction!(check_noise_model_py, m)?)?;
+    m.add_function(wrap_pyfunction!(noise_sigmas_py, m)?)?;
+    m.add_function(wrap_pyfunction!(add_noise_py, m)?)?;
+    m.add_function(wrap_pyfunction!(solve_ranges_py, m)?)?;
+    m.add_function(wrap_pyfunction!(visibility_py, m)?)?;
+    m.add_function(wrap_pyfunction!(rng_u64_py, m)?)?;
+    m.add_function(wrap_pyfunction!(rng_normal_py, m)?)?;
+    m.add_function(wrap_pyfunction!(sensing_constants_py, m)?)?;
+    Ok(())
+}
