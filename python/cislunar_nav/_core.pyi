@@ -6,6 +6,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+# The stub is partial until every section is in: names without a stub are Any (PEP 484).
+def __getattr__(name: str) -> Any: ...
+
 # --- sensing ---
 # Bindings of src/sensing/ and src/random.rs, used by cislunar_nav.sensing. Arrays are float64
 # and C-contiguous; (N, 6) rows are (Earth LOS, Moon LOS) or states, (N, 2) rows are (r1, r2).

@@ -238,7 +238,7 @@ def _box(box: object) -> tuple[float, float, float, float]:
         vals = tuple(getattr(box, n) for n in names)
     else:
         try:
-            vals = tuple(box)  # type: ignore[call-overload]
+            vals = tuple(box)  # type: ignore[arg-type]
         except TypeError:
             raise InputError(
                 "box must be (r1_min, r1_max, r2_min, r2_max) or have those attributes, "
@@ -258,7 +258,7 @@ class _NoiseModel:
     def _spec(self) -> tuple[str, list[float]]:  # pragma: no cover - overridden
         raise NotImplementedError
 
-    def sigma(self, rho: ArrayLike) -> np.ndarray:
+    def weights(self, rho: ArrayLike) -> np.ndarray:
         """The weights (W₁(r₁), W₂(r₂)) in radians: the 1-σ noise per axis.
 
         Parameters
@@ -462,7 +462,7 @@ def add_noise(
                 raise InputError(f"rho has {rs.shape[0]} rows for {y.shape[0]} samples")
     else:
         raise InputError(f"data_kind must be 'states' or 'y_m', got {data_kind!r}")
-    sig = model.sigma(rs)
+    sig = model.weights(rs)
     out = _core._add_noise(
         y,
         np.ascontiguousarray(sig),
