@@ -496,7 +496,7 @@ class RangeStatus(enum.IntEnum):
     INCONSISTENT = 5
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RangeSolution:
     """Ranges recovered from line-of-sight measurements, with diagnostics per sample.
 
@@ -639,7 +639,7 @@ def _gaps(t: np.ndarray, hidden: np.ndarray) -> list[tuple[float, float]]:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Visibility:
     """Which body can be measured at each sample, and why not.
 
@@ -732,7 +732,9 @@ class Visibility:
             g = self.gaps(body)  # type: ignore[arg-type]
             lengths = np.array([b - a for a, b in g]) if g else np.zeros(0)
             total = float(lengths.sum())
-            if span > 0:
+            if self.t.size == 0:
+                frac = math.nan
+            elif span > 0:
                 frac = 1.0 - total / span
             else:
                 frac = float(

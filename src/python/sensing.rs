@@ -1,10 +1,12 @@
 //! Bindings of the sensing core (`cislunar_nav.sensing` is the Python API on top): lines of
 //! sight, the linear measurement form, noise, the range solver, visibility and the generator.
-//! Every batch is copied into owned nalgebra values first, then computed with the interpreter
-//! lock released.
+//! Batches are read in place from the NumPy buffers (the Python layer passes C-contiguous
+//! float64 arrays) and written into NumPy-allocated outputs, with the interpreter lock released
+//! during the work: at 10⁶ samples, copies through intermediate Vecs cost more than the
+//! numerics. (As with any lock-free NumPy call, another Python thread must not write the input
+//! arrays while a call runs.) Only small inputs (settings, outage windows) are copied.
 
-use nalgebra::Vector6;
-use numpy::ndarray::{Array1, Array2, Array3, ArrayView2};
+use numpy::ndarray::{Array1, ArrayView2};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
     PyUntypedArrayMethods,
@@ -31,22 +33,6 @@ fn rows2(a: ArrayView2<'_, f64>, what: &str) -> PyResult<Vec<(f64, f64)>> {
         Some(flat) => flat.chunks_exact(2).map(|r| (r[0], r[1])).collect(),
         None => a.outer_iter().map(|r| (r[0], r[1])).collect(),
     })
-}
-
-/// An (N, 6) array, one vector per row (built flat, row-major, then handed over without copy).
-fn out6<'py>(py: Python<'py>, v: &[Vector6<f64>]) -> Bound<'py, PyArray2<f64>> {
-    let mut flat = Vec::with_capacity(6 * v.len());
-    for r in v {
-        flat.extend_from_slice(r.as_slice());
-    }
-    Array2::from_shape_vec((v.len(), 6), flat)
-        .expect("6 values per row")
-        .into_pyarray(py)
-}
-
-fn out2<'py>(py: Python<'py>, v: &[(f64, f64)]) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_fn((v.len(), 2), |(i, j)| if j == 0 { v[i].0 } else { v[i].1 })
-        .into_pyarray(py)
 }
 
 /// The row-major buffer of a C-contiguous (N, `width`) array.
@@ -113,16 +99,36 @@ pub fn linear_form_py<'py>(
     rho: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<LinearForm<'py>> {
     let sys = system.inner;
-    let rs = rows2(rho.as_array(), "rho")?;
-    let mut cs = Vec::with_capacity(rs.len());
-    let mut ds = Vec::with_capacity(rs.len());
-    for (i, &(r1, r2)) in rs.iter().enumerate() {
-        let (c, d) = core::linear_form(&sys, r1, r2).map_err(|e| core::at_index("rho", i, e))?;
-        cs.push(c);
-        ds.push(d);
+    let rs = flat(&rho, 2, "rho")?;
+    let n = rs.len() / 2;
+    let c = PyArray3::<f64>::zeros(py, [n, 6, 6], false);
+    let d = PyArray2::<f64>::zeros(py, [n, 6], false);
+    {
+        let (mut wc, mut wd) = (c.readwrite(), d.readwrite());
+        let contiguous = || input_error("output array is not contiguous");
+        let oc = wc.as_slice_mut().map_err(|_| contiguous())?;
+        let od = wd.as_slice_mut().map_err(|_| contiguous())?;
+        py.detach(|| -> crate::error::Result<()> {
+            for (i, ((r, cm), dv)) in rs
+                .chunks_exact(2)
+                .zip(oc.chunks_exact_mut(36))
+                .zip(od.chunks_exact_mut(6))
+                .enumerate()
+            {
+                let (cy, dy) =
+                    core::linear_form(&sys, r[0], r[1]).map_err(|e| core::at_index("rho", i, e))?;
+                // Row-major for NumPy; nalgebra is column-major.
+                for row in 0..6 {
+                    for col in 0..6 {
+                        cm[6 * row + col] = cy[(row, col)];
+                    }
+                }
+                dv.copy_from_slice(dy.as_slice());
+            }
+            Ok(())
+        })?;
     }
-    let c = Array3::from_shape_fn((cs.len(), 6, 6), |(k, i, j)| cs[k][(i, j)]).into_pyarray(py);
-    Ok((c, out6(py, &ds)))
+    Ok((c, d))
 }
 
 fn parse_model(kind: &str, p: &[f64]) -> PyResult<NoiseModel> {
@@ -169,16 +175,25 @@ pub fn noise_sigmas_py<'py>(
     rho: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let model = parse_model(kind, &params)?;
-    let rs = rows2(rho.as_array(), "rho")?;
-    let mut out = Vec::with_capacity(rs.len());
-    for (i, &(r1, r2)) in rs.iter().enumerate() {
-        out.push(
-            model
-                .sigmas(r1, r2)
-                .map_err(|e| core::at_index("rho", i, e))?,
-        );
+    let rs = flat(&rho, 2, "rho")?;
+    let out = PyArray2::<f64>::zeros(py, [rs.len() / 2, 2], false);
+    {
+        let mut rw = out.readwrite();
+        let o = rw
+            .as_slice_mut()
+            .map_err(|_| input_error("output array is not contiguous"))?;
+        py.detach(|| -> crate::error::Result<()> {
+            for (i, (r, w)) in rs.chunks_exact(2).zip(o.chunks_exact_mut(2)).enumerate() {
+                let (w1, w2) = model
+                    .sigmas(r[0], r[1])
+                    .map_err(|e| core::at_index("rho", i, e))?;
+                w[0] = w1;
+                w[1] = w2;
+            }
+            Ok(())
+        })?;
     }
-    Ok(out2(py, &out))
+    Ok(out)
 }
 
 /// Noisy measurements: `y_m` (N, 6) with weights `sigmas` (N, 2), from stream (seed, stream).
