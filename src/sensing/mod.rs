@@ -11,6 +11,8 @@
 //! Batch functions validate every sample first (sequentially, so the first bad index is the
 //! one reported) and then compute in parallel with rayon; each sample is independent, so the
 //! results do not depend on the thread count. Per-sample work uses nalgebra's static types only.
+//! Each batch function has a `*_into` twin on row-major `&[f64]` buffers (NumPy's layout) that
+//! writes into a caller-owned output: the bindings use those to avoid intermediate copies.
 
 pub mod noise;
 pub mod range;

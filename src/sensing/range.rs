@@ -356,6 +356,40 @@ mod tests {
     }
 
     #[test]
+    fn results_do_not_depend_on_the_thread_count() {
+        let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
+        let mut rng = Rng::new(21);
+        let xs: Vec<Vector6<f64>> = (0..20_000)
+            .map(|_| {
+                Vector6::from_fn(|i, _| {
+                    if i < 3 {
+                        1.5 * (2.0 * rng.uniform() - 1.0)
+                    } else {
+                        0.0
+                    }
+                })
+            })
+            .collect();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let ym = crate::sensing::measurements(&sys, &xs).unwrap();
+                solve_batch(&ym, &RangeSettings::default(), None, None).unwrap()
+            })
+        };
+        let one = run(1);
+        let four = run(4);
+        assert!(one.iter().zip(&four).all(|(a, b)| {
+            a.status == b.status
+                && a.r1.to_bits() == b.r1.to_bits()
+                && a.r2.to_bits() == b.r2.to_bits()
+        }));
+    }
+
+    #[test]
     fn collinear_geometry_is_flagged_and_falls_back() {
         let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
         // Beyond the Moon, 1e-4 DU off the x-axis: 1 − c² ~ 1e-7.
