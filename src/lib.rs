@@ -1,7 +1,9 @@
 //! cislunar_nav core: the numerical parts of bearing-only cislunar navigation, free of Python.
 //!
 //! Modules follow the data flow of the paper ("Robust Cislunar Navigation via LFT-Based H∞
-//! Filtering with Bearing-Only Measurements"): CR3BP dynamics, integration, periodic orbits and the range envelope.
+//! Filtering with Bearing-Only Measurements"): CR3BP dynamics, integration, periodic orbits and
+//! the range envelope, sensing (with the seeded random numbers in `random`), the LPV model, the
+//! LMI layer and the H∞ synthesis.
 //! The pyo3 bindings sit in `python/` behind the `python` feature.
 
 // Link the system OpenBLAS that Clarabel's SDP support needs.
@@ -13,6 +15,8 @@ pub mod integration;
 pub mod lmi;
 pub mod model;
 pub mod orbits;
+pub mod random;
+pub mod sensing;
 pub mod synthesis;
 
 #[cfg(feature = "python")]

@@ -5,7 +5,7 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 "Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
 """
 
-from . import events, orbits
+from . import events, orbits, sensing
 from ._core import ConvergenceError, Cr3bp, InputError, IntegrationError, SolverError
 from ._core import __version__ as __version__
 from .integration import PropagationResult, propagate, propagate_batch
@@ -23,4 +23,5 @@ __all__ = [
     "orbits",
     "propagate",
     "propagate_batch",
+    "sensing",
 ]

@@ -6,6 +6,7 @@ mod dynamics;
 mod errors;
 mod integration;
 mod orbits;
+mod sensing;
 
 use pyo3::prelude::*;
 
@@ -19,6 +20,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<orbits::PyHaloFamily>()?;
     m.add_function(wrap_pyfunction!(orbits::correct_periodic_py, m)?)?;
     m.add_function(wrap_pyfunction!(orbits::range_extremes_py, m)?)?;
+    sensing::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
