@@ -9,42 +9,47 @@
 use nalgebra::{Matrix3x6, Matrix6, SMatrix, Vector6};
 
 use crate::error::{ensure, Result};
+use crate::sensing::noise::NoiseModel;
 
 /// 6×9 input matrices (B_w, D_w).
 pub type Matrix6x9 = SMatrix<f64, 6, 9>;
 
-/// The box of ranges (r₁, r₂) over which a design holds (the paper's Table I).
+/// The box of ranges ρ = (r₁, r₂) over which a design holds (the paper's Table I). The
+/// range-linear noise weights of `sensing` are defined across it too.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeBox {
-    /// Smallest Earth range.
+    /// Smallest r₁.
     pub r1_min: f64,
-    /// Largest Earth range.
+    /// Largest r₁.
     pub r1_max: f64,
-    /// Smallest Moon range.
+    /// Smallest r₂.
     pub r2_min: f64,
-    /// Largest Moon range.
+    /// Largest r₂.
     pub r2_max: f64,
 }
 
 impl RangeBox {
-    /// A checked box: finite, positive, min < max.
+    /// The paper's Table I.
+    pub const PAPER: RangeBox = RangeBox {
+        r1_min: 0.9495,
+        r1_max: 1.1112,
+        r2_min: 0.0111,
+        r2_max: 0.2010,
+    };
+
+    /// A checked box: finite, positive (the model has 1/r), min < max for each range.
     pub fn new(r1_min: f64, r1_max: f64, r2_min: f64, r2_max: f64) -> Result<Self> {
-        for (name, v) in [
-            ("r1_min", r1_min),
-            ("r1_max", r1_max),
-            ("r2_min", r2_min),
-            ("r2_max", r2_max),
-        ] {
-            ensure(v.is_finite() && v > 0.0, || {
-                format!("{name} must be positive and finite, got {v}")
+        for (name, lo, hi) in [("r1", r1_min, r1_max), ("r2", r2_min, r2_max)] {
+            ensure(lo.is_finite() && hi.is_finite(), || {
+                format!("parameter box bounds of {name} must be finite, got [{lo}, {hi}]")
+            })?;
+            ensure(lo > 0.0, || {
+                format!("parameter box: {name}_min must be positive, got {lo}")
+            })?;
+            ensure(lo < hi, || {
+                format!("parameter box: {name}_min must be < {name}_max, got [{lo}, {hi}]")
             })?;
         }
-        ensure(r1_min < r1_max, || {
-            format!("r1_min ({r1_min}) must be below r1_max ({r1_max})")
-        })?;
-        ensure(r2_min < r2_max, || {
-            format!("r2_min ({r2_min}) must be below r2_max ({r2_max})")
-        })?;
         Ok(Self {
             r1_min,
             r1_max,
@@ -53,116 +58,9 @@ impl RangeBox {
         })
     }
 
-    /// The paper's Table I.
-    pub fn paper() -> Self {
-        Self {
-            r1_min: 0.9495,
-            r1_max: 1.1112,
-            r2_min: 0.0111,
-            r2_max: 0.2010,
-        }
-    }
-
     /// Whether (r₁, r₂) lies in the box.
     pub fn contains(&self, r1: f64, r2: f64) -> bool {
         (self.r1_min..=self.r1_max).contains(&r1) && (self.r2_min..=self.r2_max).contains(&r2)
-    }
-}
-
-/// A measurement channel's noise weight W_k(r_k), in radians (1-σ per component).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ChannelWeight {
-    /// W = σ whatever the range.
-    Constant {
-        /// The weight.
-        sigma: f64,
-    },
-    /// Paper eq. `sensor-noises`: W rises linearly from η_min at r_min to η_max at r_max.
-    RangeLinear {
-        /// Weight at r_min.
-        eta_min: f64,
-        /// Weight at r_max.
-        eta_max: f64,
-        /// Range where W = η_min.
-        r_min: f64,
-        /// Range where W = η_max.
-        r_max: f64,
-    },
-    /// Paper eq. `noise_model`: W = √α · r.
-    Proportional {
-        /// √α.
-        sqrt_alpha: f64,
-    },
-}
-
-impl ChannelWeight {
-    /// Checks the parameters.
-    pub fn validate(&self) -> Result<()> {
-        match *self {
-            ChannelWeight::Constant { sigma } => ensure(sigma.is_finite() && sigma >= 0.0, || {
-                format!("sigma must be finite and >= 0, got {sigma}")
-            }),
-            ChannelWeight::RangeLinear {
-                eta_min,
-                eta_max,
-                r_min,
-                r_max,
-            } => {
-                ensure(eta_min.is_finite() && eta_min >= 0.0, || {
-                    format!("eta_min must be finite and >= 0, got {eta_min}")
-                })?;
-                ensure(eta_max.is_finite() && eta_max >= eta_min, || {
-                    format!("eta_min ({eta_min}) must not exceed eta_max ({eta_max})")
-                })?;
-                ensure(
-                    r_min.is_finite() && r_max.is_finite() && r_min < r_max,
-                    || {
-                        format!("the weight's range interval needs r_min < r_max, got [{r_min}, {r_max}]")
-                    },
-                )
-            }
-            ChannelWeight::Proportional { sqrt_alpha } => {
-                ensure(sqrt_alpha.is_finite() && sqrt_alpha >= 0.0, || {
-                    format!("sqrt_alpha must be finite and >= 0, got {sqrt_alpha}")
-                })
-            }
-        }
-    }
-
-    /// W(r).
-    #[inline]
-    pub fn eval(&self, r: f64) -> f64 {
-        match *self {
-            ChannelWeight::Constant { sigma } => sigma,
-            ChannelWeight::RangeLinear {
-                eta_min,
-                eta_max,
-                r_min,
-                r_max,
-            } => eta_min + (r - r_min) / (r_max - r_min) * (eta_max - eta_min),
-            ChannelWeight::Proportional { sqrt_alpha } => sqrt_alpha * r,
-        }
-    }
-
-    /// The same weight multiplied by a factor (for unit or sample-interval conversions).
-    pub fn scaled(&self, k: f64) -> Self {
-        match *self {
-            ChannelWeight::Constant { sigma } => ChannelWeight::Constant { sigma: sigma * k },
-            ChannelWeight::RangeLinear {
-                eta_min,
-                eta_max,
-                r_min,
-                r_max,
-            } => ChannelWeight::RangeLinear {
-                eta_min: eta_min * k,
-                eta_max: eta_max * k,
-                r_min,
-                r_max,
-            },
-            ChannelWeight::Proportional { sqrt_alpha } => ChannelWeight::Proportional {
-                sqrt_alpha: sqrt_alpha * k,
-            },
-        }
     }
 }
 
@@ -189,36 +87,47 @@ impl Theta {
 }
 
 /// The LPV model: the CR3BP mass ratio, the process-noise weight on the acceleration channel
-/// and the two measurement channels' weights.
+/// and the measurement channels' weights W₁(r₁), W₂(r₂) (a `sensing` noise model).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LpvModel {
     /// Mass ratio μ.
     pub mu: f64,
     /// Weight of the process disturbance d on the accelerations (the paper: 1).
     pub process_weight: f64,
-    /// Earth channel weight W₁(r₁).
-    pub w1: ChannelWeight,
-    /// Moon channel weight W₂(r₂).
-    pub w2: ChannelWeight,
+    /// The measurement weights.
+    pub noise: NoiseModel,
 }
 
 impl LpvModel {
     /// A checked model.
-    pub fn new(mu: f64, process_weight: f64, w1: ChannelWeight, w2: ChannelWeight) -> Result<Self> {
+    pub fn new(mu: f64, process_weight: f64, noise: NoiseModel) -> Result<Self> {
         ensure(mu.is_finite() && mu > 0.0 && mu <= 0.5, || {
             format!("mu must lie in (0, 0.5], got {mu}")
         })?;
         ensure(process_weight.is_finite() && process_weight >= 0.0, || {
             format!("process_weight must be finite and >= 0, got {process_weight}")
         })?;
-        w1.validate()?;
-        w2.validate()?;
         Ok(Self {
             mu,
             process_weight,
-            w1,
-            w2,
+            noise,
         })
+    }
+
+    /// The paper's model: μ = 0.01215, a unit process channel and the range-linear weights of
+    /// eq. `sensor-noises` from 50″ to 500″ across Table I.
+    pub fn paper() -> Self {
+        let arc = crate::sensing::noise::ARCSEC;
+        Self {
+            mu: crate::dynamics::MU_EARTH_MOON,
+            process_weight: 1.0,
+            noise: NoiseModel::RangeLinear {
+                eta_min: 50.0 * arc,
+                eta_max: 500.0 * arc,
+                bounds: RangeBox::PAPER,
+                clamp: true,
+            },
+        }
     }
 
     /// The parameter vector at ranges (r₁, r₂).
@@ -229,8 +138,8 @@ impl LpvModel {
             s: (1.0 - mu) / (r1 * r1 * r1) + mu / (r2 * r2 * r2),
             u1: 1.0 / r1,
             u2: 1.0 / r2,
-            w1: self.w1.eval(r1),
-            w2: self.w2.eval(r2),
+            w1: self.noise.weight(true, r1),
+            w2: self.noise.weight(false, r2),
         }
     }
 
@@ -311,15 +220,7 @@ mod tests {
     use crate::dynamics::Cr3bp;
 
     fn paper_model() -> LpvModel {
-        let arc = std::f64::consts::PI / 648_000.0;
-        let b = RangeBox::paper();
-        let w = |lo, hi| ChannelWeight::RangeLinear {
-            eta_min: 50.0 * arc,
-            eta_max: 500.0 * arc,
-            r_min: lo,
-            r_max: hi,
-        };
-        LpvModel::new(0.01215, 1.0, w(b.r1_min, b.r1_max), w(b.r2_min, b.r2_max)).unwrap()
+        LpvModel::paper()
     }
 
     /// A(ρ)x + b(ρ) is the CR3BP vector field and C_y(ρ)x + d(ρ) the LOS vectors when ρ is the
@@ -343,22 +244,10 @@ mod tests {
     }
 
     #[test]
-    fn weights_and_box_are_checked() {
+    fn box_is_checked() {
         assert!(RangeBox::new(1.0, 0.9, 0.1, 0.2).is_err());
         assert!(RangeBox::new(0.9, 1.0, -0.1, 0.2).is_err());
-        let bad = ChannelWeight::RangeLinear {
-            eta_min: 2.0,
-            eta_max: 1.0,
-            r_min: 0.1,
-            r_max: 0.2,
-        };
-        assert!(bad.validate().is_err());
-        let w = ChannelWeight::RangeLinear {
-            eta_min: 1.0,
-            eta_max: 3.0,
-            r_min: 1.0,
-            r_max: 2.0,
-        };
-        assert_eq!(w.eval(1.5), 2.0);
+        assert!(RangeBox::new(0.9, 1.0, 0.0, 0.2).is_err());
+        assert!(RangeBox::PAPER.contains(1.0, 0.1));
     }
 }

@@ -155,7 +155,7 @@ fn segment_corners(
     segments: usize,
     geometric: bool,
     s_coef: f64,
-    w: &crate::model::ChannelWeight,
+    w: impl Fn(f64) -> f64,
 ) -> Vec<[f64; 3]> {
     let mut pts = Vec::with_capacity(segments + 1);
     for i in 0..=segments {
@@ -174,7 +174,7 @@ fn segment_corners(
         // its endpoint values: the curve on the segment lies in this box.
         for &u in &[1.0 / a, 1.0 / b] {
             for &s in &[s_coef / (a * a * a), s_coef / (b * b * b)] {
-                for &wv in &[w.eval(a), w.eval(b)] {
+                for &wv in &[w(a), w(b)] {
                     let c = [u, s, wv];
                     if !out.contains(&c) {
                         out.push(c);
@@ -205,8 +205,10 @@ pub fn vertices(model: &LpvModel, bx: &RangeBox, polytope: Polytope) -> Result<V
             (r1, r2, true)
         }
     };
-    let c1 = segment_corners(bx.r1_min, bx.r1_max, n1, false, 1.0 - mu, &model.w1);
-    let c2 = segment_corners(bx.r2_min, bx.r2_max, n2, geo, mu, &model.w2);
+    let w1 = |r: f64| model.noise.weight(true, r);
+    let w2 = |r: f64| model.noise.weight(false, r);
+    let c1 = segment_corners(bx.r1_min, bx.r1_max, n1, false, 1.0 - mu, w1);
+    let c2 = segment_corners(bx.r2_min, bx.r2_max, n2, geo, mu, w2);
     let mut out: Vec<Theta> = Vec::with_capacity(c1.len() * c2.len());
     for a in &c1 {
         for b in &c2 {
@@ -226,8 +228,8 @@ pub fn vertices(model: &LpvModel, bx: &RangeBox, polytope: Polytope) -> Result<V
         // The plain box: every combination of component extremes (a superset of the pairs).
         let s_lo = model.theta(bx.r1_max, bx.r2_max).s;
         let s_hi = model.theta(bx.r1_min, bx.r2_min).s;
-        let w1 = [model.w1.eval(bx.r1_min), model.w1.eval(bx.r1_max)];
-        let w2 = [model.w2.eval(bx.r2_min), model.w2.eval(bx.r2_max)];
+        let w1 = [w1(bx.r1_min), w1(bx.r1_max)];
+        let w2 = [w2(bx.r2_min), w2(bx.r2_max)];
         out.clear();
         for s in [s_lo, s_hi] {
             for u1 in [1.0 / bx.r1_max, 1.0 / bx.r1_min] {
@@ -392,24 +394,15 @@ pub fn synthesize(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::ChannelWeight;
 
     fn paper_model() -> LpvModel {
-        let arc = std::f64::consts::PI / 648_000.0;
-        let b = RangeBox::paper();
-        let w = |lo, hi| ChannelWeight::RangeLinear {
-            eta_min: 50.0 * arc,
-            eta_max: 500.0 * arc,
-            r_min: lo,
-            r_max: hi,
-        };
-        LpvModel::new(0.01215, 1.0, w(b.r1_min, b.r1_max), w(b.r2_min, b.r2_max)).unwrap()
+        LpvModel::paper()
     }
 
     #[test]
     fn paper_design_is_certified() {
         let m = paper_model();
-        let bx = RangeBox::paper();
+        let bx = RangeBox::PAPER;
         let d = synthesize(&m, &bx, &SynthesisOptions::default()).unwrap();
         assert_eq!(d.vertices.len(), 32);
         assert!(d.gamma > 0.0 && d.gamma < 1.0, "{}", d.gamma);
@@ -417,56 +410,5 @@ mod tests {
             "gamma {} iters {} time {}",
             d.gamma, d.iterations, d.solve_time
         );
-    }
-}
-
-#[cfg(test)]
-mod explore {
-    use super::*;
-    use crate::model::ChannelWeight;
-
-    #[test]
-    #[ignore]
-    fn variants() {
-        let arc = std::f64::consts::PI / 648_000.0;
-        let b = RangeBox::paper();
-        let w = |lo, hi| ChannelWeight::RangeLinear {
-            eta_min: 50.0 * arc,
-            eta_max: 500.0 * arc,
-            r_min: lo,
-            r_max: hi,
-        };
-        let m = LpvModel::new(0.01215, 1.0, w(b.r1_min, b.r1_max), w(b.r2_min, b.r2_max)).unwrap();
-        for (scale, eps, disk, poly) in [
-            (true, 1e-7, None, Polytope::Box),
-            (true, 0.0, None, Polytope::Box),
-            (true, 1e-7, Some(1e6), Polytope::Box),
-            (true, 1e-7, Some(1e4), Polytope::Box),
-            (true, 1e-7, None, Polytope::Segments { r1: 1, r2: 2 }),
-            (true, 1e-7, None, Polytope::Segments { r1: 1, r2: 4 }),
-            (true, 1e-7, None, Polytope::Segments { r1: 2, r2: 4 }),
-            (true, 1e-7, Some(1e4), Polytope::Segments { r1: 1, r2: 4 }),
-        ] {
-            let o = SynthesisOptions {
-                scale_states: scale,
-                epsilon: eps,
-                disk_radius: disk,
-                polytope: poly,
-                ..Default::default()
-            };
-            match synthesize(&m, &b, &o) {
-                Ok(d) => {
-                    let th = m.theta(b.r1_min, b.r2_min);
-                    let acl = m.a(&th) + d.l * m.c_y(&th);
-                    let ev = acl.complex_eigenvalues();
-                    let fastest = ev.iter().map(|z| z.norm()).fold(0.0, f64::max);
-                    let slowest = ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-                    let pe = d.p.symmetric_eigenvalues();
-                    eprintln!("   P eig min {:.3e} max {:.3e}", pe.min(), pe.max());
-                    eprintln!("scale {scale} eps {eps} disk {disk:?} {poly:?}: gamma {:.6e} iters {} t {:.3} status {} |L| {:.3e} fastest {:.3e} slowest re {:.3e} nv {}", d.gamma, d.iterations, d.solve_time, d.status, d.l.norm(), fastest, slowest, d.vertices.len());
-                }
-                Err(e) => eprintln!("scale {scale} eps {eps} disk {disk:?}: {e}"),
-            }
-        }
     }
 }

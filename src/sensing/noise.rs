@@ -40,54 +40,11 @@ use nalgebra::{Vector3, Vector6};
 use rayon::prelude::*;
 
 use crate::error::{ensure, Result};
+pub use crate::model::RangeBox;
 use crate::random::Rng;
 
 /// One arcsecond in radians, π/648 000.
 pub const ARCSEC: f64 = std::f64::consts::PI / 648_000.0;
-
-/// Bounds on ρ = (r₁, r₂), the paper's parameter box (Table I).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RangeBox {
-    /// Smallest r₁.
-    pub r1_min: f64,
-    /// Largest r₁.
-    pub r1_max: f64,
-    /// Smallest r₂.
-    pub r2_min: f64,
-    /// Largest r₂.
-    pub r2_max: f64,
-}
-
-impl RangeBox {
-    /// The paper's Table I.
-    pub const PAPER: RangeBox = RangeBox {
-        r1_min: 0.9495,
-        r1_max: 1.1112,
-        r2_min: 0.0111,
-        r2_max: 0.2010,
-    };
-
-    /// A checked box: finite, non-negative, min < max for each range.
-    pub fn new(r1_min: f64, r1_max: f64, r2_min: f64, r2_max: f64) -> Result<Self> {
-        for (name, lo, hi) in [("r1", r1_min, r1_max), ("r2", r2_min, r2_max)] {
-            ensure(lo.is_finite() && hi.is_finite(), || {
-                format!("parameter box bounds of {name} must be finite, got [{lo}, {hi}]")
-            })?;
-            ensure(lo >= 0.0, || {
-                format!("parameter box: {name}_min must be non-negative, got {lo}")
-            })?;
-            ensure(lo < hi, || {
-                format!("parameter box: {name}_min must be < {name}_max, got [{lo}, {hi}]")
-            })?;
-        }
-        Ok(Self {
-            r1_min,
-            r1_max,
-            r2_min,
-            r2_max,
-        })
-    }
-}
 
 /// How the noise weight depends on the range.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -156,9 +113,10 @@ impl NoiseModel {
         Ok(Self::Constant { sigma1, sigma2 })
     }
 
-    /// The weights (W₁(r₁), W₂(r₂)) in radians: the 1-σ noise per axis.
-    pub fn sigmas(&self, r1: f64, r2: f64) -> Result<(f64, f64)> {
-        super::check_rho(r1, r2)?;
+    /// The weight of one channel (Earth: `earth = true`, with r = r₁; Moon with r = r₂), in
+    /// radians, unchecked: may be negative far outside the box when not clamped.
+    #[inline]
+    pub fn weight(&self, earth: bool, r: f64) -> f64 {
         match *self {
             NoiseModel::RangeLinear {
                 eta_min,
@@ -166,29 +124,68 @@ impl NoiseModel {
                 bounds,
                 clamp,
             } => {
-                let w = |r: f64, lo: f64, hi: f64| {
-                    let w = eta_min + (r - lo) / (hi - lo) * (eta_max - eta_min);
-                    if clamp {
-                        w.clamp(eta_min, eta_max)
-                    } else {
-                        w
-                    }
+                let (lo, hi) = if earth {
+                    (bounds.r1_min, bounds.r1_max)
+                } else {
+                    (bounds.r2_min, bounds.r2_max)
                 };
-                let w1 = w(r1, bounds.r1_min, bounds.r1_max);
-                let w2 = w(r2, bounds.r2_min, bounds.r2_max);
-                ensure(w1 >= 0.0 && w2 >= 0.0, || {
-                    format!(
-                        "range-linear noise weight is negative at (r1, r2) = ({r1}, {r2}), far outside the \
-                         parameter box; use clamp=True or a wider box"
-                    )
-                })?;
-                Ok((w1, w2))
+                let w = eta_min + (r - lo) / (hi - lo) * (eta_max - eta_min);
+                if clamp {
+                    w.clamp(eta_min, eta_max)
+                } else {
+                    w
+                }
             }
             NoiseModel::SqrtAlpha { alpha1, alpha2 } => {
-                Ok((alpha1.sqrt() * r1, alpha2.sqrt() * r2))
+                (if earth { alpha1 } else { alpha2 }).sqrt() * r
             }
-            NoiseModel::Constant { sigma1, sigma2 } => Ok((sigma1, sigma2)),
+            NoiseModel::Constant { sigma1, sigma2 } => {
+                if earth {
+                    sigma1
+                } else {
+                    sigma2
+                }
+            }
         }
+    }
+
+    /// The same model with every weight multiplied by k ≥ 0 (a change of units, or per-sample
+    /// σ to a continuous-time intensity).
+    pub fn scaled(&self, k: f64) -> Self {
+        match *self {
+            NoiseModel::RangeLinear {
+                eta_min,
+                eta_max,
+                bounds,
+                clamp,
+            } => NoiseModel::RangeLinear {
+                eta_min: eta_min * k,
+                eta_max: eta_max * k,
+                bounds,
+                clamp,
+            },
+            NoiseModel::SqrtAlpha { alpha1, alpha2 } => NoiseModel::SqrtAlpha {
+                alpha1: alpha1 * k * k,
+                alpha2: alpha2 * k * k,
+            },
+            NoiseModel::Constant { sigma1, sigma2 } => NoiseModel::Constant {
+                sigma1: sigma1 * k,
+                sigma2: sigma2 * k,
+            },
+        }
+    }
+
+    /// The weights (W₁(r₁), W₂(r₂)) in radians: the 1-σ noise per axis.
+    pub fn sigmas(&self, r1: f64, r2: f64) -> Result<(f64, f64)> {
+        super::check_rho(r1, r2)?;
+        let (w1, w2) = (self.weight(true, r1), self.weight(false, r2));
+        ensure(w1 >= 0.0 && w2 >= 0.0, || {
+            format!(
+                "range-linear noise weight is negative at (r1, r2) = ({r1}, {r2}), far outside the \
+                 parameter box; use clamp=True or a wider box"
+            )
+        })?;
+        Ok((w1, w2))
     }
 }
 
