@@ -259,63 +259,147 @@ fn dm<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> DMatr
     DMatrix::from_iterator(R, C, m.iter().copied())
 }
 
+/// The synthesis problem in the balanced units it is solved in: for each vertex, the scaled
+/// Ā = T⁻¹AT/ω, C̄ = C T/η, D̄_w = D_w/η, and the common B̄_w = T⁻¹B_w/ω, C̄_z = C_z T/p,
+/// with the pole-region data in scaled time. The cross-checks pose exactly these LMIs in cvxpy.
+#[derive(Debug, Clone)]
+pub struct ScaledProblem {
+    /// θ at the vertices.
+    pub vertices: Vec<Theta>,
+    /// The units.
+    pub scaling: Scaling,
+    /// Ā per vertex.
+    pub a: Vec<DMatrix<f64>>,
+    /// C̄ per vertex.
+    pub c: Vec<DMatrix<f64>>,
+    /// D̄_w per vertex.
+    pub d_w: Vec<DMatrix<f64>>,
+    /// B̄_w.
+    pub b_w: DMatrix<f64>,
+    /// C̄_z.
+    pub c_z: DMatrix<f64>,
+    /// α/ω.
+    pub decay_rate: Option<f64>,
+    /// R/ω.
+    pub disk_radius: Option<f64>,
+    /// κ̄ = κ η / (ω max T): ‖Ȳ‖ ≤ κ̄ with P̄ ≽ I gives ‖L‖ ≤ κ.
+    pub gain_bound: Option<f64>,
+    /// LMI margin ε.
+    pub epsilon: f64,
+}
+
+impl ScaledProblem {
+    /// Checks the options and builds the scaled data.
+    pub fn new(model: &LpvModel, bx: &RangeBox, opts: &SynthesisOptions) -> Result<Self> {
+        for (name, v) in [
+            ("decay_rate", opts.decay_rate),
+            ("disk_radius", opts.disk_radius),
+            ("gain_bound", opts.gain_bound),
+        ] {
+            if let Some(v) = v {
+                ensure(v.is_finite() && v > 0.0, || {
+                    format!("{name} must be positive and finite, got {v}")
+                })?;
+            }
+        }
+        ensure(opts.epsilon.is_finite() && opts.epsilon >= 0.0, || {
+            format!("epsilon must be finite and >= 0, got {}", opts.epsilon)
+        })?;
+        let vertices = vertices(model, bx, opts.polytope)?;
+        let sc = Scaling::new(&vertices, opts.scale_states);
+        let t = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&sc.t));
+        let t_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+            6,
+            sc.t.iter().map(|v| 1.0 / v),
+        ));
+        let a = vertices
+            .iter()
+            .map(|th| &t_inv * dm(&model.a(th)) * &t / sc.omega)
+            .collect();
+        let c = vertices
+            .iter()
+            .map(|th| dm(&model.c_y(th)) * &t / sc.eta)
+            .collect();
+        let d_w = vertices
+            .iter()
+            .map(|th| dm(&model.d_w(th)) / sc.eta)
+            .collect();
+        let t_max = sc.t.iter().copied().fold(0.0, f64::max);
+        Ok(Self {
+            b_w: &t_inv * dm(&model.b_w()) / sc.omega,
+            c_z: dm(&model.c_z()) * &t / sc.p,
+            decay_rate: opts.decay_rate.map(|v| v / sc.omega),
+            disk_radius: opts.disk_radius.map(|v| v / sc.omega),
+            gain_bound: opts.gain_bound.map(|k| k * sc.eta / (sc.omega * t_max)),
+            epsilon: opts.epsilon,
+            vertices,
+            scaling: sc,
+            a,
+            c,
+            d_w,
+        })
+    }
+
+    /// Maps a scaled solution (P̄, Ȳ, γ̄) back to the original coordinates (module notes):
+    /// L = ω T P̄⁻¹Ȳ / η, P = (p/ω) T⁻ᵀ P̄ T⁻¹, γ = p γ̄.
+    pub fn unscale(
+        &self,
+        p_bar: &DMatrix<f64>,
+        y_bar: &DMatrix<f64>,
+        gamma_bar: f64,
+    ) -> Result<(Matrix6<f64>, Matrix6<f64>, f64)> {
+        let sc = &self.scaling;
+        let l_bar = p_bar
+            .clone()
+            .lu()
+            .solve(y_bar)
+            .ok_or_else(|| CoreError::Synthesis("P is singular at the solution".to_string()))?;
+        let t = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&sc.t));
+        let t_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+            6,
+            sc.t.iter().map(|v| 1.0 / v),
+        ));
+        let l = &t * l_bar * (sc.omega / sc.eta);
+        let p = t_inv.transpose() * p_bar * &t_inv * (sc.p / sc.omega);
+        Ok((
+            Matrix6::from_iterator(l.iter().copied()),
+            Matrix6::from_iterator(p.iter().copied()),
+            gamma_bar * sc.p,
+        ))
+    }
+}
+
 /// Solves the LMIs of the module notes and returns the design.
 pub fn synthesize(
     model: &LpvModel,
     bx: &RangeBox,
     opts: &SynthesisOptions,
 ) -> Result<ObserverDesign> {
-    for (name, v) in [
-        ("decay_rate", opts.decay_rate),
-        ("disk_radius", opts.disk_radius),
-        ("gain_bound", opts.gain_bound),
-    ] {
-        if let Some(v) = v {
-            ensure(v.is_finite() && v > 0.0, || {
-                format!("{name} must be positive and finite, got {v}")
-            })?;
-        }
-    }
-    ensure(opts.epsilon.is_finite() && opts.epsilon >= 0.0, || {
-        format!("epsilon must be finite and >= 0, got {}", opts.epsilon)
-    })?;
-    let verts = vertices(model, bx, opts.polytope)?;
-    let sc = Scaling::new(&verts, opts.scale_states);
-    let t = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&sc.t));
-    let t_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
-        6,
-        sc.t.iter().map(|v| 1.0 / v),
-    ));
-    let (omega, eta, p_len) = (sc.omega, sc.eta, sc.p);
-
+    let sp = ScaledProblem::new(model, bx, opts)?;
     let mut pb = LmiProblem::new();
     let p = pb.symmetric(6);
     let y = pb.full(6, 6);
     let gamma = pb.scalar();
     let eye6 = DMatrix::<f64>::identity(6, 6);
-    let cz = dm(&model.c_z()) * &t / p_len;
-    let bw = &t_inv * dm(&model.b_w()) / omega;
-    let eps = opts.epsilon;
+    let eps = sp.epsilon;
 
     // P ≻ 0 (P ≽ I when the gain is bounded).
     let mut pos = BlockExpr::new(&[6]);
     pos.symmetric_var(0, p, 1.0)?;
-    if opts.gain_bound.is_some() {
+    if sp.gain_bound.is_some() {
         pos.constant(0, 0, &(-&eye6))?;
     }
     pb.constrain("P > 0", pos, Sense::PositiveDefinite, eps)?;
 
-    for (k, th) in verts.iter().enumerate() {
-        let a = &t_inv * dm(&model.a(th)) * &t / omega;
-        let c = dm(&model.c_y(th)) * &t / eta;
-        let dw = dm(&model.d_w(th)) / eta;
+    for k in 0..sp.vertices.len() {
+        let (a, c, dw) = (&sp.a[k], &sp.c[k], &sp.d_w[k]);
         // Bounded real lemma, blocks (e: 6, w: 9, z: 3).
         let mut brl = BlockExpr::new(&[6, 9, 3]);
-        brl.product(0, 0, &eye6, p, &a)?; // He(P A)
-        brl.product(0, 0, &eye6, y, &c)?; // He(Y C)
-        brl.product(0, 1, &eye6, p, &bw)?; // P B_w
-        brl.product(0, 1, &eye6, y, &dw)?; // Y D_w
-        brl.constant(0, 2, &cz.transpose())?;
+        brl.product(0, 0, &eye6, p, a)?; // He(P A)
+        brl.product(0, 0, &eye6, y, c)?; // He(Y C)
+        brl.product(0, 1, &eye6, p, &sp.b_w)?; // P B_w
+        brl.product(0, 1, &eye6, y, dw)?; // Y D_w
+        brl.constant(0, 2, &sp.c_z.transpose())?;
         brl.scaled(1, gamma, &(-DMatrix::<f64>::identity(9, 9)))?;
         brl.scaled(2, gamma, &(-DMatrix::<f64>::identity(3, 3)))?;
         pb.constrain(
@@ -325,11 +409,11 @@ pub fn synthesize(
             eps,
         )?;
 
-        if let Some(alpha) = opts.decay_rate {
+        if let Some(alpha) = sp.decay_rate {
             let mut e = BlockExpr::new(&[6]);
-            e.product(0, 0, &eye6, p, &a)?;
-            e.product(0, 0, &eye6, y, &c)?;
-            e.symmetric_var(0, p, 2.0 * alpha / omega)?;
+            e.product(0, 0, &eye6, p, a)?;
+            e.product(0, 0, &eye6, y, c)?;
+            e.symmetric_var(0, p, 2.0 * alpha)?;
             pb.constrain(
                 &format!("decay vertex {k}"),
                 e,
@@ -337,23 +421,20 @@ pub fn synthesize(
                 eps,
             )?;
         }
-        if let Some(r) = opts.disk_radius {
+        if let Some(r) = sp.disk_radius {
             let mut e = BlockExpr::new(&[6, 6]);
-            e.symmetric_var(0, p, -r / omega)?;
-            e.symmetric_var(1, p, -r / omega)?;
+            e.symmetric_var(0, p, -r)?;
+            e.symmetric_var(1, p, -r)?;
             // Block (1, 0) = P A_cl = P A + Y C; block (0, 1) its transpose.
-            e.product(1, 0, &eye6, p, &a)?;
-            e.product(1, 0, &eye6, y, &c)?;
+            e.product(1, 0, &eye6, p, a)?;
+            e.product(1, 0, &eye6, y, c)?;
             pb.constrain(&format!("disk vertex {k}"), e, Sense::NegativeDefinite, eps)?;
         }
     }
-    if let Some(kappa) = opts.gain_bound {
-        // ‖L‖ = (ω/η)‖T P̄⁻¹ Ȳ‖ ≤ (ω/η) max(T) ‖Ȳ‖ when P̄ ≽ I.
-        let t_max = sc.t.iter().copied().fold(0.0, f64::max);
-        let kappa_bar = kappa * eta / (omega * t_max);
+    if let Some(kappa) = sp.gain_bound {
         let mut e = BlockExpr::new(&[6, 6]);
-        e.constant(0, 0, &(&eye6 * kappa_bar))?;
-        e.constant(1, 1, &(&eye6 * kappa_bar))?;
+        e.constant(0, 0, &(&eye6 * kappa))?;
+        e.constant(1, 1, &(&eye6 * kappa))?;
         e.product(1, 0, &eye6, y, &eye6)?;
         pb.constrain("gain bound", e, Sense::PositiveDefinite, 0.0)?;
     }
@@ -366,28 +447,20 @@ pub fn synthesize(
             sol.status, sol.iterations
         )));
     }
-    let p_bar = p.value(&sol.x);
-    let y_bar = y.value(&sol.x);
-    let l_bar = p_bar
-        .clone()
-        .lu()
-        .solve(&y_bar)
-        .ok_or_else(|| CoreError::Synthesis("P is singular at the solution".to_string()))?;
-    let gamma_bar = gamma.value(&sol.x)[(0, 0)];
-    // Back to the original coordinates (module notes): L = ω T L̄ / η, γ = p γ̄ and
-    // P = (p/ω) T⁻ᵀ P̄ T⁻¹, which satisfies the unscaled bounded real lemma with that γ.
-    let l = &t * l_bar * (omega / eta);
-    let p_orig = t_inv.transpose() * &p_bar * &t_inv * (p_len / omega);
-    let gamma_val = gamma_bar * p_len;
+    let (l, p_orig, gamma_val) = sp.unscale(
+        &p.value(&sol.x),
+        &y.value(&sol.x),
+        gamma.value(&sol.x)[(0, 0)],
+    )?;
     Ok(ObserverDesign {
-        l: Matrix6::from_iterator(l.iter().copied()),
-        p: Matrix6::from_iterator(p_orig.iter().copied()),
+        l,
+        p: p_orig,
         gamma: gamma_val,
-        vertices: verts,
+        vertices: sp.vertices,
         status: sol.status,
         iterations: sol.iterations,
         solve_time: sol.solve_time,
-        scaling: sc,
+        scaling: sp.scaling,
     })
 }
 
