@@ -60,6 +60,9 @@ pub struct SynthesisOptions {
     pub polytope: Polytope,
     /// Pose the LMIs in scaled states (see the module notes).
     pub scale_states: bool,
+    /// Solve the in-plane (x, y) and out-of-plane (z) parts as two coupled LMI blocks that
+    /// share γ (see [`AXIS_BLOCKS`]); exact, and several times faster.
+    pub decouple: bool,
     /// Interior-point settings.
     pub settings: SolveSettings,
 }
@@ -73,6 +76,7 @@ impl Default for SynthesisOptions {
             epsilon: 1e-7,
             polytope: Polytope::Box,
             scale_states: true,
+            decouple: true,
             settings: SolveSettings::default(),
         }
     }
@@ -369,6 +373,124 @@ impl ScaledProblem {
     }
 }
 
+/// Index sets of the two decoupled parts: (states, measurements, inputs w, outputs z).
+///
+/// In the LPV model the out-of-plane pair (z, ż) is decoupled from the in-plane states: A has
+/// no (x, y) ↔ z entries (the Coriolis terms are in-plane), C_y = −[u₁I; u₂I] and D_w, B_w, C_z
+/// are per axis. With S = diag(±1) flipping the z rows, S A S = A and so on, so if (P, Y) is
+/// feasible so is (S P S, S Y S), and by convexity their average — the block-diagonal part.
+/// Hence the block-diagonal problem, two LMIs per vertex sharing γ, has the same optimum as
+/// the full one (the cross-check in cvxpy solves the full problem and must agree). The same
+/// holds for the pole regions and the gain bound (both invariant under the congruence).
+pub const AXIS_BLOCKS: [(&[usize], &[usize], &[usize], &[usize]); 2] = [
+    (&[0, 1, 3, 4], &[0, 1, 3, 4], &[0, 1, 3, 4, 6, 7], &[0, 1]),
+    (&[2, 5], &[2, 5], &[2, 5, 8], &[2]),
+];
+
+/// The full index sets, for the undecoupled problem.
+const FULL_BLOCK: (&[usize], &[usize], &[usize], &[usize]) = (
+    &[0, 1, 2, 3, 4, 5],
+    &[0, 1, 2, 3, 4, 5],
+    &[0, 1, 2, 3, 4, 5, 6, 7, 8],
+    &[0, 1, 2],
+);
+
+fn sub(m: &DMatrix<f64>, rows: &[usize], cols: &[usize]) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
+}
+
+/// Whether the entries of `m` outside the blocks (rows_k × cols_k) are all zero.
+fn block_diagonal(m: &DMatrix<f64>, rows: [&[usize]; 2], cols: [&[usize]; 2]) -> bool {
+    (0..m.nrows()).all(|i| {
+        (0..m.ncols()).all(|j| {
+            let same = (0..2).any(|k| rows[k].contains(&i) && cols[k].contains(&j));
+            same || m[(i, j)] == 0.0
+        })
+    })
+}
+
+/// Adds the LMIs of one block (states, measurements, inputs, outputs) with its own P and Y.
+fn add_block(
+    pb: &mut LmiProblem,
+    sp: &ScaledProblem,
+    idx: (&[usize], &[usize], &[usize], &[usize]),
+    gamma: crate::lmi::Var,
+    tag: &str,
+) -> Result<(crate::lmi::Var, crate::lmi::Var)> {
+    let (st, me, wi, zo) = idx;
+    let (n, nm, nw, nz) = (st.len(), me.len(), wi.len(), zo.len());
+    let p = pb.symmetric(n);
+    let y = pb.full(n, nm);
+    let eye = DMatrix::<f64>::identity(n, n);
+    let eps = sp.epsilon;
+    let bw = sub(&sp.b_w, st, wi);
+    let czt = sub(&sp.c_z, zo, st).transpose();
+
+    // P ≻ 0 (P ≽ I when the gain is bounded).
+    let mut pos = BlockExpr::new(&[n]);
+    pos.symmetric_var(0, p, 1.0)?;
+    if sp.gain_bound.is_some() {
+        pos.constant(0, 0, &(-&eye))?;
+    }
+    pb.constrain(&format!("P{tag} > 0"), pos, Sense::PositiveDefinite, eps)?;
+
+    for k in 0..sp.vertices.len() {
+        let a = sub(&sp.a[k], st, st);
+        let c = sub(&sp.c[k], me, st);
+        let dw = sub(&sp.d_w[k], me, wi);
+        // Bounded real lemma, blocks (e, w, z).
+        let mut brl = BlockExpr::new(&[n, nw, nz]);
+        brl.product(0, 0, &eye, p, &a)?; // He(P A)
+        brl.product(0, 0, &eye, y, &c)?; // He(Y C)
+        brl.product(0, 1, &eye, p, &bw)?; // P B_w
+        brl.product(0, 1, &eye, y, &dw)?; // Y D_w
+        brl.constant(0, 2, &czt)?;
+        brl.scaled(1, gamma, &(-DMatrix::<f64>::identity(nw, nw)))?;
+        brl.scaled(2, gamma, &(-DMatrix::<f64>::identity(nz, nz)))?;
+        pb.constrain(
+            &format!("BRL{tag} vertex {k}"),
+            brl,
+            Sense::NegativeDefinite,
+            eps,
+        )?;
+
+        if let Some(alpha) = sp.decay_rate {
+            let mut e = BlockExpr::new(&[n]);
+            e.product(0, 0, &eye, p, &a)?;
+            e.product(0, 0, &eye, y, &c)?;
+            e.symmetric_var(0, p, 2.0 * alpha)?;
+            pb.constrain(
+                &format!("decay{tag} vertex {k}"),
+                e,
+                Sense::NegativeDefinite,
+                eps,
+            )?;
+        }
+        if let Some(r) = sp.disk_radius {
+            let mut e = BlockExpr::new(&[n, n]);
+            e.symmetric_var(0, p, -r)?;
+            e.symmetric_var(1, p, -r)?;
+            // Block (1, 0) = P A_cl = P A + Y C; block (0, 1) its transpose.
+            e.product(1, 0, &eye, p, &a)?;
+            e.product(1, 0, &eye, y, &c)?;
+            pb.constrain(
+                &format!("disk{tag} vertex {k}"),
+                e,
+                Sense::NegativeDefinite,
+                eps,
+            )?;
+        }
+    }
+    if let Some(kappa) = sp.gain_bound {
+        let mut e = BlockExpr::new(&[nm, n]);
+        e.constant(0, 0, &(DMatrix::<f64>::identity(nm, nm) * kappa))?;
+        e.constant(1, 1, &(&eye * kappa))?;
+        e.product(1, 0, &eye, y, &DMatrix::<f64>::identity(nm, nm))?;
+        pb.constrain(&format!("gain bound{tag}"), e, Sense::PositiveDefinite, 0.0)?;
+    }
+    Ok((p, y))
+}
+
 /// Solves the LMIs of the module notes and returns the design.
 pub fn synthesize(
     model: &LpvModel,
@@ -376,67 +498,34 @@ pub fn synthesize(
     opts: &SynthesisOptions,
 ) -> Result<ObserverDesign> {
     let sp = ScaledProblem::new(model, bx, opts)?;
+    let [xy, z] = AXIS_BLOCKS;
+    let structured = opts.decouple
+        && sp
+            .a
+            .iter()
+            .all(|m| block_diagonal(m, [xy.0, z.0], [xy.0, z.0]))
+        && sp
+            .c
+            .iter()
+            .all(|m| block_diagonal(m, [xy.1, z.1], [xy.0, z.0]))
+        && sp
+            .d_w
+            .iter()
+            .all(|m| block_diagonal(m, [xy.1, z.1], [xy.2, z.2]))
+        && block_diagonal(&sp.b_w, [xy.0, z.0], [xy.2, z.2])
+        && block_diagonal(&sp.c_z, [xy.3, z.3], [xy.0, z.0]);
+    let blocks: Vec<_> = if structured {
+        vec![xy, z]
+    } else {
+        vec![FULL_BLOCK]
+    };
+
     let mut pb = LmiProblem::new();
-    let p = pb.symmetric(6);
-    let y = pb.full(6, 6);
     let gamma = pb.scalar();
-    let eye6 = DMatrix::<f64>::identity(6, 6);
-    let eps = sp.epsilon;
-
-    // P ≻ 0 (P ≽ I when the gain is bounded).
-    let mut pos = BlockExpr::new(&[6]);
-    pos.symmetric_var(0, p, 1.0)?;
-    if sp.gain_bound.is_some() {
-        pos.constant(0, 0, &(-&eye6))?;
-    }
-    pb.constrain("P > 0", pos, Sense::PositiveDefinite, eps)?;
-
-    for k in 0..sp.vertices.len() {
-        let (a, c, dw) = (&sp.a[k], &sp.c[k], &sp.d_w[k]);
-        // Bounded real lemma, blocks (e: 6, w: 9, z: 3).
-        let mut brl = BlockExpr::new(&[6, 9, 3]);
-        brl.product(0, 0, &eye6, p, a)?; // He(P A)
-        brl.product(0, 0, &eye6, y, c)?; // He(Y C)
-        brl.product(0, 1, &eye6, p, &sp.b_w)?; // P B_w
-        brl.product(0, 1, &eye6, y, dw)?; // Y D_w
-        brl.constant(0, 2, &sp.c_z.transpose())?;
-        brl.scaled(1, gamma, &(-DMatrix::<f64>::identity(9, 9)))?;
-        brl.scaled(2, gamma, &(-DMatrix::<f64>::identity(3, 3)))?;
-        pb.constrain(
-            &format!("BRL vertex {k}"),
-            brl,
-            Sense::NegativeDefinite,
-            eps,
-        )?;
-
-        if let Some(alpha) = sp.decay_rate {
-            let mut e = BlockExpr::new(&[6]);
-            e.product(0, 0, &eye6, p, a)?;
-            e.product(0, 0, &eye6, y, c)?;
-            e.symmetric_var(0, p, 2.0 * alpha)?;
-            pb.constrain(
-                &format!("decay vertex {k}"),
-                e,
-                Sense::NegativeDefinite,
-                eps,
-            )?;
-        }
-        if let Some(r) = sp.disk_radius {
-            let mut e = BlockExpr::new(&[6, 6]);
-            e.symmetric_var(0, p, -r)?;
-            e.symmetric_var(1, p, -r)?;
-            // Block (1, 0) = P A_cl = P A + Y C; block (0, 1) its transpose.
-            e.product(1, 0, &eye6, p, a)?;
-            e.product(1, 0, &eye6, y, c)?;
-            pb.constrain(&format!("disk vertex {k}"), e, Sense::NegativeDefinite, eps)?;
-        }
-    }
-    if let Some(kappa) = sp.gain_bound {
-        let mut e = BlockExpr::new(&[6, 6]);
-        e.constant(0, 0, &(&eye6 * kappa))?;
-        e.constant(1, 1, &(&eye6 * kappa))?;
-        e.product(1, 0, &eye6, y, &eye6)?;
-        pb.constrain("gain bound", e, Sense::PositiveDefinite, 0.0)?;
+    let mut vars = Vec::new();
+    for (i, idx) in blocks.iter().enumerate() {
+        let tag = if structured { ["(xy)", "(z)"][i] } else { "" };
+        vars.push(add_block(&mut pb, &sp, *idx, gamma, tag)?);
     }
     pb.minimize(gamma, 1.0)?;
 
@@ -447,11 +536,21 @@ pub fn synthesize(
             sol.status, sol.iterations
         )));
     }
-    let (l, p_orig, gamma_val) = sp.unscale(
-        &p.value(&sol.x),
-        &y.value(&sol.x),
-        gamma.value(&sol.x)[(0, 0)],
-    )?;
+    // Assemble the block-diagonal P̄ and Ȳ of the full problem.
+    let mut p_bar = DMatrix::<f64>::zeros(6, 6);
+    let mut y_bar = DMatrix::<f64>::zeros(6, 6);
+    for (idx, (p, y)) in blocks.iter().zip(&vars) {
+        let (pv, yv) = (p.value(&sol.x), y.value(&sol.x));
+        for (i, &si) in idx.0.iter().enumerate() {
+            for (j, &sj) in idx.0.iter().enumerate() {
+                p_bar[(si, sj)] = pv[(i, j)];
+            }
+            for (j, &mj) in idx.1.iter().enumerate() {
+                y_bar[(si, mj)] = yv[(i, j)];
+            }
+        }
+    }
+    let (l, p_orig, gamma_val) = sp.unscale(&p_bar, &y_bar, gamma.value(&sol.x)[(0, 0)])?;
     Ok(ObserverDesign {
         l,
         p: p_orig,

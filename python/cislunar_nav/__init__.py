@@ -5,8 +5,15 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 "Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
 """
 
-from . import events, orbits, sensing
-from ._core import ConvergenceError, Cr3bp, InputError, IntegrationError, SolverError
+from . import events, model, orbits, sensing, synthesis
+from ._core import (
+    ConvergenceError,
+    Cr3bp,
+    InputError,
+    IntegrationError,
+    SolverError,
+    SynthesisError,
+)
 from ._core import __version__ as __version__
 from .integration import PropagationResult, propagate, propagate_batch
 from .units import Units
@@ -18,10 +25,13 @@ __all__ = [
     "IntegrationError",
     "PropagationResult",
     "SolverError",
+    "SynthesisError",
     "Units",
     "events",
+    "model",
     "orbits",
     "propagate",
     "propagate_batch",
     "sensing",
+    "synthesis",
 ]

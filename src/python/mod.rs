@@ -7,6 +7,7 @@ mod errors;
 mod integration;
 mod orbits;
 mod sensing;
+mod synthesis;
 
 use pyo3::prelude::*;
 
@@ -21,6 +22,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(orbits::correct_periodic_py, m)?)?;
     m.add_function(wrap_pyfunction!(orbits::range_extremes_py, m)?)?;
     sensing::register(m)?;
+    m.add_function(wrap_pyfunction!(synthesis::lpv_matrices_py, m)?)?;
+    m.add_function(wrap_pyfunction!(synthesis::synthesize_py, m)?)?;
+    m.add_function(wrap_pyfunction!(synthesis::synthesis_problem_py, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -131,7 +131,7 @@ pub fn linear_form_py<'py>(
     Ok((c, d))
 }
 
-fn parse_model(kind: &str, p: &[f64]) -> PyResult<NoiseModel> {
+pub(crate) fn parse_model(kind: &str, p: &[f64]) -> PyResult<NoiseModel> {
     let need = |n: usize| {
         if p.len() == n {
             Ok(())

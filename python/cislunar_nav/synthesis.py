@@ -1,0 +1,311 @@
+"""H∞ observer synthesis by LMIs, solved in Rust with Clarabel (the paper used hinfstruct).
+
+The error system of eq. ``estim-error`` has ‖z̃‖₂ ≤ γ‖w‖₂ for every parameter trajectory in a
+polytope containing all reachable θ = (s, 1/r1, 1/r2, W1, W2), however fast it varies, when one
+P ≻ 0 satisfies the bounded real lemma at every vertex (with Y = P L, affine in P, Y, γ and θ).
+That is a stronger guarantee than the paper's frozen-parameter design. Pole regions (a decay
+rate, a disk) and a gain bound are LMIs on the same P (Chilali–Gahinet).
+
+The LMIs are posed in balanced units (time scaled by √s_max, states by the position error a
+bearing error makes, measurements by the noise level) because the paper's data span
+s ≈ 2 … 9000 and weights 2.4e-4 … 2.4e-3 rad against a unit process channel; the results are
+mapped back exactly. See ``src/synthesis.rs`` for the derivation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import _core
+from ._core import SynthesisError
+from .model import LpvModel, _as_box
+from .sensing import ConstantNoise, NoiseModel, RangeLinearNoise, SqrtAlphaNoise
+
+__all__ = ["NoiseSpec", "ObserverDesign", "SynthesisError", "crosscheck", "synthesize"]
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """The noise a scenario actually draws, for the ``weights="noise"`` preset.
+
+    A white sequence of per-sample standard deviation σ held over a sample interval Δt has the
+    continuous-time intensity σ²Δt, so the weights are σ√Δt: the process channel
+    ``process_sigma * sqrt(dt)`` and the measurement channels ``W_k(r_k) * sqrt(dt)``. (Both
+    scale alike, so Δt changes γ, not L.)
+
+    Parameters
+    ----------
+    process_sigma : float
+        Per-component standard deviation of the process acceleration (normalized units);
+        the paper's uniform ±0.01 has 0.01/√3.
+    measurement : noise model
+        Per-sample 1-σ bearing noise per axis (radians).
+    dt : float
+        Sample interval (TU).
+    """
+
+    process_sigma: float
+    measurement: NoiseModel
+    dt: float
+
+    def __post_init__(self) -> None:
+        for name in ("process_sigma", "dt"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be positive and finite, got {v!r}")
+
+    def model(self, mu: float) -> LpvModel:
+        """The LPV model weighted by these intensities."""
+        k = math.sqrt(self.dt)
+        m = self.measurement
+        if isinstance(m, RangeLinearNoise):
+            scaled: NoiseModel = RangeLinearNoise(
+                m.eta_min_arcsec * k, m.eta_max_arcsec * k, m.box, m.clamp
+            )
+        elif isinstance(m, SqrtAlphaNoise):
+            scaled = SqrtAlphaNoise(m.alpha1 * k * k, m.alpha2 * k * k)
+        elif isinstance(m, ConstantNoise):
+            scaled = ConstantNoise(m.sigma * k, float(m.sigma2) * k)  # type: ignore[arg-type]
+        else:
+            raise TypeError(f"unknown noise model {type(m).__name__}")
+        return LpvModel(mu=mu, noise=scaled, process_weight=self.process_sigma * k)
+
+
+@dataclass(frozen=True)
+class ObserverDesign:
+    """A synthesized observer gain with its certificate.
+
+    Attributes
+    ----------
+    L : ndarray (6, 6)
+        Gain of eq. ``obs``.
+    P : ndarray (6, 6)
+        Lyapunov matrix of the bounded real lemma (original coordinates).
+    gamma : float
+        Certified L2 gain from w to the position error C_z e.
+    vertices : ndarray (V, 5)
+        θ = (s, 1/r1, 1/r2, W1, W2) at the polytope's vertices.
+    status, iterations, solve_time
+        Clarabel's report.
+    scaling : dict
+        The balanced units (ω, T, p, η) the LMIs were posed in.
+    model, box, options
+        What was synthesized.
+    """
+
+    L: np.ndarray
+    P: np.ndarray
+    gamma: float
+    vertices: np.ndarray
+    status: str
+    iterations: int
+    solve_time: float
+    scaling: dict[str, Any]
+    model: LpvModel
+    box: tuple[float, float, float, float]
+    options: dict[str, Any] = field(default_factory=dict)
+
+    # -- independent checks --------------------------------------------------------------
+    def _vertex_matrices(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A(θ), C_y(θ), D_w(θ) written out again in NumPy from the paper's formulas."""
+        s, u1, u2, w1, w2 = theta
+        A = np.zeros((6, 6))
+        A[:3, 3:] = np.eye(3)
+        A[3, 0] = A[4, 1] = 1 - s
+        A[5, 2] = -s
+        A[3, 4], A[4, 3] = 2.0, -2.0
+        C = np.zeros((6, 6))
+        C[:3, :3] = -u1 * np.eye(3)
+        C[3:, :3] = -u2 * np.eye(3)
+        D = np.zeros((6, 9))
+        D[:3, 3:6] = w1 * np.eye(3)
+        D[3:, 6:] = w2 * np.eye(3)
+        return A, C, D
+
+    def _congruence(self) -> tuple[np.ndarray, float]:
+        """T and ω of the balanced units, to evaluate the LMIs where they are well scaled."""
+        return np.asarray(self.scaling["T"], dtype=float), float(self.scaling["omega"])
+
+    def verify(self) -> pd.DataFrame:
+        """Largest eigenvalue of every LMI at the design, recomputed with NumPy.
+
+        The bounded real lemma at each vertex, [He(P A_cl), P B_cl, C_zᵀ; ·, −γI, 0; ·, 0, −γI]
+        with A_cl = A + L C_y, B_cl = B_w + L D_w, is evaluated after the congruence
+        diag(T, I, I), time scale ω and a positive factor, which change no sign but keep the
+        entries O(1) so that roundoff cannot flip one (in raw units the matrix spans 15 orders
+        of magnitude). Negative margins certify the design; the last row is −λ_min(P).
+        """
+        T, omega = self._congruence()
+        p_len = float(self.scaling["p"])
+        Tm = np.diag(T)
+        Ti = np.diag(1 / T)
+        Pbar = Tm @ self.P @ Tm * (omega / p_len)
+        q = self.model.process_weight
+        Bw = np.zeros((6, 9))
+        Bw[3:, :3] = q * np.eye(3)
+        Cz = np.hstack([np.eye(3), np.zeros((3, 3))])
+        gbar = self.gamma / p_len
+        rows = []
+        for k, th in enumerate(self.vertices):
+            A, C, D = self._vertex_matrices(th)
+            Acl = Ti @ (A + self.L @ C) @ Tm / omega
+            Bcl = Ti @ (Bw + self.L @ D) / omega
+            Czb = Cz @ Tm / p_len
+            M = np.block(
+                [
+                    [Pbar @ Acl + Acl.T @ Pbar, Pbar @ Bcl, Czb.T],
+                    [Bcl.T @ Pbar, -gbar * np.eye(9), np.zeros((9, 3))],
+                    [Czb, np.zeros((3, 9)), -gbar * np.eye(3)],
+                ]
+            )
+            lam = float(np.linalg.eigvalsh((M + M.T) / 2).max())
+            rows.append({"lmi": f"BRL vertex {k}", "max_eig": lam, "norm": np.linalg.norm(M, 2)})
+        rows.append(
+            {
+                "lmi": "-P",
+                "max_eig": float(-np.linalg.eigvalsh(Pbar).min()),
+                "norm": float(np.linalg.norm(Pbar, 2)),
+            }
+        )
+        return pd.DataFrame(rows)
+
+    def poles(self, r1: float, r2: float) -> np.ndarray:
+        """Eigenvalues of the frozen error dynamics A(ρ) + L C_y(ρ) (per TU)."""
+        m = self.model.matrices([r1, r2])
+        return np.linalg.eigvals(m.A + self.L @ m.C_y)
+
+    def frozen_grid(self, n: int = 41, *, norms: bool = True) -> pd.DataFrame:
+        """Frozen-parameter check on an n × n grid of the box with python-control: the poles
+        of A + L C_y (Hurwitz?) and, when asked, the H∞ norm of the error system (eq.
+        ``estim-error``, w → C_z e), which must not exceed γ. See
+        `cislunar_nav.synthesis_crosscheck.frozen_grid`."""
+        from .synthesis_crosscheck import frozen_grid
+
+        return frozen_grid(self, n=n, norms=norms)
+
+
+def synthesize(
+    model: LpvModel,
+    box: object,
+    *,
+    weights: str = "paper",
+    noise: NoiseSpec | None = None,
+    decay_rate: float | None = None,
+    max_speed: float | None = None,
+    gain_bound: float | None = None,
+    epsilon: float = 1e-7,
+    polytope: str = "box",
+    segments: tuple[int, int] = (1, 3),
+    scale: bool = True,
+    decouple: bool = True,
+    max_iter: int = 200,
+    tol: float = 1e-9,
+) -> ObserverDesign:
+    """Synthesize a constant H∞ observer gain L over a parameter box.
+
+    Parameters
+    ----------
+    model : LpvModel
+        The model; its μ is used, and its weights when ``weights="model"``.
+    box : ParameterBox or (r1_min, r1_max, r2_min, r2_max)
+        The range box the guarantee holds on (the paper's Table I).
+    weights : {"paper", "model", "noise"}
+        "paper": the paper's B_w, D_w (unit process channel, W from 50″ to 500″ across `box`,
+        in radians). "model": the model's own weights. "noise": the intensities a scenario
+        draws (`noise`, a `NoiseSpec`), so the design trades process against measurement noise
+        as the data do.
+    decay_rate : float, optional
+        α: all closed-loop eigenvalues left of −α (per TU), for every parameter value.
+    max_speed : float, optional
+        R: all eigenvalues inside the disk |λ| < R (per TU). Bounds the observer bandwidth so
+        that a sampled implementation is well posed; without it the paper-weighted optimum has
+        no finite bandwidth (γ is approached as the poles go to infinity).
+    gain_bound : float, optional
+        κ: ‖L‖₂ ≤ κ (through P ≽ I and ‖Y‖ ≤ κ in the balanced units; conservative).
+    epsilon : float
+        Margin of the strict LMIs (balanced units).
+    polytope : {"box", "segments"}
+        The θ box (32 vertices), or the hull of per-segment boxes along each range
+        (`segments` = (m1, m2), m2 spaced geometrically), which keeps large s with small r2.
+    scale : bool
+        Pose the LMIs in balanced units (recommended; False is for comparison).
+    decouple : bool
+        Solve the in-plane and out-of-plane parts as two LMI blocks sharing γ. Exact: the
+        model's axis structure makes the block-diagonal problem equivalent to the full one
+        (``src/synthesis.rs``, AXIS_BLOCKS); False solves the full 6-state LMIs.
+
+    Returns
+    -------
+    ObserverDesign
+
+    Raises
+    ------
+    SynthesisError
+        Infeasible or failed solve (the message has Clarabel's status).
+    ValueError
+        A bad box, weight or option.
+    """
+    if not isinstance(model, LpvModel):
+        raise TypeError(f"model must be a cislunar_nav.model.LpvModel, got {type(model).__name__}")
+    bx = _as_box(box)
+    if weights == "paper":
+        m = LpvModel.paper(bx, mu=model.mu)
+    elif weights == "model":
+        m = model
+    elif weights == "noise":
+        if not isinstance(noise, NoiseSpec):
+            raise ValueError('weights="noise" needs noise=NoiseSpec(process_sigma, measurement, dt)')
+        m = noise.model(model.mu)
+    else:
+        raise ValueError(f'weights must be "paper", "model" or "noise", got {weights!r}')
+    opts = dict(
+        decay_rate=_opt(decay_rate, "decay_rate"),
+        disk_radius=_opt(max_speed, "max_speed"),
+        gain_bound=_opt(gain_bound, "gain_bound"),
+        epsilon=float(epsilon),
+        polytope=str(polytope),
+        segments=(int(segments[0]), int(segments[1])),
+        scale=bool(scale),
+    )
+    out = _core._synthesize(
+        *m._spec(), bx, **opts, decouple=bool(decouple), max_iter=int(max_iter), tol=float(tol)
+    )
+    return ObserverDesign(model=m, box=bx, options=opts, **out)
+
+
+def _opt(v: float | None, name: str) -> float | None:
+    if v is None:
+        return None
+    v = float(v)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be positive and finite, got {v!r}")
+    return v
+
+
+def crosscheck(
+    design: ObserverDesign, *, solvers: tuple[str, ...] = ("CLARABEL", "SCS"), grid: int = 41
+) -> dict[str, Any]:
+    """Cross-check a design: the same LMIs in cvxpy with each solver (γ and time), and the
+    frozen-parameter grid with python-control (all Hurwitz, max H∞ norm against γ).
+
+    Returns
+    -------
+    dict
+        ``{"cvxpy": {solver: result}, "grid": DataFrame, "max_frozen_hinf": float,
+        "all_hurwitz": bool}``.
+    """
+    from .synthesis_crosscheck import cvxpy_synthesis, frozen_grid
+
+    results = {s: cvxpy_synthesis(design, s) for s in solvers}
+    g = frozen_grid(design, n=grid)
+    return {
+        "cvxpy": results,
+        "grid": g,
+        "max_frozen_hinf": float(g["hinf"].max()),
+        "all_hurwitz": bool(g["hurwitz"].all()),
+    }
