@@ -13,7 +13,8 @@
 //! affine in (P, Y, γ) and in θ, so the vertices suffice (quadratic stability). Optional pole
 //! regions on the same P (Chilali–Gahinet): a decay rate α, He(P A_cl) + 2αP ≺ 0, and a disk of
 //! radius R about the origin, [−R P, P A_cl; A_clᵀ P, −R P] ≺ 0, both with P A_cl = P A + Y C_y;
-//! and a bound κ on the gain through P ≽ I, ‖Y‖ ≤ κ (then ‖L‖ ≤ ‖P⁻¹‖‖Y‖ ≤ κ).
+//! and a bound κ on the gain through P ≽ βI, ‖Y‖ ≤ κβ with β > 0 free (then
+//! ‖L‖ ≤ ‖P⁻¹‖‖Y‖ ≤ κ).
 //!
 //! Scaling: over the paper's box s spans 2.2 … 8900 and the paper's weights are 2.4e-4 …
 //! 2.4e-3 rad against a unit process channel, so the optimal observer is fast (poles of order
@@ -52,7 +53,7 @@ pub struct SynthesisOptions {
     pub decay_rate: Option<f64>,
     /// Eigenvalues inside the disk |λ| < R (per TU).
     pub disk_radius: Option<f64>,
-    /// ‖Y‖ ≤ κ with P ≽ I, so ‖L‖ ≤ κ.
+    /// ‖Y‖ ≤ κβ with P ≽ βI, so ‖L‖ ≤ κ.
     pub gain_bound: Option<f64>,
     /// Margin of the strict LMIs (in the scaled problem).
     pub epsilon: f64,
@@ -286,7 +287,7 @@ pub struct ScaledProblem {
     pub decay_rate: Option<f64>,
     /// R/ω.
     pub disk_radius: Option<f64>,
-    /// κ̄ = κ η / (ω max T): ‖Ȳ‖ ≤ κ̄ with P̄ ≽ I gives ‖L‖ ≤ κ.
+    /// κ̄ = κ η / (ω max T): ‖Ȳ‖ ≤ κ̄β with P̄ ≽ βI gives ‖L‖ ≤ κ.
     pub gain_bound: Option<f64>,
     /// LMI margin ε.
     pub epsilon: f64,
@@ -426,11 +427,12 @@ fn add_block(
     let bw = sub(&sp.b_w, st, wi);
     let czt = sub(&sp.c_z, zo, st).transpose();
 
-    // P ≻ 0 (P ≽ I when the gain is bounded).
+    // P ≻ 0; with a gain bound P ≽ βI for a decision variable β > 0 (below).
+    let beta = sp.gain_bound.map(|_| pb.scalar());
     let mut pos = BlockExpr::new(&[n]);
     pos.symmetric_var(0, p, 1.0)?;
-    if sp.gain_bound.is_some() {
-        pos.constant(0, 0, &(-&eye))?;
+    if let Some(b) = beta {
+        pos.scaled(0, b, &(-&eye))?;
     }
     pb.constrain(&format!("P{tag} > 0"), pos, Sense::PositiveDefinite, eps)?;
 
@@ -481,12 +483,22 @@ fn add_block(
             )?;
         }
     }
-    if let Some(kappa) = sp.gain_bound {
+    if let (Some(kappa), Some(b)) = (sp.gain_bound, beta) {
+        // ‖Y‖ ≤ κ̄β and P ≽ βI give ‖L̄‖ = ‖P⁻¹Y‖ ≤ ‖Y‖/λ_min(P) ≤ κ̄. β is free, so P keeps
+        // its natural scale (fixing P ≽ I instead would distort the bounded real lemma).
         let mut e = BlockExpr::new(&[nm, n]);
-        e.constant(0, 0, &(DMatrix::<f64>::identity(nm, nm) * kappa))?;
-        e.constant(1, 1, &(&eye * kappa))?;
+        e.scaled(0, b, &(DMatrix::<f64>::identity(nm, nm) * kappa))?;
+        e.scaled(1, b, &(&eye * kappa))?;
         e.product(1, 0, &eye, y, &DMatrix::<f64>::identity(nm, nm))?;
         pb.constrain(&format!("gain bound{tag}"), e, Sense::PositiveDefinite, 0.0)?;
+        let mut pos_b = BlockExpr::new(&[1]);
+        pos_b.scaled(0, b, &DMatrix::<f64>::identity(1, 1))?;
+        pb.constrain(
+            &format!("beta{tag} > 0"),
+            pos_b,
+            Sense::PositiveDefinite,
+            eps,
+        )?;
     }
     Ok((p, y))
 }

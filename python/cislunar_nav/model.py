@@ -70,8 +70,7 @@ class LpvModel:
     def __post_init__(self) -> None:
         if not isinstance(self.noise, (RangeLinearNoise, SqrtAlphaNoise, ConstantNoise)):
             raise TypeError(
-                "noise must be a cislunar_nav.sensing noise model, got "
-                f"{type(self.noise).__name__}"
+                f"noise must be a cislunar_nav.sensing noise model, got {type(self.noise).__name__}"
             )
         object.__setattr__(self, "mu", float(self.mu))
         object.__setattr__(self, "process_weight", float(self.process_weight))

@@ -226,7 +226,8 @@ def synthesize(
         that a sampled implementation is well posed; without it the paper-weighted optimum has
         no finite bandwidth (γ is approached as the poles go to infinity).
     gain_bound : float, optional
-        κ: ‖L‖₂ ≤ κ (through P ≽ I and ‖Y‖ ≤ κ in the balanced units; conservative).
+        κ: ‖L‖₂ ≤ κ, through P ≽ βI and ‖Y‖ ≤ κβ (β > 0 free) in the balanced units. Sufficient,
+        not necessary: ‖P⁻¹Y‖ ≤ ‖P⁻¹‖‖Y‖ and the balancing add some conservatism.
     epsilon : float
         Margin of the strict LMIs (balanced units).
     polytope : {"box", "segments"}
@@ -259,7 +260,9 @@ def synthesize(
         m = model
     elif weights == "noise":
         if not isinstance(noise, NoiseSpec):
-            raise ValueError('weights="noise" needs noise=NoiseSpec(process_sigma, measurement, dt)')
+            raise ValueError(
+                'weights="noise" needs noise=NoiseSpec(process_sigma, measurement, dt)'
+            )
         m = noise.model(model.mu)
     else:
         raise ValueError(f'weights must be "paper", "model" or "noise", got {weights!r}')

@@ -56,7 +56,8 @@ def cvxpy_synthesis(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -
     Y = cp.Variable((6, 6))
     g = cp.Variable()
     bounded = data["gain_bound"] is not None
-    cons = [P - (np.eye(6) if bounded else 0) >> eps * np.eye(6)]
+    beta = cp.Variable() if bounded else 0.0
+    cons = [P - beta * np.eye(6) >> eps * np.eye(6)]
     Bw, Cz = data["B_w"], data["C_z"]
     for A, C, D in zip(data["A"], data["C"], data["D_w"]):
         X = P @ A + Y @ C
@@ -76,8 +77,8 @@ def cvxpy_synthesis(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -
             cons.append(0.5 * (D2 + D2.T) << -eps * np.eye(12))
     if bounded:
         k = data["gain_bound"]
-        G = cp.bmat([[k * np.eye(6), Y.T], [Y, k * np.eye(6)]])
-        cons.append(0.5 * (G + G.T) >> 0)
+        G = cp.bmat([[k * beta * np.eye(6), Y.T], [Y, k * beta * np.eye(6)]])
+        cons += [0.5 * (G + G.T) >> 0, beta >= eps]
     prob = cp.Problem(cp.Minimize(g), cons)
     prob.solve(solver=solver, **solver_opts)
     elapsed = time.perf_counter() - start
