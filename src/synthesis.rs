@@ -374,7 +374,10 @@ impl ScaledProblem {
     }
 }
 
-/// Index sets of the two decoupled parts: (states, measurements, inputs w, outputs z).
+/// Index sets of one part of the problem: (states, measurements, inputs w, outputs z).
+pub type BlockIndex = (&'static [usize], &'static [usize], &'static [usize], &'static [usize]);
+
+/// Index sets of the two decoupled parts.
 ///
 /// In the LPV model the out-of-plane pair (z, ż) is decoupled from the in-plane states: A has
 /// no (x, y) ↔ z entries (the Coriolis terms are in-plane), C_y = −[u₁I; u₂I] and D_w, B_w, C_z
@@ -383,13 +386,13 @@ impl ScaledProblem {
 /// Hence the block-diagonal problem, two LMIs per vertex sharing γ, has the same optimum as
 /// the full one (the cross-check in cvxpy solves the full problem and must agree). The same
 /// holds for the pole regions and the gain bound (both invariant under the congruence).
-pub const AXIS_BLOCKS: [(&[usize], &[usize], &[usize], &[usize]); 2] = [
+pub const AXIS_BLOCKS: [BlockIndex; 2] = [
     (&[0, 1, 3, 4], &[0, 1, 3, 4], &[0, 1, 3, 4, 6, 7], &[0, 1]),
     (&[2, 5], &[2, 5], &[2, 5, 8], &[2]),
 ];
 
 /// The full index sets, for the undecoupled problem.
-const FULL_BLOCK: (&[usize], &[usize], &[usize], &[usize]) = (
+const FULL_BLOCK: BlockIndex = (
     &[0, 1, 2, 3, 4, 5],
     &[0, 1, 2, 3, 4, 5],
     &[0, 1, 2, 3, 4, 5, 6, 7, 8],
@@ -414,7 +417,7 @@ fn block_diagonal(m: &DMatrix<f64>, rows: [&[usize]; 2], cols: [&[usize]; 2]) ->
 fn add_block(
     pb: &mut LmiProblem,
     sp: &ScaledProblem,
-    idx: (&[usize], &[usize], &[usize], &[usize]),
+    idx: BlockIndex,
     gamma: crate::lmi::Var,
     tag: &str,
 ) -> Result<(crate::lmi::Var, crate::lmi::Var)> {

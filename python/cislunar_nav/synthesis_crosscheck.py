@@ -5,8 +5,8 @@ parameter checks with python-control.
 core's `_synthesis_problem`, the LMIs are written here again in cvxpy's language), so the two γ
 must agree to the solvers' accuracy. `frozen_grid` checks, on a grid of (r1, r2) with
 python-control, that every frozen error system (eq. ``estim-error``) is stable and has an H∞
-norm at most γ. python-control's norm does not check stability, so poles are checked first; the norm is slycot's (AB13DD,
-tolerance 1e-12): python-control's scipy fallback decides "on the imaginary axis" with an
+norm at most γ. python-control's norm does not check stability, so poles are checked first;
+the norm is slycot's (AB13DD, tolerance 1e-12): python-control's scipy fallback decides "on the imaginary axis" with an
 absolute tolerance of 1e-8 and overestimates these norms by about 2e-7 relative, enough to
 put a frozen norm above a certified γ that is tight. The norm is computed on the time-scaled
 system (frequency ω·s), which has the same H∞ norm and keeps the Hamiltonian test accurate
@@ -59,7 +59,7 @@ def cvxpy_synthesis(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -
     beta = cp.Variable() if bounded else 0.0
     cons = [P - beta * np.eye(6) >> eps * np.eye(6)]
     Bw, Cz = data["B_w"], data["C_z"]
-    for A, C, D in zip(data["A"], data["C"], data["D_w"]):
+    for A, C, D in zip(data["A"], data["C"], data["D_w"], strict=True):
         X = P @ A + Y @ C
         M = cp.bmat(
             [
