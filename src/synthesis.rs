@@ -375,7 +375,12 @@ impl ScaledProblem {
 }
 
 /// Index sets of one part of the problem: (states, measurements, inputs w, outputs z).
-pub type BlockIndex = (&'static [usize], &'static [usize], &'static [usize], &'static [usize]);
+pub type BlockIndex = (
+    &'static [usize],
+    &'static [usize],
+    &'static [usize],
+    &'static [usize],
+);
 
 /// Index sets of the two decoupled parts.
 ///
