@@ -9,8 +9,8 @@ norm at most γ. python-control's norm does not check stability, so poles are ch
 the norm is slycot's (AB13DD, tolerance 1e-12): python-control's scipy fallback decides "on
 the imaginary axis" with an absolute tolerance of 1e-8 and overestimates these norms by about
 2e-7 relative, enough to put a frozen norm above a certified γ that is tight. The norm is
-computed on the time-scaled system (frequency ω·s), which has the same H∞ norm and keeps the Hamiltonian test accurate
-when the poles span 1e1 … 1e6 per TU.
+computed on the time-scaled system (frequency ω·s), which has the same H∞ norm and keeps the
+Hamiltonian test accurate when the poles span 1e1 … 1e6 per TU.
 """
 
 from __future__ import annotations
