@@ -220,3 +220,56 @@ def _sensing_constants() -> dict[str, Any]:
     """Physical constants and defaults of the sensing core."""
 
 # --- end sensing ---
+
+# --- model and synthesis ---
+# Bindings of src/model.rs and src/synthesis.rs, used by cislunar_nav.model and
+# cislunar_nav.synthesis. Noise models cross as (kind, params) as in the sensing section.
+
+def _lpv_matrices(
+    mu: float,
+    process_weight: float,
+    noise_kind: str,
+    noise_params: list[float],
+    rho: npt.NDArray[np.float64],
+) -> dict[str, npt.NDArray[np.float64]]:
+    """LPV matrices (theta, A, b, C_y, d, D_w batched over rho (N, 2); B_w, C_z)."""
+
+def _synthesize(
+    mu: float,
+    process_weight: float,
+    noise_kind: str,
+    noise_params: list[float],
+    box_: tuple[float, float, float, float],
+    *,
+    decay_rate: float | None,
+    disk_radius: float | None,
+    gain_bound: float | None,
+    epsilon: float,
+    polytope: str,
+    segments: tuple[int, int],
+    scale: bool,
+    decouple: bool,
+    max_iter: int,
+    tol: float,
+) -> dict[str, Any]:
+    """H-infinity observer synthesis: L, P, gamma, vertices, status, iterations, solve_time,
+    scaling."""
+
+def _synthesis_problem(
+    mu: float,
+    process_weight: float,
+    noise_kind: str,
+    noise_params: list[float],
+    box_: tuple[float, float, float, float],
+    *,
+    decay_rate: float | None,
+    disk_radius: float | None,
+    gain_bound: float | None,
+    epsilon: float,
+    polytope: str,
+    segments: tuple[int, int],
+    scale: bool,
+) -> dict[str, Any]:
+    """The balanced LMI data the synthesis solves (for the cvxpy cross-check)."""
+
+# --- end model and synthesis ---
