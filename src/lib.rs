@@ -11,6 +11,7 @@ extern crate openblas_src;
 
 pub mod dynamics;
 pub mod error;
+pub mod expm;
 pub mod integration;
 pub mod lmi;
 pub mod model;

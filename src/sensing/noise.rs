@@ -273,7 +273,12 @@ pub fn check_measurements(ym: &[Vector6<f64>], what: &str) -> Result<()> {
 
 /// Draws the six driving normals of sample `k` into `g` (white, or the Gauss–Markov update).
 #[inline]
-fn next_driving(g: &mut Vector6<f64>, k: usize, correlation: Option<GaussMarkov>, rng: &mut Rng) {
+pub(crate) fn next_driving(
+    g: &mut Vector6<f64>,
+    k: usize,
+    correlation: Option<GaussMarkov>,
+    rng: &mut Rng,
+) {
     match correlation {
         Some(gm) if k > 0 => {
             for gj in g.iter_mut() {
@@ -290,7 +295,7 @@ fn next_driving(g: &mut Vector6<f64>, k: usize, correlation: Option<GaussMarkov>
 
 /// Noise on one 6-row (Earth then Moon vector), in place.
 #[inline]
-fn noisy_row(y: &mut [f64], s1: f64, s2: f64, g: &Vector6<f64>, mode: NoiseMode) {
+pub(crate) fn noisy_row(y: &mut [f64], s1: f64, s2: f64, g: &Vector6<f64>, mode: NoiseMode) {
     let e1 = apply_one(
         Vector3::new(y[0], y[1], y[2]),
         s1,
