@@ -5,7 +5,7 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 "Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
 """
 
-from . import events, model, orbits, sensing, synthesis
+from . import events, lft, model, orbits, sensing, synthesis
 from ._core import (
     ConvergenceError,
     Cr3bp,
@@ -28,6 +28,7 @@ __all__ = [
     "SynthesisError",
     "Units",
     "events",
+    "lft",
     "model",
     "orbits",
     "propagate",
