@@ -49,12 +49,15 @@ the block-Hankel matrix [[K1, K2, K3], [K2, K3, 0], [K3, 0, 0]] then has rank 9.
 adds a simple pole at δ_k = ∞ (s = 0) with rank-3 residue W̃_k I₃. Degree 9 + 3 = 12: no exact
 LFT of this plant has fewer repetitions. The realization is block lower triangular with
 det(I − M11 Δ) = Π_k (1 + r̃_k δ_k)⁹ > 0 for |δ_k| ≤ 1 (r̃_k < 1): well posed on the whole box.
+The paper's Fig. ``lft_estim`` writes the block as blkdiag(ρ1 I_n1, ρ2 I_n2); here the
+normalized δ_k take the place of ρ_k, as in its parametrization.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -122,11 +125,12 @@ def _check_delta(value: object, name: str) -> float:
 def _parameter_box(box: object, mu: float) -> ParameterBox:
     if box is None:
         return ParameterBox(*PAPER_TABLE_I.as_tuple(), mu=mu)
+    vals: tuple[Any, ...]
     if isinstance(box, ParameterBox):
         vals = box.as_tuple()
     else:
         try:
-            vals = tuple(box)  # type: ignore[call-overload]
+            vals = tuple(box)  # type: ignore[arg-type]
         except TypeError:
             raise InputError(
                 f"box must be a ParameterBox or (r1_min, r1_max, r2_min, r2_max), got {box!r}"
@@ -136,7 +140,7 @@ def _parameter_box(box: object, mu: float) -> ParameterBox:
                 f"box must have 4 values (r1_min, r1_max, r2_min, r2_max), got {box!r}"
             )
     # ParameterBox checks: real, positive, finite, min < max (InputError naming the field).
-    return ParameterBox(*vals, mu=mu)
+    return ParameterBox(vals[0], vals[1], vals[2], vals[3], mu=mu)
 
 
 def _noise_affine(noise: object, box: ParameterBox) -> tuple[np.ndarray, np.ndarray]:
@@ -247,7 +251,18 @@ class LftModel:
         return np.diag(np.r_[np.full(self.n1, d1), np.full(self.n2, d2)])
 
     def rho(self, delta1: float, delta2: float) -> np.ndarray:
-        """ρ = (r̄_1 (1 + δ1 r̃_1), r̄_2 (1 + δ2 r̃_2)), shape (2,)."""
+        """The ranges at δ.
+
+        Parameters
+        ----------
+        delta1, delta2 : float
+            In [−1, 1].
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            ρ = (r̄_1 (1 + δ1 r̃_1), r̄_2 (1 + δ2 r̃_2)), the input of `LpvModel.matrices`.
+        """
         d = np.array([_check_delta(delta1, "delta1"), _check_delta(delta2, "delta2")])
         return self.rbar * (1.0 + d * self.rtilde)
 
@@ -347,8 +362,9 @@ def lft_model(model: LpvModel, box: object = None) -> LftModel:
     model : LpvModel
         μ, the process weight and the noise weights (any of the three noise models).
     box : ParameterBox or (r1_min, r1_max, r2_min, r2_max), optional
-        The box of ρ; default the paper's Table I. A RangeLinearNoise with ``clamp=True`` must
-        have this box inside its own (its weight is clamped, not affine, outside it).
+        The box of ρ; default the paper's Table I (stored as a ParameterBox with the model's
+        μ). A RangeLinearNoise with ``clamp=True`` must have this box inside its own (its
+        weight is clamped, not affine, outside it).
 
     Returns
     -------
