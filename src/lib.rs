@@ -15,9 +15,11 @@ pub mod expm;
 pub mod integration;
 pub mod lmi;
 pub mod model;
+pub mod observer;
 pub mod orbits;
 pub mod random;
 pub mod sensing;
+pub mod simulation;
 pub mod synthesis;
 
 #[cfg(feature = "python")]

@@ -345,20 +345,15 @@ impl ScaledProblem {
         })
     }
 
-    /// Maps a scaled solution (P̄, Ȳ, γ̄) back to the original coordinates (module notes):
-    /// L = ω T P̄⁻¹Ȳ / η, P = (p/ω) T⁻ᵀ P̄ T⁻¹, γ = p γ̄.
+    /// Maps a scaled solution (P̄, L̄ = P̄⁻¹Ȳ, γ̄) back to the original coordinates (module
+    /// notes): L = ω T L̄ / η, P = (p/ω) T⁻ᵀ P̄ T⁻¹, γ = p γ̄.
     pub fn unscale(
         &self,
         p_bar: &DMatrix<f64>,
-        y_bar: &DMatrix<f64>,
+        l_bar: &DMatrix<f64>,
         gamma_bar: f64,
-    ) -> Result<(Matrix6<f64>, Matrix6<f64>, f64)> {
+    ) -> (Matrix6<f64>, Matrix6<f64>, f64) {
         let sc = &self.scaling;
-        let l_bar = p_bar
-            .clone()
-            .lu()
-            .solve(y_bar)
-            .ok_or_else(|| CoreError::Synthesis("P is singular at the solution".to_string()))?;
         let t = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&sc.t));
         let t_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
             6,
@@ -366,11 +361,11 @@ impl ScaledProblem {
         ));
         let l = &t * l_bar * (sc.omega / sc.eta);
         let p = t_inv.transpose() * p_bar * &t_inv * (sc.p / sc.omega);
-        Ok((
+        (
             Matrix6::from_iterator(l.iter().copied()),
             Matrix6::from_iterator(p.iter().copied()),
             gamma_bar * sc.p,
-        ))
+        )
     }
 }
 
@@ -556,21 +551,27 @@ pub fn synthesize(
             sol.status, sol.iterations
         )));
     }
-    // Assemble the block-diagonal P̄ and Ȳ of the full problem.
+    // Assemble P̄ and L̄ = P̄⁻¹Ȳ block by block, so that a decoupled design has exact zeros
+    // off its blocks (the observer then uses the split exponential).
     let mut p_bar = DMatrix::<f64>::zeros(6, 6);
-    let mut y_bar = DMatrix::<f64>::zeros(6, 6);
+    let mut l_bar = DMatrix::<f64>::zeros(6, 6);
     for (idx, (p, y)) in blocks.iter().zip(&vars) {
         let (pv, yv) = (p.value(&sol.x), y.value(&sol.x));
+        let lv = pv
+            .clone()
+            .lu()
+            .solve(&yv)
+            .ok_or_else(|| CoreError::Synthesis("P is singular at the solution".to_string()))?;
         for (i, &si) in idx.0.iter().enumerate() {
             for (j, &sj) in idx.0.iter().enumerate() {
                 p_bar[(si, sj)] = pv[(i, j)];
             }
             for (j, &mj) in idx.1.iter().enumerate() {
-                y_bar[(si, mj)] = yv[(i, j)];
+                l_bar[(si, mj)] = lv[(i, j)];
             }
         }
     }
-    let (l, p_orig, gamma_val) = sp.unscale(&p_bar, &y_bar, gamma.value(&sol.x)[(0, 0)])?;
+    let (l, p_orig, gamma_val) = sp.unscale(&p_bar, &l_bar, gamma.value(&sol.x)[(0, 0)]);
     Ok(ObserverDesign {
         l,
         p: p_orig,

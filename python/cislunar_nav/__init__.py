@@ -5,7 +5,7 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 "Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
 """
 
-from . import events, lft, model, orbits, sensing, synthesis
+from . import events, filters, lft, model, orbits, sensing, simulation, synthesis
 from ._core import (
     ConvergenceError,
     Cr3bp,
@@ -28,11 +28,13 @@ __all__ = [
     "SynthesisError",
     "Units",
     "events",
+    "filters",
     "lft",
     "model",
     "orbits",
     "propagate",
     "propagate_batch",
     "sensing",
+    "simulation",
     "synthesis",
 ]

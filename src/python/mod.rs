@@ -7,6 +7,7 @@ mod errors;
 mod integration;
 mod orbits;
 mod sensing;
+mod simulation;
 mod synthesis;
 
 use pyo3::prelude::*;
@@ -22,6 +23,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(orbits::correct_periodic_py, m)?)?;
     m.add_function(wrap_pyfunction!(orbits::range_extremes_py, m)?)?;
     sensing::register(m)?;
+    m.add_function(wrap_pyfunction!(simulation::simulate_py, m)?)?;
+    m.add_function(wrap_pyfunction!(simulation::observer_run_py, m)?)?;
+    m.add_function(wrap_pyfunction!(simulation::observer_step_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::lpv_matrices_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesize_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesis_problem_py, m)?)?;

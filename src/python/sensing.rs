@@ -22,7 +22,7 @@ use crate::sensing::range::{self, RangeSettings};
 use crate::sensing::{self as core, visibility};
 
 /// Rows of an (N, 2) array as pairs.
-fn rows2(a: ArrayView2<'_, f64>, what: &str) -> PyResult<Vec<(f64, f64)>> {
+pub(crate) fn rows2(a: ArrayView2<'_, f64>, what: &str) -> PyResult<Vec<(f64, f64)>> {
     if a.ncols() != 2 {
         return Err(input_error(format!(
             "{what} must have shape (N, 2), got {:?}",

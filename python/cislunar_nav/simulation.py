@@ -1,0 +1,399 @@
+"""The paper's navigation scenario and its truth simulation.
+
+`Scenario` holds everything a run needs (the paper's values by default, TOML load/save);
+`simulate` runs the truth in Rust: the CR3BP with the process disturbance held over each sample
+interval (uniform in ±0.01 per component by default), integrated with DOP853 between samples,
+line-of-sight measurements with the range-linear bearing noise, visibility gaps, and the
+closed-form ranges of the noisy bearings. One generator stream per (seed, run) draws, per
+sample and in a fixed order, the six bearing-noise normals and the three disturbance
+components, so a seed reproduces a run exactly on any machine and thread count.
+
+The sample interval: the paper's bearings are "band-limited white noise with a cutoff frequency
+of 0.1 Hz". The default samples at that rate, every 10 s (2.665e-5 TU; 112 558 samples in 3 TU).
+The noise's correlation time 1/(2π · 0.1 Hz) = 1.6 s is six times shorter than the interval, so
+consecutive samples correlate by e^(−10/1.6) ≈ 0.002: white at this rate, and drawn white. The
+observer's disk (pole speed) defaults to 1/Δt, a bandwidth the sensor rate can support.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._core import Cr3bp
+from .sensing import EARTH_RADIUS_KM, MOON_RADIUS_KM, SUN_RATE, RangeLinearNoise
+from .units import Units
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["Scenario", "Truth", "simulate"]
+
+PAPER_X0 = (1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0)
+# x̃(0) of the paper's Simulation Setup (x̂(0) = x(0) − x̃(0)).
+PAPER_X0_ERROR = (0.26e-4, -0.13e-4, 0.13e-4, 0.68e-4, -0.29e-4, 0.29e-4)
+PAPER_BOX = (0.9495, 1.1112, 0.0111, 0.2010)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A navigation scenario. Defaults are the paper's (``Scenario.paper()``).
+
+    Parameters
+    ----------
+    name : str
+    mu : float
+        CR3BP mass ratio.
+    x0 : 6 floats
+        Initial true state (normalized units).
+    x0_error : 6 floats
+        x̃(0): the initial estimate is x̂(0) = x(0) − x̃(0).
+    duration : float
+        Length of the run (TU); the paper: 3.
+    dt_seconds : float
+        Sample interval in seconds (module notes: 10 s, the paper's 0.1 Hz).
+    box : 4 floats
+        (r1_min, r1_max, r2_min, r2_max): the paper's Table I.
+    eta_min_arcsec, eta_max_arcsec : float
+        Range-linear bearing noise, 1-σ per axis (eq. ``sensor-noises``): 50″ and 500″.
+    noise_mode : {"additive", "tangent"}
+        Noise on the vector components (the paper) or a rotation in the tangent plane.
+    noise_cutoff_hz : float or None
+        Gauss–Markov correlation with this cutoff; None: white (module notes).
+    process_noise : {"uniform", "gaussian", "none"}
+    process_level : float
+        Half-width (uniform) or σ (gaussian) of each disturbance component; the paper: 0.01.
+    range_threshold : float
+        Samples with 1 − c² below this are ill-conditioned (the observer falls back).
+    sun_exclusion_deg, sun_phase : float or None, float
+        Optional Sun-exclusion cone and the Sun's angle at t = 0.
+    outages : list of (start, end)
+        Windows in TU with no measurement at all.
+    observer_max_speed : float or None
+        Disk radius R (per TU) of the H∞ designs; None gives 1/Δt.
+    clamp_to_box : bool
+        Clamp the observer's ρ to the box, where its certificate holds.
+    seed : int
+    rtol, atol : float
+        Tolerances of the truth integration between samples.
+    """
+
+    name: str = "paper"
+    mu: float = 0.01215
+    x0: tuple[float, ...] = PAPER_X0
+    x0_error: tuple[float, ...] = PAPER_X0_ERROR
+    duration: float = 3.0
+    dt_seconds: float = 10.0
+    box: tuple[float, ...] = PAPER_BOX
+    eta_min_arcsec: float = 50.0
+    eta_max_arcsec: float = 500.0
+    noise_mode: str = "additive"
+    noise_cutoff_hz: float | None = None
+    process_noise: str = "uniform"
+    process_level: float = 0.01
+    range_threshold: float = 1e-3
+    sun_exclusion_deg: float | None = None
+    sun_phase: float = 0.0
+    outages: tuple[tuple[float, float], ...] = ()
+    observer_max_speed: float | None = None
+    clamp_to_box: bool = True
+    seed: int = 0
+    rtol: float = 1e-12
+    atol: float = 1e-12
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> None:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"scenario field {name!r} must be positive and finite, got {v!r}")
+
+        for name in ("mu", "duration", "dt_seconds", "rtol", "atol"):
+            positive(name)
+        for name, n in (("x0", 6), ("x0_error", 6), ("box", 4)):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != n or not all(math.isfinite(x) for x in v):
+                raise ValueError(f"scenario field {name!r} must hold {n} finite numbers, got {v!r}")
+            object.__setattr__(self, name, v)
+        b = self.box
+        if not (0 < b[0] < b[1] and 0 < b[2] < b[3]):
+            raise ValueError(f"scenario field 'box' must have 0 < min < max per range, got {b!r}")
+        if self.dt > self.duration:
+            raise ValueError("scenario field 'dt_seconds' exceeds the duration")
+        if self.noise_mode not in ("additive", "tangent"):
+            raise ValueError(
+                "scenario field 'noise_mode' must be 'additive' or 'tangent', "
+                f"got {self.noise_mode!r}"
+            )
+        if self.process_noise not in ("uniform", "gaussian", "none"):
+            raise ValueError(
+                "scenario field 'process_noise' must be 'uniform', 'gaussian' or 'none', "
+                f"got {self.process_noise!r}"
+            )
+        if not (math.isfinite(self.process_level) and self.process_level >= 0):
+            raise ValueError(
+                f"scenario field 'process_level' must be >= 0, got {self.process_level!r}"
+            )
+        for name in ("noise_cutoff_hz", "observer_max_speed"):
+            v = getattr(self, name)
+            if v is not None:
+                positive(name)
+        if not (0 <= self.range_threshold < 1):
+            raise ValueError(
+                f"scenario field 'range_threshold' must lie in [0, 1), got {self.range_threshold!r}"
+            )
+        outs = tuple((float(a), float(c)) for a, c in self.outages)
+        for i, (a, c) in enumerate(outs):
+            if not a < c:
+                raise ValueError(f"scenario field 'outages'[{i}] needs start < end, got {(a, c)!r}")
+        object.__setattr__(self, "outages", outs)
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ValueError(f"scenario field 'seed' must be a non-negative int, got {self.seed!r}")
+        # Noise parameters are checked by the noise model itself.
+        self.noise_model  # noqa: B018
+
+    # -- constructors and files ------------------------------------------------------------
+    @classmethod
+    def paper(cls, **changes: Any) -> Scenario:
+        """The paper's scenario (with optional changes)."""
+        return cls(**changes)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (and checked)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ValueError(f"unknown scenario field(s): {sorted(unknown)}")
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Scenario:
+        """A scenario from a mapping; unknown keys are an error that names them."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown scenario field(s): {sorted(unknown)}")
+        kw = dict(data)
+        if "outages" in kw:
+            kw["outages"] = tuple(tuple(w) for w in kw["outages"])
+        return cls(**kw)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scenario:
+        """Read a TOML file (the keys are the field names; missing keys take the defaults)."""
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+        return cls.from_dict(data.get("scenario", data))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields, None ones left out (TOML has no null)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is None:
+                continue
+            if isinstance(v, tuple):
+                v = [list(w) if isinstance(w, tuple) else w for w in v]
+            out[f.name] = v
+        return out
+
+    def save(self, path: str | Path) -> None:
+        """Write the scenario as TOML under a [scenario] table."""
+        lines = ["[scenario]"]
+        for k, v in self.to_dict().items():
+            lines.append(f"{k} = {_toml_value(v)}")
+        Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+    # -- derived quantities ----------------------------------------------------------------
+    @property
+    def units(self) -> Units:
+        return Units()
+
+    @property
+    def dt(self) -> float:
+        """Sample interval in TU."""
+        return float(self.units.s_to_time(self.dt_seconds))
+
+    @property
+    def n_samples(self) -> int:
+        return int(math.floor(self.duration / self.dt * (1 + 1e-12))) + 1
+
+    @property
+    def x0_hat(self) -> np.ndarray:
+        """x̂(0) = x(0) − x̃(0)."""
+        return np.asarray(self.x0) - np.asarray(self.x0_error)
+
+    @property
+    def noise_model(self) -> RangeLinearNoise:
+        """The bearing-noise weights (eq. ``sensor-noises``) across the box."""
+        return RangeLinearNoise(self.eta_min_arcsec, self.eta_max_arcsec, self.box)
+
+    @property
+    def process_sigma(self) -> float:
+        """Standard deviation of each disturbance component."""
+        if self.process_noise == "uniform":
+            return self.process_level / math.sqrt(3)
+        return self.process_level if self.process_noise == "gaussian" else 0.0
+
+    @property
+    def max_speed(self) -> float:
+        """Disk radius of the H∞ designs (per TU)."""
+        return self.observer_max_speed if self.observer_max_speed is not None else 1 / self.dt
+
+    @property
+    def correlation_time(self) -> float | None:
+        """Gauss–Markov τ in TU, or None for white noise."""
+        if self.noise_cutoff_hz is None:
+            return None
+        return float(self.units.s_to_time(1 / (2 * math.pi * self.noise_cutoff_hz)))
+
+    def noise_spec(self) -> Any:
+        """The noise this scenario draws, for the ``weights="noise"`` synthesis preset."""
+        from .synthesis import NoiseSpec
+
+        return NoiseSpec(max(self.process_sigma, 1e-300), self.noise_model, self.dt)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v) if isinstance(v, int) or math.isfinite(v) else "nan"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+@dataclass(frozen=True)
+class Truth:
+    """A truth run: one row per sample.
+
+    Attributes
+    ----------
+    t : (n,) sample times (TU)
+    states : (n, 6) true states
+    measurements : (n, 6) noisy LOS vectors (Earth, Moon); a hidden body's part is NaN
+    visible : (n, 2) bool, Earth and Moon measured
+    ranges : (n, 2) closed-form ranges of the noisy bearings (no fallback)
+    range_status : (n,) `sensing.RangeStatus` codes
+    one_minus_c2 : (n,) conditioning 1 − c² of each sample
+    process : (n − 1, 3) disturbance held on [t_k, t_{k+1})
+    sigmas : (n, 2) bearing-noise weights (W1, W2) at the true ranges (rad)
+    visibility : (n,) visibility codes
+    scenario : the Scenario
+    seed, run : the generator stream
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    measurements: np.ndarray
+    visible: np.ndarray
+    ranges: np.ndarray
+    range_status: np.ndarray
+    one_minus_c2: np.ndarray
+    process: np.ndarray
+    sigmas: np.ndarray
+    visibility: np.ndarray
+    scenario: Scenario
+    seed: int
+    run: int
+
+    @property
+    def true_ranges(self) -> np.ndarray:
+        """(n, 2) ranges of the true states."""
+        from .sensing import ranges
+
+        return ranges(Cr3bp(self.scenario.mu), self.states)
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+
+def simulate(scenario: Scenario, *, seed: int | None = None, run: int = 0) -> Truth:
+    """Simulate the truth of a scenario (Rust, interpreter lock released).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    seed : int, optional
+        Overrides ``scenario.seed``.
+    run : int
+        Generator stream (Monte Carlo run index).
+
+    Raises
+    ------
+    ValueError
+        A bad scenario, or a trajectory that leaves the scenario's box (the field 'box').
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    seed = scenario.seed if seed is None else int(seed)
+    if seed < 0 or run < 0:
+        raise ValueError("seed and run must be non-negative")
+    kind, params = scenario.noise_model._spec()
+    outages = np.asarray(scenario.outages, dtype=float).reshape(-1, 2)
+    system = Cr3bp(scenario.mu)
+    out = _core._simulate(
+        system,
+        np.asarray(scenario.x0, dtype=float),
+        duration=scenario.duration,
+        dt=scenario.dt,
+        process_kind=scenario.process_noise,
+        process_level=scenario.process_level,
+        noise_kind=kind,
+        noise_params=params,
+        mode=scenario.noise_mode,
+        correlation_time=scenario.correlation_time,
+        earth_radius=EARTH_RADIUS_KM / scenario.units.length_km,
+        moon_radius=MOON_RADIUS_KM / scenario.units.length_km,
+        sun_exclusion=None
+        if scenario.sun_exclusion_deg is None
+        else math.radians(scenario.sun_exclusion_deg),
+        sun_phase=scenario.sun_phase,
+        sun_rate=SUN_RATE,
+        outages=np.ascontiguousarray(outages),
+        range_threshold=scenario.range_threshold,
+        rtol=scenario.rtol,
+        atol=scenario.atol,
+        seed=seed,
+        run=run,
+    )
+    code = out["visibility"]
+    visible = np.column_stack(
+        [(code & out["earth_hidden_mask"]) == 0, (code & out["moon_hidden_mask"]) == 0]
+    )
+    truth = Truth(
+        t=out["t"],
+        states=out["states"],
+        measurements=out["measurements"],
+        visible=visible,
+        ranges=out["ranges"],
+        range_status=out["range_status"],
+        one_minus_c2=out["one_minus_c2"],
+        process=out["process"],
+        sigmas=out["sigmas"],
+        visibility=code,
+        scenario=scenario,
+        seed=seed,
+        run=run,
+    )
+    rho = truth.true_ranges
+    b = scenario.box
+    for k, (lo, hi, name) in enumerate(((b[0], b[1], "r1"), (b[2], b[3], "r2"))):
+        bad = np.flatnonzero((rho[:, k] < lo) | (rho[:, k] > hi))
+        if bad.size:
+            i = bad[0]
+            raise ValueError(
+                f"scenario field 'box': the trajectory leaves it, {name} = {rho[i, k]:.6g} "
+                f"outside [{lo}, {hi}] at t = {truth.t[i]:.6g} TU"
+            )
+    return truth

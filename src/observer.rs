@@ -1,0 +1,341 @@
+//! The H∞ observer of paper eq. `obs`, run at the sample interval.
+//!
+//! x̂' = (A(ρ) + L C_y(ρ)) x̂ − L (y_m − d(ρ)) + b(ρ). Between samples the measurement and ρ
+//! are held (zero-order hold), so the observer is a linear ODE x̂' = F x̂ + g with constant
+//! F = A + L C_y and g = −L (y_m − d) + b, whose exact solution over Δt is
+//! [x̂_{k+1}; 1] = exp([F g; 0 0] Δt) [x̂_k; 1]. That stays exact and stable for any pole speed
+//! (the paper-weighted designs have poles of 1e4 … 1e9 per TU, far beyond what an explicit step
+//! at the sensor rate could follow). When the gain has the in-plane/out-of-plane structure of
+//! the decoupled synthesis, the exponential splits into a 5×5 and a 3×3 one.
+//!
+//! ρ each sample comes from the closed-form range solver on the noisy bearings; when a sample
+//! is flagged (ill-conditioned, non-positive, inconsistent or a body hidden) the ranges come
+//! from the current estimate (the paper's fallback). A hidden body's channel is not used: the
+//! three columns of L that multiply it are zeroed for that sample. ρ can be clamped to the
+//! design's box, where the certificate holds.
+
+use nalgebra::{Matrix6, SMatrix, Vector6};
+
+use crate::error::{ensure, CoreError, Result};
+use crate::expm::expm;
+use crate::model::{LpvModel, RangeBox};
+use crate::sensing::range::{solve_sample, RangeSettings, RangeStatus};
+
+const XY: [usize; 4] = [0, 1, 3, 4];
+const Z: [usize; 2] = [2, 5];
+
+/// What the observer did with one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// The ρ = (r₁, r₂) used.
+    pub rho: (f64, f64),
+    /// The range solver's status (`Fallback`: ρ from the estimate).
+    pub status: RangeStatus,
+    /// ρ was moved onto the box.
+    pub clamped: bool,
+}
+
+/// A constant-gain observer for the paper's LPV model.
+#[derive(Debug, Clone)]
+pub struct HinfObserver {
+    model: LpvModel,
+    l: Matrix6<f64>,
+    range: RangeSettings,
+    clamp: Option<RangeBox>,
+    structured: bool,
+}
+
+fn is_axis_structured(l: &Matrix6<f64>) -> bool {
+    XY.iter()
+        .all(|&i| Z.iter().all(|&j| l[(i, j)] == 0.0 && l[(j, i)] == 0.0))
+}
+
+impl HinfObserver {
+    /// An observer with gain `l` for `model` (its μ; the weights are not used here).
+    pub fn new(
+        model: LpvModel,
+        l: Matrix6<f64>,
+        range: RangeSettings,
+        clamp: Option<RangeBox>,
+    ) -> Result<Self> {
+        ensure(l.iter().all(|v| v.is_finite()), || {
+            "observer gain L must be finite".to_string()
+        })?;
+        Ok(Self {
+            model,
+            l,
+            range,
+            clamp,
+            structured: is_axis_structured(&l),
+        })
+    }
+
+    /// Whether the split exponential is used.
+    pub fn is_structured(&self) -> bool {
+        self.structured
+    }
+
+    /// ρ for one sample: the closed form on the bearings, or the estimate's ranges when the
+    /// sample is flagged; `given` overrides both (for runs with ρ from the truth).
+    pub fn select_rho(
+        &self,
+        x_hat: &Vector6<f64>,
+        y: &Vector6<f64>,
+        visible: (bool, bool),
+        given: Option<(f64, f64)>,
+    ) -> StepInfo {
+        let (mut rho, status) = match given {
+            Some(r) => (r, RangeStatus::Ok),
+            None => {
+                let mu = self.model.mu;
+                let yz = x_hat[1] * x_hat[1] + x_hat[2] * x_hat[2];
+                let est = (
+                    ((x_hat[0] + mu).powi(2) + yz).sqrt(),
+                    ((x_hat[0] - 1.0 + mu).powi(2) + yz).sqrt(),
+                );
+                let s = solve_sample(y, &self.range, visible, Some(est));
+                ((s.r1, s.r2), s.status)
+            }
+        };
+        let mut clamped = false;
+        if let Some(b) = self.clamp {
+            let c = (
+                rho.0.clamp(b.r1_min, b.r1_max),
+                rho.1.clamp(b.r2_min, b.r2_max),
+            );
+            clamped = c != rho;
+            rho = c;
+        }
+        StepInfo {
+            rho,
+            status,
+            clamped,
+        }
+    }
+
+    /// One sample interval Δt from x̂ with measurement y (hidden components may be NaN) and ρ.
+    pub fn step(
+        &self,
+        x_hat: &Vector6<f64>,
+        y: &Vector6<f64>,
+        visible: (bool, bool),
+        rho: (f64, f64),
+        dt: f64,
+    ) -> Result<Vector6<f64>> {
+        let (r1, r2) = rho;
+        ensure(
+            r1.is_finite() && r2.is_finite() && r1 > 0.0 && r2 > 0.0,
+            || format!("rho must be positive and finite, got ({r1}, {r2})"),
+        )?;
+        ensure(dt.is_finite() && dt > 0.0, || {
+            format!("dt must be positive and finite, got {dt}")
+        })?;
+        let th = self.model.theta(r1, r2);
+        let mut l = self.l;
+        let mut y0 = *y;
+        for (seen, cols) in [(visible.0, 0..3), (visible.1, 3..6)] {
+            if !seen {
+                for j in cols {
+                    l.column_mut(j).fill(0.0);
+                    y0[j] = 0.0;
+                }
+            }
+        }
+        ensure(y0.iter().all(|v| v.is_finite()), || {
+            format!(
+                "a visible measurement must be finite, got {:?}",
+                y.as_slice()
+            )
+        })?;
+        let f = self.model.a(&th) + l * self.model.c_y(&th);
+        let g = -(l * (y0 - self.model.d(r1, r2))) + self.model.b(r1, r2);
+        let fail = || CoreError::IntegrationFailed {
+            t: 0.0,
+            reason: "observer step: non-finite exponential".into(),
+        };
+        if self.structured {
+            let mut out = Vector6::zeros();
+            out.copy_from(x_hat);
+            zoh_block::<4, 5>(&f, &g, x_hat, &XY, dt, &mut out).ok_or_else(fail)?;
+            zoh_block::<2, 3>(&f, &g, x_hat, &Z, dt, &mut out).ok_or_else(fail)?;
+            Ok(out)
+        } else {
+            let all = [0, 1, 2, 3, 4, 5];
+            let mut out = Vector6::zeros();
+            zoh_block::<6, 7>(&f, &g, x_hat, &all, dt, &mut out).ok_or_else(fail)?;
+            Ok(out)
+        }
+    }
+
+    /// Runs over whole arrays. `rho_given` (one per sample) replaces the range solver.
+    /// Returns the estimate at each sample time (before that sample's measurement is used)
+    /// and what each sample did.
+    pub fn run(
+        &self,
+        x0_hat: &Vector6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+        rho_given: Option<&[(f64, f64)]>,
+    ) -> Result<(Vec<Vector6<f64>>, Vec<StepInfo>)> {
+        let n = t.len();
+        ensure(ys.len() == n && visible.len() == n, || {
+            format!(
+                "need one measurement and visibility per time, got {n}, {} and {}",
+                ys.len(),
+                visible.len()
+            )
+        })?;
+        if let Some(r) = rho_given {
+            ensure(r.len() == n, || {
+                format!("need one rho per time, got {n} and {}", r.len())
+            })?;
+        }
+        ensure(x0_hat.iter().all(|v| v.is_finite()), || {
+            "initial estimate must be finite".to_string()
+        })?;
+        for k in 1..n {
+            ensure(t[k] > t[k - 1], || {
+                format!("times must increase, t[{k}] = {} after {}", t[k], t[k - 1])
+            })?;
+        }
+        let mut xs = Vec::with_capacity(n);
+        let mut info = Vec::with_capacity(n);
+        let mut x = *x0_hat;
+        for k in 0..n {
+            xs.push(x);
+            let s = self.select_rho(&x, &ys[k], visible[k], rho_given.map(|r| r[k]));
+            info.push(s);
+            if k + 1 < n {
+                x = self.step(&x, &ys[k], visible[k], s.rho, t[k + 1] - t[k])?;
+                if !x.iter().all(|v| v.is_finite()) {
+                    return Err(CoreError::IntegrationFailed {
+                        t: t[k + 1],
+                        reason: "the estimate diverged".into(),
+                    });
+                }
+            }
+        }
+        Ok((xs, info))
+    }
+}
+
+/// The exact ZOH step of the sub-system on `idx` (N states, M = N + 1 augmented).
+#[inline]
+fn zoh_block<const N: usize, const M: usize>(
+    f: &Matrix6<f64>,
+    g: &Vector6<f64>,
+    x: &Vector6<f64>,
+    idx: &[usize],
+    dt: f64,
+    out: &mut Vector6<f64>,
+) -> Option<()> {
+    let mut aug = SMatrix::<f64, M, M>::zeros();
+    for (i, &si) in idx.iter().enumerate() {
+        for (j, &sj) in idx.iter().enumerate() {
+            aug[(i, j)] = f[(si, sj)] * dt;
+        }
+        aug[(i, N)] = g[si] * dt;
+    }
+    let e = expm(&aug)?;
+    for (i, &si) in idx.iter().enumerate() {
+        let mut acc = e[(i, N)];
+        for (j, &sj) in idx.iter().enumerate() {
+            acc += e[(i, j)] * x[sj];
+        }
+        out[si] = acc;
+    }
+    Some(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::Cr3bp;
+    use crate::integration::{solve_dop853, OdeSystem, Tolerances};
+
+    /// The observer ODE with everything held, integrated directly.
+    struct Held<'a> {
+        obs: &'a HinfObserver,
+        y: Vector6<f64>,
+        rho: (f64, f64),
+    }
+    impl OdeSystem<6> for Held<'_> {
+        fn rhs(&self, _t: f64, x: &Vector6<f64>) -> Vector6<f64> {
+            let m = &self.obs.model;
+            let th = m.theta(self.rho.0, self.rho.1);
+            (m.a(&th) + self.obs.l * m.c_y(&th)) * x
+                - self.obs.l * (self.y - m.d(self.rho.0, self.rho.1))
+                + m.b(self.rho.0, self.rho.1)
+        }
+    }
+
+    fn slow_gain(structured: bool) -> Matrix6<f64> {
+        // A slow, stabilizing gain with the decoupled structure (and a coupled variant).
+        let mut l = Matrix6::zeros();
+        for i in 0..3 {
+            l[(i, i)] = 2.0;
+            l[(i + 3, i)] = 3.0;
+            l[(i, i + 3)] = 1.0;
+        }
+        if !structured {
+            l[(2, 0)] = 0.1;
+        }
+        l
+    }
+
+    #[test]
+    fn exact_step_matches_direct_integration() {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let x = Vector6::new(1.0295, 0.001, -0.1868, 0.001, -0.119, 0.0);
+        let y = crate::sensing::measurement_unchecked(
+            &sys,
+            &Vector6::new(1.0296, 0.0, -0.1867, 0.0, -0.12, 0.0),
+        );
+        let rho = sys.ranges(&x);
+        for structured in [true, false] {
+            let obs = HinfObserver::new(
+                LpvModel::paper(),
+                slow_gain(structured),
+                RangeSettings::default(),
+                None,
+            )
+            .unwrap();
+            assert_eq!(obs.is_structured(), structured);
+            let dt = 0.05;
+            let step = obs.step(&x, &y, (true, true), rho, dt).unwrap();
+            let tol = Tolerances {
+                rtol: 1e-13,
+                atol: 1e-14,
+                ..Default::default()
+            };
+            let held = Held { obs: &obs, y, rho };
+            let direct = solve_dop853(&held, 0.0, x, dt, &tol, Some(&[dt]), &[], &sys).unwrap();
+            assert!(
+                (step - direct.y[0]).amax() < 1e-12,
+                "{structured}: {}",
+                (step - direct.y[0]).amax()
+            );
+        }
+    }
+
+    #[test]
+    fn hidden_channel_is_not_used_and_bad_input_is_an_error() {
+        let obs = HinfObserver::new(
+            LpvModel::paper(),
+            slow_gain(true),
+            RangeSettings::default(),
+            None,
+        )
+        .unwrap();
+        let x = Vector6::new(1.0295, 0.0, -0.1868, 0.0, -0.119, 0.0);
+        let mut y = Vector6::repeat(0.5);
+        let a = obs.step(&x, &y, (true, false), (1.0, 0.1), 0.01).unwrap();
+        y[4] = f64::NAN;
+        let b = obs.step(&x, &y, (true, false), (1.0, 0.1), 0.01).unwrap();
+        assert_eq!(a, b);
+        assert!(obs.step(&x, &y, (true, true), (1.0, 0.1), 0.01).is_err());
+        assert!(obs.step(&x, &y, (true, false), (-1.0, 0.1), 0.01).is_err());
+        assert!(obs.step(&x, &y, (true, false), (1.0, 0.1), 0.0).is_err());
+    }
+}

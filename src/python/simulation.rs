@@ -1,0 +1,304 @@
+//! Bindings of the truth simulation and the H∞ observer (`cislunar_nav.simulation`,
+//! `cislunar_nav.filters`).
+
+use nalgebra::{Matrix6, Vector6};
+use numpy::ndarray::{Array1, Array2};
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::convert::state6;
+use super::dynamics::PyCr3bp;
+use super::errors::input_error;
+use super::sensing::{parse_model, rows2};
+use crate::integration::Tolerances;
+use crate::model::{LpvModel, RangeBox};
+use crate::observer::HinfObserver;
+use crate::sensing::noise::{GaussMarkov, NoiseMode, NoiseModel};
+use crate::sensing::range::RangeSettings;
+use crate::sensing::visibility::{VisibilitySettings, EARTH_HIDDEN, MOON_HIDDEN};
+use crate::simulation::{self, ProcessNoise, SimulationConfig};
+
+/// One truth run; see `cislunar_nav.simulation.simulate`.
+#[pyfunction(name = "_simulate")]
+#[pyo3(signature = (system, x0, *, duration, dt, process_kind, process_level, noise_kind,
+                    noise_params, mode, correlation_time, earth_radius, moon_radius,
+                    sun_exclusion, sun_phase, sun_rate, outages, range_threshold, rtol, atol,
+                    seed, run))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_py<'py>(
+    py: Python<'py>,
+    system: &PyCr3bp,
+    x0: PyReadonlyArray1<'py, f64>,
+    duration: f64,
+    dt: f64,
+    process_kind: &str,
+    process_level: f64,
+    noise_kind: &str,
+    noise_params: Vec<f64>,
+    mode: &str,
+    correlation_time: Option<f64>,
+    earth_radius: f64,
+    moon_radius: f64,
+    sun_exclusion: Option<f64>,
+    sun_phase: f64,
+    sun_rate: f64,
+    outages: PyReadonlyArray2<'py, f64>,
+    range_threshold: f64,
+    rtol: f64,
+    atol: f64,
+    seed: u64,
+    run: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let sys = system.inner;
+    let process = match process_kind {
+        "uniform" => ProcessNoise::Uniform {
+            half_width: process_level,
+        },
+        "gaussian" => ProcessNoise::Gaussian {
+            sigma: process_level,
+        },
+        "none" => ProcessNoise::None,
+        other => {
+            return Err(input_error(format!(
+                "process_noise must be 'uniform', 'gaussian' or 'none', got {other:?}"
+            )))
+        }
+    };
+    let mode = match mode {
+        "additive" => NoiseMode::Additive,
+        "tangent" => NoiseMode::Tangent,
+        other => {
+            return Err(input_error(format!(
+                "noise_mode must be 'additive' or 'tangent', got {other:?}"
+            )))
+        }
+    };
+    let correlation = match correlation_time {
+        None => None,
+        Some(tau) => Some(GaussMarkov::new(tau, dt)?),
+    };
+    let cfg = SimulationConfig {
+        x0: state6(&x0.as_array().into_dyn(), "x0")?,
+        duration,
+        dt,
+        process,
+        noise: parse_model(noise_kind, &noise_params)?,
+        mode,
+        correlation,
+        visibility: VisibilitySettings {
+            earth_radius,
+            moon_radius,
+            sun_exclusion,
+            sun_phase,
+            sun_rate,
+            outages: rows2(outages.as_array(), "outages")?,
+        },
+        range: RangeSettings::new(range_threshold, None)?,
+        tol: Tolerances {
+            rtol,
+            atol,
+            ..Default::default()
+        },
+    };
+    let tr = py.detach(|| simulation::simulate(&sys, &cfg, seed, run))?;
+    let n = tr.t.len();
+    let d = PyDict::new(py);
+    d.set_item("t", Array1::from_vec(tr.t).into_pyarray(py))?;
+    d.set_item(
+        "states",
+        Array2::from_shape_fn((n, 6), |(k, i)| tr.states[k][i]).into_pyarray(py),
+    )?;
+    d.set_item(
+        "process",
+        Array2::from_shape_fn((tr.process.len(), 3), |(k, i)| tr.process[k][i]).into_pyarray(py),
+    )?;
+    d.set_item(
+        "measurements",
+        Array2::from_shape_fn((n, 6), |(k, i)| tr.measurements[k][i]).into_pyarray(py),
+    )?;
+    d.set_item(
+        "visibility",
+        Array1::from_vec(tr.visibility).into_pyarray(py),
+    )?;
+    d.set_item(
+        "sigmas",
+        Array2::from_shape_fn((n, 2), |(k, i)| {
+            if i == 0 {
+                tr.sigmas[k].0
+            } else {
+                tr.sigmas[k].1
+            }
+        })
+        .into_pyarray(py),
+    )?;
+    d.set_item(
+        "ranges",
+        Array2::from_shape_fn((n, 2), |(k, i)| {
+            if i == 0 {
+                tr.ranges[k].r1
+            } else {
+                tr.ranges[k].r2
+            }
+        })
+        .into_pyarray(py),
+    )?;
+    d.set_item(
+        "one_minus_c2",
+        Array1::from_iter(tr.ranges.iter().map(|r| r.one_minus_c2)).into_pyarray(py),
+    )?;
+    d.set_item(
+        "range_status",
+        Array1::from_iter(tr.ranges.iter().map(|r| r.status as u8)).into_pyarray(py),
+    )?;
+    d.set_item("earth_hidden_mask", EARTH_HIDDEN)?;
+    d.set_item("moon_hidden_mask", MOON_HIDDEN)?;
+    Ok(d)
+}
+
+fn gain(l: &PyReadonlyArray2<'_, f64>) -> PyResult<Matrix6<f64>> {
+    let a = l.as_array();
+    if a.shape() != [6, 6] {
+        return Err(input_error(format!(
+            "L must have shape (6, 6), got {:?}",
+            a.shape()
+        )));
+    }
+    Ok(Matrix6::from_fn(|i, j| a[(i, j)]))
+}
+
+fn observer(
+    mu: f64,
+    l: &PyReadonlyArray2<'_, f64>,
+    range_threshold: f64,
+    clamp_box: Option<(f64, f64, f64, f64)>,
+) -> PyResult<HinfObserver> {
+    let model = LpvModel::new(mu, 1.0, NoiseModel::constant(0.0, 0.0)?)?;
+    let clamp = match clamp_box {
+        Some(b) => Some(RangeBox::new(b.0, b.1, b.2, b.3)?),
+        None => None,
+    };
+    Ok(HinfObserver::new(
+        model,
+        gain(l)?,
+        RangeSettings::new(range_threshold, None)?,
+        clamp,
+    )?)
+}
+
+/// The observer over whole arrays; see `cislunar_nav.filters.HinfObserver.run`.
+#[pyfunction(name = "_observer_run")]
+#[pyo3(signature = (mu, l, t, measurements, visible, x0_hat, *, rho, range_threshold, clamp_box))]
+#[allow(clippy::too_many_arguments)]
+pub fn observer_run_py<'py>(
+    py: Python<'py>,
+    mu: f64,
+    l: PyReadonlyArray2<'py, f64>,
+    t: PyReadonlyArray1<'py, f64>,
+    measurements: PyReadonlyArray2<'py, f64>,
+    visible: PyReadonlyArray2<'py, bool>,
+    x0_hat: PyReadonlyArray1<'py, f64>,
+    rho: Option<PyReadonlyArray2<'py, f64>>,
+    range_threshold: f64,
+    clamp_box: Option<(f64, f64, f64, f64)>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let obs = observer(mu, &l, range_threshold, clamp_box)?;
+    let ts: Vec<f64> = t.as_array().iter().copied().collect();
+    let n = ts.len();
+    let ym = measurements.as_array();
+    if ym.shape() != [n, 6] {
+        return Err(input_error(format!(
+            "measurements must have shape ({n}, 6), got {:?}",
+            ym.shape()
+        )));
+    }
+    let vis = visible.as_array();
+    if vis.shape() != [n, 2] {
+        return Err(input_error(format!(
+            "visible must have shape ({n}, 2), got {:?}",
+            vis.shape()
+        )));
+    }
+    let ys: Vec<Vector6<f64>> = ym
+        .outer_iter()
+        .map(|r| Vector6::from_iterator(r.iter().copied()))
+        .collect();
+    let vs: Vec<(bool, bool)> = vis.outer_iter().map(|r| (r[0], r[1])).collect();
+    let given = match &rho {
+        Some(r) => {
+            let a = r.as_array();
+            if a.shape() != [n, 2] {
+                return Err(input_error(format!(
+                    "rho must have shape ({n}, 2), got {:?}",
+                    a.shape()
+                )));
+            }
+            Some(rows2(a, "rho")?)
+        }
+        None => None,
+    };
+    let x0 = state6(&x0_hat.as_array().into_dyn(), "x0")?;
+    let (xs, info) = py.detach(|| obs.run(&x0, &ts, &ys, &vs, given.as_deref()))?;
+    let d = PyDict::new(py);
+    d.set_item(
+        "x",
+        Array2::from_shape_fn((n, 6), |(k, i)| xs[k][i]).into_pyarray(py),
+    )?;
+    d.set_item(
+        "rho",
+        Array2::from_shape_fn(
+            (n, 2),
+            |(k, i)| if i == 0 { info[k].rho.0 } else { info[k].rho.1 },
+        )
+        .into_pyarray(py),
+    )?;
+    d.set_item(
+        "status",
+        Array1::from_iter(info.iter().map(|s| s.status as u8)).into_pyarray(py),
+    )?;
+    d.set_item(
+        "clamped",
+        Array1::from_iter(info.iter().map(|s| s.clamped)).into_pyarray(py),
+    )?;
+    d.set_item("structured", obs.is_structured())?;
+    Ok(d)
+}
+
+/// One observer step; see `cislunar_nav.filters.HinfObserver.step`.
+#[pyfunction(name = "_observer_step")]
+#[pyo3(signature = (mu, l, x_hat, y, dt, *, visible, rho, range_threshold, clamp_box))]
+#[allow(clippy::too_many_arguments)]
+pub fn observer_step_py<'py>(
+    py: Python<'py>,
+    mu: f64,
+    l: PyReadonlyArray2<'py, f64>,
+    x_hat: PyReadonlyArray1<'py, f64>,
+    y: PyReadonlyArray1<'py, f64>,
+    dt: f64,
+    visible: (bool, bool),
+    rho: Option<(f64, f64)>,
+    range_threshold: f64,
+    clamp_box: Option<(f64, f64, f64, f64)>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let obs = observer(mu, &l, range_threshold, clamp_box)?;
+    let x = state6(&x_hat.as_array().into_dyn(), "x_hat")?;
+    let ya = y.as_array();
+    if ya.len() != 6 {
+        return Err(input_error(format!(
+            "y must have shape (6,), got {:?}",
+            ya.shape()
+        )));
+    }
+    let yv = Vector6::from_iterator(ya.iter().copied());
+    let s = obs.select_rho(&x, &yv, visible, rho);
+    let next = obs.step(&x, &yv, visible, s.rho, dt)?;
+    let d = PyDict::new(py);
+    d.set_item(
+        "x",
+        Array1::from_iter(next.iter().copied()).into_pyarray(py),
+    )?;
+    d.set_item("rho", (s.rho.0, s.rho.1))?;
+    d.set_item("status", s.status as u8)?;
+    d.set_item("clamped", s.clamped)?;
+    Ok(d)
+}

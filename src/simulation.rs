@@ -1,0 +1,316 @@
+//! Truth simulation of the paper's scenario: the CR3BP driven by a process disturbance d(t)
+//! held over each sample interval, line-of-sight measurements with noise and visibility gaps,
+//! and the closed-form ranges from the noisy bearings.
+//!
+//! Per sample k (times t_k = k Δt) and in this order, from one generator per run (`Rng`
+//! stream (seed, run)): six normals drive the bearing noise of sample k (also for a hidden
+//! body, so that visibility never shifts the stream), then three draws give the disturbance
+//! held on [t_k, t_{k+1}). The trajectory between samples is integrated with DOP853 with the
+//! disturbance as a constant acceleration (paper eq. `lft_system`, x' = f(x) + B_w d).
+
+use nalgebra::{Vector3, Vector6};
+
+use crate::dynamics::Cr3bp;
+use crate::error::{ensure, CoreError, Result};
+use crate::integration::{self, OdeSystem, Status, Tolerances};
+use crate::random::Rng;
+use crate::sensing::measurement_unchecked;
+use crate::sensing::noise::{next_driving, noisy_row, GaussMarkov, NoiseMode, NoiseModel};
+use crate::sensing::range::{solve_sample, RangeSample, RangeSettings};
+use crate::sensing::visibility::{visibility_code, VisibilitySettings, EARTH_HIDDEN, MOON_HIDDEN};
+
+/// The distribution of the process disturbance, per component, held over each interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ProcessNoise {
+    /// No disturbance.
+    None,
+    /// Uniform on [−a, a] (the paper: a = 0.01); standard deviation a/√3.
+    Uniform {
+        /// Half-width a.
+        half_width: f64,
+    },
+    /// Gaussian with standard deviation σ.
+    Gaussian {
+        /// σ.
+        sigma: f64,
+    },
+}
+
+impl ProcessNoise {
+    /// Per-component standard deviation.
+    pub fn sigma(&self) -> f64 {
+        match *self {
+            ProcessNoise::None => 0.0,
+            ProcessNoise::Uniform { half_width } => half_width / 3f64.sqrt(),
+            ProcessNoise::Gaussian { sigma } => sigma,
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let v = match *self {
+            ProcessNoise::None => 0.0,
+            ProcessNoise::Uniform { half_width } => half_width,
+            ProcessNoise::Gaussian { sigma } => sigma,
+        };
+        ensure(v.is_finite() && v >= 0.0, || {
+            format!("process noise level must be finite and >= 0, got {v}")
+        })
+    }
+
+    #[inline]
+    fn draw(&self, rng: &mut Rng) -> Vector3<f64> {
+        match *self {
+            ProcessNoise::None => {
+                // Keep the stream's layout the same whatever the distribution.
+                rng.uniform();
+                rng.uniform();
+                rng.uniform();
+                Vector3::zeros()
+            }
+            ProcessNoise::Uniform { half_width } => Vector3::new(
+                half_width * (2.0 * rng.uniform() - 1.0),
+                half_width * (2.0 * rng.uniform() - 1.0),
+                half_width * (2.0 * rng.uniform() - 1.0),
+            ),
+            ProcessNoise::Gaussian { sigma } => Vector3::new(
+                sigma * rng.normal(),
+                sigma * rng.normal(),
+                sigma * rng.normal(),
+            ),
+        }
+    }
+}
+
+/// The CR3BP with a constant extra acceleration (the held disturbance).
+#[derive(Debug, Clone, Copy)]
+pub struct Forced<'a> {
+    /// The dynamics.
+    pub sys: &'a Cr3bp,
+    /// The acceleration added to (ẍ, ÿ, z̈).
+    pub accel: Vector3<f64>,
+}
+
+impl OdeSystem<6> for Forced<'_> {
+    #[inline]
+    fn rhs(&self, _t: f64, y: &Vector6<f64>) -> Vector6<f64> {
+        let mut f = self.sys.eom(y);
+        f[3] += self.accel[0];
+        f[4] += self.accel[1];
+        f[5] += self.accel[2];
+        f
+    }
+}
+
+/// Everything a truth run needs.
+#[derive(Debug, Clone)]
+pub struct SimulationConfig {
+    /// Initial true state.
+    pub x0: Vector6<f64>,
+    /// Length of the run (TU).
+    pub duration: f64,
+    /// Sample interval Δt (TU).
+    pub dt: f64,
+    /// The process disturbance.
+    pub process: ProcessNoise,
+    /// Bearing-noise weights.
+    pub noise: NoiseModel,
+    /// How the noise is applied.
+    pub mode: NoiseMode,
+    /// Gauss–Markov correlation of the noise at Δt, if any.
+    pub correlation: Option<GaussMarkov>,
+    /// What hides what.
+    pub visibility: VisibilitySettings,
+    /// Range-solver settings (no fallback: the truth records what the bearings give).
+    pub range: RangeSettings,
+    /// Integrator tolerances between samples.
+    pub tol: Tolerances,
+}
+
+impl SimulationConfig {
+    /// Number of samples: t_k = k Δt for k = 0 … ⌊duration/Δt⌋ (a final partial interval is
+    /// dropped).
+    pub fn n_samples(&self) -> usize {
+        // The small slack keeps duration = n·Δt from losing its last sample to roundoff.
+        (self.duration / self.dt * (1.0 + 1e-12)).floor() as usize + 1
+    }
+
+    /// Checks the configuration against the dynamics.
+    pub fn validate(&self, sys: &Cr3bp) -> Result<()> {
+        sys.check_state(&self.x0)?;
+        ensure(self.duration.is_finite() && self.duration > 0.0, || {
+            format!(
+                "duration must be positive and finite, got {}",
+                self.duration
+            )
+        })?;
+        ensure(
+            self.dt.is_finite() && self.dt > 0.0 && self.dt <= self.duration,
+            || {
+                format!(
+                    "dt must be positive, finite and at most the duration, got {}",
+                    self.dt
+                )
+            },
+        )?;
+        ensure(self.duration / self.dt <= 5e7, || {
+            format!(
+                "{} samples is too many (duration / dt)",
+                self.duration / self.dt
+            )
+        })?;
+        self.process.validate()?;
+        self.visibility.validate()?;
+        self.tol.validate()
+    }
+}
+
+/// A truth run, one entry per sample.
+#[derive(Debug, Clone)]
+pub struct Truth {
+    /// Sample times.
+    pub t: Vec<f64>,
+    /// True states at the samples.
+    pub states: Vec<Vector6<f64>>,
+    /// Disturbance held on [t_k, t_{k+1}) (one fewer than samples).
+    pub process: Vec<Vector3<f64>>,
+    /// Noisy measurements y_m; a hidden body's three components are NaN.
+    pub measurements: Vec<Vector6<f64>>,
+    /// Visibility codes (bits of `sensing::visibility`).
+    pub visibility: Vec<u8>,
+    /// Noise weights (W₁, W₂) at the true ranges.
+    pub sigmas: Vec<(f64, f64)>,
+    /// The range solver on the noisy bearings (no fallback).
+    pub ranges: Vec<RangeSample>,
+}
+
+/// Simulates one run with generator stream (seed, run).
+pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Result<Truth> {
+    cfg.validate(sys)?;
+    let n = cfg.n_samples();
+    let mut rng = Rng::stream(seed, run);
+    let mut out = Truth {
+        t: Vec::with_capacity(n),
+        states: Vec::with_capacity(n),
+        process: Vec::with_capacity(n.saturating_sub(1)),
+        measurements: Vec::with_capacity(n),
+        visibility: Vec::with_capacity(n),
+        sigmas: Vec::with_capacity(n),
+        ranges: Vec::with_capacity(n),
+    };
+    let mut g = Vector6::<f64>::zeros();
+    let mut x = cfg.x0;
+    for k in 0..n {
+        let t = k as f64 * cfg.dt;
+        let (r1, r2) = sys.ranges(&x);
+        ensure(
+            r1 > cfg.visibility.earth_radius && r2 > cfg.visibility.moon_radius,
+            || format!("the trajectory hits a primary before t = {t} (r1 = {r1}, r2 = {r2})"),
+        )?;
+        // Measurement of sample k.
+        let (s1, s2) = cfg.noise.sigmas(r1, r2)?;
+        next_driving(&mut g, k, cfg.correlation, &mut rng);
+        let mut y = measurement_unchecked(sys, &x);
+        noisy_row(y.as_mut_slice(), s1, s2, &g, cfg.mode);
+        let code = visibility_code(sys, &cfg.visibility, t, &x);
+        let visible = (code & EARTH_HIDDEN == 0, code & MOON_HIDDEN == 0);
+        if !visible.0 {
+            y.fixed_rows_mut::<3>(0).fill(f64::NAN);
+        }
+        if !visible.1 {
+            y.fixed_rows_mut::<3>(3).fill(f64::NAN);
+        }
+        out.ranges.push(solve_sample(&y, &cfg.range, visible, None));
+        out.t.push(t);
+        out.states.push(x);
+        out.measurements.push(y);
+        out.visibility.push(code);
+        out.sigmas.push((s1, s2));
+        // Disturbance and flight to the next sample.
+        if k + 1 < n {
+            let d = cfg.process.draw(&mut rng);
+            let t1 = (k + 1) as f64 * cfg.dt;
+            let forced = Forced { sys, accel: d };
+            let sol =
+                integration::solve_dop853(&forced, t, x, t1, &cfg.tol, Some(&[t1]), &[], sys)?;
+            if sol.status != Status::Finished {
+                return Err(CoreError::IntegrationFailed {
+                    t,
+                    reason: sol.status.message(),
+                });
+            }
+            x = sol.y[0];
+            out.process.push(d);
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::RangeBox;
+    use crate::sensing::noise::ARCSEC;
+
+    fn config() -> SimulationConfig {
+        SimulationConfig {
+            x0: Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0),
+            duration: 0.1,
+            dt: 0.001,
+            process: ProcessNoise::Uniform { half_width: 0.01 },
+            noise: NoiseModel::range_linear(50.0 * ARCSEC, 500.0 * ARCSEC, RangeBox::PAPER, true)
+                .unwrap(),
+            mode: NoiseMode::Additive,
+            correlation: None,
+            visibility: VisibilitySettings::default(),
+            range: RangeSettings::default(),
+            tol: Tolerances::default(),
+        }
+    }
+
+    #[test]
+    fn same_seed_same_run_and_streams_differ() {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let a = simulate(&sys, &config(), 7, 0).unwrap();
+        let b = simulate(&sys, &config(), 7, 0).unwrap();
+        let c = simulate(&sys, &config(), 7, 1).unwrap();
+        assert_eq!(a.t.len(), 101);
+        assert_eq!(a.states, b.states);
+        assert_eq!(a.measurements, b.measurements);
+        assert_ne!(a.measurements, c.measurements);
+        for d in &a.process {
+            assert!(d.amax() <= 0.01);
+        }
+    }
+
+    #[test]
+    fn without_noise_the_truth_is_the_cr3bp() {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let mut cfg = config();
+        cfg.process = ProcessNoise::None;
+        cfg.noise = NoiseModel::constant(0.0, 0.0).unwrap();
+        let tr = simulate(&sys, &cfg, 1, 0).unwrap();
+        let tol = Tolerances::default();
+        let direct =
+            integration::solve_dop853(&sys, 0.0, cfg.x0, 0.1, &tol, Some(&[0.1]), &[], &sys)
+                .unwrap();
+        assert!((tr.states[100] - direct.y[0]).amax() < 1e-11);
+        let y = measurement_unchecked(&sys, &tr.states[50]);
+        assert_eq!(tr.measurements[50], y);
+        let (r1, r2) = sys.ranges(&tr.states[50]);
+        assert!((tr.ranges[50].r1 - r1).abs() < 1e-12 && (tr.ranges[50].r2 - r2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_configs_are_errors() {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let mut cfg = config();
+        cfg.dt = -1.0;
+        assert!(simulate(&sys, &cfg, 0, 0).is_err());
+        let mut cfg = config();
+        cfg.duration = 0.0;
+        assert!(simulate(&sys, &cfg, 0, 0).is_err());
+        let mut cfg = config();
+        cfg.process = ProcessNoise::Gaussian { sigma: -1.0 };
+        assert!(simulate(&sys, &cfg, 0, 0).is_err());
+    }
+}
