@@ -1,0 +1,198 @@
+"""Truth simulation and the H∞ observer: reproducibility, the exact ZOH step against a fine
+integration of eq. obs, the error dynamics of eq. estim-error, the L2 guarantee, bad input."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from cislunar_nav import Cr3bp, filters, model, sensing, simulation, synthesis
+
+SHORT = simulation.Scenario.paper(duration=0.2)
+
+
+@pytest.fixture(scope="module")
+def slow_design():
+    """A slow design (poles inside |λ| < 1000 per TU, ten times the CR3BP's fastest natural
+    frequency √s_max ≈ 94) that a fine explicit integration follows."""
+    return synthesis.synthesize(model.LpvModel.paper(), SHORT.box, max_speed=1000.0)
+
+
+@pytest.fixture(scope="module")
+def paper_design():
+    return synthesis.synthesize(model.LpvModel.paper(), SHORT.box, max_speed=SHORT.max_speed)
+
+
+def test_same_seed_same_truth_other_run_other_noise():
+    a = simulation.simulate(SHORT)
+    b = simulation.simulate(SHORT)
+    c = simulation.simulate(SHORT, run=1)
+    np.testing.assert_array_equal(a.measurements, b.measurements)
+    np.testing.assert_array_equal(a.states, b.states)
+    assert not np.array_equal(a.measurements, c.measurements)
+    assert len(a) == SHORT.n_samples and a.t[1] == pytest.approx(SHORT.dt)
+    # The paper's disturbance: uniform in ±0.01 per component, held over each interval.
+    assert np.abs(a.process).max() <= 0.01 and np.abs(a.process).max() > 0.0099
+
+
+def test_truth_between_samples_is_the_forced_cr3bp(system):
+    tr = simulation.simulate(SHORT)
+    k = 100
+    d = tr.process[k]
+
+    def rhs(t, s):
+        f = system.eom(s)
+        f[3:] += d
+        return f
+
+    ref = solve_ivp(
+        rhs, (tr.t[k], tr.t[k + 1]), tr.states[k], method="DOP853", rtol=1e-13, atol=1e-14
+    )
+    np.testing.assert_allclose(tr.states[k + 1], ref.y[:, -1], rtol=0, atol=1e-13)
+    # Noise-free LOS at the true state plus the recorded weights reproduce the measurement
+    # statistics: the residuals divided by W are standard normal (additive mode).
+    clean = sensing.measurement(system, tr.states)
+    z = (tr.measurements - clean) / np.repeat(tr.sigmas, 3, axis=1)
+    assert abs(z.mean()) < 0.02 and z.std() == pytest.approx(1.0, abs=0.02)
+
+
+def test_sampled_observer_matches_fine_integration_of_eq_obs(slow_design):
+    tr = simulation.simulate(SHORT)
+    obs = filters.HinfObserver(slow_design)
+    est = obs.run(tr)
+    m = slow_design.model
+    L = slow_design.L
+    rho = est.info["rho"]
+    x = tr.scenario.x0_hat.copy()
+    # Eq. obs with y and ρ held over each interval, integrated with scipy (independent).
+    for k in range(len(tr) - 1):
+        mk = m.matrices(rho[k])
+        F = mk.A + L @ mk.C_y
+        g = -L @ (tr.measurements[k] - mk.d) + mk.b
+        sol = solve_ivp(
+            lambda t, s: F @ s + g,
+            (tr.t[k], tr.t[k + 1]),
+            x,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-14,
+        )
+        x = sol.y[:, -1]
+        if k + 1 in (10, 1000, len(tr) - 1):
+            np.testing.assert_allclose(est.x[k + 1], x, rtol=0, atol=1e-8)
+
+
+def test_error_dynamics_with_frozen_rho_match_estim_error(slow_design):
+    """With ρ frozen and the LPV plant as truth, x' − x̂' = (A + L C) e + (B_w + L D_w) w
+    (eq. estim-error), where x̂' is the Rust observer's own vector field, read off a very short
+    exact step: (x̂(δ) − x̂(0))/δ = x̂'(0) + O(δ‖F‖)."""
+    m = slow_design.model
+    L = slow_design.L
+    obs = filters.HinfObserver(slow_design, clamp_to_box=False)
+    rng = np.random.default_rng(0)
+    for rho in (np.array([1.0, 0.1]), np.array([0.96, 0.012])):
+        mk = m.matrices(rho)
+        x = np.array([1.0, 0.0, -0.1, 0.0, 0.1, 0.0])
+        xh = x + rng.normal(scale=1e-4, size=6)
+        w = rng.normal(size=9)
+        y = mk.C_y @ x + mk.D_w @ w + mk.d
+        delta = 1e-9
+        xh_dot = (obs.step(xh, y, delta, rho=tuple(rho)) - xh) / delta
+        x_dot = mk.A @ x + mk.B_w @ w + mk.b
+        e_dot = (mk.A + L @ mk.C_y) @ (x - xh) + (mk.B_w + L @ mk.D_w) @ w
+        scale = max(np.abs(x_dot).max(), np.abs(e_dot).max())
+        # O(δ‖F‖) truncation (‖F‖ ≤ 1e3 per TU here) plus roundoff ε/δ of the difference.
+        np.testing.assert_allclose(x_dot - xh_dot, e_dot, rtol=0, atol=1e-5 * scale)
+
+
+def test_zero_noise_lag_is_first_order_in_the_sample_interval(paper_design):
+    # With no noise and no initial error the observer's only error is the zero-order hold of
+    # the measurement over each interval: halving Δt halves it (first order), and it is far
+    # below the noise-driven errors of the scenario (README, "Reproducing the paper").
+    errs = []
+    for dts in (10.0, 5.0):
+        sc = SHORT.replace(
+            dt_seconds=dts,
+            process_noise="none",
+            eta_min_arcsec=0.0,
+            eta_max_arcsec=0.0,
+            x0_error=(0.0,) * 6,
+        )
+        tr = simulation.simulate(sc)
+        est = filters.HinfObserver(paper_design).run(tr)
+        errs.append(np.abs(est.x[:, :3] - tr.states[:, :3]).max())
+    assert errs[0] / errs[1] == pytest.approx(2.0, rel=0.15), errs
+    assert errs[0] < 1e-5
+
+
+def test_paper_design_stays_stable_at_the_sensor_rate(paper_design):
+    tr = simulation.simulate(SHORT)
+    fast = synthesis.synthesize(model.LpvModel.paper(), SHORT.box, max_speed=1e7)
+    for d in (paper_design, fast):
+        est = filters.HinfObserver(d).run(tr)
+        err = np.abs(est.x[:, :3] - tr.states[:, :3])
+        assert np.isfinite(err).all() and err.max() < 1e-2
+
+
+def test_l2_gain_holds_in_continuous_time(slow_design, system):
+    """‖z̃‖₂/‖w‖₂ ≤ γ with x̃(0) = 0 and ρ from the truth: the plant, the measurement and the
+    observer integrated together in continuous time (scipy), w held piecewise constant."""
+    d = slow_design
+    m = d.model
+    L = d.L
+    q = m.process_weight
+    rng = np.random.default_rng(5)
+    x = np.asarray(SHORT.x0, dtype=float)
+    xh = x.copy()
+    h = 2e-3
+    num = den = 0.0
+    for _ in range(60):
+        dk = rng.uniform(-0.01, 0.01, 3)
+        gk = rng.normal(size=6)
+
+        def rhs(t, s):
+            xs, xhs = s[:6], s[6:12]
+            rho = sensing.ranges(system, xs)
+            mk = m.matrices(rho)
+            y = sensing.measurement(system, xs) + np.repeat(m.noise.weights(rho), 3) * gk
+            fx = system.eom(xs)
+            fx[3:] += dk
+            fh = (mk.A + L @ mk.C_y) @ xhs - L @ (y - mk.d) + mk.b
+            e = xs[:3] - xhs[:3]
+            return np.concatenate([fx, fh, [e @ e]])
+
+        sol = solve_ivp(
+            rhs, (0, h), np.concatenate([x, xh, [0.0]]), method="DOP853", rtol=1e-10, atol=1e-13
+        )
+        x, xh = sol.y[:6, -1], sol.y[6:12, -1]
+        num += sol.y[12, -1]
+        den += h * (np.sum((dk / q) ** 2) + np.sum(gk**2))
+    ratio = np.sqrt(num / den)
+    assert 0 < ratio < d.gamma, (ratio, d.gamma)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="duration"):
+        simulation.Scenario.paper(duration=-1.0)
+    with pytest.raises(ValueError, match="dt_seconds"):
+        simulation.Scenario.paper(dt_seconds=0.0)
+    with pytest.raises(ValueError, match="unknown scenario field"):
+        simulation.Scenario.from_dict({"duration": 1.0, "colour": "red"})
+    with pytest.raises(ValueError, match="'box'"):
+        simulation.simulate(SHORT.replace(box=(0.99, 1.0, 0.05, 0.2)))
+    obs = filters.HinfObserver(
+        synthesis.synthesize(model.LpvModel.paper(), SHORT.box, max_speed=1000.0)
+    )
+    with pytest.raises(ValueError, match="shape"):
+        obs.step(np.asarray(SHORT.x0), np.zeros(5), 1e-4)
+    with pytest.raises(ValueError, match="rho"):
+        obs.run(simulation.simulate(SHORT.replace(duration=0.01)), rho="guess")
+
+
+def test_scenario_toml_round_trip(tmp_path):
+    sc = simulation.Scenario.paper(duration=0.5, outages=[(0.1, 0.2)], sun_exclusion_deg=30.0)
+    path = tmp_path / "s.toml"
+    sc.save(path)
+    assert simulation.Scenario.load(path) == sc
+    path.write_text("[scenario]\nduration = 1.0\nspeed = 3\n")
+    with pytest.raises(ValueError, match="speed"):
+        simulation.Scenario.load(path)
