@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cislunar_nav import Cr3bp, filters, model, sensing, simulation, synthesis
+from cislunar_nav import filters, model, sensing, simulation, synthesis
 
 SHORT = simulation.Scenario.paper(duration=0.2)
 
