@@ -69,7 +69,7 @@ def test_sampled_observer_matches_fine_integration_of_eq_obs(slow_design):
         F = mk.A + L @ mk.C_y
         g = -L @ (tr.measurements[k] - mk.d) + mk.b
         sol = solve_ivp(
-            lambda t, s: F @ s + g,
+            lambda t, s, F=F, g=g: F @ s + g,
             (tr.t[k], tr.t[k + 1]),
             x,
             method="DOP853",
@@ -149,7 +149,7 @@ def test_l2_gain_holds_in_continuous_time(slow_design, system):
         dk = rng.uniform(-0.01, 0.01, 3)
         gk = rng.normal(size=6)
 
-        def rhs(t, s):
+        def rhs(t, s, dk=dk, gk=gk):
             xs, xhs = s[:6], s[6:12]
             rho = sensing.ranges(system, xs)
             mk = m.matrices(rho)
