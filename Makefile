@@ -12,7 +12,7 @@ CARGO_TEST := cargo test --release
 .PHONY: run test bench lint setup system-deps venv clean
 
 run: setup
-	$(VENV)/bin/cislunar-nav propagate
+	$(VENV)/bin/cislunar-nav reproduce --out out
 
 test: setup
 	$(CARGO_TEST)

@@ -1,7 +1,8 @@
 """Command line: ``cislunar-nav``.
 
-``cislunar-nav propagate`` propagates the paper's NRHO state and prints its y = 0 crossings,
-the Jacobi constant drift and the time taken (the main job until the navigation scenario lands).
+``cislunar-nav reproduce`` runs the paper's navigation scenario end to end (the main job, see
+`cislunar_nav.reproduce`). ``cislunar-nav propagate`` propagates the paper's NRHO state and
+prints its y = 0 crossings, the Jacobi constant drift and the time taken.
 """
 
 from __future__ import annotations
@@ -79,6 +80,33 @@ def _propagate_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reproduce_cmd(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+    from .simulation import Scenario
+
+    sc = Scenario.load(args.config) if args.config else Scenario.paper()
+    if args.duration is not None:
+        sc = sc.replace(duration=args.duration)
+    res = reproduce(sc, seed=args.seed, out=args.out, progress=not args.quiet)
+    units = sc.units
+    print(
+        f"\n{sc.name} scenario: {len(res.truth)} samples every {sc.dt_seconds:g} s over "
+        f"{sc.duration:g} TU ({units.time_to_days(sc.duration):.2f} days), seed {res.truth.seed}"
+    )
+    for name, d in res.designs.items():
+        print(
+            f"H∞ {name:5s}: gamma = {d.gamma:.4e} (certified L2 gain w -> position error), "
+            f"solver {d.status} in {d.iterations} iterations, {d.solve_time * 1e3:.0f} ms"
+        )
+    pd.set_option("display.width", 200)
+    print()
+    print(res.metrics.to_string(float_format=lambda v: f"{v:.4g}"))
+    print("\ntimes [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in res.timings.items()))
+    if args.out:
+        print(f"wrote {args.out}/errors.png, metrics.csv, scenario.toml")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cislunar-nav", description="Robust bearing-only cislunar navigation."
@@ -90,6 +118,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--atol", type=float, default=1e-12)
     p.add_argument("--mu", type=float, default=PAPER_MU)
     p.set_defaults(func=_propagate_cmd)
+    r = sub.add_parser(
+        "reproduce",
+        help="the paper's navigation scenario: H-infinity observers, EKF and UKF on the same data",
+    )
+    r.add_argument("--config", help="scenario TOML file (default: the paper's scenario)")
+    r.add_argument("--out", default="out", help="output directory (default: out)")
+    r.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
+    r.add_argument("--duration", type=float, default=None, help="override the duration (TU)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_reproduce_cmd)
     return parser
 
 

@@ -1,0 +1,74 @@
+"""Speed of the H∞ synthesis and of the observer pipeline, for ``make bench``.
+
+- Synthesis: the Rust LMI solve (Clarabel, decoupled blocks) against the same LMIs posed in
+  cvxpy and solved by Clarabel, paper preset over Table I with the scenario's disk; one run each
+  after a warm-up, as the issue asks (a ratio from the same run).
+- Observer pipeline per sample on the paper scenario: the LOS measurement of the truth, then
+  the observer's range solve and exact ZOH step (Rust), over all 112 558 samples.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import filters, model, sensing, synthesis
+from ._core import Cr3bp
+from .simulation import Scenario, simulate
+from .synthesis_crosscheck import cvxpy_synthesis
+
+
+def _best(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return float(best)
+
+
+def run() -> list[dict[str, object]]:
+    import warnings
+
+    sc = Scenario.paper()
+    lpv = model.LpvModel.paper(sc.box)
+    rows: list[dict[str, object]] = []
+    design = synthesis.synthesize(lpv, sc.box, max_speed=sc.max_speed)
+    t_rust = _best(lambda: synthesis.synthesize(lpv, sc.box, max_speed=sc.max_speed), 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cvxpy_synthesis(design, "CLARABEL")
+        t_cvx = _best(lambda: cvxpy_synthesis(design, "CLARABEL"), 3)
+        g_cvx = cvxpy_synthesis(design, "CLARABEL")["gamma"]
+    rows.append({"name": "synthesis, Rust (Clarabel)", "seconds": t_rust, "gamma": design.gamma})
+    rows.append({"name": "synthesis, cvxpy + Clarabel", "seconds": t_cvx, "gamma": g_cvx})
+    rows.append({"name": "synthesis speed-up (cvxpy / Rust)", "seconds": t_cvx / t_rust})
+
+    truth = simulate(sc)
+    n = len(truth)
+    system = Cr3bp(sc.mu)
+    t_meas = _best(lambda: sensing.measurement(system, truth.states), 3)
+    obs = filters.HinfObserver(design)
+    t_obs = _best(lambda: obs.run(truth), 3)
+    rows.append(
+        {
+            "name": f"LOS measurement, {n} samples",
+            "seconds": t_meas,
+            "per sample [ns]": t_meas / n * 1e9,
+        }
+    )
+    rows.append(
+        {
+            "name": "observer: range solve + ZOH step",
+            "seconds": t_obs,
+            "per sample [ns]": t_obs / n * 1e9,
+        }
+    )
+    rows.append(
+        {
+            "name": "H∞ pipeline per sample (target ≤ 1000 ns)",
+            "per sample [ns]": (t_meas + t_obs) / n * 1e9,
+        }
+    )
+    return rows

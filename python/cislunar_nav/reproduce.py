@@ -1,0 +1,202 @@
+"""The paper's navigation scenario end to end (the main job, ``cislunar-nav reproduce``).
+
+Synthesizes the H∞ observer with both weight presets ("paper": the paper's unit process
+channel and 50″–500″ weights; "noise": the intensities the scenario draws), simulates the
+truth, runs both observers, the filterpy EKF and UKF on the same data, and reports RMS and
+maximum errors per axis, γ, and the empirical L2 ratio ‖z̃‖₂/‖w‖₂ of each H∞ run.
+Writes the figure of the paper's Fig. ``errors``, the metrics as CSV and the scenario as TOML.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import analysis, filters, model, sensing, synthesis
+from ._core import Cr3bp
+from .simulation import Scenario, Truth, simulate
+
+__all__ = ["ReproduceResult", "empirical_l2_ratio", "plot_errors", "reproduce"]
+
+
+@dataclass
+class ReproduceResult:
+    """What `reproduce` computed."""
+
+    scenario: Scenario
+    truth: Truth
+    designs: dict[str, synthesis.ObserverDesign]
+    estimates: dict[str, filters.Estimate]
+    metrics: pd.DataFrame
+    timings: dict[str, float] = field(default_factory=dict)
+    l2_ratios: dict[str, float] = field(default_factory=dict)
+
+
+def empirical_l2_ratio(truth: Truth, estimate: filters.Estimate, design: Any) -> float:
+    """‖z̃‖₂ / ‖w‖₂ over a run, w in the design's weighted units.
+
+    z̃ is the position error at the samples; w = (d/q, n) with d the held disturbance, q the
+    design's process weight, and n the bearing noise divided by the design's weights
+    W_k(r_k) (additive noise: n = (y_m − e(x)) / W). Both norms are sums over the samples times
+    Δt (the signals are piecewise constant). A hidden body's samples are left out of n.
+    """
+    sc = truth.scenario
+    dt = float(np.diff(truth.t).mean())
+    z = estimate.x[:, :3] - truth.states[:, :3]
+    num = float(np.sum(z[:-1] ** 2) * dt)
+    m = design.model
+    d_term = np.sum((truth.process / m.process_weight) ** 2) if m.process_weight > 0 else 0.0
+    clean = sensing.measurement(Cr3bp(sc.mu), truth.states)
+    w = m.noise.weights(truth.true_ranges)
+    n = (truth.measurements - clean) / np.repeat(w, 3, axis=1)
+    n_term = np.nansum(n[:-1] ** 2)
+    return float(np.sqrt(num / ((d_term + n_term) * dt)))
+
+
+def plot_errors(result: ReproduceResult, *, every: int = 10):  # type: ignore[no-untyped-def]
+    """The paper's Fig. ``errors``: x, y, z, ẋ, ẏ, ż errors over the run, every filter
+    overlaid, normalized units on the left axis and km, m/s on the right."""
+    from matplotlib.figure import Figure
+
+    units = result.scenario.units
+    fig = Figure(figsize=(13, 7), layout="constrained")
+    axes = fig.subplots(2, 3, sharex=True)
+    labels = ["x", "y", "z", "ẋ", "ẏ", "ż"]
+    t = result.truth.t[::every]
+    for name, est in result.estimates.items():
+        e = (est.x - result.truth.states)[::every]
+        for i, ax in enumerate(axes.flat):
+            ax.plot(t, e[:, i], lw=0.8, label=name)
+    for i, ax in enumerate(axes.flat):
+        ax.set_title(f"error in {labels[i]}")
+        ax.grid(alpha=0.3)
+        if i < 3:
+            ax.set_ylabel("DU")
+            k = units.length_km
+            sec = ax.secondary_yaxis(
+                "right", functions=(lambda v, k=k: v * k, lambda v, k=k: v / k)
+            )
+            sec.set_ylabel("km")
+        else:
+            ax.set_ylabel("VU")
+            k = units.velocity_km_s * 1e3
+            sec = ax.secondary_yaxis(
+                "right", functions=(lambda v, k=k: v * k, lambda v, k=k: v / k)
+            )
+            sec.set_ylabel("m/s")
+            ax.set_xlabel("t [TU]")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"Estimation errors, {result.scenario.name} scenario (seed {result.truth.seed})")
+    return fig
+
+
+def reproduce(
+    scenario: Scenario | None = None,
+    *,
+    seed: int | None = None,
+    filters_to_run: tuple[str, ...] = ("H∞ paper", "H∞ noise", "EKF", "UKF"),
+    out: str | Path | None = None,
+    progress: bool = True,
+) -> ReproduceResult:
+    """Run the paper's scenario (or `scenario`) end to end; see the module notes.
+
+    Parameters
+    ----------
+    scenario : Scenario, optional
+        Default ``Scenario.paper()``.
+    seed : int, optional
+        Overrides the scenario's seed.
+    filters_to_run : names
+        Any of "H∞ paper", "H∞ noise", "EKF", "UKF".
+    out : path, optional
+        Directory for errors.png, metrics.csv and scenario.toml.
+    progress : bool
+        Show a tqdm progress bar.
+    """
+    from tqdm.auto import tqdm
+
+    sc = scenario or Scenario.paper()
+    if seed is not None:
+        sc = sc.replace(seed=int(seed))
+    unknown = set(filters_to_run) - {"H∞ paper", "H∞ noise", "EKF", "UKF"}
+    if unknown:
+        raise ValueError(f"unknown filter(s): {sorted(unknown)}")
+    steps = ["synthesis", "truth", *filters_to_run, "metrics"]
+    bar = tqdm(total=len(steps), disable=not progress, desc="reproduce", unit="step")
+    timings: dict[str, float] = {}
+
+    def timed(name: str, fn, *a, **k):  # type: ignore[no-untyped-def]
+        bar.set_postfix_str(name)
+        t0 = time.perf_counter()
+        r = fn(*a, **k)
+        timings[name] = time.perf_counter() - t0
+        bar.update(1)
+        return r
+
+    lpv = model.LpvModel.paper(sc.box, mu=sc.mu)
+
+    def both_designs() -> dict[str, synthesis.ObserverDesign]:
+        return {
+            w: synthesis.synthesize(
+                lpv, sc.box, weights=w, noise=sc.noise_spec(), max_speed=sc.max_speed
+            )
+            for w in ("paper", "noise")
+        }
+
+    designs = timed("synthesis", both_designs)
+    truth = timed("truth", simulate, sc)
+    estimates: dict[str, filters.Estimate] = {}
+    runners = {
+        "H∞ paper": lambda: filters.HinfObserver(
+            designs["paper"],
+            range_threshold=sc.range_threshold,
+            clamp_to_box=sc.clamp_to_box,
+            name="H∞ paper",
+        ).run(truth),
+        "H∞ noise": lambda: filters.HinfObserver(
+            designs["noise"],
+            range_threshold=sc.range_threshold,
+            clamp_to_box=sc.clamp_to_box,
+            name="H∞ noise",
+        ).run(truth),
+        "EKF": lambda: filters.ekf(truth),
+        "UKF": lambda: filters.ukf(truth),
+    }
+    for name in filters_to_run:
+        estimates[name] = timed(name, runners[name])
+    metrics = timed("metrics", analysis.compare, truth, list(estimates.values()))
+    bar.close()
+    ratios = {
+        name: empirical_l2_ratio(truth, est, designs[name.split()[-1]])
+        for name, est in estimates.items()
+        if name.startswith("H∞")
+    }
+    metrics = metrics.copy()
+    metrics["gamma"] = [
+        designs[n.split()[-1]].gamma if n.startswith("H∞") else np.nan for n in metrics.index
+    ]
+    metrics["l2_ratio"] = [ratios.get(n, np.nan) for n in metrics.index]
+    result = ReproduceResult(sc, truth, designs, estimates, metrics, timings, ratios)
+    if out is not None:
+        write_outputs(result, out)
+    return result
+
+
+def write_outputs(result: ReproduceResult, out: str | Path) -> dict[str, Path]:
+    """errors.png, metrics.csv and scenario.toml in `out`."""
+    d = Path(out)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "figure": d / "errors.png",
+        "metrics": d / "metrics.csv",
+        "scenario": d / "scenario.toml",
+    }
+    plot_errors(result).savefig(paths["figure"], dpi=120)
+    result.metrics.to_csv(paths["metrics"])
+    result.scenario.save(paths["scenario"])
+    return paths
