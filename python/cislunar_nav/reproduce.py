@@ -200,3 +200,57 @@ def write_outputs(result: ReproduceResult, out: str | Path) -> dict[str, Path]:
     result.metrics.to_csv(paths["metrics"])
     result.scenario.save(paths["scenario"])
     return paths
+
+
+def noise_interpretations(
+    duration: float = 1.0, *, seed: int = 0, with_ekf: bool = True
+) -> pd.DataFrame:
+    """What each reading of the paper's noise gives (README, "Reproducing the paper").
+
+    The paper states η from 50″ to 500″ and "band-limited white noise with a cutoff frequency of
+    0.1 Hz", but not what η is the standard deviation of, nor the sample rate. Rows:
+
+    - the stated η as 1-σ per axis on every 10 s sample (the default scenario);
+    - the same at 60 s samples;
+    - η as an amplitude spectral density in rad/√Hz (Simulink's band-limited white noise block
+      takes a PSD): the per-sample σ at a 10 s interval is η/√10;
+    - η smaller by 10 and by 100, to see where "below 1e-5 DU" would hold.
+
+    Each row runs the paper-weighted H∞ design (disk 1/Δt) and, when asked, the EKF on the same
+    truth, over `duration` TU (1 TU includes the first perilune at 0.805 TU).
+    """
+    base = Scenario.paper(duration=duration, seed=seed)
+    cases = [
+        ("stated η, 1-σ per axis, 10 s samples", base),
+        ("stated η, 60 s samples", base.replace(dt_seconds=60.0)),
+        ("η as PSD (rad/√Hz) at 10 s: σ = η/√10", _scaled_eta(base, 1 / np.sqrt(10.0))),
+        ("η / 10, 10 s samples", _scaled_eta(base, 0.1)),
+        ("η / 100, 10 s samples", _scaled_eta(base, 0.01)),
+    ]
+    rows = []
+    for label, sc in cases:
+        truth = simulate(sc)
+        lpv = model.LpvModel.paper(sc.box, mu=sc.mu)
+        d = synthesis.synthesize(lpv, sc.box, max_speed=sc.max_speed)
+        ests = [filters.HinfObserver(d, name="H∞ paper").run(truth)]
+        if with_ekf:
+            ests.append(filters.ekf(truth))
+        for est in ests:
+            e = est.x[:, :3] - truth.states[:, :3]
+            rms = np.sqrt((e**2).mean(axis=0))
+            rows.append(
+                {
+                    "noise reading": label,
+                    "filter": est.name,
+                    "RMS x [DU]": rms[0],
+                    "RMS y [DU]": rms[1],
+                    "RMS z [DU]": rms[2],
+                    "max |pos err| [DU]": float(np.linalg.norm(e, axis=1).max()),
+                    "below 1e-5 DU (RMS per axis)": bool((rms < 1e-5).all()),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def _scaled_eta(sc: Scenario, k: float) -> Scenario:
+    return sc.replace(eta_min_arcsec=sc.eta_min_arcsec * k, eta_max_arcsec=sc.eta_max_arcsec * k)
