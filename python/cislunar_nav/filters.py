@@ -6,16 +6,30 @@ All return an `Estimate` (t, x̂ and P where the filter has one).
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from numpy.typing import ArrayLike
 
 from . import _core
+from ._core import Cr3bp
+from .integration import propagate, propagate_batch
+from .sensing import measurement, ranges
 from .simulation import Truth
 
-__all__ = ["Estimate", "HinfObserver"]
+__all__ = [
+    "Estimate",
+    "HinfObserver",
+    "default_P0",
+    "ekf",
+    "measurement_jacobian",
+    "process_noise_matrix",
+    "ukf",
+]
 
 
 @dataclass(frozen=True)
@@ -127,3 +141,398 @@ class HinfObserver:
         )
         info = {k: out[k] for k in ("rho", "status", "clamped", "structured")}
         return Estimate(self.name, truth.t.copy(), out["x"], None, info)
+
+
+# --------------------------------------------------------------------------------------------
+# Reference filters built on filterpy 2.x
+#
+# Shared model (both filters use exactly the same one, so the comparison is fair):
+#
+# - Dynamics: the CR3BP, integrated by the Rust DOP853 between samples (scenario rtol/atol).
+# - Measurement: h(x) = (ê₁, ê₂), the noise-free LOS 6-vector (`sensing.measurement`). A hidden
+#   body's three channels are left out of that sample's update (z, H, R subset); with both
+#   hidden the update is skipped and the estimate is the prediction.
+# - R = blkdiag(W₁² I₃, W₂² I₃) with (W₁, W₂) = ``scenario.noise_model.weights(ρ̂)`` at the
+#   prior estimate's ranges: the truth adds that 1-σ per component. In the "tangent" noise
+#   mode the true noise has no radial part; W² I₃ then also puts W² on the radial direction,
+#   where h carries no first-order information, so the filter is unchanged to first order.
+#   Correlated (Gauss–Markov) noise is treated as white.
+# - Q: the truth holds each disturbance component constant over [t_k, t_{k+1}), uniform in ±a
+#   (variance σ² = a²/3, ``scenario.process_sigma``), independent between intervals. A held
+#   acceleration d moves the state by Γ d to first order, Γ = ∫₀^Δt Φ(Δt, s) B ds, B = [0; I₃],
+#   so Q = σ² Γ Γᵀ exactly for this noise (not the continuous-white-noise Q). Γ is evaluated by
+#   the series Σ_{k=0}^{3} A^k Δt^{k+1}/(k+1)! B with A the analytic Jacobian at the start of
+#   the interval; with Δt = 10 s, ‖A‖Δt ≲ 3e-3 near perilune, so the truncation is below 1e-10
+#   relative and Γ is within 0.3 % of the textbook [Δt²/2 I; Δt I].
+
+
+def measurement_jacobian(system: Cr3bp, x: ArrayLike) -> np.ndarray:
+    """The analytic Jacobian H = ∂h/∂x of the LOS measurement (6, 6).
+
+    With r_k the position relative to primary k and u_k = r_k/|r_k|, ê_k = −u_k and
+    ∂ê_k/∂r = −(I − u_k u_kᵀ)/|r_k|. Rows 0–2 are the Earth vector, 3–5 the Moon's; the
+    velocity columns are zero.
+    """
+    xa = np.asarray(x, dtype=float)
+    if xa.shape != (6,):
+        raise ValueError(f"x must have shape (6,), got {xa.shape}")
+    mu = system.mu
+    H = np.zeros((6, 6))
+    for k, xp in enumerate((-mu, 1.0 - mu)):
+        r = xa[:3].copy()
+        r[0] -= xp
+        n = math.sqrt(r @ r)
+        u = r / n
+        H[3 * k : 3 * k + 3, :3] = -(np.eye(3) - np.outer(u, u)) / n
+    return H
+
+
+def process_noise_matrix(A: ArrayLike, dt: float, sigma: float) -> np.ndarray:
+    """Q = σ² Γ Γᵀ for a disturbance held over an interval of length `dt`.
+
+    Γ = ∫₀^dt Φ(dt, s) B ds, B = [0; I₃], by the series Σ_{k=0}^{3} A^k dt^{k+1}/(k+1)! B
+    (module notes). `A` is the dynamics Jacobian (6, 6), `sigma` the 1-σ of each component.
+    """
+    Aa = np.asarray(A, dtype=float)
+    B = np.zeros((6, 3))
+    B[3:] = np.eye(3)
+    term = B * dt
+    G = term.copy()
+    for k in range(1, 4):
+        term = Aa @ term * (dt / (k + 1))
+        G += term
+    return sigma**2 * (G @ G.T)
+
+
+def _channels(visible: np.ndarray) -> np.ndarray:
+    idx = []
+    if visible[0]:
+        idx += [0, 1, 2]
+    if visible[1]:
+        idx += [3, 4, 5]
+    return np.asarray(idx, dtype=int)
+
+
+@dataclass
+class _Setup:
+    system: Cr3bp
+    scenario: Any
+    x0: np.ndarray
+    P0: np.ndarray
+    Q: np.ndarray | None
+    R: np.ndarray | None
+    sigma: float
+
+
+def default_P0(scenario: Any) -> np.ndarray:
+    """The default initial covariance: diag(x̃(0)²).
+
+    The paper calls x̃(0) "representative of typical navigation uncertainties after initial
+    orbit determination", i.e. 1-σ values; the filters take them as such. (A larger P0, e.g.
+    diag((3 x̃(0))²), is safe but makes the filter pessimistic: its NEES then sits below the
+    lower 95 % bound until the measurements have shrunk P.)
+    """
+    e = np.asarray(scenario.x0_error, dtype=float)
+    return np.diag(e**2)
+
+
+def _setup(
+    truth: Truth,
+    scenario: Any,
+    x0: ArrayLike | None,
+    P0: ArrayLike | None,
+    Q: ArrayLike | None,
+    R: ArrayLike | None,
+) -> _Setup:
+    if not isinstance(truth, Truth):
+        raise TypeError(f"truth must be a simulation.Truth, got {type(truth).__name__}")
+    sc = truth.scenario if scenario is None else scenario
+    if len(truth) < 1:
+        raise ValueError("truth has no samples")
+    x0a = sc.x0_hat if x0 is None else np.asarray(x0, dtype=float)
+    if x0a.shape != (6,) or not np.all(np.isfinite(x0a)):
+        raise ValueError(f"x0 must be 6 finite numbers, got shape {np.shape(x0a)}")
+
+    def matrix(m: ArrayLike | None, what: str) -> np.ndarray | None:
+        if m is None:
+            return None
+        a = np.asarray(m, dtype=float)
+        if a.shape != (6, 6) or not np.all(np.isfinite(a)):
+            raise ValueError(f"{what} must be a finite (6, 6) matrix, got shape {a.shape}")
+        if not np.allclose(a, a.T, rtol=1e-12, atol=0.0):
+            raise ValueError(f"{what} must be symmetric")
+        return a
+
+    P0a = matrix(P0, "P0")
+    if P0a is None:
+        P0a = default_P0(sc)
+    try:
+        np.linalg.cholesky(P0a)
+    except np.linalg.LinAlgError:
+        raise ValueError("P0 must be positive definite") from None
+    Ra = matrix(R, "R")
+    if Ra is None:
+        w = sc.noise_model.weights(np.asarray(ranges(Cr3bp(sc.mu), x0a)))
+        if np.any(w <= 0):
+            raise ValueError(
+                "R: the scenario's bearing noise is zero, so the default R is singular; "
+                "pass an explicit positive definite R"
+            )
+    else:
+        try:
+            np.linalg.cholesky(Ra)
+        except np.linalg.LinAlgError:
+            raise ValueError("R must be positive definite") from None
+    Qa = matrix(Q, "Q")
+    return _Setup(Cr3bp(sc.mu), sc, x0a.copy(), P0a.copy(), Qa, Ra, float(sc.process_sigma))
+
+
+def _R_at(setup: _Setup, x: np.ndarray) -> np.ndarray:
+    if setup.R is not None:
+        return setup.R
+    w = setup.scenario.noise_model.weights(ranges(setup.system, x))
+    return np.diag(np.repeat(np.asarray(w) ** 2, 3))
+
+
+def _Q_at(setup: _Setup, x: np.ndarray, dt: float) -> np.ndarray:
+    if setup.Q is not None:
+        return setup.Q
+    return process_noise_matrix(setup.system.jacobian(x), dt, setup.sigma)
+
+
+def _sym(P: np.ndarray) -> np.ndarray:
+    return 0.5 * (P + P.T)
+
+
+class _StmEKF(ExtendedKalmanFilter):  # type: ignore[misc]
+    """filterpy's EKF whose prediction integrates the state and its STM in Rust.
+
+    `predict_x` propagates x̂ over the interval with the variational equations and sets
+    ``F`` to Φ(t_{k+1}, t_k) (and ``Q`` to the interval's process noise); filterpy's
+    `predict` then forms P = F P Fᵀ + Q.
+    """
+
+    def __init__(self, setup: _Setup) -> None:
+        super().__init__(dim_x=6, dim_z=6)
+        self.setup = setup
+        self.dt = 0.0
+
+    def predict_x(self, u: Any = 0) -> None:
+        s = self.setup
+        self.Q = _Q_at(s, self.x, self.dt)
+        r = propagate(
+            s.system,
+            self.x,
+            (0.0, self.dt),
+            t_eval=[self.dt],
+            stm=True,
+            rtol=s.scenario.rtol,
+            atol=s.scenario.atol,
+        )
+        if not r.success:
+            raise RuntimeError(f"EKF prediction failed: {r.message}")
+        self.F = r.stm[-1]
+        self.x = r.y[:, -1].copy()
+
+
+class _BatchUKF(UnscentedKalmanFilter):  # type: ignore[misc]
+    """filterpy's UKF with the process sigma points propagated in one Rust batch.
+
+    filterpy 2.0's `predict` calls `compute_process_sigmas` (draw sigma points from x, P and
+    pass each through fx), forms the prior by the unscented transform plus Q, then *redraws*
+    the sigma points from the prior (x, P) for the update. Only the first step is replaced
+    here, and only when no other fx is passed: `propagate_batch` integrates all 2n + 1 points
+    with the same DOP853 step control as `propagate` (row i equals the per-point call bit for
+    bit), so the result is that of filterpy's own loop over ``self.fx``.
+    """
+
+    def __init__(self, setup: _Setup, points: MerweScaledSigmaPoints) -> None:
+        self.setup = setup
+        super().__init__(dim_x=6, dim_z=6, dt=0.0, hx=self._hx, fx=self._fx, points=points)
+
+    def _fx(self, x: np.ndarray, dt: float) -> np.ndarray:
+        s = self.setup
+        r = propagate(
+            s.system, x, (0.0, dt), t_eval=[dt], rtol=s.scenario.rtol, atol=s.scenario.atol
+        )
+        if not r.success:
+            raise RuntimeError(f"UKF prediction failed: {r.message}")
+        return r.y[:, -1].copy()
+
+    def _hx(self, x: np.ndarray) -> np.ndarray:
+        return measurement(self.setup.system, x)
+
+    def compute_process_sigmas(self, dt: float, fx: Any = None, **fx_args: Any) -> None:
+        if fx is not None or fx_args:
+            super().compute_process_sigmas(dt, fx, **fx_args)
+            return
+        s = self.setup
+        sigmas = self.points_fn.sigma_points(self.x, self.P)
+        self.sigmas_f = propagate_batch(
+            s.system, sigmas, dt, rtol=s.scenario.rtol, atol=s.scenario.atol
+        )
+
+
+def _run(
+    truth: Truth,
+    setup: _Setup,
+    name: str,
+    predict: Any,
+    update: Any,
+    get: Any,
+) -> Estimate:
+    n = len(truth)
+    xs = np.empty((n, 6))
+    Ps = np.empty((n, 6, 6))
+    nis = np.full(n, np.nan)
+    used = np.zeros((n, 2), dtype=bool)
+    t = truth.t
+    start = time.perf_counter()
+    for k in range(n):
+        if k > 0:
+            predict(float(t[k] - t[k - 1]))
+        vis = np.asarray(truth.visible[k], dtype=bool) & np.isfinite(
+            truth.measurements[k].reshape(2, 3)
+        ).all(axis=1)
+        idx = _channels(vis)
+        if idx.size:
+            nis[k] = update(truth.measurements[k][idx], idx)
+            used[k] = vis
+        xs[k], Ps[k] = get()
+    wall = time.perf_counter() - start
+    info = {
+        "used": used,
+        "nis": nis,
+        "wall_time_s": wall,
+        "seconds_per_step": wall / n,
+    }
+    return Estimate(name, t.copy(), xs, Ps, info)
+
+
+def ekf(
+    truth: Truth,
+    *,
+    scenario: Any = None,
+    x0: ArrayLike | None = None,
+    P0: ArrayLike | None = None,
+    Q: ArrayLike | None = None,
+    R: ArrayLike | None = None,
+    name: str = "EKF",
+) -> Estimate:
+    """An extended Kalman filter (filterpy's `ExtendedKalmanFilter`) on a truth run.
+
+    Prediction integrates x̂ and the state transition matrix Φ in Rust (variational equations
+    with the analytic Jacobian) and sets filterpy's ``F = Φ(t_{k+1}, t_k)``; P = F P Fᵀ + Q.
+    The update is filterpy's, in Joseph form, with the analytic H (`measurement_jacobian`) and
+    only the visible bodies' channels; P is symmetrized after each step. Q, R and P0 are
+    described in the module notes and `default_P0`.
+
+    Parameters
+    ----------
+    truth : Truth
+        Gives the times, the measurements and the visibility.
+    scenario : Scenario, optional
+        The filter's model (μ, noise, process level, tolerances); default ``truth.scenario``.
+    x0 : array_like (6,), optional
+        Initial estimate; default ``scenario.x0_hat`` = x(0) − x̃(0).
+    P0 : (6, 6), optional
+        Default `default_P0` (diag(x̃(0)²)).
+    Q : (6, 6), optional
+        A constant process-noise matrix instead of the held-disturbance Q of each interval.
+    R : (6, 6), optional
+        A constant measurement-noise matrix (subset by visibility) instead of the range model.
+    name : str
+
+    Returns
+    -------
+    Estimate
+        Row k is the state after the update with sample k (the prediction alone when both bodies
+        are hidden). ``info`` holds ``nis`` (normalized innovation squared per sample, NaN when
+        skipped), ``used`` (n, 2) and the wall time per step.
+    """
+    s = _setup(truth, scenario, x0, P0, Q, R)
+    f = _StmEKF(s)
+    f.x = s.x0.copy()
+    f.P = s.P0.copy()
+
+    def predict(dt: float) -> None:
+        f.dt = dt
+        f.predict()
+        f.P = _sym(f.P)
+
+    def update(z: np.ndarray, idx: np.ndarray) -> float:
+        Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
+        H = measurement_jacobian(s.system, f.x)[idx]
+        hx = measurement(s.system, f.x)[idx]
+        f.update(z, lambda _x: H, lambda _x: hx, R=Rk)
+        f.P = _sym(f.P)
+        return float(f.y @ np.linalg.solve(f.S, f.y))
+
+    def get() -> tuple[np.ndarray, np.ndarray]:
+        return f.x, f.P
+
+    return _run(truth, s, name, predict, update, get)
+
+
+def ukf(
+    truth: Truth,
+    *,
+    scenario: Any = None,
+    x0: ArrayLike | None = None,
+    P0: ArrayLike | None = None,
+    Q: ArrayLike | None = None,
+    R: ArrayLike | None = None,
+    alpha: float = 1.0,
+    beta: float = 2.0,
+    kappa: float = 0.0,
+    name: str = "UKF",
+) -> Estimate:
+    """An unscented Kalman filter (filterpy's `UnscentedKalmanFilter`) on a truth run.
+
+    Merwe's scaled sigma points; each is propagated by the Rust integrator, all 2n + 1 in one
+    `propagate_batch` call (`_BatchUKF`). The defaults α = 1, κ = 0 (λ = 0) give all sigma points
+    the mean weight 1/12 and no negative weight (W₀ᶜ = β = 2), so the predicted P is a positive
+    combination plus Q and stays positive definite; the spread √6·σ is still far below the
+    scale on which the dynamics' nonlinearity changes (σ_pos ≲ 1e-4 DU against r₂ ≥ 0.011).
+    The update is filterpy's P − K S Kᵀ (a UKF has no Joseph form), symmetrized.
+
+    Parameters
+    ----------
+    As `ekf`, plus
+    alpha, beta, kappa : float
+        `MerweScaledSigmaPoints` parameters.
+
+    Returns
+    -------
+    Estimate
+        As `ekf`.
+    """
+    s = _setup(truth, scenario, x0, P0, Q, R)
+    for nm, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa)):
+        if not math.isfinite(v):
+            raise ValueError(f"{nm} must be finite, got {v!r}")
+    if alpha <= 0 or alpha**2 * (6 + kappa) <= 0:
+        raise ValueError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
+    points = MerweScaledSigmaPoints(6, alpha=alpha, beta=beta, kappa=kappa)
+    f = _BatchUKF(s, points)
+    f.x = s.x0.copy()
+    f.P = s.P0.copy()
+    # filterpy's predict draws sigma points from (x, P) itself; the first update at t0 needs
+    # them too, so draw them from the initial condition.
+    f.sigmas_f = points.sigma_points(f.x, f.P)
+
+    def predict(dt: float) -> None:
+        f.Q = _Q_at(s, f.x, dt)
+        f.predict(dt=dt)
+        f.P = _sym(f.P)
+
+    def update(z: np.ndarray, idx: np.ndarray) -> float:
+        Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
+        f.update(z, R=Rk, hx=lambda x: measurement(s.system, x)[idx])
+        f.P = _sym(f.P)
+        return float(f.y @ np.linalg.solve(f.S, f.y))
+
+    def get() -> tuple[np.ndarray, np.ndarray]:
+        return f.x, f.P
+
+    return _run(truth, s, name, predict, update, get)
