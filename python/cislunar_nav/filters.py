@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from numpy.typing import ArrayLike
 
@@ -304,6 +305,27 @@ def _sym(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
+class _PsdSqrt:
+    """Matrix square root for the sigma points: U with Uᵀ U = M (filterpy's convention).
+
+    The Cholesky factor (filterpy's default) when M is positive definite. The UKF's update
+    P − K S Kᵀ has no Joseph form and can lose definiteness by rounding when a measurement
+    is far more precise than the prior; then the symmetric square root with the negative
+    eigenvalues clipped to zero is used, and counted in ``fallbacks``.
+    """
+
+    def __init__(self) -> None:
+        self.fallbacks = 0
+
+    def __call__(self, M: np.ndarray) -> np.ndarray:
+        try:
+            return np.asarray(scipy.linalg.cholesky(M, lower=False))
+        except np.linalg.LinAlgError:
+            self.fallbacks += 1
+            w, V = np.linalg.eigh(_sym(M))
+            return np.sqrt(np.clip(w, 0.0, None))[:, None] * V.T
+
+
 class _StmEKF(ExtendedKalmanFilter):  # type: ignore[misc]
     """filterpy's EKF whose prediction integrates the state and its STM in Rust.
 
@@ -513,7 +535,8 @@ def ukf(
             raise ValueError(f"{nm} must be finite, got {v!r}")
     if alpha <= 0 or alpha**2 * (6 + kappa) <= 0:
         raise ValueError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
-    points = MerweScaledSigmaPoints(6, alpha=alpha, beta=beta, kappa=kappa)
+    sqrt = _PsdSqrt()
+    points = MerweScaledSigmaPoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=sqrt)
     f = _BatchUKF(s, points)
     f.x = s.x0.copy()
     f.P = s.P0.copy()
@@ -535,4 +558,6 @@ def ukf(
     def get() -> tuple[np.ndarray, np.ndarray]:
         return f.x, f.P
 
-    return _run(truth, s, name, predict, update, get)
+    est = _run(truth, s, name, predict, update, get)
+    est.info["sqrt_fallbacks"] = sqrt.fallbacks
+    return est
