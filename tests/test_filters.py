@@ -19,6 +19,8 @@ from cislunar_nav.analysis import compare, evaluate, nees_bounds
 from cislunar_nav.filters import (
     Estimate,
     _BatchUKF,
+    _MerwePoints,
+    _PsdSqrt,
     _setup,
     ekf,
     measurement_jacobian,
@@ -141,6 +143,40 @@ def test_batched_sigma_points_equal_filterpys_loop(short_truth):
     fast.predict(dt=dt)
     slow.predict(dt=dt, fx=slow._fx)
     assert np.array_equal(fast.x, slow.x) and np.array_equal(fast.P, slow.P)
+
+
+def test_vectorized_overrides_equal_filterpy(short_truth):
+    """The array forms of sigma_points and cross_variance give filterpy's numbers."""
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((6, 6)) * 1e-5
+    P = A @ A.T + np.eye(6) * 1e-12
+    x = np.array(short_truth.scenario.x0)
+    for alpha, kappa in ((1.0, 0.0), (1e-3, 0.0), (0.5, -3.0)):
+        ours = _MerwePoints(6, alpha, 2.0, kappa, sqrt_method=_PsdSqrt())
+        ref = MerweScaledSigmaPoints(6, alpha, 2.0, kappa, sqrt_method=_PsdSqrt())
+        assert np.array_equal(ours.sigma_points(x, P), ref.sigma_points(x, P))
+    # Against scipy's Cholesky (filterpy's default square root) to rounding.
+    ours = _MerwePoints(6, 1.0, 2.0, 0.0, sqrt_method=_PsdSqrt())
+    ref = MerweScaledSigmaPoints(6, 1.0, 2.0, 0.0)
+    assert np.allclose(ours.sigma_points(x, P), ref.sigma_points(x, P), rtol=0, atol=1e-15)
+    s = _setup(short_truth, None, None, None, None, None)
+    f = _BatchUKF(s, MerweScaledSigmaPoints(6, 1.0, 2.0, 0.0))
+    sig = rng.standard_normal((13, 6))
+    zs = rng.standard_normal((13, 4))
+    xm, zm = sig.mean(axis=0), zs.mean(axis=0)
+    ref_pxz = super(_BatchUKF, f).cross_variance(xm, zm, sig, zs)
+    assert np.allclose(f.cross_variance(xm, zm, sig, zs), ref_pxz, rtol=1e-13, atol=1e-15)
+
+
+def test_psd_sqrt_falls_back_on_indefinite_rounding():
+    sq = _PsdSqrt()
+    M = np.diag([1.0, 1e-20, 2.0])
+    M[1, 1] = -1e-18  # what P − K S Kᵀ can leave in a direction a precise measurement fixed
+    U = sq(M)
+    assert sq.fallbacks == 1
+    assert np.allclose(U.T @ U, np.diag([1.0, 0.0, 2.0]), atol=1e-15)
+    Mpd = np.array([[4.0, 1.0], [1.0, 3.0]])
+    assert np.allclose(sq(Mpd).T @ sq(Mpd), Mpd) and sq.fallbacks == 1
 
 
 # --------------------------------------------------------------------------------------------

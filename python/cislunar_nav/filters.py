@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from numpy.typing import ArrayLike
 
@@ -167,6 +166,10 @@ class HinfObserver:
 #   relative and Γ is within 0.3 % of the textbook [Δt²/2 I; Δt I].
 
 
+_I3 = np.eye(3)
+_B = np.vstack([np.zeros((3, 3)), np.eye(3)])
+
+
 def measurement_jacobian(system: Cr3bp, x: ArrayLike) -> np.ndarray:
     """The analytic Jacobian H = ∂h/∂x of the LOS measurement (6, 6).
 
@@ -182,9 +185,9 @@ def measurement_jacobian(system: Cr3bp, x: ArrayLike) -> np.ndarray:
     for k, xp in enumerate((-mu, 1.0 - mu)):
         r = xa[:3].copy()
         r[0] -= xp
-        n = math.sqrt(r @ r)
+        n = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
         u = r / n
-        H[3 * k : 3 * k + 3, :3] = -(np.eye(3) - np.outer(u, u)) / n
+        H[3 * k : 3 * k + 3, :3] = (np.multiply.outer(u, u) - _I3) / n
     return H
 
 
@@ -195,9 +198,7 @@ def process_noise_matrix(A: ArrayLike, dt: float, sigma: float) -> np.ndarray:
     (module notes). `A` is the dynamics Jacobian (6, 6), `sigma` the 1-σ of each component.
     """
     Aa = np.asarray(A, dtype=float)
-    B = np.zeros((6, 3))
-    B[3:] = np.eye(3)
-    term = B * dt
+    term = _B * dt
     G = term.copy()
     for k in range(1, 4):
         term = Aa @ term * (dt / (k + 1))
@@ -223,6 +224,11 @@ class _Setup:
     Q: np.ndarray | None
     R: np.ndarray | None
     sigma: float
+    noise: Any = None
+
+    def __post_init__(self) -> None:
+        # `Scenario.noise_model` builds (and checks) a new model on each access: keep one.
+        self.noise = self.scenario.noise_model
 
 
 def default_P0(scenario: Any) -> np.ndarray:
@@ -291,7 +297,7 @@ def _setup(
 def _R_at(setup: _Setup, x: np.ndarray) -> np.ndarray:
     if setup.R is not None:
         return setup.R
-    w = setup.scenario.noise_model.weights(ranges(setup.system, x))
+    w = setup.noise.weights(ranges(setup.system, x))
     return np.diag(np.repeat(np.asarray(w) ** 2, 3))
 
 
@@ -319,7 +325,9 @@ class _PsdSqrt:
 
     def __call__(self, M: np.ndarray) -> np.ndarray:
         try:
-            return np.asarray(scipy.linalg.cholesky(M, lower=False))
+            # Lᵀ of numpy's lower factor: the upper factor scipy's cholesky (filterpy's
+            # default) returns, at half the call overhead.
+            return np.linalg.cholesky(M).T
         except np.linalg.LinAlgError:
             self.fallbacks += 1
             w, V = np.linalg.eigh(_sym(M))
@@ -393,6 +401,38 @@ class _BatchUKF(UnscentedKalmanFilter):  # type: ignore[misc]
         self.sigmas_f = propagate_batch(
             s.system, sigmas, dt, rtol=s.scenario.rtol, atol=s.scenario.atol
         )
+
+    def cross_variance(
+        self, x: np.ndarray, z: np.ndarray, sigmas_f: np.ndarray, sigmas_h: np.ndarray
+    ) -> np.ndarray:
+        """filterpy's Σ Wc_i (χ_i − x)(ζ_i − z)ᵀ as one product (plain subtraction only)."""
+        if self.residual_x is not np.subtract or self.residual_z is not np.subtract:
+            return np.asarray(super().cross_variance(x, z, sigmas_f, sigmas_h))
+        dx = sigmas_f - x
+        dz = sigmas_h - z
+        return np.asarray((dx * self.Wc[:, None]).T @ dz)
+
+
+class _MerwePoints(MerweScaledSigmaPoints):  # type: ignore[misc]
+    """filterpy's Merwe points, generated with array operations instead of its row loop.
+
+    Same points (x, x + U_k, x − U_k with U the scaled square root's rows) bit for bit; only
+    for the default plain subtraction.
+    """
+
+    def sigma_points(self, x: np.ndarray, P: np.ndarray) -> np.ndarray:
+        n = self.n
+        xa = np.asarray(x, dtype=float)
+        Pa = np.asarray(P, dtype=float)
+        if xa.shape != (n,) or Pa.shape != (n, n) or self.subtract is not np.subtract:
+            return np.asarray(super().sigma_points(x, P))
+        lambda_ = self.alpha**2 * (n + self.kappa) - n
+        U = self.sqrt((lambda_ + n) * Pa)
+        sigmas = np.empty((2 * n + 1, n))
+        sigmas[0] = xa
+        sigmas[1 : n + 1] = xa + U
+        sigmas[n + 1 :] = xa - U
+        return sigmas
 
 
 def _run(
@@ -488,7 +528,7 @@ def ekf(
         hx = measurement(s.system, f.x)[idx]
         f.update(z, lambda _x: H, lambda _x: hx, R=Rk)
         f.P = _sym(f.P)
-        return float(f.y @ np.linalg.solve(f.S, f.y))
+        return float(f.y @ f.SI @ f.y)
 
     def get() -> tuple[np.ndarray, np.ndarray]:
         return f.x, f.P
@@ -536,7 +576,7 @@ def ukf(
     if alpha <= 0 or alpha**2 * (6 + kappa) <= 0:
         raise ValueError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
     sqrt = _PsdSqrt()
-    points = MerweScaledSigmaPoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=sqrt)
+    points = _MerwePoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=sqrt)
     f = _BatchUKF(s, points)
     f.x = s.x0.copy()
     f.P = s.P0.copy()
@@ -551,9 +591,9 @@ def ukf(
 
     def update(z: np.ndarray, idx: np.ndarray) -> float:
         Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
-        f.update(z, R=Rk, hx=lambda x: measurement(s.system, x)[idx])
+        f.update(z, R=Rk, hx=lambda x: _core._measurement(s.system, x.reshape(1, 6))[0, idx])
         f.P = _sym(f.P)
-        return float(f.y @ np.linalg.solve(f.S, f.y))
+        return float(f.y @ f.SI @ f.y)
 
     def get() -> tuple[np.ndarray, np.ndarray]:
         return f.x, f.P
