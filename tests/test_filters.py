@@ -22,6 +22,7 @@ from cislunar_nav.filters import (
     _MerwePoints,
     _PsdSqrt,
     _setup,
+    default_P0,
     ekf,
     measurement_jacobian,
     process_noise_matrix,
@@ -216,6 +217,19 @@ def test_filters_are_consistent_on_the_paper_scenario(short_truth, short_estimat
         assert abs(nis.mean() - 6.0) < 0.4, (est.name, nis.mean())
         # The filters learn: the position error at the end is below the initial one.
         assert np.linalg.norm(ev.error[-1, :3]) < np.linalg.norm(ev.error[0, :3])
+
+
+@pytest.mark.parametrize("f", [ekf, ukf])
+def test_filters_are_consistent_with_drawn_initial_errors(f):
+    """The paper's x̃(0) is exactly one σ of the default P0 on every axis, which flatters the
+    NEES; here the initial error is drawn from N(0, P0) (fixed seeds), with fresh noise."""
+    sc = Scenario.paper(duration=0.05)
+    L = np.linalg.cholesky(default_P0(sc))
+    for seed in range(3):
+        truth = simulate(sc, seed=seed)
+        x0 = np.array(sc.x0) + L @ np.random.default_rng(100 + seed).standard_normal(6)
+        ev = evaluate(truth, f(truth, x0=x0))
+        assert ev.nees_inside >= 0.80, (seed, ev.nees_inside)
 
 
 def test_ekf_and_ukf_agree(short_truth, short_estimates):
