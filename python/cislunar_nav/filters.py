@@ -12,7 +12,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import (  # type: ignore[import-untyped]
+    ExtendedKalmanFilter,
+    MerweScaledSigmaPoints,
+    UnscentedKalmanFilter,
+)
 from numpy.typing import ArrayLike
 
 from . import _core
@@ -349,17 +353,18 @@ class _StmEKF(ExtendedKalmanFilter):  # type: ignore[misc]
 
     def predict_x(self, u: Any = 0) -> None:
         s = self.setup
-        self.Q = _Q_at(s, self.x, self.dt)
+        x: np.ndarray = self.x
+        self.Q = _Q_at(s, x, self.dt)
         r = propagate(
             s.system,
-            self.x,
+            x,
             (0.0, self.dt),
             t_eval=[self.dt],
             stm=True,
             rtol=s.scenario.rtol,
             atol=s.scenario.atol,
         )
-        if not r.success:
+        if not r.success or r.stm is None:
             raise RuntimeError(f"EKF prediction failed: {r.message}")
         self.F = r.stm[-1]
         self.x = r.y[:, -1].copy()
