@@ -98,9 +98,22 @@ def _reproduce_cmd(args: argparse.Namespace) -> int:
             f"H∞ {name:5s}: gamma = {d.gamma:.4e} (certified L2 gain w -> position error), "
             f"solver {d.status} in {d.iterations} iterations, {d.solve_time * 1e3:.0f} ms"
         )
+    cols = {
+        "rms_x_km": "RMS x [km]",
+        "rms_y_km": "RMS y [km]",
+        "rms_z_km": "RMS z [km]",
+        "rms_position_km": "RMS |pos| [km]",
+        "max_z_km": "max z [km]",
+        "rms_velocity_m_s": "RMS |vel| [m/s]",
+        "nees_inside": "NEES in 95%",
+        "gamma": "gamma",
+        "l2_ratio": "|z|2/|w|2",
+    }
+    table = res.metrics[[c for c in cols if c in res.metrics]].rename(columns=cols)
     pd.set_option("display.width", 200)
     print()
-    print(res.metrics.to_string(float_format=lambda v: f"{v:.4g}"))
+    print(table.to_string(float_format=lambda v: f"{v:.4g}", na_rep="-"))
+    print(f"(1 DU = {units.length_km:.0f} km; every column of every filter is in metrics.csv)")
     print("\ntimes [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in res.timings.items()))
     if args.out:
         print(f"wrote {args.out}/errors.png, metrics.csv, scenario.toml")
