@@ -1,0 +1,49 @@
+"""The main job end to end on a short run: outputs, the comparison table, the CLI."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cislunar_nav import cli, reproduce
+from cislunar_nav.simulation import Scenario
+
+SHORT = Scenario.paper(duration=0.02)
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("out")
+    return reproduce.reproduce(SHORT, out=out, progress=False), out
+
+
+def test_outputs_and_table(result):
+    res, out = result
+    assert {p.name for p in out.iterdir()} == {"errors.png", "metrics.csv", "scenario.toml"}
+    table = pd.read_csv(out / "metrics.csv", index_col=0)
+    assert list(table.index) == ["H∞ paper", "H∞ noise", "EKF", "UKF"]
+    assert Scenario.load(out / "scenario.toml") == SHORT
+    # Same data for every filter; the EKF and UKF agree closely, the observers are bounded.
+    ekf, ukf = table.loc["EKF"], table.loc["UKF"]
+    assert ukf["rms_position_km"] == pytest.approx(ekf["rms_position_km"], rel=0.05)
+    assert table.loc["H∞ paper", "rms_position_km"] < 2000
+    for name in ("H∞ paper", "H∞ noise"):
+        assert 0 < res.l2_ratios[name] < res.designs[name.split()[-1]].gamma
+
+
+def test_same_seed_same_table(result):
+    res, _ = result
+    again = reproduce.reproduce(SHORT, progress=False, filters_to_run=("H∞ paper", "EKF"))
+    for name in ("H∞ paper", "EKF"):
+        np.testing.assert_array_equal(again.estimates[name].x, res.estimates[name].x)
+
+
+def test_cli(tmp_path, capsys):
+    assert cli.main(["reproduce", "--duration", "0.01", "--out", str(tmp_path), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "gamma" in text and "EKF" in text and (tmp_path / "errors.png").exists()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario]\nduration = -1.0\n")
+    assert cli.main(["reproduce", "--config", str(bad), "--out", str(tmp_path)]) == 2
+    assert "duration" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="unknown filter"):
+        reproduce.reproduce(SHORT, filters_to_run=("particle",), progress=False)
