@@ -273,3 +273,63 @@ def _synthesis_problem(
     """The balanced LMI data the synthesis solves (for the cvxpy cross-check)."""
 
 # --- end model and synthesis ---
+
+# --- simulation and observer ---
+# Bindings of src/simulation.rs and src/observer.rs, used by cislunar_nav.simulation and
+# cislunar_nav.filters.
+
+def _simulate(
+    system: Cr3bp,
+    x0: npt.NDArray[np.float64],
+    *,
+    duration: float,
+    dt: float,
+    process_kind: str,
+    process_level: float,
+    noise_kind: str,
+    noise_params: list[float],
+    mode: str,
+    correlation_time: float | None,
+    earth_radius: float,
+    moon_radius: float,
+    sun_exclusion: float | None,
+    sun_phase: float,
+    sun_rate: float,
+    outages: npt.NDArray[np.float64],
+    range_threshold: float,
+    rtol: float,
+    atol: float,
+    seed: int,
+    run: int,
+) -> dict[str, Any]:
+    """One truth run: t, states, process, measurements, visibility, sigmas, ranges, ..."""
+
+def _observer_run(
+    mu: float,
+    l: npt.NDArray[np.float64],
+    t: npt.NDArray[np.float64],
+    measurements: npt.NDArray[np.float64],
+    visible: npt.NDArray[np.bool_],
+    x0_hat: npt.NDArray[np.float64],
+    *,
+    rho: npt.NDArray[np.float64] | None,
+    range_threshold: float,
+    clamp_box: tuple[float, float, float, float] | None,
+) -> dict[str, Any]:
+    """The H-infinity observer over whole arrays: x, rho, status, clamped, structured."""
+
+def _observer_step(
+    mu: float,
+    l: npt.NDArray[np.float64],
+    x_hat: npt.NDArray[np.float64],
+    y: npt.NDArray[np.float64],
+    dt: float,
+    *,
+    visible: tuple[bool, bool],
+    rho: tuple[float, float] | None,
+    range_threshold: float,
+    clamp_box: tuple[float, float, float, float] | None,
+) -> dict[str, Any]:
+    """One observer step: x, rho, status, clamped."""
+
+# --- end simulation and observer ---
