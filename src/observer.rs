@@ -16,6 +16,7 @@
 
 use nalgebra::{Matrix6, SMatrix, Vector6};
 
+use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
 use crate::expm::expm;
 use crate::model::{LpvModel, RangeBox};
@@ -35,15 +36,37 @@ pub struct StepInfo {
     pub clamped: bool,
 }
 
+/// How the observer is advanced over a sample interval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Discretization {
+    /// Eq. `obs` with y_m and ρ held: the exact solution of the frozen linear dynamics. With no
+    /// noise its error is the hold itself, first order in Δt.
+    Zoh,
+    /// The model predicts, the held innovation corrects: x̂_{k+1} = x̄(Δt) + δ(Δt) with
+    /// x̄ the CR3BP flow from x̂_k and δ' = (A + L C) δ − L ν_k, δ(0) = 0, solved exactly
+    /// (ν_k = y_k − C x̂_k − d, all at ρ_k). This is eq. `obs` with the measurement advanced
+    /// along the model between samples instead of held; with no noise and no initial error it
+    /// tracks the truth to integration accuracy, and it is as stable as the ZOH step for any
+    /// pole speed (δ is the same exact exponential).
+    Predictor,
+}
+
 /// A constant-gain observer for the paper's LPV model.
 #[derive(Debug, Clone)]
 pub struct HinfObserver {
     model: LpvModel,
+    sys: Cr3bp,
     l: Matrix6<f64>,
     range: RangeSettings,
     clamp: Option<RangeBox>,
     structured: bool,
+    /// The discretization (default [`Discretization::Predictor`]).
+    pub discretization: Discretization,
 }
+
+/// Largest RK4 substep of the predictor (TU): 1e-4 TU ≈ 37.5 s keeps the local error below
+/// 1e-11 relative even at perilune (natural frequency √(2 s_max) ≈ 133 per TU).
+const PREDICTOR_MAX_STEP: f64 = 1e-4;
 
 fn is_axis_structured(l: &Matrix6<f64>) -> bool {
     XY.iter()
@@ -62,11 +85,13 @@ impl HinfObserver {
             "observer gain L must be finite".to_string()
         })?;
         Ok(Self {
+            sys: Cr3bp::new(model.mu)?,
             model,
             l,
             range,
             clamp,
             structured: is_axis_structured(&l),
+            discretization: Discretization::Predictor,
         })
     }
 
@@ -147,24 +172,53 @@ impl HinfObserver {
                 y.as_slice()
             )
         })?;
-        let f = self.model.a(&th) + l * self.model.c_y(&th);
-        let g = -(l * (y0 - self.model.d(r1, r2))) + self.model.b(r1, r2);
+        let c = self.model.c_y(&th);
+        let f = self.model.a(&th) + l * c;
         let fail = || CoreError::IntegrationFailed {
             t: 0.0,
             reason: "observer step: non-finite exponential".into(),
         };
+        // The exact ZOH part: from x̂ with forcing g (Zoh), or from 0 with the held innovation
+        // as forcing (Predictor).
+        let (start, g) = match self.discretization {
+            Discretization::Zoh => (
+                *x_hat,
+                -(l * (y0 - self.model.d(r1, r2))) + self.model.b(r1, r2),
+            ),
+            Discretization::Predictor => {
+                let nu = y0 - c * x_hat - self.model.d(r1, r2);
+                (Vector6::zeros(), -(l * nu))
+            }
+        };
+        let mut out = Vector6::zeros();
         if self.structured {
-            let mut out = Vector6::zeros();
-            out.copy_from(x_hat);
-            zoh_block::<4, 5>(&f, &g, x_hat, &XY, dt, &mut out).ok_or_else(fail)?;
-            zoh_block::<2, 3>(&f, &g, x_hat, &Z, dt, &mut out).ok_or_else(fail)?;
-            Ok(out)
+            zoh_block::<4, 5>(&f, &g, &start, &XY, dt, &mut out).ok_or_else(fail)?;
+            zoh_block::<2, 3>(&f, &g, &start, &Z, dt, &mut out).ok_or_else(fail)?;
         } else {
             let all = [0, 1, 2, 3, 4, 5];
-            let mut out = Vector6::zeros();
-            zoh_block::<6, 7>(&f, &g, x_hat, &all, dt, &mut out).ok_or_else(fail)?;
-            Ok(out)
+            zoh_block::<6, 7>(&f, &g, &start, &all, dt, &mut out).ok_or_else(fail)?;
         }
+        if self.discretization == Discretization::Predictor {
+            out += self.predict(x_hat, dt);
+        }
+        Ok(out)
+    }
+
+    /// The CR3BP flow of the estimate over Δt (RK4 in equal substeps of at most
+    /// [`PREDICTOR_MAX_STEP`]).
+    fn predict(&self, x: &Vector6<f64>, dt: f64) -> Vector6<f64> {
+        let sys = &self.sys;
+        let n = (dt / PREDICTOR_MAX_STEP).ceil().max(1.0) as usize;
+        let h = dt / n as f64;
+        let mut y = *x;
+        for _ in 0..n {
+            let k1 = sys.eom(&y);
+            let k2 = sys.eom(&(y + k1 * (0.5 * h)));
+            let k3 = sys.eom(&(y + k2 * (0.5 * h)));
+            let k4 = sys.eom(&(y + k3 * h));
+            y += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+        }
+        y
     }
 
     /// Runs over whole arrays. `rho_given` (one per sample) replaces the range solver.
@@ -294,13 +348,14 @@ mod tests {
         );
         let rho = sys.ranges(&x);
         for structured in [true, false] {
-            let obs = HinfObserver::new(
+            let mut obs = HinfObserver::new(
                 LpvModel::paper(),
                 slow_gain(structured),
                 RangeSettings::default(),
                 None,
             )
             .unwrap();
+            obs.discretization = Discretization::Zoh;
             assert_eq!(obs.is_structured(), structured);
             let dt = 0.05;
             let step = obs.step(&x, &y, (true, true), rho, dt).unwrap();

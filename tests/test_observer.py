@@ -57,7 +57,7 @@ def test_truth_between_samples_is_the_forced_cr3bp(system):
 
 def test_sampled_observer_matches_fine_integration_of_eq_obs(slow_design):
     tr = simulation.simulate(SHORT)
-    obs = filters.HinfObserver(slow_design)
+    obs = filters.HinfObserver(slow_design, discretization="zoh")
     est = obs.run(tr)
     m = slow_design.model
     L = slow_design.L
@@ -87,7 +87,7 @@ def test_error_dynamics_with_frozen_rho_match_estim_error(slow_design):
     exact step: (x̂(δ) − x̂(0))/δ = x̂'(0) + O(δ‖F‖)."""
     m = slow_design.model
     L = slow_design.L
-    obs = filters.HinfObserver(slow_design, clamp_to_box=False)
+    obs = filters.HinfObserver(slow_design, clamp_to_box=False, discretization="zoh")
     rng = np.random.default_rng(0)
     for rho in (np.array([1.0, 0.1]), np.array([0.96, 0.012])):
         mk = m.matrices(rho)
@@ -104,21 +104,29 @@ def test_error_dynamics_with_frozen_rho_match_estim_error(slow_design):
         np.testing.assert_allclose(x_dot - xh_dot, e_dot, rtol=0, atol=1e-5 * scale)
 
 
-def test_zero_noise_lag_is_first_order_in_the_sample_interval(paper_design):
-    # With no noise and no initial error the observer's only error is the zero-order hold of
-    # the measurement over each interval: halving Δt halves it (first order), and it is far
-    # below the noise-driven errors of the scenario (README, "Reproducing the paper").
+def _noise_free(dts):
+    return SHORT.replace(
+        dt_seconds=dts,
+        process_noise="none",
+        eta_min_arcsec=0.0,
+        eta_max_arcsec=0.0,
+        x0_error=(0.0,) * 6,
+    )
+
+
+def test_zero_noise_predictor_tracks_to_integration_accuracy(paper_design):
+    tr = simulation.simulate(_noise_free(10.0))
+    est = filters.HinfObserver(paper_design).run(tr)
+    # RK4 prediction with substeps ≤ 1e-4 TU against the DOP853 truth at 1e-12.
+    assert np.abs(est.x - tr.states).max() < 1e-10
+
+
+def test_zero_noise_zoh_lag_is_first_order_in_the_sample_interval(paper_design):
+    # With y held, the ZOH observer's only error is the hold: halving Δt halves it.
     errs = []
     for dts in (10.0, 5.0):
-        sc = SHORT.replace(
-            dt_seconds=dts,
-            process_noise="none",
-            eta_min_arcsec=0.0,
-            eta_max_arcsec=0.0,
-            x0_error=(0.0,) * 6,
-        )
-        tr = simulation.simulate(sc)
-        est = filters.HinfObserver(paper_design).run(tr)
+        tr = simulation.simulate(_noise_free(dts))
+        est = filters.HinfObserver(paper_design, discretization="zoh").run(tr)
         errs.append(np.abs(est.x[:, :3] - tr.states[:, :3]).max())
     assert errs[0] / errs[1] == pytest.approx(2.0, rel=0.15), errs
     assert errs[0] < 1e-5
@@ -128,9 +136,10 @@ def test_paper_design_stays_stable_at_the_sensor_rate(paper_design):
     tr = simulation.simulate(SHORT)
     fast = synthesis.synthesize(model.LpvModel.paper(), SHORT.box, max_speed=1e7)
     for d in (paper_design, fast):
-        est = filters.HinfObserver(d).run(tr)
-        err = np.abs(est.x[:, :3] - tr.states[:, :3])
-        assert np.isfinite(err).all() and err.max() < 1e-2
+        for disc in ("predictor", "zoh"):
+            est = filters.HinfObserver(d, discretization=disc).run(tr)
+            err = np.abs(est.x[:, :3] - tr.states[:, :3])
+            assert np.isfinite(err).all() and err.max() < 1e-2
 
 
 def test_l2_gain_holds_in_continuous_time(slow_design, system):

@@ -315,6 +315,7 @@ def _observer_run(
     rho: npt.NDArray[np.float64] | None,
     range_threshold: float,
     clamp_box: tuple[float, float, float, float] | None,
+    discretization: str,
 ) -> dict[str, Any]:
     """The H-infinity observer over whole arrays: x, rho, status, clamped, structured."""
 
@@ -329,6 +330,7 @@ def _observer_step(
     rho: tuple[float, float] | None,
     range_threshold: float,
     clamp_box: tuple[float, float, float, float] | None,
+    discretization: str,
 ) -> dict[str, Any]:
     """One observer step: x, rho, status, clamped."""
 

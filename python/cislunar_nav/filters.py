@@ -62,8 +62,14 @@ class HinfObserver:
 
     Each sample: ρ from the closed-form range solver on the noisy bearings (the estimate's
     ranges when the sample is flagged or a body hidden), clamped to the design's box unless
-    told otherwise; then the exact zero-order-hold step over the sample interval (stable for
-    any pole speed). A hidden body's channel is not used.
+    told otherwise; then one step over the sample interval, stable for any pole speed. A
+    hidden body's channel is not used.
+
+    Discretizations (``src/observer.rs``): "predictor" (default) advances the estimate with the
+    CR3BP and corrects it with the exact solution of the frozen linear error dynamics driven
+    by the held innovation, so with no noise it tracks the truth to integration accuracy;
+    "zoh" is eq. ``obs`` with the measurement and ρ held over the interval, solved exactly,
+    whose error with no noise is the hold itself (first order in Δt, 2e-5 DU at 10 s).
 
     Parameters
     ----------
@@ -73,6 +79,7 @@ class HinfObserver:
         Conditioning threshold on 1 − c².
     clamp_to_box : bool
         Clamp ρ to ``design.box``.
+    discretization : {"predictor", "zoh"}
     name : str
     """
 
@@ -82,8 +89,12 @@ class HinfObserver:
         *,
         range_threshold: float = 1e-3,
         clamp_to_box: bool = True,
+        discretization: str = "predictor",
         name: str = "H∞",
     ) -> None:
+        if discretization not in ("predictor", "zoh"):
+            raise ValueError(f'discretization must be "predictor" or "zoh", got {discretization!r}')
+        self.discretization = discretization
         self.design = design
         self.L = np.ascontiguousarray(design.L, dtype=float)
         self.mu = float(design.model.mu)
@@ -115,6 +126,7 @@ class HinfObserver:
             rho=None if rho is None else (float(rho[0]), float(rho[1])),
             range_threshold=self.range_threshold,
             clamp_box=self.clamp_box,
+            discretization=self.discretization,
         )
         return out["x"]
 
@@ -142,6 +154,7 @@ class HinfObserver:
             rho=np.ascontiguousarray(truth.true_ranges) if rho == "truth" else None,
             range_threshold=self.range_threshold,
             clamp_box=self.clamp_box,
+            discretization=self.discretization,
         )
         info = {k: out[k] for k in ("rho", "status", "clamped", "structured")}
         return Estimate(self.name, truth.t.copy(), out["x"], None, info)

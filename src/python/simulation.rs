@@ -13,7 +13,7 @@ use super::errors::input_error;
 use super::sensing::{parse_model, rows2};
 use crate::integration::Tolerances;
 use crate::model::{LpvModel, RangeBox};
-use crate::observer::HinfObserver;
+use crate::observer::{Discretization, HinfObserver};
 use crate::sensing::noise::{GaussMarkov, NoiseMode, NoiseModel};
 use crate::sensing::range::RangeSettings;
 use crate::sensing::visibility::{VisibilitySettings, EARTH_HIDDEN, MOON_HIDDEN};
@@ -172,23 +172,35 @@ fn observer(
     l: &PyReadonlyArray2<'_, f64>,
     range_threshold: f64,
     clamp_box: Option<(f64, f64, f64, f64)>,
+    discretization: &str,
 ) -> PyResult<HinfObserver> {
     let model = LpvModel::new(mu, 1.0, NoiseModel::constant(0.0, 0.0)?)?;
     let clamp = match clamp_box {
         Some(b) => Some(RangeBox::new(b.0, b.1, b.2, b.3)?),
         None => None,
     };
-    Ok(HinfObserver::new(
+    let mut obs = HinfObserver::new(
         model,
         gain(l)?,
         RangeSettings::new(range_threshold, None)?,
         clamp,
-    )?)
+    )?;
+    obs.discretization = match discretization {
+        "predictor" => Discretization::Predictor,
+        "zoh" => Discretization::Zoh,
+        other => {
+            return Err(input_error(format!(
+                "discretization must be 'predictor' or 'zoh', got {other:?}"
+            )))
+        }
+    };
+    Ok(obs)
 }
 
 /// The observer over whole arrays; see `cislunar_nav.filters.HinfObserver.run`.
 #[pyfunction(name = "_observer_run")]
-#[pyo3(signature = (mu, l, t, measurements, visible, x0_hat, *, rho, range_threshold, clamp_box))]
+#[pyo3(signature = (mu, l, t, measurements, visible, x0_hat, *, rho, range_threshold, clamp_box,
+                    discretization))]
 #[allow(clippy::too_many_arguments)]
 pub fn observer_run_py<'py>(
     py: Python<'py>,
@@ -201,8 +213,9 @@ pub fn observer_run_py<'py>(
     rho: Option<PyReadonlyArray2<'py, f64>>,
     range_threshold: f64,
     clamp_box: Option<(f64, f64, f64, f64)>,
+    discretization: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let obs = observer(mu, &l, range_threshold, clamp_box)?;
+    let obs = observer(mu, &l, range_threshold, clamp_box, discretization)?;
     let ts: Vec<f64> = t.as_array().iter().copied().collect();
     let n = ts.len();
     let ym = measurements.as_array();
@@ -266,7 +279,8 @@ pub fn observer_run_py<'py>(
 
 /// One observer step; see `cislunar_nav.filters.HinfObserver.step`.
 #[pyfunction(name = "_observer_step")]
-#[pyo3(signature = (mu, l, x_hat, y, dt, *, visible, rho, range_threshold, clamp_box))]
+#[pyo3(signature = (mu, l, x_hat, y, dt, *, visible, rho, range_threshold, clamp_box,
+                    discretization))]
 #[allow(clippy::too_many_arguments)]
 pub fn observer_step_py<'py>(
     py: Python<'py>,
@@ -279,8 +293,9 @@ pub fn observer_step_py<'py>(
     rho: Option<(f64, f64)>,
     range_threshold: f64,
     clamp_box: Option<(f64, f64, f64, f64)>,
+    discretization: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let obs = observer(mu, &l, range_threshold, clamp_box)?;
+    let obs = observer(mu, &l, range_threshold, clamp_box, discretization)?;
     let x = state6(&x_hat.as_array().into_dyn(), "x_hat")?;
     let ya = y.as_array();
     if ya.len() != 6 {
