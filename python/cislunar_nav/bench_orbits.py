@@ -9,25 +9,15 @@ parameter box of the corrected orbit. Times are the best of `repeats` runs; noth
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from ._core import Cr3bp
+from ._timing import best_time
 from .orbits import PAPER_X0, HaloFamily, correct_periodic, parameter_box
 
 MU = 0.01215
-
-
-def _best(fn: Callable[[], object], repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def _scipy_correct(x0: np.ndarray, tol: float = 1e-12) -> np.ndarray:
@@ -98,19 +88,19 @@ def run(repeats: int = 5, n_members: int = 200, with_scipy: bool = True) -> list
     """
     system = Cr3bp(MU)
     rows: list[dict[str, Any]] = []
-    t = _best(lambda: correct_periodic(system, PAPER_X0), repeats)
+    t = best_time(lambda: correct_periodic(system, PAPER_X0), repeats)
     rows.append({"name": "correct_periodic, paper x(0) (Rust)", "seconds": t})
     if with_scipy:
-        t_sp = _best(lambda: _scipy_correct(PAPER_X0), 1)
+        t_sp = best_time(lambda: _scipy_correct(PAPER_X0), 1)
         rows.append({"name": "same correction with scipy solve_ivp", "seconds": t_sp})
     ds_max = _arclength(HaloFamily(system)) / max(n_members - 10, 1)
     fam = HaloFamily(system, ds_max=ds_max)
-    t = _best(lambda: HaloFamily(system, ds_max=ds_max), repeats)
+    t = best_time(lambda: HaloFamily(system, ds_max=ds_max), repeats)
     rows.append({"name": f"halo family, {len(fam)} members", "seconds": t, "members": len(fam)})
-    t = _best(lambda: fam.find(period_days=2 / 9 * 29.530589), repeats)
+    t = best_time(lambda: fam.find(period_days=2 / 9 * 29.530589), repeats)
     rows.append({"name": "9:2 NRHO search on the family", "seconds": t})
     orbit = correct_periodic(system, PAPER_X0)
-    t = _best(lambda: parameter_box(system, orbit), repeats)
+    t = best_time(lambda: parameter_box(system, orbit), repeats)
     rows.append({"name": "parameter_box, paper orbit (events)", "seconds": t})
     return rows
 

@@ -9,13 +9,13 @@ in plain NumPy as a point of comparison. Each row is the best of `repeat` runs (
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import numpy as np
 
 from . import sensing
 from ._core import Cr3bp
+from ._timing import best_time
 
 __all__ = ["run"]
 
@@ -45,15 +45,6 @@ def _numpy_measurement_and_ranges(mu: float, x: np.ndarray) -> np.ndarray:
     c = np.einsum("ij,ij->i", e1, e2)
     s = 1.0 - c * c
     return np.column_stack([(c * e2[:, 0] - e1[:, 0]) / s, (e2[:, 0] - c * e1[:, 0]) / s])
-
-
-def _best(f: Callable[[], object], repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def run(n: int = 1_000_000, repeat: int = 3) -> list[dict]:
@@ -105,7 +96,7 @@ def run(n: int = 1_000_000, repeat: int = 3) -> list[dict]:
     ]
     rows = []
     for name, f in cases:
-        sec = _best(f, repeat)
+        sec = best_time(f, repeat)
         rows.append({"name": name, "seconds": sec, "ns_per_sample": 1e9 * sec / n, "n": n})
     return rows
 

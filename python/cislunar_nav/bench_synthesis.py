@@ -9,23 +9,11 @@
 
 from __future__ import annotations
 
-import time
-
-import numpy as np
-
 from . import filters, model, sensing, synthesis
 from ._core import Cr3bp
+from ._timing import best_time
 from .simulation import Scenario, simulate
 from .synthesis_crosscheck import cvxpy_synthesis
-
-
-def _best(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
-    best = np.inf
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return float(best)
 
 
 def run() -> list[dict[str, object]]:
@@ -35,11 +23,11 @@ def run() -> list[dict[str, object]]:
     lpv = model.LpvModel.paper(sc.box)
     rows: list[dict[str, object]] = []
     design = synthesis.synthesize(lpv, sc.box, max_speed=sc.max_speed)
-    t_rust = _best(lambda: synthesis.synthesize(lpv, sc.box, max_speed=sc.max_speed), 3)
+    t_rust = best_time(lambda: synthesis.synthesize(lpv, sc.box, max_speed=sc.max_speed), 3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cvxpy_synthesis(design, "CLARABEL")
-        t_cvx = _best(lambda: cvxpy_synthesis(design, "CLARABEL"), 3)
+        t_cvx = best_time(lambda: cvxpy_synthesis(design, "CLARABEL"), 3)
         g_cvx = cvxpy_synthesis(design, "CLARABEL")["gamma"]
     rows.append({"name": "synthesis, Rust (Clarabel)", "seconds": t_rust, "gamma": design.gamma})
     rows.append({"name": "synthesis, cvxpy + Clarabel", "seconds": t_cvx, "gamma": g_cvx})
@@ -48,9 +36,9 @@ def run() -> list[dict[str, object]]:
     truth = simulate(sc)
     n = len(truth)
     system = Cr3bp(sc.mu)
-    t_meas = _best(lambda: sensing.measurement(system, truth.states), 3)
+    t_meas = best_time(lambda: sensing.measurement(system, truth.states), 3)
     obs = filters.HinfObserver(design)
-    t_obs = _best(lambda: obs.run(truth), 3)
+    t_obs = best_time(lambda: obs.run(truth), 3)
     rows.append(
         {
             "name": f"LOS measurement, {n} samples",

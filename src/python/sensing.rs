@@ -131,6 +131,17 @@ pub fn linear_form_py<'py>(
     Ok((c, d))
 }
 
+/// The noise mode by name ('additive' or 'tangent'); `what` names the argument in errors.
+pub(crate) fn parse_mode(mode: &str, what: &str) -> PyResult<NoiseMode> {
+    match mode {
+        "additive" => Ok(NoiseMode::Additive),
+        "tangent" => Ok(NoiseMode::Tangent),
+        other => Err(input_error(format!(
+            "{what} must be 'additive' or 'tangent', got {other:?}"
+        ))),
+    }
+}
+
 pub(crate) fn parse_model(kind: &str, p: &[f64]) -> PyResult<NoiseModel> {
     let need = |n: usize| {
         if p.len() == n {
@@ -210,15 +221,7 @@ pub fn add_noise_py<'py>(
     correlation_time: Option<f64>,
     dt: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let mode = match mode {
-        "additive" => NoiseMode::Additive,
-        "tangent" => NoiseMode::Tangent,
-        other => {
-            return Err(input_error(format!(
-                "mode must be 'additive' or 'tangent', got {other:?}"
-            )))
-        }
-    };
+    let mode = parse_mode(mode, "mode")?;
     let corr = match (correlation_time, dt) {
         (None, _) => None,
         (Some(tau), Some(dt)) => Some(GaussMarkov::new(tau, dt)?),

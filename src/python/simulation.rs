@@ -10,11 +10,11 @@ use pyo3::types::PyDict;
 use super::convert::state6;
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
-use super::sensing::{parse_model, rows2};
+use super::sensing::{parse_mode, parse_model, rows2};
 use crate::integration::Tolerances;
 use crate::model::{LpvModel, RangeBox};
 use crate::observer::{Discretization, HinfObserver};
-use crate::sensing::noise::{GaussMarkov, NoiseMode, NoiseModel};
+use crate::sensing::noise::{GaussMarkov, NoiseModel};
 use crate::sensing::range::RangeSettings;
 use crate::sensing::visibility::{VisibilitySettings, EARTH_HIDDEN, MOON_HIDDEN};
 use crate::simulation::{self, ProcessNoise, SimulationConfig};
@@ -65,15 +65,7 @@ pub fn simulate_py<'py>(
             )))
         }
     };
-    let mode = match mode {
-        "additive" => NoiseMode::Additive,
-        "tangent" => NoiseMode::Tangent,
-        other => {
-            return Err(input_error(format!(
-                "noise_mode must be 'additive' or 'tangent', got {other:?}"
-            )))
-        }
-    };
+    let mode = parse_mode(mode, "noise_mode")?;
     let correlation = match correlation_time {
         None => None,
         Some(tau) => Some(GaussMarkov::new(tau, dt)?),
