@@ -2,6 +2,8 @@
 //!
 //! - [`solve_dop853`]: adaptive DOP853 with rtol/atol control, dense output at requested times
 //!   and event location (the workhorse; scipy's `solve_ivp(method="DOP853")` semantics).
+//! - [`solve_taylor`]: adaptive Taylor series of heyoka's order and step rule (CR3BP only), whose
+//!   step polynomials are the dense output.
 //! - [`solve_rk4`]: classical fixed-step RK4 (a reference of known order 4).
 //! - [`propagate_batch`]: many initial states in parallel with rayon; each run is independent,
 //!   so results are bit-identical whatever the number of threads.
@@ -12,6 +14,7 @@
 mod dop853;
 mod dop853_coefficients;
 pub mod events;
+pub mod taylor;
 
 use nalgebra::SVector;
 use rayon::prelude::*;
@@ -19,6 +22,7 @@ use rayon::prelude::*;
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
 pub use events::{Event, EventKind};
+pub use taylor::solve_taylor;
 
 /// A first-order ODE y' = f(t, y) of fixed dimension N.
 pub trait OdeSystem<const N: usize>: Sync {

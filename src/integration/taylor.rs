@@ -1,0 +1,460 @@
+//! Adaptive Taylor-series integrator for the CR3BP (the method of heyoka, Jorba & Zou 2005).
+//!
+//! The normalised Taylor coefficients x_k = x^(k)(t)/k! of the state are computed by automatic
+//! differentiation recurrences (Cauchy products) on the decomposition
+//!
+//! ```text
+//! X1 = x + μ,  X2 = x − 1 + μ,  Q = y² + z²,  S_i = X_i² + Q,  G_i = S_i^(−3/2),
+//! A = (1−μ) G1 + μ G2,  B = (1−μ) G1 X1 + μ G2 X2,
+//! ẍ = 2ẏ + x − B,  ÿ = −2ẋ + y − A y,  z̈ = −A z,
+//! ```
+//!
+//! with the power recurrence for w = s^α (α = −3/2):
+//! w_0 = s_0^α, w_k = (1/(k s_0)) Σ_{j=0}^{k−1} (α(k−j) − j) s_{k−j} w_j, and
+//! x_{k+1} = vx_k/(k+1), vx_{k+1} = ax_k/(k+1), etc. Since S2 = S1 − 2 X1 + 1, S2's
+//! coefficients come without a product.
+//!
+//! Order and step follow heyoka's `taylor_adaptive` (Jorba & Zou 2005, with heyoka's mixed
+//! absolute/relative mode) for one tolerance ε:
+//! - order p = ceil(−ln ε / 2 + 1);
+//! - with m = ‖x_0‖∞ (the state) and n_k = ‖x_k‖∞ over all six components,
+//!   ρ_k = (max(1, m) / n_k)^(1/k) (absolute mode when m ≤ 1, relative otherwise);
+//! - step h = min(ρ_{p−1}, ρ_p) · e^(−2) · exp(−0.7/(p − 1)).
+//!
+//! There is no step rejection: the step is chosen from the jet so that the truncation error of
+//! the series is below ε. The new state is the series summed by Horner at h (clipped to the end
+//! of the span and to `max_step`); the same polynomial is the dense output inside the step.
+//! Everything in the step loop lives in fixed-size stack arrays.
+
+use nalgebra::Vector6;
+
+use super::{check_times, Solution, Status, Tolerances};
+use crate::dynamics::Cr3bp;
+use crate::error::{ensure, Result};
+
+/// Highest order the fixed-size jets hold.
+pub const MAX_ORDER: usize = 40;
+const LEN: usize = MAX_ORDER + 1;
+
+/// Taylor order for a tolerance ε (heyoka's `taylor_order_from_tol`): ceil(−ln ε / 2 + 1),
+/// at least 2, at most [`MAX_ORDER`].
+pub fn taylor_order(tol: f64) -> usize {
+    let p = (-tol.ln() / 2.0 + 1.0).ceil();
+    if p.is_finite() {
+        (p as usize).clamp(2, MAX_ORDER)
+    } else {
+        MAX_ORDER
+    }
+}
+
+/// The normalised Taylor coefficients of the six state components up to an order:
+/// `c[i][k]` = (d^k y_i/dt^k)/k!.
+#[derive(Clone)]
+pub struct Jet {
+    /// Coefficients per component (x, y, z, vx, vy, vz), orders 0..=order.
+    pub c: [[f64; LEN]; 6],
+    /// Highest order filled.
+    pub order: usize,
+}
+
+/// Scratch series of the decomposition (stack only).
+struct Work {
+    x1: [f64; LEN],
+    q: [f64; LEN],
+    s1: [f64; LEN],
+    s2: [f64; LEN],
+    g1: [f64; LEN],
+    g2: [f64; LEN],
+    a: [f64; LEN],
+    b: [f64; LEN],
+}
+
+/// Σ_{j=0}^{k} a_j b_{k−j}.
+#[inline(always)]
+fn cauchy(a: &[f64; LEN], b: &[f64; LEN], k: usize) -> f64 {
+    a[..=k]
+        .iter()
+        .zip(b[..=k].iter().rev())
+        .map(|(u, v)| u * v)
+        .sum()
+}
+
+/// Σ_{j=0}^{k} a_j a_{k−j}, using the symmetry of the terms.
+#[inline(always)]
+fn square(a: &[f64; LEN], k: usize) -> f64 {
+    let half = (k + 1) / 2;
+    let s: f64 = a[..half]
+        .iter()
+        .zip(a[k + 1 - half..=k].iter().rev())
+        .map(|(u, v)| u * v)
+        .sum();
+    let mid = if k % 2 == 0 { a[k / 2] * a[k / 2] } else { 0.0 };
+    2.0 * s + mid
+}
+
+/// Order-k coefficient of w = s^α from w_0..w_{k−1} (k ≥ 1).
+#[inline(always)]
+fn power_k(s: &[f64; LEN], w: &[f64; LEN], alpha: f64, k: usize, inv_s0: f64) -> f64 {
+    let mut acc = 0.0;
+    let kf = k as f64;
+    for j in 0..k {
+        let jf = j as f64;
+        acc += (alpha * (kf - jf) - jf) * s[k - j] * w[j];
+    }
+    acc * inv_s0 / kf
+}
+
+impl Jet {
+    /// The jet of the CR3BP flow through `x0` up to `order` (≤ [`MAX_ORDER`]).
+    pub fn compute(sys: &Cr3bp, x0: &Vector6<f64>, order: usize) -> Self {
+        assert!((1..=MAX_ORDER).contains(&order), "order out of range");
+        let mu = sys.mu();
+        let m1 = 1.0 - mu;
+        const ALPHA: f64 = -1.5;
+        let mut c = [[0.0; LEN]; 6];
+        for (ci, &v) in c.iter_mut().zip(x0.iter()) {
+            ci[0] = v;
+        }
+        let mut w = Work {
+            x1: [0.0; LEN],
+            q: [0.0; LEN],
+            s1: [0.0; LEN],
+            s2: [0.0; LEN],
+            g1: [0.0; LEN],
+            g2: [0.0; LEN],
+            a: [0.0; LEN],
+            b: [0.0; LEN],
+        };
+        let mut x2 = [0.0; LEN];
+        let mut inv_s1 = 0.0;
+        let mut inv_s2 = 0.0;
+        for k in 0..order {
+            let [cx, cy, cz, cvx, cvy, cvz] = &mut c;
+            // Positions and velocities at order k are known; the acceleration at order k follows.
+            w.x1[k] = cx[k] + if k == 0 { mu } else { 0.0 };
+            x2[k] = cx[k] + if k == 0 { mu - 1.0 } else { 0.0 };
+            w.q[k] = square(cy, k) + square(cz, k);
+            w.s1[k] = square(&w.x1, k) + w.q[k];
+            // S2 = (X1 − 1)² + Q = S1 − 2 X1 + 1.
+            w.s2[k] = w.s1[k] - 2.0 * w.x1[k] + if k == 0 { 1.0 } else { 0.0 };
+            if k == 0 {
+                inv_s1 = 1.0 / w.s1[0];
+                inv_s2 = 1.0 / w.s2[0];
+                w.g1[0] = inv_s1 * inv_s1.sqrt();
+                w.g2[0] = inv_s2 * inv_s2.sqrt();
+            } else {
+                w.g1[k] = power_k(&w.s1, &w.g1, ALPHA, k, inv_s1);
+                w.g2[k] = power_k(&w.s2, &w.g2, ALPHA, k, inv_s2);
+            }
+            w.a[k] = m1 * w.g1[k] + mu * w.g2[k];
+            w.b[k] = m1 * cauchy(&w.g1, &w.x1, k) + mu * cauchy(&w.g2, &x2, k);
+            let ax = 2.0 * cvy[k] + cx[k] - w.b[k];
+            let ay = -2.0 * cvx[k] + cy[k] - cauchy(&w.a, cy, k);
+            let az = -cauchy(&w.a, cz, k);
+            let inv = 1.0 / (k as f64 + 1.0);
+            cx[k + 1] = cvx[k] * inv;
+            cy[k + 1] = cvy[k] * inv;
+            cz[k + 1] = cvz[k] * inv;
+            cvx[k + 1] = ax * inv;
+            cvy[k + 1] = ay * inv;
+            cvz[k + 1] = az * inv;
+        }
+        Self { c, order }
+    }
+
+    /// ‖coefficients of order k‖∞ over the six components.
+    pub fn norm_inf(&self, k: usize) -> f64 {
+        self.c.iter().fold(0.0f64, |m, ci| m.max(ci[k].abs()))
+    }
+
+    /// The series summed at time offset h (Horner).
+    #[inline]
+    pub fn eval(&self, h: f64) -> Vector6<f64> {
+        let p = self.order;
+        Vector6::from_fn(|i, _| {
+            let ci = &self.c[i];
+            ci[..p].iter().rev().fold(ci[p], |acc, &v| acc * h + v)
+        })
+    }
+
+    /// Step size of heyoka / Jorba & Zou for tolerance ε (positive; may be infinite when the
+    /// top coefficients vanish).
+    pub fn step_size(&self, rhofac: f64) -> f64 {
+        let p = self.order;
+        let num = self.norm_inf(0).max(1.0);
+        let rho_pm1 = (num / self.norm_inf(p - 1)).powf(1.0 / (p - 1) as f64);
+        let rho_p = (num / self.norm_inf(p)).powf(1.0 / p as f64);
+        rho_pm1.min(rho_p) * rhofac
+    }
+}
+
+/// e^(−2) · exp(−0.7/(p − 1)), the safety factor on the convergence radius.
+pub fn rho_factor(order: usize) -> f64 {
+    (-2.0 - 0.7 / (order as f64 - 1.0)).exp()
+}
+
+/// The single tolerance of the Taylor method: min(rtol, atol).
+pub fn taylor_tolerance(tol: &Tolerances) -> f64 {
+    tol.rtol.min(tol.atol)
+}
+
+/// Integrates the CR3BP from (t0, x0) to tf with the adaptive Taylor method at tolerance
+/// ε = min(rtol, atol) (ε ≥ machine epsilon). `t_eval` gives the output times (served by the
+/// step polynomial); `None` returns every step. `max_step` and `max_steps` act as for DOP853.
+/// `nfev` counts Taylor orders computed (steps × order).
+pub fn solve_taylor(
+    sys: &Cr3bp,
+    t0: f64,
+    x0: Vector6<f64>,
+    tf: f64,
+    tol: &Tolerances,
+    t_eval: Option<&[f64]>,
+) -> Result<Solution<6>> {
+    ensure(tol.rtol.is_finite() && tol.atol.is_finite(), || {
+        format!(
+            "rtol and atol must be finite, got {} and {}",
+            tol.rtol, tol.atol
+        )
+    })?;
+    let eps = taylor_tolerance(tol);
+    ensure(
+        eps.is_finite() && (f64::EPSILON..1.0).contains(&eps),
+        || {
+            format!(
+            "the Taylor tolerance min(rtol, atol) must lie in [machine epsilon ({:e}), 1), got {eps}",
+            f64::EPSILON
+        )
+        },
+    )?;
+    ensure(!tol.max_step.is_nan() && tol.max_step > 0.0, || {
+        format!("max_step must be positive, got {}", tol.max_step)
+    })?;
+    ensure(tol.max_steps > 0, || {
+        "max_steps must be positive".to_string()
+    })?;
+    check_times(t0, tf, t_eval)?;
+    ensure(x0.iter().all(|v| v.is_finite()), || {
+        "initial state must be finite".to_string()
+    })?;
+
+    let order = taylor_order(eps);
+    let rhofac = rho_factor(order);
+    let direction = (tf - t0).signum();
+    let mut sol = Solution::new(0);
+    let mut next_eval = 0usize;
+    match t_eval {
+        None => {
+            sol.t.push(t0);
+            sol.y.push(x0);
+        }
+        Some(te) => {
+            while next_eval < te.len() && te[next_eval] == t0 {
+                sol.t.push(t0);
+                sol.y.push(x0);
+                next_eval += 1;
+            }
+        }
+    }
+    let mut t = t0;
+    let mut x = x0;
+    loop {
+        if sol.n_steps >= tol.max_steps {
+            sol.status = Status::Failed(format!(
+                "too many steps ({}) before t = {tf}",
+                tol.max_steps
+            ));
+            return Ok(sol);
+        }
+        let jet = Jet::compute(sys, &x, order);
+        sol.nfev += order;
+        let h_free = jet.step_size(rhofac);
+        if h_free.is_nan() || h_free <= 0.0 {
+            sol.status =
+                Status::Failed(format!("the Taylor coefficients are not finite at t = {t}"));
+            return Ok(sol);
+        }
+        let remaining = (tf - t).abs();
+        let h_abs = h_free.min(tol.max_step);
+        let last = h_abs >= remaining;
+        let t_new = if last { tf } else { t + direction * h_abs };
+        let h = t_new - t;
+        if h == 0.0 {
+            sol.status = Status::Failed(format!(
+                "Required step size is less than spacing between numbers (t = {t})."
+            ));
+            return Ok(sol);
+        }
+        let x_new = jet.eval(h);
+        if !x_new.iter().all(|v| v.is_finite()) {
+            sol.status = Status::Failed(format!("state became non-finite at t = {t_new}"));
+            return Ok(sol);
+        }
+        sol.n_steps += 1;
+        match t_eval {
+            None => {
+                sol.t.push(t_new);
+                sol.y.push(x_new);
+            }
+            Some(te) => {
+                while next_eval < te.len() && (te[next_eval] - t_new) * direction <= 0.0 {
+                    let ts = te[next_eval];
+                    sol.t.push(ts);
+                    sol.y
+                        .push(if ts == t_new { x_new } else { jet.eval(ts - t) });
+                    next_eval += 1;
+                }
+            }
+        }
+        t = t_new;
+        x = x_new;
+        if last {
+            sol.status = Status::Finished;
+            return Ok(sol);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integration::solve_dop853;
+
+    fn paper() -> (Cr3bp, Vector6<f64>) {
+        (
+            Cr3bp::new(0.01215).unwrap(),
+            Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0),
+        )
+    }
+
+    #[test]
+    fn order_rule_matches_heyoka() {
+        // heyoka: order 20 at machine epsilon, 16 at 1e-13, 13 at 1e-10.
+        assert_eq!(taylor_order(f64::EPSILON), 20);
+        assert_eq!(taylor_order(1e-13), 16);
+        assert_eq!(taylor_order(1e-10), 13);
+        assert_eq!(taylor_order(0.9), 2);
+    }
+
+    #[test]
+    fn power_and_products_on_known_series() {
+        // s(t) = 1 + t: s^(−3/2) has coefficients binom(−3/2, k).
+        let mut s = [0.0; LEN];
+        s[0] = 1.0;
+        s[1] = 1.0;
+        let mut w = [0.0; LEN];
+        w[0] = 1.0;
+        let mut expect = 1.0;
+        for k in 1..10 {
+            w[k] = power_k(&s, &w, -1.5, k, 1.0);
+            expect *= (-1.5 - (k as f64 - 1.0)) / k as f64;
+            assert!(
+                (w[k] - expect).abs() < 1e-14 * expect.abs().max(1.0),
+                "k = {k}"
+            );
+        }
+        // (1 + t)² = 1 + 2t + t².
+        assert_eq!(square(&s, 0), 1.0);
+        assert_eq!(square(&s, 1), 2.0);
+        assert_eq!(square(&s, 2), 1.0);
+        assert_eq!(square(&s, 3), 0.0);
+        assert_eq!(cauchy(&s, &s, 2), 1.0);
+    }
+
+    #[test]
+    fn low_orders_are_the_vector_field_and_its_derivative() {
+        let (sys, x) = paper();
+        let jet = Jet::compute(&sys, &x, 4);
+        let f = sys.eom(&x);
+        for i in 0..6 {
+            assert!((jet.c[i][1] - f[i]).abs() < 1e-14, "order 1, component {i}");
+        }
+        // Order 2: f'(x) f / 2 from the analytic Jacobian.
+        let j = sys.jacobian(&x);
+        let f2 = j * f / 2.0;
+        for i in 0..6 {
+            assert!(
+                (jet.c[i][2] - f2[i]).abs() < 1e-13,
+                "order 2, component {i}"
+            );
+        }
+        // Order 3 against finite differences of the order-2 coefficient along the flow:
+        // 3 c_3 = d/dt c_2 = J2(x) f with J2 the derivative of c_2 in x.
+        let d = 1e-6;
+        let mut dc2 = Vector6::<f64>::zeros();
+        for (i, fi) in f.iter().enumerate() {
+            let mut xp = x;
+            let mut xm = x;
+            xp[i] += d;
+            xm[i] -= d;
+            let jp = Jet::compute(&sys, &xp, 2);
+            let jm = Jet::compute(&sys, &xm, 2);
+            for r in 0..6 {
+                dc2[r] += (jp.c[r][2] - jm.c[r][2]) / (2.0 * d) * fi;
+            }
+        }
+        for r in 0..6 {
+            assert!(
+                (3.0 * jet.c[r][3] - dc2[r]).abs() < 1e-7,
+                "order 3, component {r}: {} vs {}",
+                3.0 * jet.c[r][3],
+                dc2[r]
+            );
+        }
+    }
+
+    #[test]
+    fn series_reproduces_a_tight_dop853_step() {
+        let (sys, x) = paper();
+        let jet = Jet::compute(&sys, &x, 30);
+        let h = 0.02;
+        let tol = Tolerances {
+            rtol: 3e-14,
+            atol: 1e-14,
+            ..Default::default()
+        };
+        let r = solve_dop853(&sys, 0.0, x, h, &tol, Some(&[h]), &[], &sys).unwrap();
+        let diff = (jet.eval(h) - r.y[0]).amax();
+        assert!(diff < 1e-12, "{diff}");
+    }
+
+    #[test]
+    fn one_period_agrees_with_dop853_and_conserves_jacobi() {
+        let (sys, x) = paper();
+        let tf = 1.60997;
+        let tol = Tolerances {
+            rtol: 3e-14,
+            atol: 1e-14,
+            ..Default::default()
+        };
+        let r = solve_dop853(&sys, 0.0, x, tf, &tol, Some(&[tf]), &[], &sys).unwrap();
+        let s = solve_taylor(&sys, 0.0, x, tf, &tol, None).unwrap();
+        assert_eq!(s.status, Status::Finished);
+        assert_eq!(*s.t.last().unwrap(), tf);
+        let diff = (s.y.last().unwrap() - r.y[0]).amax();
+        assert!(diff < 1e-10, "{diff}");
+        let c0 = sys.jacobi(&x);
+        let drift =
+            s.y.iter()
+                .map(|y| (sys.jacobi(y) - c0).abs())
+                .fold(0.0, f64::max);
+        assert!(drift < 1e-12, "{drift}");
+        // Backwards returns to the start.
+        let b = solve_taylor(&sys, tf, *s.y.last().unwrap(), 0.0, &tol, Some(&[0.0])).unwrap();
+        assert!((b.y[0] - x).amax() < 1e-10);
+    }
+
+    #[test]
+    fn bad_tolerance_is_an_error() {
+        let (sys, x) = paper();
+        for (rtol, atol) in [(1e-17, 1e-12), (1e-12, 0.0), (f64::NAN, 1e-12), (2.0, 2.0)] {
+            let tol = Tolerances {
+                rtol,
+                atol,
+                ..Default::default()
+            };
+            assert!(solve_taylor(&sys, 0.0, x, 1.0, &tol, None).is_err());
+        }
+        let tol = Tolerances::default();
+        assert!(solve_taylor(&sys, 0.0, x, 0.0, &tol, None).is_err());
+    }
+}
