@@ -1,8 +1,8 @@
 """Propagation of CR3BP trajectories, modelled on scipy's `solve_ivp`.
 
 `propagate` has solve_ivp's argument names and result attributes, so an analyst who knows one
-knows the other; the integration itself runs in Rust (DOP853 with Hairer's step control, or
-fixed-step RK4), with events from `cislunar_nav.events` located in the integrator and the
+knows the other; the integration itself runs in Rust (DOP853 with Hairer's step control, an
+adaptive Taylor-series method with heyoka's order and step rule, or fixed-step RK4), with events from `cislunar_nav.events` located in the integrator and the
 state transition matrix from the variational equations when ``stm=True``.
 """
 
@@ -112,19 +112,26 @@ def propagate(
         Integration interval; tf < t0 integrates backwards.
     t_eval : array_like, optional
         Output times inside t_span, monotone in the direction of integration. Served by the
-        7th-order dense output (DOP853) or by ending RK4 steps on them. Default: every step.
+        7th-order dense output (DOP853), by the step's Taylor polynomial ("taylor"), or by
+        ending RK4 steps on them. Default: every step.
     rtol, atol : float
         Local error tolerances (DOP853): each component's error is kept below
         ``atol + rtol * |y|``. rtol must be at least 100 machine epsilon.
-    method : {"DOP853", "RK4"}
-        Hairer's adaptive 8(5,3) pair, or classical fixed-step RK4 (needs `step`).
+        The Taylor method has one tolerance, ``tol = min(rtol, atol)`` (at least machine
+        epsilon), used as heyoka's ``tol``: absolute while ``max|y| <= 1``, relative above.
+    method : {"DOP853", "taylor", "RK4"}
+        Hairer's adaptive 8(5,3) pair; the adaptive Taylor method (order
+        ``ceil(-ln(tol)/2 + 1)``, step from the last two Taylor coefficients, as heyoka and
+        Jorba & Zou 2005; no events, no STM); or classical fixed-step RK4 (needs `step`).
+        Case-insensitive. For "taylor", ``nfev`` counts Taylor orders computed
+        (steps × order).
     stm : bool
         Also integrate the variational equations Φ' = J(x) Φ, Φ(t0) = I, and return Φ at the
         output times in ``.stm``. Step control then covers all 42 components.
     events : Event or sequence of Event
         Built-in events from `cislunar_nav.events` (DOP853 only).
     max_step : float
-        Largest step DOP853 may take.
+        Largest step DOP853 or the Taylor method may take.
     step : float, optional
         RK4's largest step; each output interval is cut into equal steps no longer than this.
 

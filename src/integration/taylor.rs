@@ -11,8 +11,8 @@
 //!
 //! with the power recurrence for w = s^α (α = −3/2):
 //! w_0 = s_0^α, w_k = (1/(k s_0)) Σ_{j=0}^{k−1} (α(k−j) − j) s_{k−j} w_j, and
-//! x_{k+1} = vx_k/(k+1), vx_{k+1} = ax_k/(k+1), etc. Since S2 = S1 − 2 X1 + 1, S2's
-//! coefficients come without a product.
+//! x_{k+1} = vx_k/(k+1), vx_{k+1} = ax_k/(k+1), etc. S2 is formed from X2 directly (the
+//! shortcut S2 = S1 − 2 X1 + 1 loses four digits at the NRHO's perilune).
 //!
 //! Order and step follow heyoka's `taylor_adaptive` (Jorba & Zou 2005, with heyoka's mixed
 //! absolute/relative mode) for one tolerance ε:
@@ -135,8 +135,8 @@ impl Jet {
             x2[k] = cx[k] + if k == 0 { mu - 1.0 } else { 0.0 };
             w.q[k] = square(cy, k) + square(cz, k);
             w.s1[k] = square(&w.x1, k) + w.q[k];
-            // S2 = (X1 − 1)² + Q = S1 − 2 X1 + 1.
-            w.s2[k] = w.s1[k] - 2.0 * w.x1[k] + if k == 0 { 1.0 } else { 0.0 };
+            // Not S1 − 2 X1 + 1: near the Moon that cancels away the digits of S2.
+            w.s2[k] = square(&x2, k) + w.q[k];
             if k == 0 {
                 inv_s1 = 1.0 / w.s1[0];
                 inv_s2 = 1.0 / w.s2[0];

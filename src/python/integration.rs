@@ -234,8 +234,28 @@ pub fn propagate_py<'py>(
                 solution_dict(py, &sol, false)
             }
         }
+        "TAYLOR" => {
+            if step.is_some() {
+                return Err(input_error(
+                    "step is for method='RK4'; the Taylor method chooses its own steps",
+                ));
+            }
+            if !evs.is_empty() {
+                return Err(input_error(
+                    "events need method='DOP853' (event location); taylor has none",
+                ));
+            }
+            if stm {
+                return Err(input_error(
+                    "stm=True needs method='DOP853' or 'RK4'; taylor integrates the state only",
+                ));
+            }
+            let sol =
+                py.detach(|| integration::solve_taylor(&sys, t0, x0, tf, &tol, te.as_deref()))?;
+            solution_dict(py, &sol, false)
+        }
         other => Err(input_error(format!(
-            "method must be 'DOP853' or 'RK4', got {other:?}"
+            "method must be 'DOP853', 'RK4' or 'taylor', got {other:?}"
         ))),
     }
 }
