@@ -55,22 +55,32 @@ pub struct Jet {
     pub c: [[f64; LEN]; 6],
     /// Highest order filled.
     pub order: usize,
+    w: Work,
+}
+
+impl Default for Jet {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 /// Scratch series of the decomposition (stack only).
+#[derive(Clone)]
 struct Work {
     x1: [f64; LEN],
-    q: [f64; LEN],
+    x2: [f64; LEN],
     s1: [f64; LEN],
     s2: [f64; LEN],
     g1: [f64; LEN],
     g2: [f64; LEN],
     a: [f64; LEN],
-    b: [f64; LEN],
 }
 
+// Reference forms of the recurrences used (fused) in `Jet::fill`; the tests check them on
+// series with known coefficients.
+
 /// Σ_{j=0}^{k} a_j b_{k−j}.
-#[inline(always)]
+#[cfg(test)]
 fn cauchy(a: &[f64; LEN], b: &[f64; LEN], k: usize) -> f64 {
     a[..=k]
         .iter()
@@ -80,7 +90,7 @@ fn cauchy(a: &[f64; LEN], b: &[f64; LEN], k: usize) -> f64 {
 }
 
 /// Σ_{j=0}^{k} a_j a_{k−j}, using the symmetry of the terms.
-#[inline(always)]
+#[cfg(test)]
 fn square(a: &[f64; LEN], k: usize) -> f64 {
     let half = (k + 1) / 2;
     let s: f64 = a[..half]
@@ -93,7 +103,7 @@ fn square(a: &[f64; LEN], k: usize) -> f64 {
 }
 
 /// Order-k coefficient of w = s^α from w_0..w_{k−1} (k ≥ 1).
-#[inline(always)]
+#[cfg(test)]
 fn power_k(s: &[f64; LEN], w: &[f64; LEN], alpha: f64, k: usize, inv_s0: f64) -> f64 {
     let mut acc = 0.0;
     let kf = k as f64;
@@ -105,52 +115,107 @@ fn power_k(s: &[f64; LEN], w: &[f64; LEN], alpha: f64, k: usize, inv_s0: f64) ->
 }
 
 impl Jet {
+    /// An empty jet (all zeros), to be filled by [`Jet::fill`].
+    pub fn new() -> Self {
+        Self {
+            c: [[0.0; LEN]; 6],
+            order: 0,
+            w: Work {
+                x1: [0.0; LEN],
+                x2: [0.0; LEN],
+                s1: [0.0; LEN],
+                s2: [0.0; LEN],
+                g1: [0.0; LEN],
+                g2: [0.0; LEN],
+                a: [0.0; LEN],
+            },
+        }
+    }
+
     /// The jet of the CR3BP flow through `x0` up to `order` (≤ [`MAX_ORDER`]).
     pub fn compute(sys: &Cr3bp, x0: &Vector6<f64>, order: usize) -> Self {
+        let mut jet = Self::new();
+        jet.fill(sys, x0, order);
+        jet
+    }
+
+    /// Recomputes the jet in place for the state `x0` up to `order` (≤ [`MAX_ORDER`]). Only
+    /// orders 0..=order are written and read, so nothing needs clearing between steps.
+    pub fn fill(&mut self, sys: &Cr3bp, x0: &Vector6<f64>, order: usize) {
         assert!((1..=MAX_ORDER).contains(&order), "order out of range");
         let mu = sys.mu();
         let m1 = 1.0 - mu;
         const ALPHA: f64 = -1.5;
-        let mut c = [[0.0; LEN]; 6];
-        for (ci, &v) in c.iter_mut().zip(x0.iter()) {
+        self.order = order;
+        for (ci, &v) in self.c.iter_mut().zip(x0.iter()) {
             ci[0] = v;
         }
-        let mut w = Work {
-            x1: [0.0; LEN],
-            q: [0.0; LEN],
-            s1: [0.0; LEN],
-            s2: [0.0; LEN],
-            g1: [0.0; LEN],
-            g2: [0.0; LEN],
-            a: [0.0; LEN],
-            b: [0.0; LEN],
-        };
-        let mut x2 = [0.0; LEN];
+        let Work {
+            x1,
+            x2,
+            s1,
+            s2,
+            g1,
+            g2,
+            a,
+        } = &mut self.w;
+        let [cx, cy, cz, cvx, cvy, cvz] = &mut self.c;
         let mut inv_s1 = 0.0;
         let mut inv_s2 = 0.0;
         for k in 0..order {
-            let [cx, cy, cz, cvx, cvy, cvz] = &mut c;
-            // Positions and velocities at order k are known; the acceleration at order k follows.
-            w.x1[k] = cx[k] + if k == 0 { mu } else { 0.0 };
+            // Positions and velocities at order k are known; the acceleration at order k
+            // follows. Independent sums share one loop (parallel accumulation chains).
+            x1[k] = cx[k] + if k == 0 { mu } else { 0.0 };
             x2[k] = cx[k] + if k == 0 { mu - 1.0 } else { 0.0 };
-            w.q[k] = square(cy, k) + square(cz, k);
-            w.s1[k] = square(&w.x1, k) + w.q[k];
-            // Not S1 − 2 X1 + 1: near the Moon that cancels away the digits of S2.
-            w.s2[k] = square(&x2, k) + w.q[k];
-            if k == 0 {
-                inv_s1 = 1.0 / w.s1[0];
-                inv_s2 = 1.0 / w.s2[0];
-                w.g1[0] = inv_s1 * inv_s1.sqrt();
-                w.g2[0] = inv_s2 * inv_s2.sqrt();
-            } else {
-                w.g1[k] = power_k(&w.s1, &w.g1, ALPHA, k, inv_s1);
-                w.g2[k] = power_k(&w.s2, &w.g2, ALPHA, k, inv_s2);
+            // Squares X1², X2², y², z² by symmetry. S2 from X2 itself, not S1 − 2 X1 + 1:
+            // near the Moon that shortcut cancels away the digits of S2.
+            let (mut q1, mut q2, mut qy, mut qz) = (0.0, 0.0, 0.0, 0.0);
+            for j in 0..(k + 1) / 2 {
+                let l = k - j;
+                q1 += x1[j] * x1[l];
+                q2 += x2[j] * x2[l];
+                qy += cy[j] * cy[l];
+                qz += cz[j] * cz[l];
             }
-            w.a[k] = m1 * w.g1[k] + mu * w.g2[k];
-            w.b[k] = m1 * cauchy(&w.g1, &w.x1, k) + mu * cauchy(&w.g2, &x2, k);
-            let ax = 2.0 * cvy[k] + cx[k] - w.b[k];
-            let ay = -2.0 * cvx[k] + cy[k] - cauchy(&w.a, cy, k);
-            let az = -cauchy(&w.a, cz, k);
+            let (mut q1, mut q2, mut q) = (2.0 * q1, 2.0 * q2, 2.0 * (qy + qz));
+            if k % 2 == 0 {
+                let m = k / 2;
+                q1 += x1[m] * x1[m];
+                q2 += x2[m] * x2[m];
+                q += cy[m] * cy[m] + cz[m] * cz[m];
+            }
+            s1[k] = q1 + q;
+            s2[k] = q2 + q;
+            // G_i = S_i^(−3/2) by the power recurrence.
+            if k == 0 {
+                inv_s1 = 1.0 / s1[0];
+                inv_s2 = 1.0 / s2[0];
+                g1[0] = inv_s1 * inv_s1.sqrt();
+                g2[0] = inv_s2 * inv_s2.sqrt();
+            } else {
+                let kf = k as f64;
+                let (mut p1, mut p2) = (0.0, 0.0);
+                for j in 0..k {
+                    let wgt = ALPHA * kf - (ALPHA + 1.0) * j as f64;
+                    p1 += wgt * s1[k - j] * g1[j];
+                    p2 += wgt * s2[k - j] * g2[j];
+                }
+                g1[k] = p1 * inv_s1 / kf;
+                g2[k] = p2 * inv_s2 / kf;
+            }
+            a[k] = m1 * g1[k] + mu * g2[k];
+            // B = (1−μ) G1 X1 + μ G2 X2, A y, A z.
+            let (mut b1, mut b2, mut py, mut pz) = (0.0, 0.0, 0.0, 0.0);
+            for j in 0..=k {
+                let l = k - j;
+                b1 += g1[j] * x1[l];
+                b2 += g2[j] * x2[l];
+                py += a[j] * cy[l];
+                pz += a[j] * cz[l];
+            }
+            let ax = 2.0 * cvy[k] + cx[k] - (m1 * b1 + mu * b2);
+            let ay = -2.0 * cvx[k] + cy[k] - py;
+            let az = -pz;
             let inv = 1.0 / (k as f64 + 1.0);
             cx[k + 1] = cvx[k] * inv;
             cy[k + 1] = cvy[k] * inv;
@@ -159,7 +224,6 @@ impl Jet {
             cvy[k + 1] = ay * inv;
             cvz[k + 1] = az * inv;
         }
-        Self { c, order }
     }
 
     /// ‖coefficients of order k‖∞ over the six components.
@@ -257,6 +321,7 @@ pub fn solve_taylor(
     }
     let mut t = t0;
     let mut x = x0;
+    let mut jet = Jet::new();
     loop {
         if sol.n_steps >= tol.max_steps {
             sol.status = Status::Failed(format!(
@@ -265,7 +330,7 @@ pub fn solve_taylor(
             ));
             return Ok(sol);
         }
-        let jet = Jet::compute(sys, &x, order);
+        jet.fill(sys, &x, order);
         sol.nfev += order;
         let h_free = jet.step_size(rhofac);
         if h_free.is_nan() || h_free <= 0.0 {
