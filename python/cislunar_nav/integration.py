@@ -2,8 +2,9 @@
 
 `propagate` has solve_ivp's argument names and result attributes, so an analyst who knows one
 knows the other; the integration itself runs in Rust (DOP853 with Hairer's step control, an
-adaptive Taylor-series method with heyoka's order and step rule, or fixed-step RK4), with events from `cislunar_nav.events` located in the integrator and the
-state transition matrix from the variational equations when ``stm=True``.
+adaptive Taylor-series method with heyoka's order and step rule, or fixed-step RK4), with
+events from `cislunar_nav.events` located in the integrator (DOP853) and the state transition
+matrix from the variational equations when ``stm=True`` (DOP853, RK4).
 """
 
 from __future__ import annotations
