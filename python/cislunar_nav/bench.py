@@ -6,12 +6,16 @@ is asserted: the figures go into the README and the closing notes.
 
 Propagation: the paper's NRHO state over 10 revolutions, with
 - this package's DOP853 at rtol = atol = 1e-12,
+- this package's Taylor method (``method="taylor"``, heyoka's order and step rule) at
+  tol = 1e-13,
 - scipy's ``solve_ivp(method="DOP853")`` at the same tolerances with a plain-Python right-hand
   side (what an analyst writes),
 - heyoka's Taylor integrator (PyPI ``heyoka``, a bench-only dependency) at tol = 1e-13,
 each with its final-state error against a reference from heyoka in 80-bit extended precision
-(or, without heyoka, this package at rtol = 3e-14). A work-precision sweep compares the two
-fast integrators at equal final accuracy.
+(or, without heyoka, this package at rtol = 3e-14). A work-precision sweep compares the fast
+integrators at equal final accuracy: heyoka's time at tol = 1e-13 against the time each of
+this package's methods needs for the same final error (log-log interpolation along its
+sweep).
 """
 
 from __future__ import annotations
@@ -119,8 +123,10 @@ def _interp_time(errors: list[float], times: list[float], target: float) -> floa
 def bench_propagation(repeats: int = 30) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, float]]:
     system = Cr3bp(PAPER_MU)
 
-    def ours(tol: float) -> np.ndarray:
-        return propagate(system, PAPER_X0, (0, T_END), rtol=tol, atol=tol, t_eval=[T_END]).y[:, -1]
+    def ours(tol: float, method: str = "DOP853") -> np.ndarray:
+        return propagate(
+            system, PAPER_X0, (0, T_END), rtol=tol, atol=tol, t_eval=[T_END], method=method
+        ).y[:, -1]
 
     try:
         hy: _Heyoka | None = _Heyoka()
@@ -136,6 +142,8 @@ def bench_propagation(repeats: int = 30) -> tuple[pd.DataFrame, pd.DataFrame, di
     rows = []
     t_ours = best_time(lambda: ours(1e-12), repeats)
     rows.append(("cislunar_nav DOP853", "rtol=atol=1e-12", t_ours, ours(1e-12)))
+    t_taylor = best_time(lambda: ours(1e-13, "taylor"), repeats)
+    rows.append(("cislunar_nav Taylor", "tol=1e-13", t_taylor, ours(1e-13, "taylor")))
     t_scipy = {}
     for style, as_array in (("np.array", True), ("list", False)):
         rhs = _scipy_rhs(PAPER_MU, as_array)
@@ -181,6 +189,20 @@ def bench_propagation(repeats: int = 30) -> tuple[pd.DataFrame, pd.DataFrame, di
                 "final error [DU]": e,
             }
         )
+    errs_tay, times_tay = [], []
+    for tol in (1e-10, 1e-11, 1e-12, 1e-13, 1e-14, 1e-15):
+        t = best_time(lambda tol=tol: ours(tol, "taylor"), repeats)
+        e = float(np.abs(ours(tol, "taylor") - ref).max())
+        errs_tay.append(e)
+        times_tay.append(t)
+        wp_rows.append(
+            {
+                "integrator": "cislunar_nav Taylor",
+                "tol": tol,
+                "time [ms]": t * 1e3,
+                "final error [DU]": e,
+            }
+        )
     matched: dict[str, float] = {"reference": 0.0}
     if hy is not None:
         for tol in (1e-10, 1e-11, 1e-12, 1e-13, 1e-14):
@@ -197,13 +219,22 @@ def bench_propagation(repeats: int = 30) -> tuple[pd.DataFrame, pd.DataFrame, di
             )
         e_hy = float(table.loc[table["integrator"] == "heyoka Taylor", "final error [DU]"].iloc[0])
         t_match = _interp_time(errs_ours, times_ours, e_hy)
-        matched = {"heyoka error": e_hy, "heyoka time": t_hy, "ours at that error": t_match}
+        t_match_tay = _interp_time(errs_tay, times_tay, e_hy)
+        matched = {
+            "heyoka error": e_hy,
+            "heyoka time": t_hy,
+            "ours at that error": t_match,
+            "Taylor at that error": t_match_tay,
+        }
     summary = {
         "scipy (np.array rhs) / cislunar_nav": t_scipy["np.array"] / t_ours,
         "scipy (list rhs) / cislunar_nav": t_scipy["list"] / t_ours,
         "heyoka(1e-13) / cislunar_nav(1e-12)": t_hy / t_ours,
         "heyoka / cislunar_nav at heyoka's accuracy": matched.get("heyoka time", math.nan)
         / matched.get("ours at that error", math.nan),
+        "heyoka(1e-13) / cislunar_nav Taylor(1e-13)": t_hy / t_taylor,
+        "heyoka / cislunar_nav Taylor at heyoka's accuracy": matched.get("heyoka time", math.nan)
+        / matched.get("Taylor at that error", math.nan),
     }
     print(f"reference: {ref_name}")
     return table, pd.DataFrame(wp_rows), summary
