@@ -92,13 +92,17 @@ fn cauchy(a: &[f64; LEN], b: &[f64; LEN], k: usize) -> f64 {
 /// Σ_{j=0}^{k} a_j a_{k−j}, using the symmetry of the terms.
 #[cfg(test)]
 fn square(a: &[f64; LEN], k: usize) -> f64 {
-    let half = (k + 1) / 2;
+    let half = k.div_ceil(2);
     let s: f64 = a[..half]
         .iter()
         .zip(a[k + 1 - half..=k].iter().rev())
         .map(|(u, v)| u * v)
         .sum();
-    let mid = if k % 2 == 0 { a[k / 2] * a[k / 2] } else { 0.0 };
+    let mid = if k.is_multiple_of(2) {
+        a[k / 2] * a[k / 2]
+    } else {
+        0.0
+    };
     2.0 * s + mid
 }
 
@@ -170,7 +174,7 @@ impl Jet {
             // Squares X1², X2², y², z² by symmetry. S2 from X2 itself, not S1 − 2 X1 + 1:
             // near the Moon that shortcut cancels away the digits of S2.
             let (mut q1, mut q2, mut qy, mut qz) = (0.0, 0.0, 0.0, 0.0);
-            for j in 0..(k + 1) / 2 {
+            for j in 0..k.div_ceil(2) {
                 let l = k - j;
                 q1 += x1[j] * x1[l];
                 q2 += x2[j] * x2[l];
@@ -178,7 +182,7 @@ impl Jet {
                 qz += cz[j] * cz[l];
             }
             let (mut q1, mut q2, mut q) = (2.0 * q1, 2.0 * q2, 2.0 * (qy + qz));
-            if k % 2 == 0 {
+            if k.is_multiple_of(2) {
                 let m = k / 2;
                 q1 += x1[m] * x1[m];
                 q2 += x2[m] * x2[m];
