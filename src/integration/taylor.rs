@@ -210,12 +210,17 @@ impl Jet {
             a[k] = m1 * g1[k] + mu * g2[k];
             // B = (1−μ) G1 X1 + μ G2 X2, A y, A z.
             let (mut b1, mut b2, mut py, mut pz) = (0.0, 0.0, 0.0, 0.0);
-            for j in 0..=k {
-                let l = k - j;
-                b1 += g1[j] * x1[l];
-                b2 += g2[j] * x2[l];
-                py += a[j] * cy[l];
-                pz += a[j] * cz[l];
+            let lhs = g1[..=k].iter().zip(&g2[..=k]).zip(&a[..=k]);
+            let rhs = x1[..=k]
+                .iter()
+                .zip(&x2[..=k])
+                .zip(cy[..=k].iter().zip(&cz[..=k]))
+                .rev();
+            for (((g1j, g2j), aj), ((x1l, x2l), (cyl, czl))) in lhs.zip(rhs) {
+                b1 += g1j * x1l;
+                b2 += g2j * x2l;
+                py += aj * cyl;
+                pz += aj * czl;
             }
             let ax = 2.0 * cvy[k] + cx[k] - (m1 * b1 + mu * b2);
             let ay = -2.0 * cvx[k] + cy[k] - py;
