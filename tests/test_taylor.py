@@ -67,6 +67,15 @@ def test_backward_integration_returns_to_start(system, x0):
     np.testing.assert_allclose(back.y[:, -1], x0, rtol=0, atol=1e-11)
 
 
+def test_backward_dense_output_matches_forward(system, x0):
+    kw = {"rtol": 1e-13, "atol": 1e-13, "method": "taylor"}
+    t_eval = np.linspace(0, 1.0, 11)
+    fwd = cn.propagate(system, x0, (0, 1.0), t_eval=t_eval, **kw)
+    back = cn.propagate(system, fwd.y[:, -1], (1.0, 0.0), t_eval=t_eval[::-1], **kw)
+    np.testing.assert_array_equal(back.t, t_eval[::-1])
+    np.testing.assert_allclose(back.y[:, ::-1], fwd.y, rtol=0, atol=1e-11)
+
+
 def test_tolerance_is_min_of_rtol_and_atol(system, x0):
     a = cn.propagate(system, x0, (0, 1.0), rtol=1e-13, atol=1e-8, method="taylor")
     b = cn.propagate(system, x0, (0, 1.0), rtol=1e-13, atol=1e-13, method="taylor")

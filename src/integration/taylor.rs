@@ -518,6 +518,23 @@ mod tests {
     }
 
     #[test]
+    fn step_counts_equal_heyokas() {
+        // heyoka 6 (taylor_adaptive, same CR3BP) takes 650, 661 and 669 steps over ten
+        // revolutions of the paper's NRHO at tol 1e-10, 1e-13 and 1e-15.
+        let (sys, x) = paper();
+        for (eps, steps) in [(1e-10, 650), (1e-13, 661), (1e-15, 669)] {
+            let tol = Tolerances {
+                rtol: eps,
+                atol: eps,
+                ..Default::default()
+            };
+            let s = solve_taylor(&sys, 0.0, x, 16.0997, &tol, Some(&[16.0997])).unwrap();
+            assert_eq!(s.n_steps, steps, "tol {eps}");
+            assert_eq!(s.nfev, steps * taylor_order(eps));
+        }
+    }
+
+    #[test]
     fn bad_tolerance_is_an_error() {
         let (sys, x) = paper();
         for (rtol, atol) in [(1e-17, 1e-12), (1e-12, 0.0), (f64::NAN, 1e-12), (2.0, 2.0)] {
