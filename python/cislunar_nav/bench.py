@@ -22,27 +22,17 @@ from __future__ import annotations
 
 import importlib
 import math
-import time
 from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
 
 from ._core import Cr3bp
+from ._timing import best_time
 from .cli import PAPER_MU, PAPER_PERIOD_GUESS, PAPER_X0
 from .integration import propagate, propagate_batch
 
 T_END = 10 * PAPER_PERIOD_GUESS
-
-
-def best_time(fn: Callable[[], object], repeats: int) -> float:
-    """Smallest wall time of `repeats` calls."""
-    best = math.inf
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def _scipy_rhs(mu: float, as_array: bool) -> Callable[[float, np.ndarray], object]:
