@@ -52,6 +52,8 @@ def _scipy_correct(x0: np.ndarray, tol: float = 1e-12) -> np.ndarray:
         return float(s[1])
 
     crossing.terminal = True  # type: ignore[attr-defined]
+    # scipy reports the start (y(0) = 0, ẏ < 0) as an event: look for the upward crossing only.
+    crossing.direction = 1  # type: ignore[attr-defined]
     x = np.array(x0, dtype=float)
     for _ in range(50):
         sol = solve_ivp(
