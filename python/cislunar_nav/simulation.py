@@ -258,7 +258,7 @@ class Scenario:
         """The noise this scenario draws, for the ``weights="noise"`` synthesis preset."""
         from .synthesis import NoiseSpec
 
-        return NoiseSpec(max(self.process_sigma, 1e-300), self.noise_model, self.dt)
+        return NoiseSpec(self.process_sigma, self.noise_model, self.dt)
 
 
 def _toml_value(v: Any) -> str:

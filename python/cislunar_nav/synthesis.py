@@ -54,10 +54,11 @@ class NoiseSpec:
     dt: float
 
     def __post_init__(self) -> None:
-        for name in ("process_sigma", "dt"):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be positive and finite, got {v!r}")
+        sigma, dt = float(self.process_sigma), float(self.dt)
+        if not (math.isfinite(sigma) and sigma >= 0):
+            raise ValueError(f"process_sigma must be finite and >= 0, got {sigma!r}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be positive and finite, got {dt!r}")
 
     def model(self, mu: float) -> LpvModel:
         """The LPV model weighted by these intensities."""
