@@ -31,18 +31,14 @@ from cislunar_nav.filters import (
 from cislunar_nav.sensing import measurement
 from cislunar_nav.simulation import Scenario, simulate
 
+from .test_dynamics import eom_numpy
+
 MU = 0.01215
 
 
 def cr3bp_rhs(_t: float, s: np.ndarray) -> np.ndarray:
-    """The CR3BP written out here, independent of the Rust core."""
-    x, y, z, vx, vy, vz = s
-    r1 = np.sqrt((x + MU) ** 2 + y**2 + z**2)
-    r2 = np.sqrt((x - 1 + MU) ** 2 + y**2 + z**2)
-    ax = 2 * vy + x - (1 - MU) * (x + MU) / r1**3 - MU * (x - 1 + MU) / r2**3
-    ay = -2 * vx + y - (1 - MU) * y / r1**3 - MU * y / r2**3
-    az = -(1 - MU) * z / r1**3 - MU * z / r2**3
-    return np.array([vx, vy, vz, ax, ay, az])
+    """The CR3BP written out in the tests, independent of the Rust core."""
+    return eom_numpy(s, MU)
 
 
 def scipy_flow(x0: np.ndarray, dt: float) -> np.ndarray:

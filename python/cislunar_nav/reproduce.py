@@ -151,19 +151,18 @@ def reproduce(
     designs = timed("synthesis", both_designs)
     truth = timed("truth", simulate, sc)
     estimates: dict[str, filters.Estimate] = {}
+
+    def observer(preset: str) -> filters.Estimate:
+        return filters.HinfObserver(
+            designs[preset],
+            range_threshold=sc.range_threshold,
+            clamp_to_box=sc.clamp_to_box,
+            name=f"H∞ {preset}",
+        ).run(truth)
+
     runners = {
-        "H∞ paper": lambda: filters.HinfObserver(
-            designs["paper"],
-            range_threshold=sc.range_threshold,
-            clamp_to_box=sc.clamp_to_box,
-            name="H∞ paper",
-        ).run(truth),
-        "H∞ noise": lambda: filters.HinfObserver(
-            designs["noise"],
-            range_threshold=sc.range_threshold,
-            clamp_to_box=sc.clamp_to_box,
-            name="H∞ noise",
-        ).run(truth),
+        "H∞ paper": lambda: observer("paper"),
+        "H∞ noise": lambda: observer("noise"),
         "EKF": lambda: filters.ekf(truth),
         "UKF": lambda: filters.ukf(truth),
     }
