@@ -12,6 +12,7 @@ extern crate openblas_src;
 pub mod dynamics;
 pub mod error;
 pub mod expm;
+pub mod filters;
 pub mod integration;
 pub mod lmi;
 pub mod model;

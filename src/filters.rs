@@ -1,0 +1,603 @@
+//! Native extended and unscented Kalman filters for the bearing-only problem.
+//!
+//! The same mathematics as the filterpy 2.0 references in `cislunar_nav.filters` (`ekf`,
+//! `ukf`), so that the two can be compared to rounding:
+//!
+//! - Dynamics: the CR3BP, integrated by DOP853 between samples ([`solve_dop853`]); the EKF
+//!   integrates the state with its STM (the 42-state [`Variational`] system) and uses
+//!   F = Φ(t_{k+1}, t_k).
+//! - Measurement: h(x) = (ê₁, ê₂), the noise-free LOS 6-vector; the EKF's H is the analytic
+//!   Jacobian ([`measurement_jacobian`]). A hidden body's three channels (flagged hidden, or
+//!   with a non-finite measurement) are left out of the update; with both hidden the update is
+//!   skipped.
+//! - R = blkdiag(W₁² I₃, W₂² I₃) at the prior estimate's ranges (or a constant R, subset).
+//! - Q = σ² Γ Γᵀ, Γ = Σ_{k=0}^{3} A^k Δt^{k+1}/(k+1)! B with A the Jacobian at the start of the
+//!   interval ([`process_noise_matrix`]), or a constant Q.
+//! - EKF: P⁻ = F P Fᵀ + Q; update in Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ.
+//! - UKF: Merwe's scaled sigma points (x, x + U_k, x − U_k with Uᵀ U = (n + λ) P, U the upper
+//!   Cholesky factor, or the clipped symmetric square root when Cholesky fails); filterpy 2.0's
+//!   order: draw, propagate, unscented transform + Q, *redraw* from the prior for the update;
+//!   update P − K S Kᵀ.
+//! - P is symmetrized after every predict and update, as in the references.
+
+use nalgebra::{Cholesky, Matrix6, SMatrix, SVector, SymmetricEigen, Vector6};
+
+use crate::dynamics::{augment_with_identity, split_augmented, Cr3bp, Variational};
+use crate::error::{ensure, CoreError, Result};
+use crate::integration::{solve_dop853, Status, Tolerances};
+use crate::sensing::measurement_unchecked;
+use crate::sensing::noise::NoiseModel;
+
+/// Number of Merwe sigma points for the 6-state (2n + 1).
+pub const N_SIGMA: usize = 13;
+
+/// The model shared by both filters.
+#[derive(Debug, Clone, Copy)]
+pub struct FilterModel {
+    /// The CR3BP.
+    pub sys: Cr3bp,
+    /// Bearing-noise weights W_k(r_k), for R (unused when `r` is given).
+    pub noise: NoiseModel,
+    /// 1-σ of each held disturbance component, for Q (unused when `q` is given).
+    pub process_sigma: f64,
+    /// A constant process-noise matrix instead of the held-disturbance Q.
+    pub q: Option<Matrix6<f64>>,
+    /// A constant measurement-noise matrix (subset by visibility) instead of the range model.
+    pub r: Option<Matrix6<f64>>,
+    /// Integrator tolerances.
+    pub tol: Tolerances,
+}
+
+/// A filter's output over a run.
+#[derive(Debug, Clone, Default)]
+pub struct FilterRun {
+    /// Estimate after the update with each sample (the prediction when both are hidden).
+    pub x: Vec<Vector6<f64>>,
+    /// Covariances, likewise.
+    pub p: Vec<Matrix6<f64>>,
+    /// Normalized innovation squared per sample (NaN when the update was skipped).
+    pub nis: Vec<f64>,
+    /// Which bodies' channels each update used.
+    pub used: Vec<(bool, bool)>,
+    /// Sigma-point square roots that fell back from Cholesky (UKF only).
+    pub sqrt_fallbacks: usize,
+}
+
+/// The analytic Jacobian ∂h/∂x of the LOS measurement: ∂ê_k/∂r = (u_k u_kᵀ − I)/|r_k|.
+pub fn measurement_jacobian(sys: &Cr3bp, x: &Vector6<f64>) -> Matrix6<f64> {
+    let mu = sys.mu();
+    let mut h = Matrix6::zeros();
+    for (k, xp) in [-mu, 1.0 - mu].into_iter().enumerate() {
+        let r = nalgebra::Vector3::new(x[0] - xp, x[1], x[2]);
+        let n = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+        let u = r / n;
+        for i in 0..3 {
+            for j in 0..3 {
+                let d = if i == j { 1.0 } else { 0.0 };
+                h[(3 * k + i, j)] = (u[i] * u[j] - d) / n;
+            }
+        }
+    }
+    h
+}
+
+/// Q = σ² Γ Γᵀ for a disturbance held over `dt` (the Python `process_noise_matrix`).
+pub fn process_noise_matrix(a: &Matrix6<f64>, dt: f64, sigma: f64) -> Matrix6<f64> {
+    let mut term = SMatrix::<f64, 6, 3>::zeros();
+    for i in 0..3 {
+        term[(3 + i, i)] = dt;
+    }
+    let mut g = term;
+    for k in 1..4 {
+        term = a * term * (dt / (k as f64 + 1.0));
+        g += term;
+    }
+    (g * g.transpose()) * (sigma * sigma)
+}
+
+fn sym(p: &Matrix6<f64>) -> Matrix6<f64> {
+    (p + p.transpose()) * 0.5
+}
+
+impl FilterModel {
+    fn q_at(&self, x: &Vector6<f64>, dt: f64) -> Matrix6<f64> {
+        match self.q {
+            Some(q) => q,
+            None => process_noise_matrix(&self.sys.jacobian(x), dt, self.process_sigma),
+        }
+    }
+
+    fn r_at(&self, x: &Vector6<f64>) -> Result<Matrix6<f64>> {
+        if let Some(r) = self.r {
+            return Ok(r);
+        }
+        let (r1, r2) = self.sys.ranges(x);
+        let (w1, w2) = self.noise.sigmas(r1, r2)?;
+        Ok(Matrix6::from_diagonal(&Vector6::new(
+            w1 * w1,
+            w1 * w1,
+            w1 * w1,
+            w2 * w2,
+            w2 * w2,
+            w2 * w2,
+        )))
+    }
+
+    fn check(&self) -> Result<()> {
+        self.tol.validate()?;
+        ensure(
+            self.process_sigma.is_finite() && self.process_sigma >= 0.0,
+            || {
+                format!(
+                    "process sigma must be non-negative and finite, got {}",
+                    self.process_sigma
+                )
+            },
+        )?;
+        for (m, what) in [(self.q, "Q"), (self.r, "R")] {
+            if let Some(m) = m {
+                ensure(m.iter().all(|v| v.is_finite()), || {
+                    format!("{what} must be finite")
+                })?;
+            }
+        }
+        if let Some(r) = self.r {
+            ensure(Cholesky::new(r).is_some(), || {
+                "R must be positive definite".to_string()
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// The state flow over `dt` (no STM).
+fn flow(m: &FilterModel, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
+    let s = solve_dop853(&m.sys, 0.0, *x, dt, &m.tol, Some(&[dt]), &[], &m.sys)?;
+    match s.status {
+        Status::Finished => Ok(s.y[s.y.len() - 1]),
+        other => Err(CoreError::IntegrationFailed {
+            t: s.t.last().copied().unwrap_or(0.0),
+            reason: other.message(),
+        }),
+    }
+}
+
+/// The state and Φ over `dt`.
+fn flow_stm(m: &FilterModel, x: &Vector6<f64>, dt: f64) -> Result<(Vector6<f64>, Matrix6<f64>)> {
+    let var = Variational(&m.sys);
+    let s = solve_dop853(
+        &var,
+        0.0,
+        augment_with_identity(x),
+        dt,
+        &m.tol,
+        Some(&[dt]),
+        &[],
+        &m.sys,
+    )?;
+    match s.status {
+        Status::Finished => Ok(split_augmented(&s.y[s.y.len() - 1])),
+        other => Err(CoreError::IntegrationFailed {
+            t: s.t.last().copied().unwrap_or(0.0),
+            reason: other.message(),
+        }),
+    }
+}
+
+/// Checks the arrays of a run and returns, per sample, the channels to use.
+fn check_run(
+    x0: &Vector6<f64>,
+    p0: &Matrix6<f64>,
+    t: &[f64],
+    ys: &[Vector6<f64>],
+    visible: &[(bool, bool)],
+) -> Result<()> {
+    let n = t.len();
+    ensure(n > 0, || "need at least one sample".to_string())?;
+    ensure(ys.len() == n && visible.len() == n, || {
+        format!(
+            "need one measurement and visibility per time, got {n}, {} and {}",
+            ys.len(),
+            visible.len()
+        )
+    })?;
+    ensure(x0.iter().all(|v| v.is_finite()), || {
+        "x0 must be finite".to_string()
+    })?;
+    ensure(
+        p0.iter().all(|v| v.is_finite()) && Cholesky::new(*p0).is_some(),
+        || "P0 must be finite and positive definite".to_string(),
+    )?;
+    ensure(t.iter().all(|v| v.is_finite()), || {
+        "times must be finite".to_string()
+    })?;
+    for k in 1..n {
+        ensure(t[k] > t[k - 1], || {
+            format!("times must increase, t[{k}] = {} after {}", t[k], t[k - 1])
+        })?;
+    }
+    Ok(())
+}
+
+/// The channels of one sample: a body is used when flagged visible and its three measurement
+/// components are finite.
+fn channels(y: &Vector6<f64>, vis: (bool, bool)) -> (bool, bool) {
+    let fin = |a: usize| (a..a + 3).all(|i| y[i].is_finite());
+    (vis.0 && fin(0), vis.1 && fin(3))
+}
+
+fn inverse<const M: usize>(s: &SMatrix<f64, M, M>) -> Result<SMatrix<f64, M, M>> {
+    s.try_inverse().ok_or_else(|| {
+        CoreError::InvalidInput("the innovation covariance S is singular; check R".into())
+    })
+}
+
+fn gather<const M: usize>(v: &Vector6<f64>, idx: &[usize; M]) -> SVector<f64, M> {
+    SVector::<f64, M>::from_fn(|i, _| v[idx[i]])
+}
+
+/// One sample's update dispatched on the used channels (6, or 3 at offset 0 or 3).
+macro_rules! dispatch {
+    ($used:expr, $f:ident, $($arg:expr),*) => {
+        match $used {
+            (true, true) => Some($f::<6>($($arg,)* &[0, 1, 2, 3, 4, 5])),
+            (true, false) => Some($f::<3>($($arg,)* &[0, 1, 2])),
+            (false, true) => Some($f::<3>($($arg,)* &[3, 4, 5])),
+            (false, false) => None,
+        }
+    };
+}
+
+/// filterpy's EKF update on the channels `idx`, Joseph form. Returns the NIS.
+fn ekf_update<const M: usize>(
+    m: &FilterModel,
+    x: &mut Vector6<f64>,
+    p: &mut Matrix6<f64>,
+    z: &Vector6<f64>,
+    idx: &[usize; M],
+) -> Result<f64> {
+    let r6 = m.r_at(x)?;
+    let h6 = measurement_jacobian(&m.sys, x);
+    let hx6 = measurement_unchecked(&m.sys, x);
+    let r = SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])]);
+    let h = SMatrix::<f64, M, 6>::from_fn(|i, j| h6[(idx[i], j)]);
+    let pht = *p * h.transpose();
+    let s = h * pht + r;
+    let si = inverse(&s)?;
+    let k = pht * si;
+    let y = gather(z, idx) - gather(&hx6, idx);
+    *x += k * y;
+    let ikh = Matrix6::identity() - k * h;
+    *p = sym(&(ikh * *p * ikh.transpose() + k * r * k.transpose()));
+    Ok((y.transpose() * si * y)[(0, 0)])
+}
+
+/// The extended Kalman filter.
+#[derive(Debug, Clone, Copy)]
+pub struct Ekf {
+    /// The filter model.
+    pub model: FilterModel,
+}
+
+impl Ekf {
+    /// Runs over a truth's arrays from (x0, P0).
+    pub fn run(
+        &self,
+        x0: &Vector6<f64>,
+        p0: &Matrix6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+    ) -> Result<FilterRun> {
+        let m = &self.model;
+        m.check()?;
+        check_run(x0, p0, t, ys, visible)?;
+        let n = t.len();
+        let mut out = FilterRun {
+            x: Vec::with_capacity(n),
+            p: Vec::with_capacity(n),
+            nis: Vec::with_capacity(n),
+            used: Vec::with_capacity(n),
+            sqrt_fallbacks: 0,
+        };
+        let (mut x, mut p) = (*x0, *p0);
+        for k in 0..n {
+            if k > 0 {
+                let dt = t[k] - t[k - 1];
+                let q = m.q_at(&x, dt);
+                let (xn, f) = flow_stm(m, &x, dt)?;
+                x = xn;
+                p = sym(&(f * p * f.transpose() + q));
+            }
+            let used = channels(&ys[k], visible[k]);
+            let nis = dispatch!(used, ekf_update, m, &mut x, &mut p, &ys[k]).transpose()?;
+            out.nis.push(nis.unwrap_or(f64::NAN));
+            out.used.push(used);
+            out.x.push(x);
+            out.p.push(p);
+        }
+        Ok(out)
+    }
+}
+
+/// Merwe's scaled sigma points and weights (filterpy's `MerweScaledSigmaPoints`, n = 6).
+#[derive(Debug, Clone, Copy)]
+pub struct MerwePoints {
+    lambda: f64,
+    /// Mean weights.
+    pub wm: [f64; N_SIGMA],
+    /// Covariance weights.
+    pub wc: [f64; N_SIGMA],
+}
+
+impl MerwePoints {
+    /// The points for (α, β, κ); α > 0 and α²(n + κ) > 0.
+    pub fn new(alpha: f64, beta: f64, kappa: f64) -> Result<Self> {
+        ensure(
+            alpha.is_finite() && beta.is_finite() && kappa.is_finite(),
+            || "alpha, beta and kappa must be finite".to_string(),
+        )?;
+        let n = 6.0;
+        ensure(alpha > 0.0 && alpha * alpha * (n + kappa) > 0.0, || {
+            "alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0".to_string()
+        })?;
+        let lambda = alpha * alpha * (n + kappa) - n;
+        let c = 0.5 / (n + lambda);
+        let mut wm = [c; N_SIGMA];
+        let mut wc = [c; N_SIGMA];
+        wc[0] = lambda / (n + lambda) + (1.0 - alpha * alpha + beta);
+        wm[0] = lambda / (n + lambda);
+        Ok(Self { lambda, wm, wc })
+    }
+
+    /// x, x + U_k, x − U_k with U the rows of the upper square root of (n + λ) P; the clipped
+    /// symmetric square root when Cholesky fails (counted in `fallbacks`).
+    pub fn sigma_points(
+        &self,
+        x: &Vector6<f64>,
+        p: &Matrix6<f64>,
+        fallbacks: &mut usize,
+    ) -> [Vector6<f64>; N_SIGMA] {
+        let scaled = p * (self.lambda + 6.0);
+        // Rows of Uᵀ U = M: with Cholesky M = L Lᵀ, U = Lᵀ and row k of U is column k of L.
+        let cols: Matrix6<f64> = match Cholesky::new(scaled) {
+            Some(c) => c.l(),
+            None => {
+                *fallbacks += 1;
+                let e = SymmetricEigen::new(sym(&scaled));
+                let mut u = e.eigenvectors;
+                for (k, mut c) in u.column_iter_mut().enumerate() {
+                    c *= e.eigenvalues[k].max(0.0).sqrt();
+                }
+                u
+            }
+        };
+        let mut s = [*x; N_SIGMA];
+        for k in 0..6 {
+            let c = cols.column(k);
+            s[k + 1] = x + c;
+            s[k + 7] = x - c;
+        }
+        s
+    }
+}
+
+/// filterpy's UKF update on the channels `idx`. Returns the NIS.
+fn ukf_update<const M: usize>(
+    m: &FilterModel,
+    w: &MerwePoints,
+    sigmas: &[Vector6<f64>; N_SIGMA],
+    x: &mut Vector6<f64>,
+    p: &mut Matrix6<f64>,
+    z: &Vector6<f64>,
+    idx: &[usize; M],
+) -> Result<f64> {
+    let r6 = m.r_at(x)?;
+    let r = SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])]);
+    let mut zs = [SVector::<f64, M>::zeros(); N_SIGMA];
+    for (zi, s) in zs.iter_mut().zip(sigmas) {
+        *zi = gather(&measurement_unchecked(&m.sys, s), idx);
+    }
+    let mut zp = SVector::<f64, M>::zeros();
+    for (i, zi) in zs.iter().enumerate() {
+        zp += zi * w.wm[i];
+    }
+    let mut s = r;
+    let mut pxz = SMatrix::<f64, 6, M>::zeros();
+    for i in 0..N_SIGMA {
+        let dz = zs[i] - zp;
+        s += dz * dz.transpose() * w.wc[i];
+        pxz += (sigmas[i] - *x) * dz.transpose() * w.wc[i];
+    }
+    let si = inverse(&s)?;
+    let k = pxz * si;
+    let y = gather(z, idx) - zp;
+    *x += k * y;
+    *p = sym(&(*p - k * s * k.transpose()));
+    Ok((y.transpose() * si * y)[(0, 0)])
+}
+
+/// The unscented Kalman filter.
+#[derive(Debug, Clone, Copy)]
+pub struct Ukf {
+    /// The filter model.
+    pub model: FilterModel,
+    /// Sigma points and weights.
+    pub points: MerwePoints,
+}
+
+impl Ukf {
+    /// Runs over a truth's arrays from (x0, P0).
+    pub fn run(
+        &self,
+        x0: &Vector6<f64>,
+        p0: &Matrix6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+    ) -> Result<FilterRun> {
+        let m = &self.model;
+        let w = &self.points;
+        m.check()?;
+        check_run(x0, p0, t, ys, visible)?;
+        let n = t.len();
+        let mut out = FilterRun {
+            x: Vec::with_capacity(n),
+            p: Vec::with_capacity(n),
+            nis: Vec::with_capacity(n),
+            used: Vec::with_capacity(n),
+            sqrt_fallbacks: 0,
+        };
+        let mut fb = 0usize;
+        let (mut x, mut p) = (*x0, *p0);
+        let mut sigmas = w.sigma_points(&x, &p, &mut fb);
+        for k in 0..n {
+            if k > 0 {
+                let dt = t[k] - t[k - 1];
+                let q = m.q_at(&x, dt);
+                let mut f = w.sigma_points(&x, &p, &mut fb);
+                for s in f.iter_mut() {
+                    *s = flow(m, s, dt)?;
+                }
+                let mut xm = Vector6::zeros();
+                for (i, s) in f.iter().enumerate() {
+                    xm += s * w.wm[i];
+                }
+                let mut pm = Matrix6::zeros();
+                for (i, s) in f.iter().enumerate() {
+                    let d = s - xm;
+                    pm += d * d.transpose() * w.wc[i];
+                }
+                pm += q;
+                x = xm;
+                // filterpy 2.0 redraws the points from the prior before it is symmetrized.
+                sigmas = w.sigma_points(&x, &pm, &mut fb);
+                p = sym(&pm);
+            }
+            let used = channels(&ys[k], visible[k]);
+            let nis =
+                dispatch!(used, ukf_update, m, w, &sigmas, &mut x, &mut p, &ys[k]).transpose()?;
+            out.nis.push(nis.unwrap_or(f64::NAN));
+            out.used.push(used);
+            out.x.push(x);
+            out.p.push(p);
+        }
+        out.sqrt_fallbacks = fb;
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> FilterModel {
+        FilterModel {
+            sys: Cr3bp::new(0.01215).unwrap(),
+            noise: NoiseModel::constant(1e-5, 2e-5).unwrap(),
+            process_sigma: 1e-6,
+            q: None,
+            r: None,
+            tol: Tolerances {
+                rtol: 1e-12,
+                atol: 1e-14,
+                ..Default::default()
+            },
+        }
+    }
+
+    #[test]
+    fn jacobian_matches_central_difference() {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let x = Vector6::new(1.0295, 0.001, -0.1868, 0.001, -0.119, 0.0);
+        let h = measurement_jacobian(&sys, &x);
+        let eps = 1e-6;
+        for j in 0..6 {
+            let mut a = x;
+            let mut b = x;
+            a[j] += eps;
+            b[j] -= eps;
+            let d = (measurement_unchecked(&sys, &a) - measurement_unchecked(&sys, &b)) / (2.0 * eps);
+            assert!((d - h.column(j)).amax() < 1e-6, "column {j}");
+        }
+    }
+
+    #[test]
+    fn sigma_points_reproduce_mean_and_covariance() {
+        let w = MerwePoints::new(1.0, 2.0, 0.0).unwrap();
+        let x = Vector6::new(1.0, 0.1, -0.2, 0.0, 0.3, 0.0);
+        let mut p = Matrix6::from_diagonal(&Vector6::new(1e-8, 2e-8, 3e-8, 1e-6, 2e-6, 3e-6));
+        p[(0, 3)] = 1e-7;
+        p[(3, 0)] = 1e-7;
+        let mut fb = 0;
+        let s = w.sigma_points(&x, &p, &mut fb);
+        let mean: Vector6<f64> = s.iter().zip(w.wm).map(|(v, c)| v * c).sum();
+        let cov: Matrix6<f64> = s
+            .iter()
+            .zip(w.wm)
+            .map(|(v, c)| (v - x) * (v - x).transpose() * c)
+            .sum();
+        assert!((mean - x).amax() < 1e-15);
+        assert!((cov - p).amax() < 1e-13 * p.amax(), "{}", (cov - p).amax());
+        assert_eq!(fb, 0);
+        // A semidefinite P takes the fallback and still reproduces it.
+        let mut q = p;
+        q[(2, 2)] = 0.0;
+        q[(5, 5)] = 0.0;
+        let s = w.sigma_points(&x, &q, &mut fb);
+        let cov: Matrix6<f64> = s
+            .iter()
+            .zip(w.wm)
+            .map(|(v, c)| (v - x) * (v - x).transpose() * c)
+            .sum();
+        assert_eq!(fb, 1);
+        assert!((cov - q).amax() < 1e-13 * q.amax());
+    }
+
+    #[test]
+    fn filters_track_a_noise_free_truth_and_skip_hidden_samples() {
+        let m = model();
+        let x_true = Vector6::new(1.0295, 0.0, -0.1868, 0.0, -0.119, 0.0);
+        let dt = 1e-4;
+        let n = 30;
+        let mut t = Vec::new();
+        let mut ys = Vec::new();
+        let mut vis = Vec::new();
+        let mut xt = x_true;
+        for k in 0..n {
+            if k > 0 {
+                xt = flow(&m, &xt, dt).unwrap();
+            }
+            t.push(k as f64 * dt);
+            let mut y = measurement_unchecked(&m.sys, &xt);
+            let v = (k % 7 != 3, k % 5 != 2);
+            if !v.1 {
+                y[4] = f64::NAN;
+            }
+            ys.push(y);
+            vis.push(v);
+        }
+        let e0 = Vector6::new(1e-5, -1e-5, 1e-5, 1e-4, 1e-4, -1e-4);
+        let p0 = Matrix6::from_diagonal(&e0.component_mul(&e0));
+        let x0 = x_true - e0;
+        let ekf = Ekf { model: m }.run(&x0, &p0, &t, &ys, &vis).unwrap();
+        let ukf = Ukf {
+            model: m,
+            points: MerwePoints::new(1.0, 2.0, 0.0).unwrap(),
+        }
+        .run(&x0, &p0, &t, &ys, &vis)
+        .unwrap();
+        for r in [&ekf, &ukf] {
+            let err0 = e0.fixed_rows::<3>(0).amax();
+            let err = (r.x[n - 1] - xt).fixed_rows::<3>(0).amax();
+            assert!(err < 0.1 * err0, "{err} vs {err0}");
+            for k in 0..n {
+                assert_eq!(r.used[k], vis[k]);
+                assert_eq!(r.nis[k].is_nan(), !vis[k].0 && !vis[k].1);
+                assert!(r.p[k] == r.p[k].transpose());
+            }
+        }
+        let bad = Ekf { model: m }.run(&x0, &(-p0), &t, &ys, &vis);
+        assert!(bad.is_err());
+    }
+}
