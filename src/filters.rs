@@ -517,7 +517,8 @@ mod tests {
             let mut b = x;
             a[j] += eps;
             b[j] -= eps;
-            let d = (measurement_unchecked(&sys, &a) - measurement_unchecked(&sys, &b)) / (2.0 * eps);
+            let d =
+                (measurement_unchecked(&sys, &a) - measurement_unchecked(&sys, &b)) / (2.0 * eps);
             assert!((d - h.column(j)).amax() < 1e-6, "column {j}");
         }
     }
@@ -591,9 +592,9 @@ mod tests {
             let err0 = e0.fixed_rows::<3>(0).amax();
             let err = (r.x[n - 1] - xt).fixed_rows::<3>(0).amax();
             assert!(err < 0.1 * err0, "{err} vs {err0}");
-            for k in 0..n {
-                assert_eq!(r.used[k], vis[k]);
-                assert_eq!(r.nis[k].is_nan(), !vis[k].0 && !vis[k].1);
+            for (k, v) in vis.iter().enumerate() {
+                assert_eq!(r.used[k], *v);
+                assert_eq!(r.nis[k].is_nan(), !v.0 && !v.1);
                 assert!(r.p[k] == r.p[k].transpose());
             }
         }
