@@ -335,3 +335,46 @@ def _observer_step(
     """One observer step: x, rho, status, clamped."""
 
 # --- end simulation and observer ---
+
+# --- native filters (src/python/filters.rs) ---
+
+def _ekf_run(
+    system: Cr3bp,
+    t: npt.NDArray[np.float64],
+    measurements: npt.NDArray[np.float64],
+    visible: npt.NDArray[np.bool_],
+    x0: npt.NDArray[np.float64],
+    P0: npt.NDArray[np.float64],
+    *,
+    noise_kind: str,
+    noise_params: list[float],
+    process_sigma: float,
+    Q: npt.NDArray[np.float64] | None,
+    R: npt.NDArray[np.float64] | None,
+    rtol: float,
+    atol: float,
+) -> dict[str, Any]:
+    """The native EKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks."""
+
+def _ukf_run(
+    system: Cr3bp,
+    t: npt.NDArray[np.float64],
+    measurements: npt.NDArray[np.float64],
+    visible: npt.NDArray[np.bool_],
+    x0: npt.NDArray[np.float64],
+    P0: npt.NDArray[np.float64],
+    *,
+    noise_kind: str,
+    noise_params: list[float],
+    process_sigma: float,
+    Q: npt.NDArray[np.float64] | None,
+    R: npt.NDArray[np.float64] | None,
+    rtol: float,
+    atol: float,
+    alpha: float,
+    beta: float,
+    kappa: float,
+) -> dict[str, Any]:
+    """The native UKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks."""
+
+# --- end native filters ---

@@ -4,6 +4,7 @@
 mod convert;
 mod dynamics;
 mod errors;
+mod filters;
 mod integration;
 mod orbits;
 mod sensing;
@@ -26,6 +27,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulation::simulate_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::observer_run_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::observer_step_py, m)?)?;
+    m.add_function(wrap_pyfunction!(filters::ekf_run_py, m)?)?;
+    m.add_function(wrap_pyfunction!(filters::ukf_run_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::lpv_matrices_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesize_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesis_problem_py, m)?)?;
