@@ -489,6 +489,54 @@ def _run(
     return Estimate(name, t.copy(), xs, Ps, info)
 
 
+_BACKENDS = ("filterpy", "rust")
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in _BACKENDS:
+        raise ValueError(f'backend must be "filterpy" or "rust", got {backend!r}')
+
+
+def _native_run(
+    truth: Truth, setup: _Setup, name: str, run: Any, **extra: Any
+) -> tuple[Estimate, int]:
+    """Run a native filter (`src/filters.rs`) with the same setup as the filterpy one.
+
+    Everything the filterpy path takes from `_setup` is passed as is: x0, P0, the constant Q
+    or R when given, else the noise model's spec (for R at the prior ranges) and the process
+    σ (for the held-disturbance Q), and the scenario's integrator tolerances. Returns the
+    estimate and the number of sigma-point square-root fallbacks (UKF).
+    """
+    kind, params = setup.noise._spec()
+    start = time.perf_counter()
+    out = run(
+        setup.system,
+        np.ascontiguousarray(truth.t, dtype=float),
+        np.ascontiguousarray(truth.measurements, dtype=float),
+        np.ascontiguousarray(truth.visible, dtype=bool),
+        np.ascontiguousarray(setup.x0, dtype=float),
+        np.ascontiguousarray(setup.P0, dtype=float),
+        noise_kind=kind,
+        noise_params=[float(p) for p in params],
+        process_sigma=setup.sigma,
+        Q=None if setup.Q is None else np.ascontiguousarray(setup.Q),
+        R=None if setup.R is None else np.ascontiguousarray(setup.R),
+        rtol=float(setup.scenario.rtol),
+        atol=float(setup.scenario.atol),
+        **extra,
+    )
+    wall = time.perf_counter() - start
+    n = len(truth)
+    info = {
+        "used": out["used"],
+        "nis": out["nis"],
+        "wall_time_s": wall,
+        "seconds_per_step": wall / n,
+        "backend": "rust",
+    }
+    return Estimate(name, truth.t.copy(), out["x"], out["P"], info), int(out["sqrt_fallbacks"])
+
+
 def ekf(
     truth: Truth,
     *,
@@ -498,6 +546,7 @@ def ekf(
     Q: ArrayLike | None = None,
     R: ArrayLike | None = None,
     name: str = "EKF",
+    backend: str = "filterpy",
 ) -> Estimate:
     """An extended Kalman filter (filterpy's `ExtendedKalmanFilter`) on a truth run.
 
@@ -522,6 +571,10 @@ def ekf(
     R : (6, 6), optional
         A constant measurement-noise matrix (subset by visibility) instead of the range model.
     name : str
+    backend : {"filterpy", "rust"}
+        ``"filterpy"``: filterpy's filter with Rust prediction (the reference). ``"rust"``: the
+        native filter of ``src/filters.rs``, the same mathematics in one Rust call (agrees to
+        rounding, ``tests/test_native_filters.py``).
 
     Returns
     -------
@@ -530,7 +583,10 @@ def ekf(
         are hidden). ``info`` holds ``nis`` (normalized innovation squared per sample, NaN when
         skipped), ``used`` (n, 2) and the wall time per step.
     """
+    _check_backend(backend)
     s = _setup(truth, scenario, x0, P0, Q, R)
+    if backend == "rust":
+        return _native_run(truth, s, name, _core._ekf_run)[0]
     f = _StmEKF(s)
     f.x = s.x0.copy()
     f.P = s.P0.copy()
@@ -551,7 +607,9 @@ def ekf(
     def get() -> tuple[np.ndarray, np.ndarray]:
         return f.x, f.P
 
-    return _run(truth, s, name, predict, update, get)
+    est = _run(truth, s, name, predict, update, get)
+    est.info["backend"] = "filterpy"
+    return est
 
 
 def ukf(
@@ -566,6 +624,7 @@ def ukf(
     beta: float = 2.0,
     kappa: float = 0.0,
     name: str = "UKF",
+    backend: str = "filterpy",
 ) -> Estimate:
     """An unscented Kalman filter (filterpy's `UnscentedKalmanFilter`) on a truth run.
 
@@ -581,6 +640,9 @@ def ukf(
     As `ekf`, plus
     alpha, beta, kappa : float
         `MerweScaledSigmaPoints` parameters.
+    backend : {"filterpy", "rust"}
+        As `ekf`; the native UKF draws the same points with the same weights, in the same
+        order (draw, propagate, transform, redraw from the prior).
 
     Returns
     -------
@@ -593,6 +655,13 @@ def ukf(
             raise ValueError(f"{nm} must be finite, got {v!r}")
     if alpha <= 0 or alpha**2 * (6 + kappa) <= 0:
         raise ValueError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
+    _check_backend(backend)
+    if backend == "rust":
+        est, fallbacks = _native_run(
+            truth, s, name, _core._ukf_run, alpha=float(alpha), beta=float(beta), kappa=float(kappa)
+        )
+        est.info["sqrt_fallbacks"] = fallbacks
+        return est
     sqrt = _PsdSqrt()
     points = _MerwePoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=sqrt)
     f = _BatchUKF(s, points)
@@ -618,4 +687,5 @@ def ukf(
 
     est = _run(truth, s, name, predict, update, get)
     est.info["sqrt_fallbacks"] = sqrt.fallbacks
+    est.info["backend"] = "filterpy"
     return est

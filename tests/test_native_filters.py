@@ -1,0 +1,113 @@
+"""The native EKF and UKF (``src/filters.rs``, ``backend="rust"``) against the filterpy
+references (``backend="filterpy"``) on the same truth.
+
+Both sides use the same model (one `_setup`: x0, P0, Q, R), the same DOP853 integrator with
+the same tolerances, the same sigma points and weights, the same update forms and the same
+order of operations per sample, so they should agree to rounding. Sources of difference:
+floating-point order (nalgebra's fixed-size products against BLAS, LU inverses of S, the
+order of the unscented sums) and, through those, the integrator's accepted-step decisions.
+The UKF's sums over sigma points x ± √6 σ with σ ~ 1e-5 DU cancel about five digits of |x|,
+so its differences sit near 1e-14 relative, the EKF's near 1e-18. The bounds below (1e-9 of
+the state scale, 1e-9 of √(P_ii P_jj) for P) leave orders of magnitude for that and would
+still catch any change of model: a different Q, R, weight or update form moves the estimate
+(a 1e-6 relative change of R alone moves it by 3.5e-9 of the state scale).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cislunar_nav.filters import ekf, ukf
+from cislunar_nav.simulation import Scenario, simulate
+
+TOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def paper_truth():
+    return simulate(Scenario.paper(duration=0.02))
+
+
+@pytest.fixture(scope="module")
+def outage_truth():
+    """An outage (both bodies hidden), then the Moon hidden, then the Earth NaN'd."""
+    truth = simulate(Scenario.paper(duration=0.01, outages=((0.004, 0.006),)))
+    t = truth.t
+    meas = truth.measurements.copy()
+    vis = truth.visible.copy()
+    moon = (t > 0.0065) & (t < 0.008)
+    vis[moon, 1] = False
+    earth = t >= 0.008
+    meas[earth, :3] = np.nan  # visible flag left on: the NaN alone must drop the channel
+    out = dataclasses.replace(truth, measurements=meas, visible=vis)
+    both = ~vis.any(axis=1)
+    assert both.any() and moon.any() and earth.any()
+    return out
+
+
+def _assert_agree(a, b, p_tol: float = TOL) -> None:
+    scale = np.abs(a.x).max()
+    assert np.abs(a.x - b.x).max() <= TOL * scale
+    d = np.sqrt(np.einsum("kii->ki", a.P))
+    norm = d[:, :, None] * d[:, None, :]
+    assert np.max(np.abs(a.P - b.P) / norm) <= p_tol
+    np.testing.assert_array_equal(a.info["used"], b.info["used"])
+    na, nb = a.info["nis"], b.info["nis"]
+    np.testing.assert_array_equal(np.isnan(na), np.isnan(nb))
+    ok = ~np.isnan(na)
+    np.testing.assert_allclose(nb[ok], na[ok], rtol=1e-8, atol=0.0)
+
+
+@pytest.mark.parametrize("f", [ekf, ukf])
+@pytest.mark.parametrize("which", ["paper_truth", "outage_truth"])
+def test_native_matches_filterpy(f, which, request):
+    truth = request.getfixturevalue(which)
+    a = f(truth)
+    b = f(truth, backend="rust")
+    assert a.info["backend"] == "filterpy" and b.info["backend"] == "rust"
+    _assert_agree(a, b)
+    if which == "outage_truth":
+        used = b.info["used"]
+        assert (~used.any(axis=1)).any()  # skipped updates
+        assert (used[:, 0] & ~used[:, 1]).any() and (~used[:, 0] & used[:, 1]).any()
+        assert np.isnan(b.info["nis"][~used.any(axis=1)]).all()
+
+
+def test_native_with_constant_Q_R_and_other_sigma_parameters(paper_truth):
+    """The explicit-matrix paths and non-default Merwe parameters (negative W0) agree too."""
+    truth = dataclasses.replace(
+        paper_truth,
+        t=paper_truth.t[:200],
+        measurements=paper_truth.measurements[:200],
+        visible=paper_truth.visible[:200],
+        states=paper_truth.states[:200],
+    )
+    Q = np.diag([1e-16, 1e-16, 1e-16, 1e-12, 1e-12, 1e-12])
+    R = np.diag([1e-10] * 3 + [4e-10] * 3)
+    _assert_agree(ekf(truth, Q=Q, R=R), ekf(truth, Q=Q, R=R, backend="rust"))
+    # With this R the UKF's P − K S Kᵀ (no Joseph form) shrinks P by ~1e2 per axis and
+    # cancels as many digits each update: P then agrees to ~5e-9 of its own scale (the state
+    # still to ~1e-11), so P is held to 1e-7 here.
+    kw = {"alpha": 0.5, "beta": 2.0, "kappa": 1.0}
+    _assert_agree(ukf(truth, R=R, **kw), ukf(truth, R=R, backend="rust", **kw), p_tol=1e-7)
+
+
+def test_native_differs_when_the_model_does(paper_truth):
+    """The agreement bound is not vacuous: a 1e-6 relative change of R moves the estimate past
+    it (by 3.5e-9 of the state scale)."""
+    R = np.diag([1e-10] * 3 + [4e-10] * 3)
+    a = ekf(paper_truth, R=R)
+    b = ekf(paper_truth, R=(1 + 1e-6) * R, backend="rust")
+    assert np.abs(a.x - b.x).max() > TOL * np.abs(a.x).max()
+
+
+def test_bad_backend_and_input_are_errors(paper_truth):
+    with pytest.raises(ValueError, match="backend"):
+        ekf(paper_truth, backend="numpy")
+    with pytest.raises(ValueError, match="backend"):
+        ukf(paper_truth, backend="c")
+    with pytest.raises(ValueError, match="positive definite"):
+        ukf(paper_truth, P0=-np.eye(6), backend="rust")
