@@ -22,6 +22,7 @@ pub mod random;
 pub mod sensing;
 pub mod simulation;
 pub mod synthesis;
+pub mod trade;
 
 #[cfg(feature = "python")]
 mod python;

@@ -1,0 +1,362 @@
+//! Monte Carlo trade studies: many truth runs ([`simulate`], one generator stream per
+//! (seed, run)), each filtered by several filters (the H∞ observer of paper eq. `obs`, the
+//! native EKF and UKF of [`crate::filters`]), reduced to per-run error metrics.
+//!
+//! Runs are independent and are computed in parallel with rayon, then collected in run order,
+//! so a study gives the same numbers whatever the thread count.
+//!
+//! Metrics of one run and filter, with e = x − x̂ (truth minus estimate) at each sample (the
+//! same definitions as `cislunar_nav.analysis.evaluate`):
+//! - RMS √(mean e_i²) and max |e_i| per state component (normalized units);
+//! - for filters with a covariance, the NEES eᵀ P⁻¹ e per sample, its mean and the fraction
+//!   of samples inside the given χ²₆ bounds (a singular P gives NaN, counted outside);
+//! - `diverged`: the position error norm exceeds `divergence_threshold` at some sample, an
+//!   error is not finite, or the filter itself failed (an integration failure, e.g. the
+//!   observer's "estimate diverged"); a failed filter's metrics are NaN.
+
+use nalgebra::{Matrix6, Vector6};
+use rayon::prelude::*;
+
+use crate::dynamics::Cr3bp;
+use crate::error::{ensure, CoreError, Result};
+use crate::filters::{Ekf, Ukf};
+use crate::observer::HinfObserver;
+use crate::sensing::visibility::{EARTH_HIDDEN, MOON_HIDDEN};
+use crate::simulation::{simulate, SimulationConfig, Truth};
+
+/// One filter of a study.
+// A study holds a handful of these once; boxing would buy nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum TradeFilter {
+    /// The H∞ observer with ρ from the noisy bearings.
+    Hinf(HinfObserver),
+    /// The native EKF.
+    Ekf(Ekf),
+    /// The native UKF.
+    Ukf(Ukf),
+}
+
+/// What a study needs besides the truth configuration.
+#[derive(Debug, Clone)]
+pub struct TradeSettings {
+    /// Initial estimate of every filter.
+    pub x0_hat: Vector6<f64>,
+    /// Initial covariance of the EKF and UKF.
+    pub p0: Matrix6<f64>,
+    /// Per-sample NEES bounds (lo, hi), e.g. the χ²₆ quantiles 0.025 and 0.975.
+    pub nees_bounds: (f64, f64),
+    /// Position-error norm (DU) above which a run counts as diverged.
+    pub divergence_threshold: f64,
+    /// Keep the error histories.
+    pub keep_errors: bool,
+}
+
+/// The metrics of one run and filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunMetrics {
+    /// RMS error per state component.
+    pub rms: [f64; 6],
+    /// Maximum absolute error per state component.
+    pub max_abs: [f64; 6],
+    /// Mean NEES over the samples (NaN without a covariance).
+    pub nees_mean: f64,
+    /// Fraction of samples with the NEES inside the bounds (NaN without a covariance).
+    pub nees_inside: f64,
+    /// See the module notes.
+    pub diverged: bool,
+}
+
+/// One run of a study: the metrics per filter and, if kept, the errors per filter and sample.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Metrics, one per filter, in the filters' order.
+    pub metrics: Vec<RunMetrics>,
+    /// Errors x − x̂ per filter and sample (empty unless kept; NaN for a failed filter).
+    pub errors: Vec<Vec<Vector6<f64>>>,
+}
+
+fn failed() -> RunMetrics {
+    RunMetrics {
+        rms: [f64::NAN; 6],
+        max_abs: [f64::NAN; 6],
+        nees_mean: f64::NAN,
+        nees_inside: f64::NAN,
+        diverged: true,
+    }
+}
+
+/// The metrics of errors `e` (and covariances `p`, if any).
+pub fn metrics(
+    e: &[Vector6<f64>],
+    p: Option<&[Matrix6<f64>]>,
+    nees_bounds: (f64, f64),
+    divergence_threshold: f64,
+) -> RunMetrics {
+    let n = e.len() as f64;
+    let mut sq = [0.0; 6];
+    let mut mx = [0.0f64; 6];
+    let mut diverged = false;
+    for ek in e {
+        for i in 0..6 {
+            sq[i] += ek[i] * ek[i];
+            // NaN-propagating maximum, like numpy's.
+            let a = ek[i].abs();
+            mx[i] = if a.is_nan() || mx[i].is_nan() {
+                f64::NAN
+            } else {
+                mx[i].max(a)
+            };
+        }
+        let pos = ek.fixed_rows::<3>(0).norm();
+        // A NaN norm is caught by the finiteness check.
+        if pos > divergence_threshold || !ek.iter().all(|v| v.is_finite()) {
+            diverged = true;
+        }
+    }
+    let rms = sq.map(|s| (s / n).sqrt());
+    let (nees_mean, nees_inside) = match p {
+        None => (f64::NAN, f64::NAN),
+        Some(ps) => {
+            let (lo, hi) = nees_bounds;
+            let mut sum = 0.0;
+            let mut inside = 0usize;
+            for (ek, pk) in e.iter().zip(ps) {
+                let v = pk.lu().solve(ek).map_or(f64::NAN, |s| ek.dot(&s));
+                sum += v;
+                if v >= lo && v <= hi {
+                    inside += 1;
+                }
+            }
+            (sum / n, inside as f64 / n)
+        }
+    };
+    RunMetrics {
+        rms,
+        max_abs: mx,
+        nees_mean,
+        nees_inside,
+        diverged,
+    }
+}
+
+/// A filter's failure that a study records as divergence rather than an error.
+fn is_divergence(e: &CoreError) -> bool {
+    matches!(e, CoreError::IntegrationFailed { .. })
+}
+
+fn run_filter(
+    f: &TradeFilter,
+    tr: &Truth,
+    visible: &[(bool, bool)],
+    s: &TradeSettings,
+) -> Result<(RunMetrics, Vec<Vector6<f64>>)> {
+    let out = match f {
+        TradeFilter::Hinf(obs) => obs
+            .run(&s.x0_hat, &tr.t, &tr.measurements, visible, None)
+            .map(|(x, _)| (x, None)),
+        TradeFilter::Ekf(k) => k
+            .run(&s.x0_hat, &s.p0, &tr.t, &tr.measurements, visible)
+            .map(|r| (r.x, Some(r.p))),
+        TradeFilter::Ukf(k) => k
+            .run(&s.x0_hat, &s.p0, &tr.t, &tr.measurements, visible)
+            .map(|r| (r.x, Some(r.p))),
+    };
+    match out {
+        Ok((x, p)) => {
+            let e: Vec<Vector6<f64>> = tr.states.iter().zip(&x).map(|(a, b)| a - b).collect();
+            let m = metrics(&e, p.as_deref(), s.nees_bounds, s.divergence_threshold);
+            Ok((m, e))
+        }
+        Err(err) if is_divergence(&err) => {
+            Ok((failed(), vec![Vector6::repeat(f64::NAN); tr.t.len()]))
+        }
+        Err(err) => Err(err),
+    }
+}
+
+/// Run `run` of a study: the truth with stream (seed, run), then every filter on it.
+pub fn study_run(
+    sys: &Cr3bp,
+    cfg: &SimulationConfig,
+    filters: &[TradeFilter],
+    s: &TradeSettings,
+    seed: u64,
+    run: u64,
+) -> Result<RunResult> {
+    let tr = simulate(sys, cfg, seed, run)?;
+    let visible: Vec<(bool, bool)> = tr
+        .visibility
+        .iter()
+        .map(|c| (c & EARTH_HIDDEN == 0, c & MOON_HIDDEN == 0))
+        .collect();
+    let mut out = RunResult {
+        metrics: Vec::with_capacity(filters.len()),
+        errors: Vec::new(),
+    };
+    for f in filters {
+        let (m, e) = run_filter(f, &tr, &visible, s)?;
+        out.metrics.push(m);
+        if s.keep_errors {
+            out.errors.push(e);
+        }
+    }
+    Ok(out)
+}
+
+/// A whole study: runs 0 … n_runs − 1, in parallel, returned in run order. `n_threads = None`
+/// uses rayon's global pool. The first failing run (in run order) gives the error.
+pub fn monte_carlo(
+    sys: &Cr3bp,
+    cfg: &SimulationConfig,
+    filters: &[TradeFilter],
+    s: &TradeSettings,
+    seed: u64,
+    n_runs: u64,
+    n_threads: Option<usize>,
+) -> Result<Vec<RunResult>> {
+    ensure(n_runs > 0, || "n_runs must be positive, got 0".to_string())?;
+    ensure(!filters.is_empty(), || {
+        "need at least one filter".to_string()
+    })?;
+    let (lo, hi) = s.nees_bounds;
+    ensure(lo.is_finite() && hi.is_finite() && lo < hi, || {
+        format!("NEES bounds must be finite with lo < hi, got ({lo}, {hi})")
+    })?;
+    ensure(
+        s.divergence_threshold.is_finite() && s.divergence_threshold > 0.0,
+        || {
+            format!(
+                "divergence_threshold must be positive and finite, got {}",
+                s.divergence_threshold
+            )
+        },
+    )?;
+    cfg.validate(sys)?;
+    let work = || {
+        (0..n_runs)
+            .into_par_iter()
+            .map(|k| study_run(sys, cfg, filters, s, seed, k))
+            .collect::<Result<Vec<_>>>()
+    };
+    match n_threads {
+        None => work(),
+        Some(n) => {
+            ensure(n > 0, || "n_threads must be positive, got 0".to_string())?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| CoreError::InvalidInput(format!("cannot build a thread pool: {e}")))?;
+            pool.install(work)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filters::{FilterModel, MerwePoints};
+    use crate::integration::Tolerances;
+    use crate::model::RangeBox;
+    use crate::sensing::noise::{NoiseMode, NoiseModel, ARCSEC};
+    use crate::sensing::range::RangeSettings;
+    use crate::sensing::visibility::VisibilitySettings;
+    use crate::simulation::ProcessNoise;
+
+    fn setup() -> (Cr3bp, SimulationConfig, Vec<TradeFilter>, TradeSettings) {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let noise =
+            NoiseModel::range_linear(50.0 * ARCSEC, 500.0 * ARCSEC, RangeBox::PAPER, true).unwrap();
+        let x0 = Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0);
+        let cfg = SimulationConfig {
+            x0,
+            duration: 0.003,
+            dt: 0.0005,
+            process: ProcessNoise::Uniform { half_width: 0.01 },
+            noise,
+            mode: NoiseMode::Additive,
+            correlation: None,
+            visibility: VisibilitySettings::default(),
+            range: RangeSettings::default(),
+            tol: Tolerances::default(),
+        };
+        let model = FilterModel {
+            sys,
+            noise,
+            process_sigma: 0.01 / 3f64.sqrt(),
+            q: None,
+            r: None,
+            tol: Tolerances::default(),
+        };
+        let filters = vec![
+            TradeFilter::Ekf(Ekf { model }),
+            TradeFilter::Ukf(Ukf {
+                model,
+                points: MerwePoints::new(1.0, 2.0, 0.0).unwrap(),
+            }),
+        ];
+        let e0 = Vector6::new(1e-5, 1e-5, 1e-5, 1e-4, 1e-4, 1e-4);
+        let s = TradeSettings {
+            x0_hat: x0 - e0,
+            p0: Matrix6::from_diagonal(&e0.component_mul(&e0)),
+            nees_bounds: (1.237, 14.449),
+            divergence_threshold: 1e-2,
+            keep_errors: true,
+        };
+        (sys, cfg, filters, s)
+    }
+
+    #[test]
+    fn thread_count_does_not_change_a_study_and_runs_are_single_runs() {
+        let (sys, cfg, filters, s) = setup();
+        let a = monte_carlo(&sys, &cfg, &filters, &s, 3, 4, Some(1)).unwrap();
+        let b = monte_carlo(&sys, &cfg, &filters, &s, 3, 4, Some(3)).unwrap();
+        assert_eq!(a.len(), 4);
+        for (ra, rb) in a.iter().zip(&b) {
+            assert_eq!(ra.metrics, rb.metrics);
+            assert_eq!(ra.errors, rb.errors);
+        }
+        // Run 2 is the truth of stream (3, 2) filtered directly.
+        let tr = simulate(&sys, &cfg, 3, 2).unwrap();
+        let vis: Vec<(bool, bool)> = tr
+            .visibility
+            .iter()
+            .map(|c| (c & EARTH_HIDDEN == 0, c & MOON_HIDDEN == 0))
+            .collect();
+        let TradeFilter::Ekf(ekf) = &filters[0] else {
+            unreachable!()
+        };
+        let r = ekf
+            .run(&s.x0_hat, &s.p0, &tr.t, &tr.measurements, &vis)
+            .unwrap();
+        let e: Vec<Vector6<f64>> = tr.states.iter().zip(&r.x).map(|(a, b)| a - b).collect();
+        assert_eq!(a[2].errors[0], e);
+        let rms0 = (e.iter().map(|v| v[0] * v[0]).sum::<f64>() / e.len() as f64).sqrt();
+        assert_eq!(a[2].metrics[0].rms[0], rms0);
+        assert!(!a[2].metrics[0].diverged);
+        assert!(a[2].metrics[0].nees_inside >= 0.0 && a[2].metrics[0].nees_inside <= 1.0);
+    }
+
+    #[test]
+    fn metrics_flag_divergence_and_bad_studies_are_errors() {
+        let e = vec![
+            Vector6::repeat(1e-6),
+            Vector6::new(0.02, 0.0, 0.0, 0.0, 0.0, 0.0),
+        ];
+        let m = metrics(&e, None, (1.0, 2.0), 1e-2);
+        assert!(m.diverged && m.nees_mean.is_nan());
+        assert_eq!(m.max_abs[0], 0.02);
+        let m = metrics(
+            &e[..1],
+            Some(&[Matrix6::identity() * 1e-12]),
+            (1.0, 2.0),
+            1e-2,
+        );
+        assert!(!m.diverged);
+        assert!((m.nees_mean - 6.0).abs() < 1e-9 && m.nees_inside == 0.0);
+        let (sys, cfg, filters, s) = setup();
+        assert!(monte_carlo(&sys, &cfg, &filters, &s, 0, 0, None).is_err());
+        assert!(monte_carlo(&sys, &cfg, &[], &s, 0, 1, None).is_err());
+        assert!(monte_carlo(&sys, &cfg, &filters, &s, 0, 1, Some(0)).is_err());
+    }
+}
