@@ -58,7 +58,7 @@ fn run_arrays(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn filter_model(
+pub(super) fn filter_model(
     system: &PyCr3bp,
     noise_kind: &str,
     noise_params: &[f64],

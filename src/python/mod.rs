@@ -10,6 +10,7 @@ mod orbits;
 mod sensing;
 mod simulation;
 mod synthesis;
+mod trade;
 
 use pyo3::prelude::*;
 
@@ -32,6 +33,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(synthesis::lpv_matrices_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesize_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesis_problem_py, m)?)?;
+    m.add_function(wrap_pyfunction!(trade::monte_carlo_py, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

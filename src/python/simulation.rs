@@ -19,6 +19,72 @@ use crate::sensing::range::RangeSettings;
 use crate::sensing::visibility::{VisibilitySettings, EARTH_HIDDEN, MOON_HIDDEN};
 use crate::simulation::{self, ProcessNoise, SimulationConfig};
 
+/// The truth configuration from the arguments of `_simulate` (shared with `_monte_carlo`).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn sim_config(
+    x0: Vector6<f64>,
+    duration: f64,
+    dt: f64,
+    process_kind: &str,
+    process_level: f64,
+    noise_kind: &str,
+    noise_params: &[f64],
+    mode: &str,
+    correlation_time: Option<f64>,
+    earth_radius: f64,
+    moon_radius: f64,
+    sun_exclusion: Option<f64>,
+    sun_phase: f64,
+    sun_rate: f64,
+    outages: numpy::ndarray::ArrayView2<'_, f64>,
+    range_threshold: f64,
+    rtol: f64,
+    atol: f64,
+) -> PyResult<SimulationConfig> {
+    let process = match process_kind {
+        "uniform" => ProcessNoise::Uniform {
+            half_width: process_level,
+        },
+        "gaussian" => ProcessNoise::Gaussian {
+            sigma: process_level,
+        },
+        "none" => ProcessNoise::None,
+        other => {
+            return Err(input_error(format!(
+                "process_noise must be 'uniform', 'gaussian' or 'none', got {other:?}"
+            )))
+        }
+    };
+    let mode = parse_mode(mode, "noise_mode")?;
+    let correlation = match correlation_time {
+        None => None,
+        Some(tau) => Some(GaussMarkov::new(tau, dt)?),
+    };
+    Ok(SimulationConfig {
+        x0,
+        duration,
+        dt,
+        process,
+        noise: parse_model(noise_kind, noise_params)?,
+        mode,
+        correlation,
+        visibility: VisibilitySettings {
+            earth_radius,
+            moon_radius,
+            sun_exclusion,
+            sun_phase,
+            sun_rate,
+            outages: rows2(outages, "outages")?,
+        },
+        range: RangeSettings::new(range_threshold, None)?,
+        tol: Tolerances {
+            rtol,
+            atol,
+            ..Default::default()
+        },
+    })
+}
+
 /// One truth run; see `cislunar_nav.simulation.simulate`.
 #[pyfunction(name = "_simulate")]
 #[pyo3(signature = (system, x0, *, duration, dt, process_kind, process_level, noise_kind,
@@ -51,48 +117,26 @@ pub fn simulate_py<'py>(
     run: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let sys = system.inner;
-    let process = match process_kind {
-        "uniform" => ProcessNoise::Uniform {
-            half_width: process_level,
-        },
-        "gaussian" => ProcessNoise::Gaussian {
-            sigma: process_level,
-        },
-        "none" => ProcessNoise::None,
-        other => {
-            return Err(input_error(format!(
-                "process_noise must be 'uniform', 'gaussian' or 'none', got {other:?}"
-            )))
-        }
-    };
-    let mode = parse_mode(mode, "noise_mode")?;
-    let correlation = match correlation_time {
-        None => None,
-        Some(tau) => Some(GaussMarkov::new(tau, dt)?),
-    };
-    let cfg = SimulationConfig {
-        x0: state6(&x0.as_array().into_dyn(), "x0")?,
+    let cfg = sim_config(
+        state6(&x0.as_array().into_dyn(), "x0")?,
         duration,
         dt,
-        process,
-        noise: parse_model(noise_kind, &noise_params)?,
+        process_kind,
+        process_level,
+        noise_kind,
+        &noise_params,
         mode,
-        correlation,
-        visibility: VisibilitySettings {
-            earth_radius,
-            moon_radius,
-            sun_exclusion,
-            sun_phase,
-            sun_rate,
-            outages: rows2(outages.as_array(), "outages")?,
-        },
-        range: RangeSettings::new(range_threshold, None)?,
-        tol: Tolerances {
-            rtol,
-            atol,
-            ..Default::default()
-        },
-    };
+        correlation_time,
+        earth_radius,
+        moon_radius,
+        sun_exclusion,
+        sun_phase,
+        sun_rate,
+        outages.as_array(),
+        range_threshold,
+        rtol,
+        atol,
+    )?;
     let tr = py.detach(|| simulation::simulate(&sys, &cfg, seed, run))?;
     let n = tr.t.len();
     let d = PyDict::new(py);
@@ -159,7 +203,7 @@ fn gain(l: &PyReadonlyArray2<'_, f64>) -> PyResult<Matrix6<f64>> {
     Ok(Matrix6::from_fn(|i, j| a[(i, j)]))
 }
 
-fn observer(
+pub(super) fn observer(
     mu: f64,
     l: &PyReadonlyArray2<'_, f64>,
     range_threshold: f64,
