@@ -5,7 +5,7 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 "Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
 """
 
-from . import events, filters, lft, model, orbits, sensing, simulation, synthesis
+from . import events, filters, lft, model, orbits, sensing, simulation, synthesis, trade
 from ._core import (
     ConvergenceError,
     Cr3bp,
@@ -37,4 +37,5 @@ __all__ = [
     "sensing",
     "simulation",
     "synthesis",
+    "trade",
 ]

@@ -378,3 +378,49 @@ def _ukf_run(
     """The native UKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks."""
 
 # --- end native filters ---
+
+# --- trade ---
+# Binding of src/trade.rs, used by cislunar_nav.trade.
+
+def _monte_carlo(
+    system: Cr3bp,
+    x0: npt.NDArray[np.float64],
+    *,
+    duration: float,
+    dt: float,
+    process_kind: str,
+    process_level: float,
+    noise_kind: str,
+    noise_params: list[float],
+    mode: str,
+    correlation_time: float | None,
+    earth_radius: float,
+    moon_radius: float,
+    sun_exclusion: float | None,
+    sun_phase: float,
+    sun_rate: float,
+    outages: npt.NDArray[np.float64],
+    range_threshold: float,
+    rtol: float,
+    atol: float,
+    seed: int,
+    n_runs: int,
+    filters: list[str],
+    observers: list[
+        tuple[float, npt.NDArray[np.float64], float, tuple[float, float, float, float] | None, str]
+    ],
+    x0_hat: npt.NDArray[np.float64],
+    P0: npt.NDArray[np.float64],
+    process_sigma: float,
+    alpha: float,
+    beta: float,
+    kappa: float,
+    nees_bounds: tuple[float, float],
+    divergence_threshold: float,
+    n_threads: int | None,
+    keep_errors: bool,
+) -> dict[str, Any]:
+    """A Monte Carlo study: metrics (runs, filters, 12), nees_mean, nees_inside, diverged
+    (runs, filters), errors (runs, filters, samples, 6) or None."""
+
+# --- end trade ---

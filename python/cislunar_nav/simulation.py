@@ -318,6 +318,34 @@ class Truth:
         return int(self.t.size)
 
 
+def _truth_args(scenario: Scenario) -> dict[str, Any]:
+    """The truth configuration of `_core._simulate` (and `_core._monte_carlo`), after `system`."""
+    kind, params = scenario.noise_model._spec()
+    outages = np.asarray(scenario.outages, dtype=float).reshape(-1, 2)
+    return {
+        "x0": np.asarray(scenario.x0, dtype=float),
+        "duration": scenario.duration,
+        "dt": scenario.dt,
+        "process_kind": scenario.process_noise,
+        "process_level": scenario.process_level,
+        "noise_kind": kind,
+        "noise_params": params,
+        "mode": scenario.noise_mode,
+        "correlation_time": scenario.correlation_time,
+        "earth_radius": EARTH_RADIUS_KM / scenario.units.length_km,
+        "moon_radius": MOON_RADIUS_KM / scenario.units.length_km,
+        "sun_exclusion": None
+        if scenario.sun_exclusion_deg is None
+        else math.radians(scenario.sun_exclusion_deg),
+        "sun_phase": scenario.sun_phase,
+        "sun_rate": SUN_RATE,
+        "outages": np.ascontiguousarray(outages),
+        "range_threshold": scenario.range_threshold,
+        "rtol": scenario.rtol,
+        "atol": scenario.atol,
+    }
+
+
 def simulate(scenario: Scenario, *, seed: int | None = None, run: int = 0) -> Truth:
     """Simulate the truth of a scenario (Rust, interpreter lock released).
 
@@ -339,34 +367,7 @@ def simulate(scenario: Scenario, *, seed: int | None = None, run: int = 0) -> Tr
     seed = scenario.seed if seed is None else int(seed)
     if seed < 0 or run < 0:
         raise ValueError("seed and run must be non-negative")
-    kind, params = scenario.noise_model._spec()
-    outages = np.asarray(scenario.outages, dtype=float).reshape(-1, 2)
-    system = Cr3bp(scenario.mu)
-    out = _core._simulate(
-        system,
-        np.asarray(scenario.x0, dtype=float),
-        duration=scenario.duration,
-        dt=scenario.dt,
-        process_kind=scenario.process_noise,
-        process_level=scenario.process_level,
-        noise_kind=kind,
-        noise_params=params,
-        mode=scenario.noise_mode,
-        correlation_time=scenario.correlation_time,
-        earth_radius=EARTH_RADIUS_KM / scenario.units.length_km,
-        moon_radius=MOON_RADIUS_KM / scenario.units.length_km,
-        sun_exclusion=None
-        if scenario.sun_exclusion_deg is None
-        else math.radians(scenario.sun_exclusion_deg),
-        sun_phase=scenario.sun_phase,
-        sun_rate=SUN_RATE,
-        outages=np.ascontiguousarray(outages),
-        range_threshold=scenario.range_threshold,
-        rtol=scenario.rtol,
-        atol=scenario.atol,
-        seed=seed,
-        run=run,
-    )
+    out = _core._simulate(Cr3bp(scenario.mu), **_truth_args(scenario), seed=seed, run=run)
     code = out["visibility"]
     visible = np.column_stack(
         [(code & out["earth_hidden_mask"]) == 0, (code & out["moon_hidden_mask"]) == 0]

@@ -1,0 +1,92 @@
+"""The Monte Carlo study (`cislunar_nav.trade`) against single runs of the Python pipeline."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cislunar_nav import analysis, filters, model, synthesis, trade
+from cislunar_nav.simulation import Scenario, simulate
+
+SHORT = Scenario.paper(duration=0.01)
+NAMES = ["hinf:paper", "ekf", "ukf"]
+
+
+@pytest.fixture(scope="module")
+def design():
+    return synthesis.synthesize(model.LpvModel.paper(), SHORT.box, max_speed=SHORT.max_speed)
+
+
+@pytest.fixture(scope="module")
+def study(design):
+    return trade.monte_carlo(SHORT, NAMES, 3, designs={"paper": design}, keep_errors=True)
+
+
+def test_table_shape_and_thread_count_independence(design, study):
+    df, errors = study
+    assert list(df.columns[:2]) == ["run", "filter"]
+    assert list(df.columns[2:]) == trade.COLUMNS
+    assert list(df["run"]) == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+    assert list(df["filter"]) == NAMES * 3
+    assert errors.shape == (3, 3, SHORT.n_samples, 6)
+    assert not df["diverged"].any()
+    # The observer has no covariance; the Kalman filters' NEES fractions are fractions.
+    assert df.loc[df["filter"] == "hinf:paper", "nees_mean"].isna().all()
+    kf = df[df["filter"] != "hinf:paper"]
+    assert ((kf["nees_inside"] >= 0) & (kf["nees_inside"] <= 1)).all()
+    one, e1 = trade.monte_carlo(
+        SHORT, NAMES, 3, designs={"paper": design}, n_threads=1, keep_errors=True
+    )
+    two, e2 = trade.monte_carlo(
+        SHORT, NAMES, 3, designs={"paper": design}, n_threads=2, keep_errors=True
+    )
+    pd.testing.assert_frame_equal(one, two, check_exact=True)
+    pd.testing.assert_frame_equal(one, df, check_exact=True)
+    np.testing.assert_array_equal(e1, e2)
+    assert isinstance(trade.monte_carlo(SHORT, ["ekf"], 1), pd.DataFrame)
+
+
+@pytest.mark.parametrize("k", [0, 2])
+def test_run_k_equals_a_single_python_run(design, study, k):
+    df, errors = study
+    truth = simulate(SHORT, run=k)
+    estimates = [
+        filters.HinfObserver(design).run(truth),
+        filters.ekf(truth, backend="rust"),
+        filters.ukf(truth, backend="rust"),
+    ]
+    for j, (name, est) in enumerate(zip(NAMES, estimates, strict=True)):
+        ev = analysis.evaluate(truth, est)
+        row = df[(df["run"] == k) & (df["filter"] == name)].iloc[0]
+        rms = row[[f"rms_{a}" for a in analysis.AXES]].to_numpy(float)
+        mx = row[[f"max_{a}" for a in analysis.AXES]].to_numpy(float)
+        np.testing.assert_allclose(rms, ev.rms, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(mx, ev.max_abs, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(errors[k, j], ev.error, rtol=1e-12, atol=1e-18)
+        if ev.nees is None:
+            assert np.isnan(row["nees_mean"]) and np.isnan(row["nees_inside"])
+        else:
+            assert row["nees_mean"] == pytest.approx(float(np.mean(ev.nees)), rel=1e-10)
+            assert row["nees_inside"] == ev.nees_inside
+        # The study's divergence criterion, recomputed.
+        pos = np.linalg.norm(ev.error[:, :3], axis=1)
+        assert row["diverged"] == bool(pos.max() > 1e-2)
+
+
+def test_a_tight_threshold_flags_divergence():
+    df = trade.monte_carlo(SHORT, ["ekf"], 1, divergence_threshold=1e-9)
+    assert df["diverged"].all()
+
+
+def test_bad_input_names_the_argument(design):
+    with pytest.raises(ValueError, match="n_runs"):
+        trade.monte_carlo(SHORT, ["ekf"], 0)
+    with pytest.raises(ValueError, match="'kf'"):
+        trade.monte_carlo(SHORT, ["kf"], 1)
+    with pytest.raises(ValueError, match="hinf:nope"):
+        trade.monte_carlo(SHORT, ["hinf:nope"], 1, designs={"paper": design})
+    with pytest.raises(ValueError, match="filters"):
+        trade.monte_carlo(SHORT, [], 1)
+    with pytest.raises(ValueError, match="unique"):
+        trade.monte_carlo(SHORT, ["ekf", "ekf"], 1)
+    with pytest.raises(ValueError, match="n_threads"):
+        trade.monte_carlo(SHORT, ["ekf"], 1, n_threads=0)
