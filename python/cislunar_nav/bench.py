@@ -253,7 +253,7 @@ def bench_batch(n: int = 10_000) -> pd.DataFrame:
 def _optional_sections() -> list[tuple[str, pd.DataFrame]]:
     """Benchmarks contributed by other modules, when they exist (each returns rows)."""
     out = []
-    for mod in ("bench_sensing", "bench_orbits", "bench_synthesis", "bench_filters"):
+    for mod in ("bench_sensing", "bench_orbits", "bench_synthesis", "bench_filters", "bench_trade"):
         try:
             m = importlib.import_module(f"cislunar_nav.{mod}")
         except ImportError:
