@@ -18,6 +18,7 @@ pub mod lmi;
 pub mod model;
 pub mod observer;
 pub mod orbits;
+pub mod parallel;
 pub mod random;
 pub mod sensing;
 pub mod simulation;

@@ -239,17 +239,7 @@ pub fn monte_carlo(
             .map(|k| study_run(sys, cfg, filters, s, seed, k))
             .collect::<Result<Vec<_>>>()
     };
-    match n_threads {
-        None => work(),
-        Some(n) => {
-            ensure(n > 0, || "n_threads must be positive, got 0".to_string())?;
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| CoreError::InvalidInput(format!("cannot build a thread pool: {e}")))?;
-            pool.install(work)
-        }
-    }
+    crate::parallel::with_threads(n_threads, work)
 }
 
 #[cfg(test)]

@@ -483,17 +483,7 @@ pub fn propagate_batch<S: OdeSystem<N>, const N: usize>(
         }
     };
     let work = || y0s.par_iter().map(run).collect::<Result<Vec<_>>>();
-    match n_threads {
-        None => work(),
-        Some(n) => {
-            ensure(n > 0, || "n_threads must be positive".to_string())?;
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| CoreError::InvalidInput(format!("cannot build a thread pool: {e}")))?;
-            pool.install(work)
-        }
-    }
+    crate::parallel::with_threads(n_threads, work)
 }
 
 #[cfg(test)]
