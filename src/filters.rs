@@ -63,6 +63,19 @@ pub struct FilterRun {
     pub sqrt_fallbacks: usize,
 }
 
+impl FilterRun {
+    /// An empty run with room for `n` samples.
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            x: Vec::with_capacity(n),
+            p: Vec::with_capacity(n),
+            nis: Vec::with_capacity(n),
+            used: Vec::with_capacity(n),
+            sqrt_fallbacks: 0,
+        }
+    }
+}
+
 /// The analytic Jacobian ∂h/∂x of the LOS measurement: ∂ê_k/∂r = (u_k u_kᵀ − I)/|r_k|.
 pub fn measurement_jacobian(sys: &Cr3bp, x: &Vector6<f64>) -> Matrix6<f64> {
     let mu = sys.mu();
@@ -293,13 +306,7 @@ impl Ekf {
         m.check()?;
         check_run(x0, p0, t, ys, visible)?;
         let n = t.len();
-        let mut out = FilterRun {
-            x: Vec::with_capacity(n),
-            p: Vec::with_capacity(n),
-            nis: Vec::with_capacity(n),
-            used: Vec::with_capacity(n),
-            sqrt_fallbacks: 0,
-        };
+        let mut out = FilterRun::with_capacity(n);
         let (mut x, mut p) = (*x0, *p0);
         for k in 0..n {
             if k > 0 {
@@ -441,13 +448,7 @@ impl Ukf {
         m.check()?;
         check_run(x0, p0, t, ys, visible)?;
         let n = t.len();
-        let mut out = FilterRun {
-            x: Vec::with_capacity(n),
-            p: Vec::with_capacity(n),
-            nis: Vec::with_capacity(n),
-            used: Vec::with_capacity(n),
-            sqrt_fallbacks: 0,
-        };
+        let mut out = FilterRun::with_capacity(n);
         let mut fb = 0usize;
         let (mut x, mut p) = (*x0, *p0);
         let mut sigmas = w.sigma_points(&x, &p, &mut fb);
