@@ -1,14 +1,12 @@
 """LPV model and H∞ synthesis, against the CR3BP and LOS code, cvxpy (Clarabel and SCS),
 python-control frozen-parameter checks and an independent NumPy evaluation of every LMI."""
 
-import warnings
-
 import numpy as np
 import pytest
 
 import cislunar_nav as cn
 from cislunar_nav import model, orbits, sensing, synthesis
-from cislunar_nav.synthesis_crosscheck import cvxpy_synthesis, frozen_grid
+from cislunar_nav.synthesis_crosscheck import cvxpy_synthesis, describe, frozen_grid
 
 BOX = orbits.PAPER_TABLE_I
 MODEL = model.LpvModel.paper()
@@ -76,20 +74,41 @@ def test_verify_margins_are_negative(designs, name):
 def test_gamma_matches_cvxpy_clarabel_and_scs(designs, preset):
     d = designs[preset]
     clar = cvxpy_synthesis(d, "CLARABEL")
-    assert clar["status"] == "optimal"
-    assert clar["gamma"] == pytest.approx(d.gamma, rel=1e-3)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # SCS's own accuracy notes
-        scs = cvxpy_synthesis(d, "SCS")
-    assert scs["gamma"] == pytest.approx(d.gamma, rel=1e-2)
+    assert clar["status"] == "optimal", describe(clar)
+    # Interior-point gaps of 1e-8 (cvxpy) and 1e-9 (core) on the balanced problem (γ ≈ 2.8
+    # there): measured agreement 4e-8. L is not compared: without a pole region the optimum
+    # is approached as the poles go to infinity and L is not unique (5 % apart at equal γ).
+    assert clar["gamma"] == pytest.approx(d.gamma, rel=1e-6), describe(clar)
+    scs = cvxpy_synthesis(d, "SCS")
+    assert scs["status"] == "optimal", describe(scs)
+    # SCS stops at 1e-7 absolute/relative residuals (first order): γ measured within 4e-7.
+    assert scs["gamma"] == pytest.approx(d.gamma, rel=1e-5), describe(scs)
+
+
+def test_a_failing_solver_is_named_with_its_version_and_status(designs, monkeypatch):
+    import cvxpy as cp
+
+    def fail(*args, **kwargs):
+        raise cp.error.SolverError("Solver 'SCS' failed.")
+
+    monkeypatch.setattr(cp.Problem, "solve", fail)
+    r = cvxpy_synthesis(designs["noise"], "SCS")
+    assert np.isnan(r["gamma"]) and r["L"] is None
+    assert r["status"].startswith("solver_error")
+    line = describe(r)
+    assert line.startswith(f"SCS {r['version']}: status ") and "solver_error" in line
+    assert r["version"] != "?"  # scs is installed: its version is reported
+    assert "'normalize': False" in line
 
 
 def test_disk_design_matches_cvxpy_clarabel(designs):
     d = designs["paper+disk"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # cvxpy flags Clarabel's "almost solved"
-        clar = cvxpy_synthesis(d, "CLARABEL")
-    assert clar["gamma"] == pytest.approx(d.gamma, rel=1e-3)
+    clar = cvxpy_synthesis(d, "CLARABEL")
+    # Clarabel ends this one "almost solved" (its reduced tolerances) at γ within 1e-9.
+    assert clar["status"] in ("optimal", "optimal_inaccurate"), describe(clar)
+    assert clar["gamma"] == pytest.approx(d.gamma, rel=1e-6), describe(clar)
+    # With the disk the optimum is attained and L is determined: measured 3e-5 of max |L|.
+    np.testing.assert_allclose(clar["L"], d.L, rtol=0, atol=1e-3 * np.abs(d.L).max())
 
 
 def test_decoupled_problem_equals_the_full_one():
@@ -137,10 +156,9 @@ def test_gain_bound_holds(designs):
     assert np.linalg.norm(d.L, 2) <= kappa
     assert d.gamma > free.gamma  # the bound is active and costs performance
     assert (d.verify()["max_eig"] < 0).all()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # cvxpy flags Clarabel's "almost solved"
-        clar = cvxpy_synthesis(d, "CLARABEL")
-    assert clar["gamma"] == pytest.approx(d.gamma, rel=1e-3)
+    clar = cvxpy_synthesis(d, "CLARABEL")
+    assert clar["status"] in ("optimal", "optimal_inaccurate"), describe(clar)
+    assert clar["gamma"] == pytest.approx(d.gamma, rel=1e-6), describe(clar)
 
 
 def test_segment_polytope_is_valid_and_not_looser():

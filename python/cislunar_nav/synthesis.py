@@ -292,21 +292,56 @@ def _opt(v: float | None, name: str) -> float | None:
 
 
 def crosscheck(
-    design: ObserverDesign, *, solvers: tuple[str, ...] = ("CLARABEL", "SCS"), grid: int = 41
+    design: ObserverDesign,
+    *,
+    solvers: tuple[str, ...] = ("CLARABEL",),
+    grid: int = 41,
+    progress: bool | None = None,
 ) -> dict[str, Any]:
     """Cross-check a design: the same LMIs in cvxpy with each solver (γ and time), and the
     frozen-parameter grid with python-control (all Hurwitz, max H∞ norm against γ).
+
+    Cost on the paper's design (2-core machine): cvxpy + Clarabel about 1 s, the 41 × 41 grid
+    about 2 s. SCS, a first-order solver, is not in the default: it adds 1–2 s on designs
+    without a pole region and 15–45 s on designs with the disk (``max_speed``), where it runs
+    to its 20 000-iteration limit (`synthesis_crosscheck.SOLVER_SETTINGS` states every
+    solver's settings). Pass ``solvers=("CLARABEL", "SCS")`` for the second opinion.
+
+    Parameters
+    ----------
+    design : ObserverDesign
+        The design to check.
+    solvers : tuple of str
+        cvxpy solvers to solve the design's LMIs again with.
+    grid : int
+        Points per range of the frozen-parameter grid (grid² frozen systems).
+    progress : bool, optional
+        A tqdm bar over the steps (on stderr). None: shown when stderr is a terminal.
 
     Returns
     -------
     dict
         ``{"cvxpy": {solver: result}, "grid": DataFrame, "max_frozen_hinf": float,
-        "all_hurwitz": bool}``.
+        "all_hurwitz": bool}``; each result is `synthesis_crosscheck.cvxpy_synthesis`'s
+        (gamma, status, solver, version, settings, time, iterations, L).
     """
+    import sys
+
+    from tqdm.auto import tqdm
+
     from .synthesis_crosscheck import cvxpy_synthesis, frozen_grid
 
-    results = {s: cvxpy_synthesis(design, s) for s in solvers}
-    g = frozen_grid(design, n=grid)
+    if progress is None:
+        progress = sys.stderr.isatty()
+    results = {}
+    with tqdm(total=len(solvers) + 1, desc="crosscheck", unit="step", disable=not progress) as bar:
+        for s in solvers:
+            bar.set_postfix_str(f"cvxpy + {s}")
+            results[s] = cvxpy_synthesis(design, s)
+            bar.update()
+        bar.set_postfix_str(f"frozen grid {grid}×{grid}")
+        g = frozen_grid(design, n=grid)
+        bar.update()
     return {
         "cvxpy": results,
         "grid": g,

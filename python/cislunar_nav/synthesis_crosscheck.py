@@ -16,6 +16,7 @@ Hamiltonian test accurate when the poles span 1e1 … 1e6 per TU.
 from __future__ import annotations
 
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -39,13 +40,64 @@ def _problem_data(design: Any) -> dict[str, Any]:
     )
 
 
+# Each solver's settings, stated rather than left to cvxpy's defaults (which move between
+# releases). The problem handed to both is the core's balanced one (`_synthesis_problem`: states
+# scaled by the position error a bearing error makes, time by ω, γ by p), so its entries are O(1)
+# and the same tolerances mean the same thing on the "paper" and "noise" presets.
+SOLVER_SETTINGS: dict[str, dict[str, Any]] = {
+    # Interior point: 200 iterations as in the core (src/lmi.rs, SolveSettings), 1e-8 on the
+    # gap and feasibility. The core asks 1e-9 of its decoupled problem; on the full 6-state
+    # problem posed here Clarabel reaches 1e-8 ("optimal") and at 1e-9 stops "almost solved"
+    # at the same γ (to 1e-10).
+    "CLARABEL": {"max_iter": 200, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8},
+    # SCS is first order. normalize=False: the data are balanced already; SCS's own
+    # equilibration on top of them gives NaN iterates with SCS 3.3 on the "noise" preset
+    # ("error in project_cones"), and without it both presets converge (γ to about 1e-6
+    # relative). 20 000 iterations: 1–2 s without a pole region, 15–45 s with the disk.
+    "SCS": {
+        "normalize": False,
+        "eps_abs": 1e-7,
+        "eps_rel": 1e-7,
+        "eps_infeas": 1e-9,
+        "max_iters": 20_000,
+    },
+}
+
+
+def solver_version(solver: str) -> str:
+    """The installed version of a cvxpy solver's Python package ("?" when unknown)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version(solver.lower())
+    except metadata.PackageNotFoundError:
+        return "?"
+
+
 def cvxpy_synthesis(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[str, Any]:
     """Solve the design's LMIs again with cvxpy and `solver`.
+
+    The LMIs are those of ``src/synthesis.rs`` (bounded real lemma per vertex, optional decay
+    rate, disk and gain bound), written again in cvxpy on the core's balanced data. The disk
+    LMI is divided by its radius R (an equivalent LMI with O(1) entries; the core's margin ε
+    becomes ε/R), which a first-order solver needs: in R·P form SCS stalls at 2 % from γ.
+
+    Parameters
+    ----------
+    design : ObserverDesign
+        The design to check; its options select the LMIs.
+    solver : str
+        A cvxpy solver name; "CLARABEL" and "SCS" have stated settings (`SOLVER_SETTINGS`).
+    **solver_opts
+        Settings that override `SOLVER_SETTINGS[solver]`.
 
     Returns
     -------
     dict
-        gamma (original units), status, time (s, problem build plus solve), L.
+        gamma (original units, NaN when the solver failed), status (cvxpy's, or
+        "solver_error: ..." when the solver raised), solver, version, settings, time (s,
+        problem build plus solve), iterations (when the solver reports them), warnings
+        (cvxpy's, e.g. "Solution may be inaccurate", kept here rather than raised), L.
     """
     import cvxpy as cp
 
@@ -73,21 +125,50 @@ def cvxpy_synthesis(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -
             cons.append(X + X.T + 2 * data["decay_rate"] * P << -eps * np.eye(6))
         if data["disk_radius"] is not None:
             r = data["disk_radius"]
-            D2 = cp.bmat([[-r * P, X.T], [X, -r * P]])
-            cons.append(0.5 * (D2 + D2.T) << -eps * np.eye(12))
+            D2 = cp.bmat([[-P, X.T / r], [X / r, -P]])
+            cons.append(0.5 * (D2 + D2.T) << -(eps / r) * np.eye(12))
     if bounded:
         k = data["gain_bound"]
         G = cp.bmat([[k * beta * np.eye(6), Y.T], [Y, k * beta * np.eye(6)]])
         cons += [0.5 * (G + G.T) >> 0, beta >= eps]
     prob = cp.Problem(cp.Minimize(g), cons)
-    prob.solve(solver=solver, **solver_opts)
-    elapsed = time.perf_counter() - start
+    settings = {**SOLVER_SETTINGS.get(solver.upper(), {}), **solver_opts}
+    out: dict[str, Any] = {
+        "gamma": np.nan,
+        "solver": solver,
+        "version": solver_version(solver),
+        "settings": settings,
+        "iterations": None,
+        "L": None,
+    }
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            prob.solve(solver=solver, **settings)
+            out["status"] = prob.status
+        except cp.error.SolverError as e:
+            out["status"] = f"solver_error: {e}"
+    out["warnings"] = [str(w.message) for w in caught]
+    out["time"] = time.perf_counter() - start
+    stats = prob.solver_stats
+    if stats is not None:
+        out["iterations"] = stats.num_iters
+    if P.value is None or Y.value is None or g.value is None:
+        return out
     sc = data["scaling"]
-    if P.value is None:
-        return {"gamma": np.nan, "status": prob.status, "time": elapsed, "L": None}
     T = np.asarray(sc["T"])
-    L = np.diag(T) @ np.linalg.solve(P.value, Y.value) * (sc["omega"] / sc["eta"])
-    return {"gamma": float(g.value) * sc["p"], "status": prob.status, "time": elapsed, "L": L}
+    out["L"] = np.diag(T) @ np.linalg.solve(P.value, Y.value) * (sc["omega"] / sc["eta"])
+    out["gamma"] = float(g.value) * sc["p"]
+    return out
+
+
+def describe(result: dict[str, Any]) -> str:
+    """One line naming a cvxpy result's solver, version, status, iterations and γ."""
+    return (
+        f"{result['solver']} {result['version']}: status {result['status']!r}, "
+        f"{result['iterations']} iterations, gamma {result['gamma']:.6e}, "
+        f"settings {result['settings']}"
+    )
 
 
 def frozen_grid(design: Any, n: int = 41, *, norms: bool = True) -> pd.DataFrame:
