@@ -7,7 +7,7 @@ import cislunar_nav as cn
 
 # The paper's x(0) (Simulation Setup): an L2 southern NRHO state at a y = 0 crossing.
 PAPER_X0 = np.array([1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0])
-# Second y = 0 crossing of that state (shared/DOMAIN.md): one revolution.
+# Second y = 0 crossing of that state (docs/reference_figures.md): one revolution.
 PAPER_PERIOD = 1.60997
 
 

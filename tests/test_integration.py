@@ -77,7 +77,7 @@ def test_y_crossings_match_scipy_events(system, x0):
     ref_t = ref.t_events[0][ref.t_events[0] > 1e-9]
     assert got.t_events[0].size == 2
     np.testing.assert_allclose(got.t_events[0], ref_t, rtol=0, atol=1e-10)
-    # shared/DOMAIN.md: the paper's x(0) crosses y = 0 near 0.80498 and 1.60997 TU.
+    # docs/reference_figures.md: the paper's x(0) crosses y = 0 near 0.80498 and 1.60997 TU.
     np.testing.assert_allclose(got.t_events[0], [0.80498, 1.60997], atol=5e-5)
     np.testing.assert_allclose(got.y_events[0][:, 1], 0.0, atol=1e-14)
 

@@ -1,6 +1,6 @@
 """Periodic orbits, the halo family and the parameter box, against independent references:
 scipy's solve_ivp (closure, monodromy, range extremes by its own event location), numpy's
-eigvals, the paper's Table I and the reference figures of shared/DOMAIN.md."""
+eigvals, the paper's Table I and the reference figures of docs/reference_figures.md."""
 
 import dataclasses
 import io
@@ -88,7 +88,7 @@ def test_paper_state_corrects_and_closes(paper_orbit):
     assert 1 <= o.iterations <= 3
     assert o.residual < 1e-12
     assert o.state0[0] == PAPER_X0[0]  # fix="x" holds x0
-    # DOMAIN reference: T ≈ 1.60995 TU ≈ 6.99 days.
+    # Reference figure (docs/reference_figures.md): T ≈ 1.60995 TU ≈ 6.99 days.
     assert o.period == pytest.approx(1.60995, abs=1e-5)
     assert o.period_days == pytest.approx(6.99, abs=0.005)
     assert o.period_days == pytest.approx(UNITS.time_to_days(o.period), rel=1e-15)
@@ -106,7 +106,7 @@ def test_monodromy_spectrum(paper_orbit):
     # numpy agrees with the package's own eigenvalues.
     np.testing.assert_allclose(np.sort_complex(ev), np.sort_complex(o.eigenvalues), atol=1e-9)
     mod = np.sort(np.abs(ev))
-    # DOMAIN reference: moduli ≈ 2.63 and 0.380 and a near-unit pair.
+    # Reference figure (docs/reference_figures.md): moduli ≈ 2.63 and 0.380 and a near-unit pair.
     assert mod[-1] == pytest.approx(2.63, abs=0.005)
     assert mod[0] == pytest.approx(0.380, abs=0.0005)
     # Reciprocal pairs (λ, 1/λ): the real pair, and a complex pair on the unit circle.
@@ -196,7 +196,7 @@ def test_bad_correction_input(system, kwargs, match):
 
 def test_range_extremes_match_domain_and_scipy(system, paper_orbit):
     box = orbits.parameter_box(system, paper_orbit, margin=0.0)
-    # DOMAIN reference figures. They are quoted to 5 figures but not all correctly rounded
+    # Reference figure (docs/reference_figures.md) figures. They are quoted to 5 figures but not all correctly rounded
     # (r1_min = 0.9994260 is quoted 0.99942, r2_max = 0.1913935 as 0.19140): agreement to 1e-5.
     assert box.r1_min == pytest.approx(0.99942, abs=1e-5)
     assert box.r1_max == pytest.approx(1.05827, abs=1e-5)
@@ -250,7 +250,7 @@ def test_derived_ranges_at_corners():
     s = (1 - MU) / r1**3 + MU / r2**3
     # Brute force over a grid that includes the corners equals the corner formula.
     assert box.s_range == pytest.approx((s.min(), s.max()), rel=1e-14)
-    # DOMAIN: over Table I, s spans about 2.2 to 8900.
+    # docs/reference_figures.md: over Table I, s spans about 2.2 to 8900.
     assert box.s_range[0] == pytest.approx(2.2, abs=0.05)
     assert box.s_range[1] == pytest.approx(8900, rel=0.01)
     assert box.inv_r1_range == pytest.approx(((1 / r1).min(), (1 / r1).max()), rel=1e-15)

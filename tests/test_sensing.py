@@ -167,7 +167,7 @@ def test_nrho_is_well_conditioned(nrho):
     # The paper: along the NRHO the geometry never becomes collinear (here ∠ESM ≥ 67°).
     assert sol.one_minus_c2.min() > 0.85
     np.testing.assert_allclose(sol.rho, ref_ranges(x), rtol=1e-13)
-    # DOMAIN reference figures: r1 ∈ [0.99942, 1.05827], r2 ∈ [0.011692, 0.19140].
+    # Reference figures (docs/reference_figures.md): r1 ∈ [0.99942, 1.05827], r2 ∈ [0.011692, 0.19140].
     assert abs(sol.r1.min() - 0.99942) < 1e-5 and abs(sol.r1.max() - 1.05827) < 1e-5
     assert abs(sol.r2.min() - 0.011692) < 1e-6 and abs(sol.r2.max() - 0.19140) < 1e-5
 

@@ -28,7 +28,7 @@ from .units import Units
 # The paper's initial state (Simulation Setup): an L2 southern NRHO at a y = 0 crossing.
 PAPER_X0 = np.array([1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0])
 PAPER_MU = 0.01215
-# Approximate revolution of PAPER_X0 (its second y = 0 crossing, shared/DOMAIN.md).
+# Approximate revolution of PAPER_X0 (its second y = 0 crossing, docs/reference_figures.md).
 PAPER_PERIOD_GUESS = 1.60997
 
 
