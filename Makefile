@@ -11,8 +11,7 @@ LOCK := requirements.lock
 DEB_PACKAGES := libopenblas-dev libgfortran-12-dev pkg-config
 # One release build shared by `cargo test` and the extension module; Cargo.lock is binding.
 CARGO_TEST := cargo test --release --locked
-# maturin finds patchelf (from the lock) on PATH to bundle the shared libraries into the wheel.
-MATURIN := PATH=$(abspath $(VENV))/bin:$$PATH VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin
+MATURIN := VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin
 # `make test-latest`: the newest versions pyproject.toml allows, in a separate environment.
 LATEST := .venv-latest
 
@@ -21,8 +20,9 @@ LATEST := .venv-latest
 run: setup
 	$(VENV)/bin/cislunar-nav reproduce --out out
 
-# The wheel is built before pytest: tests/test_wheel.py installs it into a throw-away venv.
-test: setup wheel
+# The wheel and sdist are built before pytest: tests/test_packaging.py installs the wheel into
+# a throw-away venv and checks that the sdist is complete.
+test: setup wheel sdist
 	$(CARGO_TEST)
 	$(PY) -m pytest
 
@@ -47,18 +47,24 @@ $(VENV)/.lock-installed: $(LOCK) requirements/bootstrap.txt | $(PY)
 	$(UV) pip sync -q --python $(PY) --require-hashes $(LOCK)
 	touch $@
 
-# A manylinux wheel with OpenBLAS and the Fortran runtime inside (auditwheel repair).
+# A manylinux wheel with OpenBLAS and the Fortran runtime inside. maturin builds it (the
+# release build `setup` made, relinked only) and auditwheel repairs the wheel file with
+# patchelf; maturin's own repair would patch cargo's artifact in place (requirements/build.in).
 wheel: setup
-	rm -rf dist/*.whl
-	$(MATURIN) build --release --locked --auditwheel repair --out dist -q
+	rm -rf dist/*.whl dist/unrepaired
+	$(MATURIN) build --release --locked --auditwheel skip --out dist/unrepaired -q
+	PATH=$(abspath $(VENV))/bin:$$PATH $(VENV)/bin/auditwheel repair -w dist dist/unrepaired/*.whl
+	rm -rf dist/unrepaired
 
 sdist: setup
+	rm -rf dist/*.tar.gz
 	$(MATURIN) sdist --out dist
 
-# Regenerate the lock from pyproject.toml and requirements/build.in (newest allowed versions).
-lock: $(PY)
-	$(PY) -m pip install -q uv
-	$(UV) pip compile -q --universal --python-version 3.10 --generate-hashes \
+# Regenerate the lock from pyproject.toml and requirements/build.in. uv keeps the current pins
+# where they still satisfy the inputs; `make lock UPGRADE=--upgrade` moves every pin to the
+# newest allowed version.
+lock: $(VENV)/.lock-installed
+	$(UV) pip compile -q $(UPGRADE) --universal --python-version 3.10 --generate-hashes \
 	  --extra test --extra dev --extra bench --extra dask \
 	  pyproject.toml requirements/build.in -o $(LOCK)
 	grep -E '^uv==' $(LOCK) | cut -d' ' -f1 > requirements/bootstrap.in

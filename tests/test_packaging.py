@@ -1,0 +1,202 @@
+"""The set-up a user gets: `make setup` installs exactly requirements.lock, and the wheel of
+`make wheel` carries its libraries and works in a clean virtual environment, away from the
+source tree (`make test` builds the wheel before running pytest)."""
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+LOCK = ROOT / "requirements.lock"
+MAKE_VENV = ROOT / ".venv"
+# `make test-latest` runs this suite on the newest allowed versions: the lock is then not the
+# environment by design, and the wheel is installed without it.
+LATEST = os.environ.get("CISLUNAR_NAV_LATEST") == "1"
+# Outside the lock on purpose: the package itself (maturin installs it) and the pip that
+# `python -m venv` seeds.
+NOT_LOCKED = {"cislunar-nav", "pip"}
+
+
+def _canonical(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def locked_versions() -> dict[str, str]:
+    """Name → version of every lock entry whose environment marker holds here."""
+    from packaging.markers import Marker
+
+    pins = {}
+    entry = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;\\]+)\s*(?:;\s*([^\\]*?))?\s*\\?$")
+    for line in LOCK.read_text().splitlines():
+        m = entry.match(line)
+        if m is None:
+            continue
+        name, version, marker = m.groups()
+        if marker and not Marker(marker).evaluate():
+            continue
+        pins[_canonical(name)] = version
+    return pins
+
+
+def test_lock_parses_to_the_declared_dependencies():
+    pins = locked_versions()
+    # Every direct dependency and extra of pyproject.toml and every build tool is pinned.
+    for name in ["numpy", "scipy", "cvxpy", "scs", "clarabel", "control", "slycot", "filterpy"]:
+        assert name in pins, name
+    for name in ["pytest", "hypothesis", "nbclient", "distributed", "ruff", "mypy", "heyoka"]:
+        assert name in pins, name
+    for name in ["maturin", "patchelf", "uv"]:
+        assert name in pins, name
+    # Hashes on every entry: pip and uv refuse an unhashed line in --require-hashes mode.
+    text = LOCK.read_text()
+    blocks = re.split(r"\n(?=[A-Za-z0-9])", text)
+    entries = [b for b in blocks if re.match(r"^[A-Za-z0-9][A-Za-z0-9._-]*==", b)]
+    assert len(entries) >= len(pins)
+    unhashed = [b.split()[0] for b in entries if "--hash=sha256:" not in b]
+    assert not unhashed, unhashed
+
+
+@pytest.mark.skipif(LATEST, reason="make test-latest: newest versions, not the lock")
+def test_environment_is_exactly_the_lock():
+    if Path(sys.prefix).resolve() != MAKE_VENV.resolve():
+        pytest.skip(f"not the environment `make setup` manages ({sys.prefix})")
+    pins = locked_versions()
+    installed = {_canonical(d.metadata["Name"]): d.version for d in metadata.distributions()}
+    wrong = {n: (installed.get(n), v) for n, v in pins.items() if installed.get(n) != v}
+    assert not wrong, f"installed vs locked: {wrong}"
+    extra = sorted(set(installed) - set(pins) - NOT_LOCKED)
+    assert not extra, f"installed but not in the lock: {extra}"
+
+
+def _wheel() -> Path:
+    wheels = sorted((ROOT / "dist").glob("cislunar_nav-*.whl"))
+    if len(wheels) != 1:
+        pytest.fail(f"expected one wheel in dist/ (`make wheel` builds it), found {wheels}")
+    return wheels[0]
+
+
+def test_wheel_bundles_openblas_and_the_fortran_runtime():
+    names = zipfile.ZipFile(_wheel()).namelist()
+    libs = [n for n in names if n.startswith("cislunar_nav.libs/")]
+    for lib in ("libopenblas", "libgfortran", "libquadmath"):
+        assert any(Path(n).name.startswith(lib) for n in libs), (lib, libs)
+    # A manylinux tag, not the bare linux_x86_64 of an unrepaired build.
+    assert "manylinux" in _wheel().name
+
+
+# Run inside the throw-away environment, from a directory without the source tree. It prints
+# the numbers the parent compares with the development build, and the shared libraries the
+# process actually mapped.
+CHILD = r"""
+import json, sys
+import numpy as np
+import cislunar_nav as cn
+from cislunar_nav import events, filters, model, orbits, simulation, synthesis
+
+x0 = np.array([1.02950089, 0, -0.18680810, 0, -0.11898000, 0])
+sol = cn.propagate(cn.Cr3bp(), x0, (0, 1.7), rtol=1e-12, atol=1e-12,
+                   events=events.plane_crossing("y", 0.0))
+d = synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, max_speed=3.75e4)
+truth = simulation.simulate(simulation.Scenario.paper(duration=0.05))
+est = filters.HinfObserver(d).run(truth)
+maps = {line.split()[-1] for line in open("/proc/self/maps") if "/" in line}
+print(json.dumps({
+    "package": cn.__file__,
+    "crossings": list(map(float, sol.t_events[0])),
+    "gamma": d.gamma,
+    "L": d.L.tolist(),
+    "final_error": (est.x[-1] - truth.states[-1]).tolist(),
+    "libs": sorted(p for p in maps if "openblas" in p or "gfortran" in p),
+}))
+"""
+
+
+def _uv() -> str:
+    here = Path(sys.executable).parent / "uv"
+    found = str(here) if here.exists() else shutil.which("uv")
+    if found is None:
+        pytest.fail("uv not found: it is in requirements.lock (`make setup` installs it)")
+    return found
+
+
+def test_wheel_installs_and_runs_without_the_source_tree(tmp_path):
+    from cislunar_nav import events, filters, model, orbits, simulation, synthesis
+
+    import cislunar_nav as cn
+
+    uv, venv = _uv(), tmp_path / "venv"
+    subprocess.run([uv, "venv", "-q", "--python", sys.executable, str(venv)], check=True)
+    py = venv / "bin" / "python"
+    # Not editable, and only what the wheel asks for: its runtime dependencies, at the locked
+    # versions (the lock as constraints), or the newest ones under `make test-latest`.
+    cmd = [uv, "pip", "install", "-q", "--python", str(py), str(_wheel())]
+    if not LATEST:
+        cmd += ["--constraint", str(LOCK)]
+    subprocess.run(cmd, check=True)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    run = subprocess.run(
+        [str(py), "-c", CHILD], cwd=tmp_path, env=env, capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout.splitlines()[-1])
+
+    site = venv.resolve()
+    assert Path(out["package"]).resolve().is_relative_to(site), out["package"]
+    # OpenBLAS and libgfortran come from the wheel's cislunar_nav.libs, none from /usr/lib.
+    ours = [p for p in out["libs"] if "cislunar_nav.libs" in p]
+    assert any("libopenblas" in Path(p).name for p in ours), out["libs"]
+    assert any("libgfortran" in Path(p).name for p in ours), out["libs"]
+    system_libs = [p for p in out["libs"] if p.startswith(("/usr/", "/lib"))]
+    assert not system_libs, system_libs
+
+    # The same numbers as the development build of the same sources (same compiler flags:
+    # both are maturin release builds), and the README's crossing times.
+    np.testing.assert_allclose(out["crossings"], [0.80497897, 1.60997402], atol=5e-9)
+    x0 = np.array([1.02950089, 0, -0.18680810, 0, -0.11898000, 0])
+    here = cn.propagate(
+        cn.Cr3bp(), x0, (0, 1.7), rtol=1e-12, atol=1e-12, events=events.plane_crossing("y", 0.0)
+    )
+    np.testing.assert_array_equal(out["crossings"], here.t_events[0])
+    d = synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, max_speed=3.75e4)
+    assert out["gamma"] == pytest.approx(4.93e-4, rel=2e-3)  # the README's γ
+    # Clarabel on OpenBLAS: the bundled library is the same build as the system one here.
+    assert out["gamma"] == pytest.approx(d.gamma, rel=1e-12)
+    np.testing.assert_allclose(out["L"], d.L, rtol=1e-9, atol=1e-9 * np.abs(d.L).max())
+    truth = simulation.simulate(simulation.Scenario.paper(duration=0.05))
+    err = filters.HinfObserver(d).run(truth).x[-1] - truth.states[-1]
+    np.testing.assert_allclose(out["final_error"], err, rtol=1e-9, atol=1e-12)
+    # A working observer: the error after 0.05 TU is of the order of the paper-design's RMS
+    # (3.4e-4 DU), not the initial error.
+    assert np.linalg.norm(err[:3]) < 5e-3
+
+
+def test_sdist_holds_every_tracked_source_file():
+    """`maturin sdist` (built by `make test`) is complete: every file git tracks under src/,
+    python/, tests/ and requirements/, the manifests and both locks are in it."""
+    import tarfile
+
+    sdists = sorted((ROOT / "dist").glob("cislunar_nav-*.tar.gz"))
+    if len(sdists) != 1:
+        pytest.fail(f"expected one sdist in dist/ (`make sdist` builds it), found {sdists}")
+    with tarfile.open(sdists[0]) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    tracked = subprocess.run(
+        ["git", "ls-files", "src", "python", "tests", "requirements"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    required = set(tracked) | {"Cargo.toml", "Cargo.lock", "pyproject.toml", "requirements.lock"}
+    missing = sorted(required - names)
+    assert not missing, missing
+    assert len(tracked) > 50  # the listing worked (a git error would leave it empty)
