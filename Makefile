@@ -11,7 +11,8 @@ LOCK := requirements.lock
 DEB_PACKAGES := libopenblas-dev libgfortran-12-dev pkg-config
 # One release build shared by `cargo test` and the extension module; Cargo.lock is binding.
 CARGO_TEST := cargo test --release --locked
-MATURIN := VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin
+# patchelf (from the lock) on PATH: maturin develop sets the extension's rpath with it.
+MATURIN := PATH=$(abspath $(VENV))/bin:$$PATH VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin
 # `make test-latest`: the newest versions pyproject.toml allows, in a separate environment.
 LATEST := .venv-latest
 
@@ -27,14 +28,14 @@ test: setup wheel sdist
 	$(PY) -m pytest
 
 bench: setup
-	$(PY) -m cislunar_nav.bench
+	$(PY) -m benchmarks
 
 lint: setup
 	cargo fmt --check
 	cargo clippy --release --locked --all-targets -- -D warnings
 	cargo clippy --release --locked --features python -- -D warnings
-	$(VENV)/bin/ruff check python tests
-	$(VENV)/bin/ruff format --check python tests
+	$(VENV)/bin/ruff check python tests benchmarks
+	$(VENV)/bin/ruff format --check python tests benchmarks
 	$(PY) -m mypy.stubtest cislunar_nav._core --allowlist stubtest_allowlist.txt
 
 setup: system-deps $(VENV)/.lock-installed
@@ -76,10 +77,11 @@ lock: $(VENV)/.lock-installed
 test-latest: wheel
 	rm -rf $(LATEST)
 	$(UV) venv -q --python $(PY) $(LATEST)
-	$(UV) pip install -q --python $(LATEST)/bin/python --upgrade --no-sources \
+	$(UV) pip install -q --python $(LATEST)/bin/python --upgrade \
 	  "$$(ls dist/cislunar_nav-*.whl)[test,dev,bench,dask]"
-	$(UV) pip list --python $(LATEST)/bin/python --outdated 2>/dev/null | head -1 >/dev/null
-	cd tests && ../$(LATEST)/bin/python -m pytest -p no:cacheprovider --rootdir=.. -c ../pyproject.toml ..
+	@echo "Versions that differ from requirements.lock:"
+	@$(UV) pip freeze -q --python $(LATEST)/bin/python | grep -vxFf <(sed -n 's/^\([^ ]*==[^ ]*\).*/\1/p' $(LOCK)) || true
+	PATH=$(abspath $(VENV))/bin:$$PATH CISLUNAR_NAV_LATEST=1 $(LATEST)/bin/python -m pytest -p no:cacheprovider
 
 system-deps:
 	@missing=""; \

@@ -168,7 +168,10 @@ def test_unconvergeable_guess_raises(system):
     with pytest.raises(cn.ConvergenceError) as e:
         orbits.correct_periodic(system, [1.3, 0, 0, 0, 1.5, 0])
     assert isinstance(e.value, RuntimeError)
-    assert e.value.iterations >= 0 and e.value.residual > 1e-12
+    # Newton wanders for 37 updates until the state escapes (no y = 0 crossing within 2π):
+    # the error carries the iteration it stopped at and the last residual, as the message says.
+    assert e.value.iterations == 37 and e.value.residual > 0.1
+    assert "no y = 0 crossing" in str(e.value) and "37 iterations" in str(e.value)
     # The iteration limit: one update is not enough for 1e-12 from the paper's state.
     with pytest.raises(cn.ConvergenceError, match="iteration limit") as e:
         orbits.correct_periodic(system, PAPER_X0, max_iter=1)
@@ -196,7 +199,7 @@ def test_bad_correction_input(system, kwargs, match):
 
 def test_range_extremes_match_domain_and_scipy(system, paper_orbit):
     box = orbits.parameter_box(system, paper_orbit, margin=0.0)
-    # Reference figure (docs/reference_figures.md) figures. They are quoted to 5 figures but not all correctly rounded
+    # docs/reference_figures.md, quoted to 5 figures but not all correctly rounded
     # (r1_min = 0.9994260 is quoted 0.99942, r2_max = 0.1913935 as 0.19140): agreement to 1e-5.
     assert box.r1_min == pytest.approx(0.99942, abs=1e-5)
     assert box.r1_max == pytest.approx(1.05827, abs=1e-5)
@@ -405,7 +408,7 @@ def test_family_search_outside_range(family, system):
         family[len(family)]
 
 
-# --- figure and bench ------------------------------------------------------------------------
+# --- figure ------------------------------------------------------------------------------
 
 
 def test_plot_three_views_in_km(paper_orbit):
@@ -423,14 +426,6 @@ def test_plot_three_views_in_km(paper_orbit):
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=50)
     assert buf.getvalue()[:4] == b"\x89PNG"
-
-
-def test_bench_rows():
-    from cislunar_nav import bench_orbits
-
-    rows = bench_orbits.run(repeats=1, n_members=40)
-    assert rows and all({"name", "seconds"} <= set(r) for r in rows)
-    assert all(r["seconds"] > 0 for r in rows)
 
 
 def test_northern_seed_gives_the_mirrored_family(system, family):

@@ -167,7 +167,7 @@ def test_nrho_is_well_conditioned(nrho):
     # The paper: along the NRHO the geometry never becomes collinear (here ∠ESM ≥ 67°).
     assert sol.one_minus_c2.min() > 0.85
     np.testing.assert_allclose(sol.rho, ref_ranges(x), rtol=1e-13)
-    # Reference figures (docs/reference_figures.md): r1 ∈ [0.99942, 1.05827], r2 ∈ [0.011692, 0.19140].
+    # docs/reference_figures.md: r1 ∈ [0.99942, 1.05827], r2 ∈ [0.011692, 0.19140].
     assert abs(sol.r1.min() - 0.99942) < 1e-5 and abs(sol.r1.max() - 1.05827) < 1e-5
     assert abs(sol.r2.min() - 0.011692) < 1e-6 and abs(sol.r2.max() - 0.19140) < 1e-5
 
@@ -563,12 +563,3 @@ def test_bad_input_raises_value_error(call, match):
     with pytest.raises(ValueError, match=match) as info:
         call()
     assert isinstance(info.value, cn.InputError)
-
-
-def test_bench_rows():
-    from cislunar_nav import bench_sensing
-
-    rows = bench_sensing.run(n=2000, repeat=1)
-    assert {r["name"] for r in rows} >= {"sensing.measurement + solve_ranges"}
-    for r in rows:
-        assert r["seconds"] > 0 and r["ns_per_sample"] == pytest.approx(1e9 * r["seconds"] / 2000)

@@ -328,7 +328,7 @@ class HaloFamily:
         Mirror the members to the northern family.
     ds_max : float
         Largest continuation step; it sets the density (the default gives ~110 members,
-        0.0064 about 190; `bench_orbits` sizes it for 200).
+        0.0064 about 190; `benchmarks/orbits.py` sizes it for 200).
     ds0, ds_min : float
         First and smallest step.
     max_members : int

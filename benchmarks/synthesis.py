@@ -9,11 +9,12 @@
 
 from __future__ import annotations
 
-from . import filters, model, sensing, synthesis
-from ._core import Cr3bp
-from ._timing import best_time
-from .simulation import Scenario, simulate
-from .synthesis_crosscheck import cvxpy_synthesis
+from cislunar_nav import filters, model, sensing, synthesis
+from cislunar_nav._core import Cr3bp
+from cislunar_nav.simulation import Scenario, simulate
+from cislunar_nav.synthesis_crosscheck import cvxpy_synthesis
+
+from .timing import best_time
 
 
 def run() -> list[dict[str, object]]:

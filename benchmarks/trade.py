@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import os
 
-from ._timing import best_time
-from .model import LpvModel
-from .simulation import Scenario
-from .synthesis import synthesize
-from .trade import monte_carlo, sweep
+from cislunar_nav.model import LpvModel
+from cislunar_nav.simulation import Scenario
+from cislunar_nav.synthesis import synthesize
+from cislunar_nav.trade import monte_carlo, sweep
+
+from .timing import best_time
 
 __all__ = ["run"]
 

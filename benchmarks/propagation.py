@@ -1,8 +1,8 @@
 """``make bench``: speed of this package against the tools analysts use, in one run.
 
-Run as ``python -m cislunar_nav.bench``. Times are the best of several repeats (the machine is
-shared; the minimum is the least disturbed figure); ratios come from the same run. Nothing here
-is asserted: the figures go into the README and the closing notes.
+Run as ``python -m benchmarks`` from the repository root (``make bench``). Times are the best of
+several repeats (the machine is shared; the minimum is the least disturbed figure); ratios come
+from the same run. Nothing here is asserted: the figures go into the README and the notes.
 
 Propagation: the paper's NRHO state over 10 revolutions, with
 - this package's DOP853 at rtol = atol = 1e-12,
@@ -27,10 +27,11 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-from ._core import Cr3bp
-from ._timing import best_time
-from .cli import PAPER_MU, PAPER_PERIOD_GUESS, PAPER_X0
-from .integration import propagate, propagate_batch
+from cislunar_nav._core import Cr3bp
+from cislunar_nav.cli import PAPER_MU, PAPER_PERIOD_GUESS, PAPER_X0
+from cislunar_nav.integration import propagate, propagate_batch
+
+from .timing import best_time
 
 T_END = 10 * PAPER_PERIOD_GUESS
 
@@ -250,14 +251,11 @@ def bench_batch(n: int = 10_000) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _optional_sections() -> list[tuple[str, pd.DataFrame]]:
-    """Benchmarks contributed by other modules, when they exist (each returns rows)."""
+def _sections() -> list[tuple[str, pd.DataFrame]]:
+    """The benchmarks of the other modules of this folder (each `run` returns rows)."""
     out = []
-    for mod in ("bench_sensing", "bench_orbits", "bench_synthesis", "bench_filters", "bench_trade"):
-        try:
-            m = importlib.import_module(f"cislunar_nav.{mod}")
-        except ImportError:
-            continue
+    for mod in ("sensing", "orbits", "synthesis", "filters", "trade"):
+        m = importlib.import_module(f"benchmarks.{mod}")
         out.append((mod, pd.DataFrame(m.run())))
     return out
 
@@ -275,7 +273,7 @@ def main() -> int:
         print(f"  {k}: {v:.3g}")
     print("\n== Batch propagation ==")
     print(bench_batch().to_string(**fmt))
-    for name, df in _optional_sections():
+    for name, df in _sections():
         print(f"\n== {name} ==")
         print(df.to_string(**fmt))
     return 0

@@ -21,11 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from ._timing import best_time
-from .bench import _scipy_rhs
-from .filters import _Q_at, _R_at, _setup, ekf, measurement_jacobian, ukf
-from .sensing import measurement
-from .simulation import Scenario, Truth, simulate
+from cislunar_nav.filters import _Q_at, _R_at, _setup, ekf, measurement_jacobian, ukf
+from cislunar_nav.sensing import measurement
+from cislunar_nav.simulation import Scenario, Truth, simulate
+
+from .propagation import _scipy_rhs
+from .timing import best_time
 
 __all__ = ["run"]
 

@@ -1,4 +1,4 @@
-"""Speed of the periodic-orbit tools, for ``make bench`` (``cislunar_nav.bench`` calls `run`).
+"""Speed of the periodic-orbit tools, for ``make bench`` (``benchmarks.propagation`` calls `run`).
 
 Rows: differential correction of the paper's x(0) (this package, and the same Newton iteration
 written with scipy's ``solve_ivp`` as an analyst would, at the same tolerances), a halo family
@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from ._core import Cr3bp
-from ._timing import best_time
-from .orbits import PAPER_X0, HaloFamily, correct_periodic, parameter_box
+from cislunar_nav._core import Cr3bp
+from cislunar_nav.orbits import PAPER_X0, HaloFamily, correct_periodic, parameter_box
+
+from .timing import best_time
 
 MU = 0.01215
 

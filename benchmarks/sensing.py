@@ -13,9 +13,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import sensing
-from ._core import Cr3bp
-from ._timing import best_time
+from cislunar_nav import sensing
+from cislunar_nav._core import Cr3bp
+
+from .timing import best_time
 
 __all__ = ["run"]
 

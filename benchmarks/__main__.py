@@ -1,0 +1,3 @@
+from .propagation import main
+
+raise SystemExit(main())

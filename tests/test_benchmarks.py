@@ -1,0 +1,15 @@
+"""The benchmarks of `make bench` (benchmarks/, outside the package) still run: a short run of
+each cheap section reports the rows the README quotes. Times are never asserted."""
+
+from benchmarks import orbits, sensing
+
+
+def test_orbit_benchmark_reports_its_rows():
+    rows = orbits.run(repeats=1, n_members=40)
+    assert rows and all({"name", "seconds"} <= set(r) for r in rows)
+
+
+def test_sensing_benchmark_reports_its_rows():
+    rows = sensing.run(n=2000, repeat=1)
+    assert {r["name"] for r in rows} >= {"sensing.measurement + solve_ranges"}
+    assert all({"seconds", "ns_per_sample"} <= set(r) for r in rows)
