@@ -103,7 +103,7 @@ def test_primaries_and_mu(system):
 
 def test_units_earth_moon():
     u = cn.Units()
-    # docs/reference_figures.md: T* ≈ 375 190 s ≈ 4.3425 days, V* ≈ 1.02455 km/s, A* ≈ 2.7307e-3 m/s².
+    # docs/reference_figures.md: T* ≈ 375 190 s ≈ 4.3425 d, V* ≈ 1.02455 km/s, A* ≈ 2.7307e-3 m/s².
     assert u.time_s == pytest.approx(math.sqrt(384_400.0**3 / 403_503.2418), rel=1e-15)
     assert u.time_s == pytest.approx(375_190, abs=1)
     assert u.time_days == pytest.approx(4.3425, abs=1e-4)

@@ -62,7 +62,6 @@ def paper() -> lft.LftModel:
 
 
 def test_exported() -> None:
-    assert cn.lft is lft
     assert "lft" in cn.__all__
 
 

@@ -1,6 +1,5 @@
 """Every notebook in notebooks/ executes without error (on shortened runs, CISLUNAR_NAV_FAST=1)."""
 
-import os
 from pathlib import Path
 
 import pytest
@@ -18,13 +17,10 @@ def test_notebook_executes(path, monkeypatch):
     client = nbclient.NotebookClient(
         nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
     )
+    # nbclient raises CellExecutionError on the first failing cell (allow_errors is False).
     client.execute()
-    errors = [
-        o
-        for c in nb.cells
-        if c.cell_type == "code"
-        for o in c.get("outputs", [])
-        if o.get("output_type") == "error"
-    ]
-    assert not errors
-    assert os.environ["CISLUNAR_NAV_FAST"] == "1"
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    # Every code cell ran (none skipped, e.g. by a kernel restart half-way), in order.
+    assert [c.execution_count for c in code] == list(range(1, len(code) + 1))
+    # The notebook computed something to show: at least one cell has output.
+    assert any(c.get("outputs") for c in code)

@@ -129,9 +129,8 @@ def _uv() -> str:
 
 
 def test_wheel_installs_and_runs_without_the_source_tree(tmp_path):
-    from cislunar_nav import events, filters, model, orbits, simulation, synthesis
-
     import cislunar_nav as cn
+    from cislunar_nav import events, filters, model, orbits, simulation, synthesis
 
     uv, venv = _uv(), tmp_path / "venv"
     subprocess.run([uv, "venv", "-q", "--python", sys.executable, str(venv)], check=True)
