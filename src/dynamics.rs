@@ -31,6 +31,12 @@ pub enum Body {
     Moon,
 }
 
+impl crate::options::Choice for Body {
+    const CHOICES: &'static [(&'static str, Self)] =
+        &[("earth", Body::Earth), ("moon", Body::Moon)];
+    const IGNORE_CASE: bool = true;
+}
+
 impl Body {
     /// Name used in messages.
     pub fn name(self) -> &'static str {

@@ -218,17 +218,11 @@ pub enum StmMethod {
     Variational,
 }
 
-impl StmMethod {
-    /// From its name, "magnus" or "variational".
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "magnus" => Ok(StmMethod::Magnus),
-            "variational" => Ok(StmMethod::Variational),
-            other => Err(CoreError::InvalidInput(format!(
-                "stm must be 'magnus' or 'variational', got {other:?}"
-            ))),
-        }
-    }
+impl crate::options::Choice for StmMethod {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("magnus", StmMethod::Magnus),
+        ("variational", StmMethod::Variational),
+    ];
 }
 
 /// The EKF's state prediction over `dt` with F = Φ(t + dt, t).

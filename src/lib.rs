@@ -18,6 +18,7 @@ pub mod integration;
 pub mod lmi;
 pub mod model;
 pub mod observer;
+pub mod options;
 pub mod orbits;
 pub mod parallel;
 pub mod pcrlb;

@@ -66,17 +66,16 @@ pub enum OneBody {
     Partial,
 }
 
-impl OneBody {
-    /// From its name, "predict" or "partial".
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "predict" => Ok(OneBody::Predict),
-            "partial" => Ok(OneBody::Partial),
-            other => Err(CoreError::InvalidInput(format!(
-                "one_body must be 'predict' or 'partial', got {other:?}"
-            ))),
-        }
-    }
+impl crate::options::Choice for OneBody {
+    const CHOICES: &'static [(&'static str, Self)] =
+        &[("predict", OneBody::Predict), ("partial", OneBody::Partial)];
+}
+
+impl crate::options::Choice for Discretization {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("predictor", Discretization::Predictor),
+        ("zoh", Discretization::Zoh),
+    ];
 }
 
 /// A constant-gain observer for the paper's LPV model.
@@ -459,6 +458,6 @@ mod tests {
             .step(&x, &y, (true, true), rho, 0.01)
             .unwrap();
         assert!((earth - zeroed).amax() < 1e-15);
-        assert!(OneBody::parse("both").is_err());
+        assert!(<OneBody as crate::options::Choice>::parse("one_body", "both").is_err());
     }
 }

@@ -29,6 +29,11 @@ pub enum Fix {
     Z,
 }
 
+impl crate::options::Choice for Fix {
+    const CHOICES: &'static [(&'static str, Self)] = &[("x", Fix::X), ("z", Fix::Z)];
+    const IGNORE_CASE: bool = true;
+}
+
 /// Settings of the differential correction and of the integrations it runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OrbitSettings {
@@ -791,6 +796,32 @@ pub enum FamilyTarget {
     Period(f64),
     /// Perilune radius (DU).
     Perilune(f64),
+}
+
+/// What a family search targets, by name ([`FamilyTarget::new`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TargetKind {
+    /// [`FamilyTarget::Period`].
+    Period,
+    /// [`FamilyTarget::Perilune`].
+    Perilune,
+}
+
+impl crate::options::Choice for TargetKind {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("period", TargetKind::Period),
+        ("perilune", TargetKind::Perilune),
+    ];
+}
+
+impl FamilyTarget {
+    /// The target of this kind at `value`.
+    pub fn new(kind: TargetKind, value: f64) -> Self {
+        match kind {
+            TargetKind::Period => FamilyTarget::Period(value),
+            TargetKind::Perilune => FamilyTarget::Perilune(value),
+        }
+    }
 }
 
 impl HaloFamily {

@@ -49,7 +49,36 @@ pub enum ProcessNoise {
     },
 }
 
+/// The disturbance's distribution by name, its level apart ([`ProcessNoise::new`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProcessKind {
+    /// Uniform on [−a, a].
+    Uniform,
+    /// Gaussian.
+    Gaussian,
+    /// No disturbance.
+    None,
+}
+
+impl crate::options::Choice for ProcessKind {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("uniform", ProcessKind::Uniform),
+        ("gaussian", ProcessKind::Gaussian),
+        ("none", ProcessKind::None),
+    ];
+}
+
 impl ProcessNoise {
+    /// The disturbance of this kind: `level` is the half-width a (uniform) or σ (Gaussian),
+    /// and is not used for [`ProcessKind::None`].
+    pub fn new(kind: ProcessKind, level: f64) -> Self {
+        match kind {
+            ProcessKind::Uniform => ProcessNoise::Uniform { half_width: level },
+            ProcessKind::Gaussian => ProcessNoise::Gaussian { sigma: level },
+            ProcessKind::None => ProcessNoise::None,
+        }
+    }
+
     /// Per-component standard deviation.
     pub fn sigma(&self) -> f64 {
         match *self {

@@ -46,6 +46,35 @@ pub enum Polytope {
     },
 }
 
+/// The polytope by name, its segment counts apart ([`Polytope::new`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PolytopeKind {
+    /// [`Polytope::Box`].
+    Box,
+    /// [`Polytope::Segments`].
+    Segments,
+}
+
+impl crate::options::Choice for PolytopeKind {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("box", PolytopeKind::Box),
+        ("segments", PolytopeKind::Segments),
+    ];
+}
+
+impl Polytope {
+    /// The polytope of this kind; `segments` (r1, r2) is used by [`PolytopeKind::Segments`].
+    pub fn new(kind: PolytopeKind, segments: (usize, usize)) -> Self {
+        match kind {
+            PolytopeKind::Box => Polytope::Box,
+            PolytopeKind::Segments => Polytope::Segments {
+                r1: segments.0,
+                r2: segments.1,
+            },
+        }
+    }
+}
+
 /// Options of a synthesis.
 #[derive(Debug, Clone, Copy)]
 pub struct SynthesisOptions {

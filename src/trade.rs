@@ -43,6 +43,25 @@ pub enum TradeFilter {
     Ukf(Ukf),
 }
 
+/// A study's filter by name ([`TradeFilter`] without its settings).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FilterKind {
+    /// [`TradeFilter::Hinf`].
+    Hinf,
+    /// [`TradeFilter::Ekf`].
+    Ekf,
+    /// [`TradeFilter::Ukf`].
+    Ukf,
+}
+
+impl crate::options::Choice for FilterKind {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("hinf", FilterKind::Hinf),
+        ("ekf", FilterKind::Ekf),
+        ("ukf", FilterKind::Ukf),
+    ];
+}
+
 /// Purpose of the derived generator of drawn initial errors (see `Rng::derived`).
 pub const INITIAL_ERROR_STREAM: u64 = 0x1E57_0000_0000_0002;
 
@@ -56,17 +75,11 @@ pub enum InitialError {
     Drawn,
 }
 
-impl InitialError {
-    /// From its name, "fixed" or "drawn".
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "fixed" => Ok(InitialError::Fixed),
-            "drawn" => Ok(InitialError::Drawn),
-            other => Err(CoreError::InvalidInput(format!(
-                "initial_error must be 'fixed' or 'drawn', got {other:?}"
-            ))),
-        }
-    }
+impl crate::options::Choice for InitialError {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("fixed", InitialError::Fixed),
+        ("drawn", InitialError::Drawn),
+    ];
 }
 
 /// What a study needs besides the truth configuration.
@@ -447,7 +460,9 @@ mod tests {
         }
         s.initial_error = InitialError::Fixed;
         assert_eq!(initial_estimate(&cfg, &s, 9, 5).unwrap(), s.x0_hat);
-        assert!(InitialError::parse("random").is_err());
+        assert!(
+            <InitialError as crate::options::Choice>::parse("initial_error", "random").is_err()
+        );
     }
 
     #[test]

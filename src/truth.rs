@@ -149,7 +149,76 @@ pub struct TruthModel {
     pub unmodeled: Unmodeled,
 }
 
+/// The truth's dynamics by name: the CR3BP alone or with the Sun.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TruthKind {
+    /// The CR3BP.
+    Cr3bp,
+    /// The bicircular four-body model ([`Bicircular::default`]).
+    Bicircular,
+}
+
+impl crate::options::Choice for TruthKind {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("cr3bp", TruthKind::Cr3bp),
+        ("bicircular", TruthKind::Bicircular),
+    ];
+}
+
+/// The unmodeled acceleration by name, its level apart ([`TruthModel::new`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UnmodeledKind {
+    /// A fixed vector in the synodic frame.
+    Constant,
+    /// Cannonball solar-radiation pressure.
+    Srp,
+}
+
+impl crate::options::Choice for UnmodeledKind {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("constant", UnmodeledKind::Constant),
+        ("srp", UnmodeledKind::Srp),
+    ];
+}
+
 impl TruthModel {
+    /// The truth model of a scenario: `kind`, and an unmodeled acceleration of magnitude
+    /// `level` (DU/TU²), along `direction` (any non-zero length) when constant. A zero level
+    /// is no acceleration at all (the nominal path, bit for bit), whatever the kind.
+    pub fn new(
+        kind: TruthKind,
+        unmodeled: UnmodeledKind,
+        level: f64,
+        direction: Vector3<f64>,
+    ) -> Result<Self> {
+        let sun = match kind {
+            TruthKind::Cr3bp => None,
+            TruthKind::Bicircular => Some(Bicircular::default()),
+        };
+        ensure(level.is_finite() && level >= 0.0, || {
+            format!("unmodeled_level must be finite and >= 0, got {level}")
+        })?;
+        let unmodeled = match unmodeled {
+            UnmodeledKind::Constant => {
+                let n = direction.norm();
+                ensure(n.is_finite() && n > 0.0, || {
+                    format!(
+                        "unmodeled_direction must be finite and non-zero, got {:?}",
+                        (direction.x, direction.y, direction.z)
+                    )
+                })?;
+                Unmodeled::Constant(direction * (level / n))
+            }
+            UnmodeledKind::Srp => Unmodeled::Srp(level),
+        };
+        let unmodeled = if level == 0.0 {
+            Unmodeled::None
+        } else {
+            unmodeled
+        };
+        Ok(TruthModel { sun, unmodeled })
+    }
+
     /// Checks the model.
     pub fn validate(&self) -> Result<()> {
         if let Some(b) = &self.sun {

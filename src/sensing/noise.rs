@@ -229,6 +229,58 @@ pub enum NoiseMode {
     Tangent,
 }
 
+/// A noise model's form by name, its parameters apart ([`NoiseModel::from_params`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoiseKind {
+    /// [`NoiseModel::RangeLinear`]: (η_min, η_max, r1_min, r1_max, r2_min, r2_max, clamp).
+    RangeLinear,
+    /// [`NoiseModel::SqrtAlpha`]: (α₁, α₂).
+    SqrtAlpha,
+    /// [`NoiseModel::Constant`]: (σ₁, σ₂).
+    Constant,
+}
+
+impl crate::options::Choice for NoiseKind {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("range_linear", NoiseKind::RangeLinear),
+        ("sqrt_alpha", NoiseKind::SqrtAlpha),
+        ("constant", NoiseKind::Constant),
+    ];
+}
+
+impl NoiseModel {
+    /// The model of this kind from its parameters, in the order [`NoiseKind`] lists them
+    /// (a non-zero clamp means true).
+    pub fn from_params(kind: NoiseKind, p: &[f64]) -> Result<Self> {
+        let n = match kind {
+            NoiseKind::RangeLinear => 7,
+            NoiseKind::SqrtAlpha | NoiseKind::Constant => 2,
+        };
+        ensure(p.len() == n, || {
+            format!(
+                "noise model {:?} takes {n} parameters, got {}",
+                crate::options::Choice::name(kind),
+                p.len()
+            )
+        })?;
+        match kind {
+            NoiseKind::RangeLinear => {
+                let bounds = RangeBox::new(p[2], p[3], p[4], p[5])?;
+                NoiseModel::range_linear(p[0], p[1], bounds, p[6] != 0.0)
+            }
+            NoiseKind::SqrtAlpha => NoiseModel::sqrt_alpha(p[0], p[1]),
+            NoiseKind::Constant => NoiseModel::constant(p[0], p[1]),
+        }
+    }
+}
+
+impl crate::options::Choice for NoiseMode {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("additive", NoiseMode::Additive),
+        ("tangent", NoiseMode::Tangent),
+    ];
+}
+
 /// First-order Gauss–Markov process of unit stationary variance, sampled at a fixed interval.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GaussMarkov {
