@@ -208,18 +208,21 @@ def test_bad_input_is_a_value_error(truth) -> None:
     with pytest.raises(ValueError, match="states must have shape"):
         _core._pcrlb(
             _core.Cr3bp(SHORT.mu),
-            truth.t,
-            truth.states[None, :-1],
-            truth.process[None],
-            truth.visible[None],
-            np.eye(6),
-            noise_kind="constant",
-            noise_params=[1e-4, 1e-4],
-            mode="additive",
-            process_sigma=0.0,
-            noise_information=True,
-            rtol=1e-12,
-            atol=1e-12,
+            {
+                "t": truth.t,
+                "states": truth.states[None, :-1],
+                "process": truth.process[None],
+                "visible": truth.visible[None],
+                "P0": np.eye(6),
+            },
+            {
+                "noise": ("constant", [1e-4, 1e-4]),
+                "mode": "additive",
+                "process_sigma": 0.0,
+                "noise_information": True,
+                "rtol": 1e-12,
+                "atol": 1e-12,
+            },
         )
 
 

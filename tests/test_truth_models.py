@@ -16,6 +16,7 @@ import pytest
 from scipy import stats
 from scipy.integrate import solve_ivp
 
+import cislunar_nav as cn
 from cislunar_nav import Cr3bp, synthesis, trade
 from cislunar_nav.model import LpvModel
 from cislunar_nav.sensing import ARCSEC, SUN_RATE, measurement
@@ -132,12 +133,12 @@ def test_bad_truth_fields_name_the_field(field: str, value: object) -> None:
 def test_the_core_rejects_bad_truth_arguments(arg: str, value: object, message: str) -> None:
     # The Rust layer checks on its own (the Scenario is not its only caller).
     from cislunar_nav import _core
-    from cislunar_nav.simulation import _truth_args
+    from cislunar_nav.simulation import _truth_spec
 
     sc = Scenario.paper(duration=0.01, unmodeled_accel_mps2=1e-8)
-    kw = {**_truth_args(sc), arg: value}
-    with pytest.raises(ValueError, match=message):
-        _core._simulate(Cr3bp(0.01215), **kw, seed=0, run=0)
+    spec = {**_truth_spec(sc), arg: value}
+    with pytest.raises(cn.InputError, match=message):
+        _core._simulate(Cr3bp(0.01215), spec, 0, 0)
 
 
 # -- nominal runs are what they were ---------------------------------------------------------

@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension `cislunar_nav._core` (checked by mypy's stubtest)."""
 
-from typing import Any, final, overload
+from typing import Any, TypedDict, final, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -278,40 +278,9 @@ def _synthesis_problem(
 # Bindings of src/simulation.rs and src/observer.rs, used by cislunar_nav.simulation and
 # cislunar_nav.filters.
 
-def _simulate(
-    system: Cr3bp,
-    x0: npt.NDArray[np.float64],
-    *,
-    truth_model: str,
-    unmodeled_kind: str,
-    unmodeled_level: float,
-    unmodeled_direction: tuple[float, float, float],
-    los_bias: float,
-    los_bias_body: str,
-    student_t_dof: float | None,
-    dropout_probability: float,
-    earth_outages: npt.NDArray[np.float64],
-    duration: float,
-    dt: float,
-    process_kind: str,
-    process_level: float,
-    noise_kind: str,
-    noise_params: list[float],
-    mode: str,
-    correlation_time: float | None,
-    earth_radius: float,
-    moon_radius: float,
-    sun_exclusion: float | None,
-    sun_phase: float,
-    sun_rate: float,
-    outages: npt.NDArray[np.float64],
-    range_threshold: float,
-    rtol: float,
-    atol: float,
-    seed: int,
-    run: int,
-) -> dict[str, Any]:
-    """One truth run: t, states, process, measurements, visibility, sigmas, ranges, ...
+class _TruthSpec(TypedDict):
+    """The truth of a scenario as the core reads it (src/python/scenario.rs), built by
+    `cislunar_nav.simulation._truth_spec`: DU, TU, rad, DU/TU²; options by name.
 
     The truth model (``truth_model``: "cr3bp" or "bicircular"; ``unmodeled_kind``
     "constant" or "srp" with ``unmodeled_level`` in DU/TU² and, for "constant",
@@ -320,62 +289,100 @@ def _simulate(
     the truth only.
     """
 
+    x0: npt.NDArray[np.float64]
+    duration: float
+    dt: float
+    truth_model: str
+    unmodeled_kind: str
+    unmodeled_level: float
+    unmodeled_direction: tuple[float, float, float]
+    los_bias: float
+    los_bias_body: str
+    student_t_dof: float | None
+    dropout_probability: float
+    earth_outages: npt.NDArray[np.float64]
+    process_kind: str
+    process_level: float
+    noise: tuple[str, list[float]]
+    mode: str
+    correlation_time: float | None
+    earth_radius: float
+    moon_radius: float
+    sun_exclusion: float | None
+    sun_phase: float
+    sun_rate: float
+    outages: npt.NDArray[np.float64]
+    range_threshold: float
+    rtol: float
+    atol: float
+
+def _simulate(system: Cr3bp, truth: _TruthSpec, seed: int, run: int) -> dict[str, Any]:
+    """One truth run: t, states, process, measurements, visibility, sigmas, ranges,
+    one_minus_c2, range_status and the visibility masks."""
+
 def _truth_constants() -> dict[str, Any]:
     """Constants of the truth models: SUN_MASS, SUN_DISTANCE, KEPLER_SUN_RATE, FAULT_STREAM."""
 
-def _observer_run(
-    mu: float,
-    l: npt.NDArray[np.float64],
-    t: npt.NDArray[np.float64],
-    measurements: npt.NDArray[np.float64],
-    visible: npt.NDArray[np.bool_],
-    x0_hat: npt.NDArray[np.float64],
-    *,
-    rho: npt.NDArray[np.float64] | None,
-    range_threshold: float,
-    clamp_box: tuple[float, float, float, float] | None,
-    discretization: str,
-    one_body: str,
-) -> dict[str, Any]:
-    """The H-infinity observer over whole arrays: x, rho, status, clamped, structured."""
+@final
+class HinfObserverCore:
+    """The H-infinity observer of eq. obs (src/observer.rs), built once."""
 
-def _observer_step(
-    mu: float,
-    l: npt.NDArray[np.float64],
-    x_hat: npt.NDArray[np.float64],
-    y: npt.NDArray[np.float64],
-    dt: float,
-    *,
-    visible: tuple[bool, bool],
-    rho: tuple[float, float] | None,
-    range_threshold: float,
-    clamp_box: tuple[float, float, float, float] | None,
-    discretization: str,
-    one_body: str,
-) -> dict[str, Any]:
-    """One observer step: x, rho, status, clamped."""
+    def __new__(
+        cls,
+        mu: float,
+        L: npt.NDArray[np.float64],
+        *,
+        range_threshold: float,
+        clamp_box: tuple[float, float, float, float] | None,
+        discretization: str,
+        one_body: str,
+    ) -> HinfObserverCore: ...
+    def run(
+        self,
+        t: npt.NDArray[np.float64],
+        measurements: npt.NDArray[np.float64],
+        visible: npt.NDArray[np.bool_],
+        x0_hat: npt.NDArray[np.float64],
+        *,
+        rho: npt.NDArray[np.float64] | None,
+    ) -> dict[str, Any]:
+        """The observer over whole arrays: x, rho, status, clamped, structured."""
+    def step(
+        self,
+        x_hat: npt.NDArray[np.float64],
+        y: npt.NDArray[np.float64],
+        dt: float,
+        *,
+        visible: tuple[bool, bool],
+        rho: tuple[float, float] | None,
+    ) -> dict[str, Any]:
+        """One observer step: x, rho, status, clamped."""
 
 # --- end simulation and observer ---
 
 # --- native filters (src/python/filters.rs) ---
 
-def _ekf_run(
-    system: Cr3bp,
-    t: npt.NDArray[np.float64],
-    measurements: npt.NDArray[np.float64],
-    visible: npt.NDArray[np.bool_],
-    x0: npt.NDArray[np.float64],
-    P0: npt.NDArray[np.float64],
-    *,
-    noise_kind: str,
-    noise_params: list[float],
-    process_sigma: float,
-    Q: npt.NDArray[np.float64] | None,
-    R: npt.NDArray[np.float64] | None,
-    rtol: float,
-    atol: float,
-    stm: str,
-) -> dict[str, Any]:
+class _FilterData(TypedDict):
+    """A filter run's arrays: t (n,), measurements (n, 6), visible (n, 2), x0 (6,), P0."""
+
+    t: npt.NDArray[np.float64]
+    measurements: npt.NDArray[np.float64]
+    visible: npt.NDArray[np.bool_]
+    x0: npt.NDArray[np.float64]
+    P0: npt.NDArray[np.float64]
+
+class _FilterModel(TypedDict):
+    """A filter's model (src/python/scenario.rs, FilterModelSpec): the noise model for R and
+    the held-disturbance sigma for Q, or constant Q and R; the integrator tolerances."""
+
+    noise: tuple[str, list[float]]
+    process_sigma: float
+    Q: npt.NDArray[np.float64] | None
+    R: npt.NDArray[np.float64] | None
+    rtol: float
+    atol: float
+
+def _ekf_run(system: Cr3bp, data: _FilterData, model: _FilterModel, stm: str) -> dict[str, Any]:
     """The native EKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks."""
 
 def _ekf_predict(
@@ -385,79 +392,37 @@ def _ekf_predict(
 
 def _ukf_run(
     system: Cr3bp,
-    t: npt.NDArray[np.float64],
-    measurements: npt.NDArray[np.float64],
-    visible: npt.NDArray[np.bool_],
-    x0: npt.NDArray[np.float64],
-    P0: npt.NDArray[np.float64],
-    *,
-    noise_kind: str,
-    noise_params: list[float],
-    process_sigma: float,
-    Q: npt.NDArray[np.float64] | None,
-    R: npt.NDArray[np.float64] | None,
-    rtol: float,
-    atol: float,
-    alpha: float,
-    beta: float,
-    kappa: float,
+    data: _FilterData,
+    model: _FilterModel,
+    sigma_points: tuple[float, float, float],
 ) -> dict[str, Any]:
-    """The native UKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks."""
+    """The native UKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks.
+    `sigma_points` are Merwe's (alpha, beta, kappa)."""
 
 # --- end native filters ---
 
 # --- trade ---
 # Binding of src/trade.rs, used by cislunar_nav.trade.
 
-def _monte_carlo(
-    system: Cr3bp,
-    x0: npt.NDArray[np.float64],
-    *,
-    truth_model: str,
-    unmodeled_kind: str,
-    unmodeled_level: float,
-    unmodeled_direction: tuple[float, float, float],
-    los_bias: float,
-    los_bias_body: str,
-    student_t_dof: float | None,
-    dropout_probability: float,
-    earth_outages: npt.NDArray[np.float64],
-    duration: float,
-    dt: float,
-    process_kind: str,
-    process_level: float,
-    noise_kind: str,
-    noise_params: list[float],
-    mode: str,
-    correlation_time: float | None,
-    earth_radius: float,
-    moon_radius: float,
-    sun_exclusion: float | None,
-    sun_phase: float,
-    sun_rate: float,
-    outages: npt.NDArray[np.float64],
-    range_threshold: float,
-    rtol: float,
-    atol: float,
-    seed: int,
-    first_run: int,
-    n_runs: int,
-    filters: list[str],
-    observers: list[
-        tuple[float, npt.NDArray[np.float64], float, tuple[float, float, float, float] | None, str]
-    ],
-    x0_hat: npt.NDArray[np.float64],
-    initial_error: str,
-    P0: npt.NDArray[np.float64],
-    process_sigma: float,
-    alpha: float,
-    beta: float,
-    kappa: float,
-    nees_bounds: tuple[float, float],
-    divergence_threshold: float,
-    n_threads: int | None,
-    keep_errors: bool,
-) -> dict[str, Any]:
+class _StudySpec(TypedDict):
+    """What a Monte Carlo study needs besides the truth (src/python/scenario.rs)."""
+
+    seed: int
+    first_run: int
+    n_runs: int
+    filters: list[str]
+    observers: list[HinfObserverCore]
+    x0_hat: npt.NDArray[np.float64]
+    initial_error: str
+    P0: npt.NDArray[np.float64]
+    process_sigma: float
+    sigma_points: tuple[float, float, float]
+    nees_bounds: tuple[float, float]
+    divergence_threshold: float
+    n_threads: int | None
+    keep_errors: bool
+
+def _monte_carlo(system: Cr3bp, truth: _TruthSpec, study: _StudySpec) -> dict[str, Any]:
     """A Monte Carlo study of runs first_run … first_run + n_runs − 1: metrics (runs, filters,
     12), nees_mean, nees_inside, diverged (runs, filters), errors (runs, filters, samples, 6)
     or None."""
@@ -466,24 +431,28 @@ def _monte_carlo(
 
 # --- pcrlb (src/python/pcrlb.rs) ---
 
-def _pcrlb(
-    system: Cr3bp,
-    t: npt.NDArray[np.float64],
-    states: npt.NDArray[np.float64],
-    process: npt.NDArray[np.float64],
-    visible: npt.NDArray[np.bool_],
-    P0: npt.NDArray[np.float64],
-    *,
-    noise_kind: str,
-    noise_params: list[float],
-    mode: str,
-    process_sigma: float,
-    noise_information: bool,
-    rtol: float,
-    atol: float,
-) -> dict[str, Any]:
-    """The PCRLB along truth runs stacked as states (R, n, 6), process (R, n - 1, 3) and
-    visible (R, n, 2) with times t (n,), their information averaged: P (n, 6, 6) = J⁻¹ and
+class _TruthRuns(TypedDict):
+    """Truth runs sharing their times: t (n,), states (R, n, 6), process (R, n - 1, 3),
+    visible (R, n, 2), and the prior P0 (6, 6)."""
+
+    t: npt.NDArray[np.float64]
+    states: npt.NDArray[np.float64]
+    process: npt.NDArray[np.float64]
+    visible: npt.NDArray[np.bool_]
+    P0: npt.NDArray[np.float64]
+
+class _BoundModel(TypedDict):
+    """The model of the bound: noise model and mode, process sigma, tolerances."""
+
+    noise: tuple[str, list[float]]
+    mode: str
+    process_sigma: float
+    noise_information: bool
+    rtol: float
+    atol: float
+
+def _pcrlb(system: Cr3bp, runs: _TruthRuns, model: _BoundModel) -> dict[str, Any]:
+    """The PCRLB along truth runs, their information averaged: P (n, 6, 6) = J⁻¹ and
     mismatch (the largest re-flight error of the truth)."""
 
 def _pcrlb_linear(

@@ -484,24 +484,24 @@ def pcrlb(
     P0a = default_P0(scenario) if P0 is None else np.asarray(P0, dtype=float)
     if P0a.shape != (6, 6):
         raise ValueError(f"P0 must have shape (6, 6), got {P0a.shape}")
-    kind, params = scenario.noise_model._spec()
-    out = _core._pcrlb(
-        Cr3bp(scenario.mu),
-        np.ascontiguousarray(truths[0].t, dtype=float),
-        np.ascontiguousarray(np.stack([tr.states for tr in truths]), dtype=float),
-        np.ascontiguousarray(np.stack([tr.process for tr in truths]), dtype=float).reshape(
-            len(truths), len(truths[0]) - 1, 3
-        ),
-        np.ascontiguousarray(np.stack([tr.visible for tr in truths]), dtype=bool),
-        np.ascontiguousarray(P0a),
-        noise_kind=kind,
-        noise_params=params,
-        mode=scenario.noise_mode,
-        process_sigma=float(scenario.process_sigma),
-        noise_information=bool(noise_information),
-        rtol=scenario.rtol,
-        atol=scenario.atol,
-    )
+    runs = {
+        "t": np.ascontiguousarray(truths[0].t, dtype=float),
+        "states": np.ascontiguousarray(np.stack([tr.states for tr in truths]), dtype=float),
+        "process": np.ascontiguousarray(
+            np.stack([tr.process for tr in truths]), dtype=float
+        ).reshape(len(truths), len(truths[0]) - 1, 3),
+        "visible": np.ascontiguousarray(np.stack([tr.visible for tr in truths]), dtype=bool),
+        "P0": np.ascontiguousarray(P0a),
+    }
+    model = {
+        "noise": scenario.noise_model._spec(),
+        "mode": scenario.noise_mode,
+        "process_sigma": float(scenario.process_sigma),
+        "noise_information": bool(noise_information),
+        "rtol": scenario.rtol,
+        "atol": scenario.atol,
+    }
+    out = _core._pcrlb(Cr3bp(scenario.mu), runs, model)
     P = out["P"]
     diag = np.einsum("kii->ki", P)
     return Pcrlb(

@@ -113,6 +113,26 @@ class HinfObserver:
         self.range_threshold = float(range_threshold)
         self.clamp_box = tuple(design.box) if clamp_to_box else None
         self.name = name
+        self._core = self._build_core()
+
+    def _build_core(self) -> Any:
+        # Built once: run() and step() use the same core observer.
+        return _core.HinfObserverCore(
+            self.mu,
+            self.L,
+            range_threshold=self.range_threshold,
+            clamp_box=self.clamp_box,
+            discretization=self.discretization,
+            one_body=self.one_body,
+        )
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The core object is not picklable; it is rebuilt from the settings.
+        return {k: v for k, v in self.__dict__.items() if k != "_core"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._core = self._build_core()
 
     def step(
         self,
@@ -128,18 +148,12 @@ class HinfObserver:
         y = np.ascontiguousarray(y_m, dtype=float)
         if y.shape != (6,):
             raise ValueError(f"y_m must have shape (6,), got {y.shape}")
-        out = _core._observer_step(
-            self.mu,
-            self.L,
+        out = self._core.step(
             x,
             y,
             float(dt),
             visible=(bool(visible[0]), bool(visible[1])),
             rho=None if rho is None else (float(rho[0]), float(rho[1])),
-            range_threshold=self.range_threshold,
-            clamp_box=self.clamp_box,
-            discretization=self.discretization,
-            one_body=self.one_body,
         )
         return out["x"]
 
@@ -157,18 +171,12 @@ class HinfObserver:
         if rho not in ("measured", "truth"):
             raise ValueError(f'rho must be "measured" or "truth", got {rho!r}')
         x0a = truth.scenario.x0_hat if x0 is None else np.asarray(x0, dtype=float)
-        out = _core._observer_run(
-            self.mu,
-            self.L,
+        out = self._core.run(
             np.ascontiguousarray(truth.t),
             np.ascontiguousarray(truth.measurements),
             np.ascontiguousarray(truth.visible),
             np.ascontiguousarray(x0a, dtype=float),
             rho=np.ascontiguousarray(truth.true_ranges) if rho == "truth" else None,
-            range_threshold=self.range_threshold,
-            clamp_box=self.clamp_box,
-            discretization=self.discretization,
-            one_body=self.one_body,
         )
         info = {k: out[k] for k in ("rho", "status", "clamped", "structured")}
         return Estimate(self.name, truth.t.copy(), out["x"], None, info)
@@ -511,33 +519,34 @@ def _check_backend(backend: str) -> None:
 
 
 def _native_run(
-    truth: Truth, setup: _Setup, name: str, run: Any, **extra: Any
+    truth: Truth, setup: _Setup, name: str, run: Any, setting: Any
 ) -> tuple[Estimate, int]:
     """Run a native filter (`src/filters.rs`) with the same setup as the filterpy one.
 
     Everything the filterpy path takes from `_setup` is passed as is: x0, P0, the constant Q
     or R when given, else the noise model's spec (for R at the prior ranges) and the process
-    σ (for the held-disturbance Q), and the scenario's integrator tolerances. Returns the
-    estimate and the number of sigma-point square-root fallbacks (UKF).
+    σ (for the held-disturbance Q), and the scenario's integrator tolerances; `setting` is the
+    filter's own (the EKF's STM method, the UKF's Merwe (α, β, κ)). Returns the estimate and
+    the number of sigma-point square-root fallbacks (UKF).
     """
     kind, params = setup.noise._spec()
+    data = {
+        "t": np.ascontiguousarray(truth.t, dtype=float),
+        "measurements": np.ascontiguousarray(truth.measurements, dtype=float),
+        "visible": np.ascontiguousarray(truth.visible, dtype=bool),
+        "x0": np.ascontiguousarray(setup.x0, dtype=float),
+        "P0": np.ascontiguousarray(setup.P0, dtype=float),
+    }
+    model = {
+        "noise": (kind, [float(p) for p in params]),
+        "process_sigma": setup.sigma,
+        "Q": None if setup.Q is None else np.ascontiguousarray(setup.Q),
+        "R": None if setup.R is None else np.ascontiguousarray(setup.R),
+        "rtol": float(setup.scenario.rtol),
+        "atol": float(setup.scenario.atol),
+    }
     start = time.perf_counter()
-    out = run(
-        setup.system,
-        np.ascontiguousarray(truth.t, dtype=float),
-        np.ascontiguousarray(truth.measurements, dtype=float),
-        np.ascontiguousarray(truth.visible, dtype=bool),
-        np.ascontiguousarray(setup.x0, dtype=float),
-        np.ascontiguousarray(setup.P0, dtype=float),
-        noise_kind=kind,
-        noise_params=[float(p) for p in params],
-        process_sigma=setup.sigma,
-        Q=None if setup.Q is None else np.ascontiguousarray(setup.Q),
-        R=None if setup.R is None else np.ascontiguousarray(setup.R),
-        rtol=float(setup.scenario.rtol),
-        atol=float(setup.scenario.atol),
-        **extra,
-    )
+    out = run(setup.system, data, model, setting)
     wall = time.perf_counter() - start
     n = len(truth)
     info = {
@@ -609,7 +618,7 @@ def ekf(
         raise ValueError(f"stm must be 'magnus' or 'variational', got {stm!r}")
     s = _setup(truth, scenario, x0, P0, Q, R)
     if backend == "rust":
-        return _native_run(truth, s, name, _core._ekf_run, stm=stm)[0]
+        return _native_run(truth, s, name, _core._ekf_run, stm)[0]
     f = _StmEKF(s, stm)
     f.x = s.x0.copy()
     f.P = s.P0.copy()
@@ -681,7 +690,7 @@ def ukf(
     _check_backend(backend)
     if backend == "rust":
         est, fallbacks = _native_run(
-            truth, s, name, _core._ukf_run, alpha=float(alpha), beta=float(beta), kappa=float(kappa)
+            truth, s, name, _core._ukf_run, (float(alpha), float(beta), float(kappa))
         )
         est.info["sqrt_fallbacks"] = fallbacks
         return est

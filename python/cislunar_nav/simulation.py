@@ -524,9 +524,9 @@ class Truth:
         return int(self.t.size)
 
 
-def _truth_args(scenario: Scenario) -> dict[str, Any]:
-    """The truth configuration of `_core._simulate` (and `_core._monte_carlo`), after `system`."""
-    kind, params = scenario.noise_model._spec()
+def _truth_spec(scenario: Scenario) -> dict[str, Any]:
+    """The truth of `scenario` as the core reads it (`_core._simulate`, `_core._monte_carlo`;
+    ``src/python/scenario.rs``, TruthSpec): the core's units, options by name."""
     outages = np.asarray(scenario.outages, dtype=float).reshape(-1, 2)
     earth_outages = np.asarray(scenario.earth_outages, dtype=float).reshape(-1, 2)
     direction = tuple(float(v) for v in scenario.unmodeled_direction)
@@ -545,8 +545,7 @@ def _truth_args(scenario: Scenario) -> dict[str, Any]:
         "dt": scenario.dt,
         "process_kind": scenario.process_noise,
         "process_level": scenario.process_level,
-        "noise_kind": kind,
-        "noise_params": params,
+        "noise": scenario.noise_model._spec(),
         "mode": scenario.noise_mode,
         "correlation_time": scenario.correlation_time,
         "earth_radius": EARTH_RADIUS_KM / scenario.units.length_km,
@@ -584,7 +583,7 @@ def simulate(scenario: Scenario, *, seed: int | None = None, run: int = 0) -> Tr
     seed = scenario.seed if seed is None else int(seed)
     if seed < 0 or run < 0:
         raise ValueError("seed and run must be non-negative")
-    out = _core._simulate(Cr3bp(scenario.mu), **_truth_args(scenario), seed=seed, run=run)
+    out = _core._simulate(Cr3bp(scenario.mu), _truth_spec(scenario), seed, run)
     code = out["visibility"]
     visible = np.column_stack(
         [(code & out["earth_hidden_mask"]) == 0, (code & out["moon_hidden_mask"]) == 0]

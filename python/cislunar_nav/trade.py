@@ -52,7 +52,7 @@ from . import _core
 from ._core import Cr3bp
 from .analysis import AXES, nees_bounds
 from .filters import HinfObserver, default_P0
-from .simulation import Scenario, _truth_args
+from .simulation import Scenario, _truth_spec
 
 __all__ = [
     "DERIVED_KEYS",
@@ -96,25 +96,39 @@ class _ObserverSpec(NamedTuple):
             obs.mu, obs.L, obs.range_threshold, obs.clamp_box, obs.discretization, obs.one_body
         )
 
+    def core(self) -> Any:
+        """The core's observer (`_core.HinfObserverCore`) with these settings."""
+        return _core.HinfObserverCore(
+            self.mu,
+            self.L,
+            range_threshold=self.range_threshold,
+            clamp_box=self.clamp_box,
+            discretization=self.discretization,
+            one_body=self.one_body,
+        )
 
-def _observer_args(name: str, designs: Mapping[str, Any] | None) -> tuple[Any, ...]:
+
+def _observer_args(name: str, designs: Mapping[str, Any] | None) -> Any:
     key = name.split(":", 1)[1]
     if designs is None or key not in designs:
         known = sorted(designs) if designs else []
         raise ValueError(f"filters: {name!r} names no design in `designs` (known: {known})")
-    return tuple(_ObserverSpec.of(designs[key]))
+    d = designs[key]
+    if isinstance(d, HinfObserver):
+        return d._core
+    return _ObserverSpec.of(d).core()
 
 
 def _filter_kinds(
     names: list[str], designs: Mapping[str, Any] | None
-) -> tuple[list[str], list[tuple[Any, ...]]]:
-    """The core's filter kinds and observer arguments for filter `names` (checked)."""
+) -> tuple[list[str], list[Any]]:
+    """The core's filter kinds and observers for filter `names` (checked)."""
     if not names:
         raise ValueError("filters is empty")
     if len(set(names)) != len(names):
         raise ValueError(f"filters must be unique, got {names}")
     kinds: list[str] = []
-    observers: list[tuple[Any, ...]] = []
+    observers: list[Any] = []
     for name in names:
         if name in ("ekf", "ukf"):
             kinds.append(name)
@@ -265,27 +279,24 @@ def monte_carlo(
         if as_xarray:
             return df, errors_dataset(errors, scenario, names, first_run=first_run)
         return df, errors
-    out = _core._monte_carlo(
-        Cr3bp(scenario.mu),
-        **_truth_args(scenario),
-        seed=seed,
-        first_run=first_run,
-        n_runs=n_runs,
-        filters=kinds,
-        observers=observers,
-        x0_hat=np.ascontiguousarray(scenario.x0_hat, dtype=float),
-        initial_error=initial_error,
-        P0=np.ascontiguousarray(default_P0(scenario)),
-        process_sigma=float(scenario.process_sigma),
-        # The defaults of `filters.ukf`.
-        alpha=1.0,
-        beta=2.0,
-        kappa=0.0,
-        nees_bounds=nees_bounds(6),
-        divergence_threshold=float(divergence_threshold),
-        n_threads=n_threads,
-        keep_errors=bool(keep_errors),
-    )
+    study = {
+        "seed": seed,
+        "first_run": first_run,
+        "n_runs": n_runs,
+        "filters": kinds,
+        "observers": observers,
+        "x0_hat": np.ascontiguousarray(scenario.x0_hat, dtype=float),
+        "initial_error": initial_error,
+        "P0": np.ascontiguousarray(default_P0(scenario)),
+        "process_sigma": float(scenario.process_sigma),
+        # The Merwe points (α, β, κ) of `filters.ukf`'s defaults.
+        "sigma_points": (1.0, 2.0, 0.0),
+        "nees_bounds": nees_bounds(6),
+        "divergence_threshold": float(divergence_threshold),
+        "n_threads": n_threads,
+        "keep_errors": bool(keep_errors),
+    }
+    out = _core._monte_carlo(Cr3bp(scenario.mu), _truth_spec(scenario), study)
     nf = len(names)
     metrics = out["metrics"].reshape(n_runs * nf, 12)
     df = pd.DataFrame(metrics, columns=COLUMNS[:12])

@@ -1,7 +1,7 @@
 //! Bindings of the native EKF and UKF (`cislunar_nav.filters.ekf` / `ukf` with
 //! `backend="rust"`).
 
-use nalgebra::{Matrix6, Vector6};
+use nalgebra::Vector6;
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -10,20 +10,10 @@ use pyo3::types::PyDict;
 use super::convert::{mats6_out, rows6_out, state6};
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
-use super::sensing::parse_model;
-use crate::filters::{predict_with_stm, Ekf, FilterModel, FilterRun, MerwePoints, StmMethod, Ukf};
+use super::scenario::{matrix6, FilterModelSpec};
+use crate::filters::{predict_with_stm, Ekf, FilterRun, MerwePoints, StmMethod, Ukf};
 use crate::integration::Tolerances;
-
-fn matrix6(a: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Matrix6<f64>> {
-    let v = a.as_array();
-    if v.shape() != [6, 6] {
-        return Err(input_error(format!(
-            "{what} must have shape (6, 6), got {:?}",
-            v.shape()
-        )));
-    }
-    Ok(Matrix6::from_fn(|i, j| v[(i, j)]))
-}
+use crate::options::Choice;
 
 /// The arrays of a run, copied into owned values.
 type RunArrays = (Vec<f64>, Vec<Vector6<f64>>, Vec<(bool, bool)>);
@@ -57,31 +47,6 @@ fn run_arrays(
     Ok((ts, ys, vs))
 }
 
-#[allow(clippy::too_many_arguments)]
-pub(super) fn filter_model(
-    system: &PyCr3bp,
-    noise_kind: &str,
-    noise_params: &[f64],
-    process_sigma: f64,
-    q: Option<PyReadonlyArray2<'_, f64>>,
-    r: Option<PyReadonlyArray2<'_, f64>>,
-    rtol: f64,
-    atol: f64,
-) -> PyResult<FilterModel> {
-    Ok(FilterModel {
-        sys: system.inner,
-        noise: parse_model(noise_kind, noise_params)?,
-        process_sigma,
-        q: q.map(|m| matrix6(&m, "Q")).transpose()?,
-        r: r.map(|m| matrix6(&m, "R")).transpose()?,
-        tol: Tolerances {
-            rtol,
-            atol,
-            ..Default::default()
-        },
-    })
-}
-
 fn run_out<'py>(py: Python<'py>, r: &FilterRun) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("x", rows6_out(py, &r.x))?;
@@ -102,44 +67,35 @@ fn run_out<'py>(py: Python<'py>, r: &FilterRun) -> PyResult<Bound<'py, PyDict>> 
     Ok(d)
 }
 
+/// The arrays of a filter run: the truth's times, measurements and visibility, and the
+/// filter's initial estimate and covariance.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+#[allow(non_snake_case)]
+pub struct FilterData<'py> {
+    pub t: PyReadonlyArray1<'py, f64>,
+    pub measurements: PyReadonlyArray2<'py, f64>,
+    pub visible: PyReadonlyArray2<'py, bool>,
+    pub x0: PyReadonlyArray1<'py, f64>,
+    pub P0: PyReadonlyArray2<'py, f64>,
+}
+
 /// The native EKF over a truth's arrays; see `cislunar_nav.filters.ekf`.
 #[pyfunction(name = "_ekf_run")]
-#[pyo3(signature = (system, t, measurements, visible, x0, P0, *, noise_kind, noise_params,
-                    process_sigma, Q, R, rtol, atol, stm))]
-#[allow(clippy::too_many_arguments, non_snake_case)]
 pub fn ekf_run_py<'py>(
     py: Python<'py>,
     system: &PyCr3bp,
-    t: PyReadonlyArray1<'py, f64>,
-    measurements: PyReadonlyArray2<'py, f64>,
-    visible: PyReadonlyArray2<'py, bool>,
-    x0: PyReadonlyArray1<'py, f64>,
-    P0: PyReadonlyArray2<'py, f64>,
-    noise_kind: &str,
-    noise_params: Vec<f64>,
-    process_sigma: f64,
-    Q: Option<PyReadonlyArray2<'py, f64>>,
-    R: Option<PyReadonlyArray2<'py, f64>>,
-    rtol: f64,
-    atol: f64,
+    data: FilterData<'py>,
+    model: FilterModelSpec<'py>,
     stm: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = filter_model(
-        system,
-        noise_kind,
-        &noise_params,
-        process_sigma,
-        Q,
-        R,
-        rtol,
-        atol,
-    )?;
-    let (ts, ys, vs) = run_arrays(&t, &measurements, &visible)?;
-    let x0 = state6(&x0.as_array().into_dyn(), "x0")?;
-    let p0 = matrix6(&P0, "P0")?;
+    let model = model.to_internal(system.inner)?;
+    let (ts, ys, vs) = run_arrays(&data.t, &data.measurements, &data.visible)?;
+    let x0 = state6(&data.x0.as_array().into_dyn(), "x0")?;
+    let p0 = matrix6(&data.P0, "P0")?;
     let f = Ekf {
         model,
-        stm: StmMethod::parse(stm)?,
+        stm: StmMethod::parse("stm", stm)?,
     };
     let r = py.detach(|| f.run(&x0, &p0, &ts, &ys, &vs))?;
     run_out(py, &r)
@@ -166,7 +122,7 @@ pub fn ekf_predict_py<'py>(
         atol,
         ..Default::default()
     };
-    let stm = StmMethod::parse(stm)?;
+    let stm = StmMethod::parse("stm", stm)?;
     let x = state6(&x.as_array().into_dyn(), "x")?;
     if !(dt.is_finite() && dt > 0.0) {
         return Err(input_error(format!(
@@ -180,43 +136,21 @@ pub fn ekf_predict_py<'py>(
     ))
 }
 
-/// The native UKF over a truth's arrays; see `cislunar_nav.filters.ukf`.
+/// The native UKF over a truth's arrays; see `cislunar_nav.filters.ukf`. `sigma_points` are
+/// Merwe's (α, β, κ).
 #[pyfunction(name = "_ukf_run")]
-#[pyo3(signature = (system, t, measurements, visible, x0, P0, *, noise_kind, noise_params,
-                    process_sigma, Q, R, rtol, atol, alpha, beta, kappa))]
-#[allow(clippy::too_many_arguments, non_snake_case)]
 pub fn ukf_run_py<'py>(
     py: Python<'py>,
     system: &PyCr3bp,
-    t: PyReadonlyArray1<'py, f64>,
-    measurements: PyReadonlyArray2<'py, f64>,
-    visible: PyReadonlyArray2<'py, bool>,
-    x0: PyReadonlyArray1<'py, f64>,
-    P0: PyReadonlyArray2<'py, f64>,
-    noise_kind: &str,
-    noise_params: Vec<f64>,
-    process_sigma: f64,
-    Q: Option<PyReadonlyArray2<'py, f64>>,
-    R: Option<PyReadonlyArray2<'py, f64>>,
-    rtol: f64,
-    atol: f64,
-    alpha: f64,
-    beta: f64,
-    kappa: f64,
+    data: FilterData<'py>,
+    model: FilterModelSpec<'py>,
+    sigma_points: (f64, f64, f64),
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = filter_model(
-        system,
-        noise_kind,
-        &noise_params,
-        process_sigma,
-        Q,
-        R,
-        rtol,
-        atol,
-    )?;
-    let (ts, ys, vs) = run_arrays(&t, &measurements, &visible)?;
-    let x0 = state6(&x0.as_array().into_dyn(), "x0")?;
-    let p0 = matrix6(&P0, "P0")?;
+    let model = model.to_internal(system.inner)?;
+    let (ts, ys, vs) = run_arrays(&data.t, &data.measurements, &data.visible)?;
+    let x0 = state6(&data.x0.as_array().into_dyn(), "x0")?;
+    let p0 = matrix6(&data.P0, "P0")?;
+    let (alpha, beta, kappa) = sigma_points;
     let f = Ukf {
         model,
         points: MerwePoints::new(alpha, beta, kappa)?,

@@ -12,16 +12,7 @@ use super::dynamics::PyCr3bp;
 use super::errors::input_error;
 use crate::dynamics::{augment_with_identity, Body, Cr3bp, Variational, STM_DIM};
 use crate::integration::{self, Event, EventKind, Solution, Tolerances};
-
-fn parse_body(name: &str) -> PyResult<Body> {
-    match name.to_ascii_lowercase().as_str() {
-        "earth" => Ok(Body::Earth),
-        "moon" => Ok(Body::Moon),
-        _ => Err(input_error(format!(
-            "body must be 'earth' or 'moon', got {name:?}"
-        ))),
-    }
-}
+use crate::options::Choice;
 
 /// A built-in event: a scalar function of the state whose zeros the integrator locates.
 #[pyclass(name = "Event", module = "cislunar_nav._core", frozen)]
@@ -48,7 +39,7 @@ impl PyEvent {
         text_signature = "(body, radius, direction=-1, terminal=0)"
     )]
     fn distance(body: &str, radius: f64, direction: i8, terminal: u32) -> PyResult<Self> {
-        let body = parse_body(body)?;
+        let body = Body::parse("body", body)?;
         Ok(Self {
             inner: Event::new(EventKind::Distance { body, radius }, direction, terminal)?,
         })
@@ -58,7 +49,7 @@ impl PyEvent {
     #[staticmethod]
     #[pyo3(signature = (body, direction = 0, terminal = 0))]
     fn range_extremum(body: &str, direction: i8, terminal: u32) -> PyResult<Self> {
-        let body = parse_body(body)?;
+        let body = Body::parse("body", body)?;
         Ok(Self {
             inner: Event::new(EventKind::RangeRate { body }, direction, terminal)?,
         })

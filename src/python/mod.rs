@@ -8,6 +8,7 @@ mod filters;
 mod integration;
 mod orbits;
 mod pcrlb;
+mod scenario;
 mod sensing;
 mod simulation;
 mod synthesis;
@@ -28,8 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sensing::register(m)?;
     m.add_function(wrap_pyfunction!(simulation::simulate_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::truth_constants_py, m)?)?;
-    m.add_function(wrap_pyfunction!(simulation::observer_run_py, m)?)?;
-    m.add_function(wrap_pyfunction!(simulation::observer_step_py, m)?)?;
+    m.add_class::<simulation::PyHinfObserver>()?;
     m.add_function(wrap_pyfunction!(filters::ekf_run_py, m)?)?;
     m.add_function(wrap_pyfunction!(filters::ekf_predict_py, m)?)?;
     m.add_function(wrap_pyfunction!(filters::ukf_run_py, m)?)?;

@@ -11,17 +11,11 @@ use super::convert::{mat_out, state6, vec6_out};
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
 use crate::integration::Tolerances;
+use crate::options::Choice;
 use crate::orbits::{
     self, ContinuationSettings, FamilyTarget, Fix, HaloFamily, OrbitSettings, PeriodicOrbit,
+    TargetKind,
 };
-
-fn parse_fix(fix: &str) -> PyResult<Fix> {
-    match fix.to_ascii_lowercase().as_str() {
-        "x" => Ok(Fix::X),
-        "z" => Ok(Fix::Z),
-        _ => Err(input_error(format!("fix must be 'x' or 'z', got {fix:?}"))),
-    }
-}
 
 /// An orbit as the dict `PeriodicOrbit` is built from.
 fn orbit_dict<'py>(py: Python<'py>, o: &PeriodicOrbit) -> PyResult<Bound<'py, PyDict>> {
@@ -59,7 +53,7 @@ pub fn correct_periodic_py<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let sys = system.inner;
     let x0 = state6(&y0.as_array().into_dyn(), "y0")?;
-    let fix = parse_fix(fix)?;
+    let fix = Fix::parse("fix", fix)?;
     let s = OrbitSettings {
         tol,
         max_iter,
@@ -211,15 +205,7 @@ impl PyHaloFamily {
     /// The orbit of the family with exactly this `period` (TU) or `perilune` radius (DU),
     /// re-corrected from the bracketing member.
     fn search<'py>(&self, py: Python<'py>, kind: &str, value: f64) -> PyResult<Bound<'py, PyDict>> {
-        let target = match kind {
-            "period" => FamilyTarget::Period(value),
-            "perilune" => FamilyTarget::Perilune(value),
-            _ => {
-                return Err(input_error(format!(
-                    "kind must be 'period' or 'perilune', got {kind:?}"
-                )))
-            }
-        };
+        let target = FamilyTarget::new(TargetKind::parse("kind", kind)?, value);
         let o = py.detach(|| self.inner.search(&self.sys, target, &self.settings))?;
         orbit_dict(py, &o)
     }

@@ -10,9 +10,11 @@ use pyo3::types::PyDict;
 use super::convert::mats6_out;
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
-use super::sensing::{parse_mode, parse_model};
+use super::scenario::NoiseSpec;
 use crate::integration::Tolerances;
+use crate::options::Choice;
 use crate::pcrlb::{averaged, linear_gaussian, BoundModel, TruthView};
+use crate::sensing::noise::NoiseMode;
 
 fn matrices(a: ArrayView3<'_, f64>) -> Vec<DMatrix<f64>> {
     a.outer_iter()
@@ -52,30 +54,49 @@ struct OwnedTruth {
     visible: Vec<(bool, bool)>,
 }
 
+/// Truth runs sharing their sample times: `states` (R, n, 6), `process` (R, n − 1, 3),
+/// `visible` (R, n, 2), and the prior covariance.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+#[allow(non_snake_case)]
+pub struct TruthRuns<'py> {
+    pub t: PyReadonlyArray1<'py, f64>,
+    pub states: PyReadonlyArray3<'py, f64>,
+    pub process: PyReadonlyArray3<'py, f64>,
+    pub visible: PyReadonlyArray3<'py, bool>,
+    pub P0: PyReadonlyArray2<'py, f64>,
+}
+
+/// The model the bound is computed for (`pcrlb::BoundModel` without the system).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct BoundSpec {
+    pub noise: NoiseSpec,
+    pub mode: String,
+    pub process_sigma: f64,
+    pub noise_information: bool,
+    pub rtol: f64,
+    pub atol: f64,
+}
+
 /// The bound along truth runs of one scenario; see `cislunar_nav.analysis.pcrlb`.
 ///
 /// `states` (R, n, 6), `process` (R, n − 1, 3) and `visible` (R, n, 2) stack R runs that share
 /// the times `t` (n,); the runs' information is averaged.
 #[pyfunction(name = "_pcrlb")]
-#[pyo3(signature = (system, t, states, process, visible, P0, *, noise_kind, noise_params, mode,
-                    process_sigma, noise_information, rtol, atol))]
-#[allow(clippy::too_many_arguments, non_snake_case)]
 pub fn pcrlb_py<'py>(
     py: Python<'py>,
     system: &PyCr3bp,
-    t: PyReadonlyArray1<'py, f64>,
-    states: PyReadonlyArray3<'py, f64>,
-    process: PyReadonlyArray3<'py, f64>,
-    visible: PyReadonlyArray3<'py, bool>,
-    P0: PyReadonlyArray2<'py, f64>,
-    noise_kind: &str,
-    noise_params: Vec<f64>,
-    mode: &str,
-    process_sigma: f64,
-    noise_information: bool,
-    rtol: f64,
-    atol: f64,
+    runs: TruthRuns<'py>,
+    model: BoundSpec,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let TruthRuns {
+        t,
+        states,
+        process,
+        visible,
+        P0,
+    } = runs;
     let ts: Vec<f64> = t.as_array().iter().copied().collect();
     let n = ts.len();
     let (s, d, v) = (states.as_array(), process.as_array(), visible.as_array());
@@ -120,13 +141,13 @@ pub fn pcrlb_py<'py>(
         .collect();
     let model = BoundModel {
         sys: system.inner,
-        noise: parse_model(noise_kind, &noise_params)?,
-        mode: parse_mode(mode, "noise_mode")?,
-        process_sigma,
-        noise_information,
+        noise: model.noise.to_internal()?,
+        mode: NoiseMode::parse("noise_mode", &model.mode)?,
+        process_sigma: model.process_sigma,
+        noise_information: model.noise_information,
         tol: Tolerances {
-            rtol,
-            atol,
+            rtol: model.rtol,
+            atol: model.atol,
             ..Default::default()
         },
     };

@@ -16,8 +16,9 @@ use pyo3::types::PyDict;
 
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
+use crate::options::Choice;
 use crate::random::Rng;
-use crate::sensing::noise::{self, GaussMarkov, NoiseMode, NoiseModel, RangeBox};
+use crate::sensing::noise::{self, GaussMarkov, NoiseKind, NoiseMode, NoiseModel};
 use crate::sensing::range::{self, RangeSettings};
 use crate::sensing::{self as core, visibility};
 
@@ -131,50 +132,18 @@ pub fn linear_form_py<'py>(
     Ok((c, d))
 }
 
-/// The noise mode by name ('additive' or 'tangent'); `what` names the argument in errors.
-pub(crate) fn parse_mode(mode: &str, what: &str) -> PyResult<NoiseMode> {
-    match mode {
-        "additive" => Ok(NoiseMode::Additive),
-        "tangent" => Ok(NoiseMode::Tangent),
-        other => Err(input_error(format!(
-            "{what} must be 'additive' or 'tangent', got {other:?}"
-        ))),
-    }
-}
-
-pub(crate) fn parse_model(kind: &str, p: &[f64]) -> PyResult<NoiseModel> {
-    let need = |n: usize| {
-        if p.len() == n {
-            Ok(())
-        } else {
-            Err(input_error(format!(
-                "noise model {kind:?} takes {n} parameters, got {}",
-                p.len()
-            )))
-        }
-    };
-    Ok(match kind {
-        "range_linear" => {
-            need(7)?;
-            let bounds = RangeBox::new(p[2], p[3], p[4], p[5])?;
-            NoiseModel::range_linear(p[0], p[1], bounds, p[6] != 0.0)?
-        }
-        "sqrt_alpha" => {
-            need(2)?;
-            NoiseModel::sqrt_alpha(p[0], p[1])?
-        }
-        "constant" => {
-            need(2)?;
-            NoiseModel::constant(p[0], p[1])?
-        }
-        other => return Err(input_error(format!("unknown noise model {other:?}"))),
-    })
+/// The core's noise model of the form `kind` with parameters `p`.
+pub(crate) fn noise_model(kind: &str, p: &[f64]) -> PyResult<NoiseModel> {
+    Ok(NoiseModel::from_params(
+        NoiseKind::parse("noise model", kind)?,
+        p,
+    )?)
 }
 
 /// Checks noise-model parameters without evaluating anything.
 #[pyfunction(name = "_check_noise_model")]
 pub fn check_noise_model_py(kind: &str, params: Vec<f64>) -> PyResult<()> {
-    parse_model(kind, &params).map(|_| ())
+    noise_model(kind, &params).map(|_| ())
 }
 
 /// Weights (W₁(r₁), W₂(r₂)) in radians, (N, 2), of a noise model at ρ (N, 2).
@@ -185,7 +154,7 @@ pub fn noise_sigmas_py<'py>(
     params: Vec<f64>,
     rho: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let model = parse_model(kind, &params)?;
+    let model = noise_model(kind, &params)?;
     let rs = flat(&rho, 2, "rho")?;
     let out = PyArray2::<f64>::zeros(py, [rs.len() / 2, 2], false);
     {
@@ -221,7 +190,7 @@ pub fn add_noise_py<'py>(
     correlation_time: Option<f64>,
     dt: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let mode = parse_mode(mode, "mode")?;
+    let mode = NoiseMode::parse("mode", mode)?;
     let corr = match (correlation_time, dt) {
         (None, _) => None,
         (Some(tau), Some(dt)) => Some(GaussMarkov::new(tau, dt)?),

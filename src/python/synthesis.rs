@@ -9,16 +9,17 @@ use pyo3::types::PyDict;
 
 use super::convert::mat_out;
 use super::errors::input_error;
-use super::sensing::parse_model;
+use super::sensing::noise_model;
 use crate::lmi::SolveSettings;
 use crate::model::{LpvModel, RangeBox, Theta};
-use crate::synthesis::{self, Polytope, ScaledProblem, SynthesisOptions};
+use crate::options::Choice;
+use crate::synthesis::{self, Polytope, PolytopeKind, ScaledProblem, SynthesisOptions};
 
 fn model_from(mu: f64, process_weight: f64, kind: &str, params: &[f64]) -> PyResult<LpvModel> {
     Ok(LpvModel::new(
         mu,
         process_weight,
-        parse_model(kind, params)?,
+        noise_model(kind, params)?,
     )?)
 }
 
@@ -112,18 +113,7 @@ fn options(
     max_iter: u32,
     tol: f64,
 ) -> PyResult<SynthesisOptions> {
-    let polytope = match polytope {
-        "box" => Polytope::Box,
-        "segments" => Polytope::Segments {
-            r1: segments.0,
-            r2: segments.1,
-        },
-        other => {
-            return Err(input_error(format!(
-                "polytope must be 'box' or 'segments', got {other:?}"
-            )))
-        }
-    };
+    let polytope = Polytope::new(PolytopeKind::parse("polytope", polytope)?, segments);
     if !(tol.is_finite() && tol > 0.0) {
         return Err(input_error(format!(
             "tol must be positive and finite, got {tol}"
