@@ -8,7 +8,7 @@
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::error::{ensure, CoreError, Result};
-use crate::integration::OdeSystem;
+use crate::ode::OdeSystem;
 
 /// The paper's Earth–Moon mass ratio.
 pub const MU_EARTH_MOON: f64 = 0.01215;

@@ -9,12 +9,12 @@
 //!   equations at the paper's 10-s rate and four times cheaper), falling back to, or on request
 //!   ([`StmMethod::Variational`]) always using, the 42-state [`Variational`] system.
 //! - Measurement: h(x) = (ê₁, ê₂), the noise-free LOS 6-vector; the EKF's H is the analytic
-//!   Jacobian ([`measurement_jacobian`]). A hidden body's three channels (flagged hidden, or
+//!   Jacobian (`sensing::measurement_jacobian`). A hidden body's three channels (flagged hidden, or
 //!   with a non-finite measurement) are left out of the update; with both hidden the update is
 //!   skipped.
 //! - R = blkdiag(W₁² I₃, W₂² I₃) at the prior estimate's ranges (or a constant R, subset).
 //! - Q = σ² Γ Γᵀ, Γ = Σ_{k=0}^{3} A^k Δt^{k+1}/(k+1)! B with A the Jacobian at the start of the
-//!   interval ([`process_noise_matrix`]), or a constant Q.
+//!   interval (`disturbance::process_noise_matrix`), or a constant Q.
 //! - EKF: P⁻ = F P Fᵀ + Q; update in Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ.
 //! - UKF: Merwe's scaled sigma points (x, x + U_k, x − U_k with Uᵀ U = (n + λ) P, U the upper
 //!   Cholesky factor, or the clipped symmetric square root when Cholesky fails); filterpy 2.0's
@@ -24,11 +24,12 @@
 
 use nalgebra::{Cholesky, Matrix6, SMatrix, SVector, SymmetricEigen, Vector6};
 
+use crate::disturbance::{check_process_sigma, process_noise_matrix};
 use crate::dynamics::{augment_with_identity, magnus_stm, split_augmented, Cr3bp, Variational};
 use crate::error::{ensure, CoreError, Result};
 use crate::integration::{solve_dop853, Status, Tolerances};
-use crate::sensing::measurement_unchecked;
 use crate::sensing::noise::NoiseModel;
+use crate::sensing::{measurement_jacobian, measurement_unchecked};
 
 /// Number of Merwe sigma points for the 6-state (2n + 1).
 pub const N_SIGMA: usize = 13;
@@ -76,45 +77,6 @@ impl FilterRun {
             sqrt_fallbacks: 0,
         }
     }
-}
-
-/// The analytic Jacobian ∂h/∂x of the LOS measurement: ∂ê_k/∂r = (u_k u_kᵀ − I)/|r_k|.
-pub fn measurement_jacobian(sys: &Cr3bp, x: &Vector6<f64>) -> Matrix6<f64> {
-    let mu = sys.mu();
-    let mut h = Matrix6::zeros();
-    for (k, xp) in [-mu, 1.0 - mu].into_iter().enumerate() {
-        let r = nalgebra::Vector3::new(x[0] - xp, x[1], x[2]);
-        let n = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
-        let u = r / n;
-        for i in 0..3 {
-            for j in 0..3 {
-                let d = if i == j { 1.0 } else { 0.0 };
-                h[(3 * k + i, j)] = (u[i] * u[j] - d) / n;
-            }
-        }
-    }
-    h
-}
-
-/// Q = σ² Γ Γᵀ for a disturbance held over `dt` (the Python `process_noise_matrix`).
-pub fn process_noise_matrix(a: &Matrix6<f64>, dt: f64, sigma: f64) -> Matrix6<f64> {
-    let mut term = SMatrix::<f64, 6, 3>::zeros();
-    for i in 0..3 {
-        term[(3 + i, i)] = dt;
-    }
-    let mut g = term;
-    for k in 1..4 {
-        term = a * term * (dt / (k as f64 + 1.0));
-        g += term;
-    }
-    (g * g.transpose()) * (sigma * sigma)
-}
-
-/// Checks a per-component disturbance σ (of Q and of the PCRLB's Q).
-pub fn check_process_sigma(sigma: f64) -> Result<()> {
-    ensure(sigma.is_finite() && sigma >= 0.0, || {
-        format!("process sigma must be non-negative and finite, got {sigma}")
-    })
 }
 
 fn sym(p: &Matrix6<f64>) -> Matrix6<f64> {

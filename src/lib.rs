@@ -10,6 +10,7 @@
 // Link the system OpenBLAS that Clarabel's SDP support needs.
 extern crate openblas_src;
 
+pub mod disturbance;
 pub mod dynamics;
 pub mod error;
 pub mod expm;
@@ -18,11 +19,13 @@ pub mod integration;
 pub mod lmi;
 pub mod model;
 pub mod observer;
+pub mod ode;
 pub mod options;
 pub mod orbits;
 pub mod parallel;
 pub mod pcrlb;
 pub mod random;
+pub mod range_box;
 pub mod sensing;
 pub mod simulation;
 pub mod synthesis;

@@ -36,7 +36,7 @@
 //! The measurement information at a true state is that of the Gaussian bearing noise the
 //! simulation draws, y_b = ê_b + W_b(r_b) g (additive) or ê_b rotated by an isotropic tangent
 //! Gaussian (tangent), per visible body b: the bearing term H_bᵀ H_b / W_b² with H_b = ∂ê_b/∂x
-//! (`filters::measurement_jacobian`; the filters' R = W_b² I₃) and, because the noise level
+//! (`sensing::measurement_jacobian`; the filters' R = W_b² I₃) and, because the noise level
 //! depends on the range, the Fisher information of a Gaussian's covariance,
 //! ½ tr(Σ⁻¹ ∂_iΣ Σ⁻¹ ∂_jΣ) = 2 d (W_b′/W_b)² ∂_i r_b ∂_j r_b, with d = 3 noise dimensions
 //! (additive) or 2 (tangent). That second term (optional, on by default) is information in the
@@ -49,10 +49,11 @@ use nalgebra::{
 };
 use rayon::prelude::*;
 
+use crate::disturbance::check_process_sigma;
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
-use crate::filters::{check_process_sigma, measurement_jacobian};
 use crate::integration::{solve_dop853, OdeSystem, Status, Tolerances};
+use crate::sensing::measurement_jacobian;
 use crate::sensing::noise::{NoiseMode, NoiseModel};
 
 /// Dimension of the held-disturbance variational system: x (6), Φ (36), Γ/Δt (18).
@@ -521,7 +522,7 @@ pub fn linear_gaussian(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::filters::process_noise_matrix;
+    use crate::disturbance::process_noise_matrix;
     use crate::model::RangeBox;
     use crate::sensing::measurement_unchecked;
     use crate::sensing::noise::ARCSEC;

@@ -45,7 +45,7 @@ use nalgebra::{Vector3, Vector6};
 
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, Result};
-use crate::integration::OdeSystem;
+use crate::ode::OdeSystem;
 use crate::sensing::visibility::VisibilitySettings;
 
 /// Sun mass in Earth–Moon masses (module notes for the sources).

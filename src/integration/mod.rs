@@ -24,11 +24,7 @@ use crate::error::{ensure, CoreError, Result};
 pub use events::{Event, EventKind};
 pub use taylor::solve_taylor;
 
-/// A first-order ODE y' = f(t, y) of fixed dimension N.
-pub trait OdeSystem<const N: usize>: Sync {
-    /// The derivative f(t, y).
-    fn rhs(&self, t: f64, y: &SVector<f64, N>) -> SVector<f64, N>;
-}
+pub use crate::ode::OdeSystem;
 
 /// Step-control settings of the adaptive integrator.
 #[derive(Debug, Clone, Copy, PartialEq)]

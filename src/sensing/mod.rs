@@ -68,6 +68,24 @@ pub fn measurement(sys: &Cr3bp, x: &Vector6<f64>) -> Result<Vector6<f64>> {
     Ok(measurement_unchecked(sys, x))
 }
 
+/// The analytic Jacobian ∂h/∂x of the LOS measurement: ∂ê_k/∂r = (u_k u_kᵀ − I)/|r_k|.
+pub fn measurement_jacobian(sys: &Cr3bp, x: &Vector6<f64>) -> Matrix6<f64> {
+    let mu = sys.mu();
+    let mut h = Matrix6::zeros();
+    for (k, xp) in [-mu, 1.0 - mu].into_iter().enumerate() {
+        let r = nalgebra::Vector3::new(x[0] - xp, x[1], x[2]);
+        let n = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+        let u = r / n;
+        for i in 0..3 {
+            for j in 0..3 {
+                let d = if i == j { 1.0 } else { 0.0 };
+                h[(3 * k + i, j)] = (u[i] * u[j] - d) / n;
+            }
+        }
+    }
+    h
+}
+
 /// Checks that a range pair ρ = (r₁, r₂) is finite and positive.
 pub fn check_rho(r1: f64, r2: f64) -> Result<()> {
     ensure(r1.is_finite() && r1 > 0.0, || {

@@ -40,8 +40,8 @@ use nalgebra::{Vector3, Vector6};
 use rayon::prelude::*;
 
 use crate::error::{ensure, Result};
-pub use crate::model::RangeBox;
 use crate::random::Rng;
+pub use crate::range_box::RangeBox;
 
 /// One arcsecond in radians, π/648 000.
 pub const ARCSEC: f64 = std::f64::consts::PI / 648_000.0;
