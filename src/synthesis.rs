@@ -204,7 +204,9 @@ pub fn vertices(model: &LpvModel, bx: &RangeBox, polytope: Polytope) -> Result<V
     let (n1, n2, geo) = match polytope {
         Polytope::Box => (1, 1, false),
         Polytope::Segments { r1, r2 } => {
-            ensure(r1 >= 1 && r2 >= 1 && r1 * r2 <= 64, || {
+            // checked_mul: a product that overflows usize is as much "too many" as 65.
+            let fits = r1.checked_mul(r2).is_some_and(|n| n <= 64);
+            ensure(r1 >= 1 && r2 >= 1 && fits, || {
                 format!("segments must be at least 1 each and r1·r2 ≤ 64, got ({r1}, {r2})")
             })?;
             (r1, r2, true)
@@ -590,6 +592,22 @@ mod tests {
 
     fn paper_model() -> LpvModel {
         LpvModel::paper()
+    }
+
+    /// r1·r2 that overflows usize (it wrapped to 0, 2 or 1 before) is refused, not allocated.
+    #[test]
+    fn overflowing_segment_counts_are_errors() {
+        let m = paper_model();
+        for (r1, r2) in [
+            (1 << 32, 1 << 32),
+            (1 << 63, 2),
+            (usize::MAX, usize::MAX),
+            (8, 9),
+        ] {
+            let e = vertices(&m, &RangeBox::PAPER, Polytope::Segments { r1, r2 }).unwrap_err();
+            assert!(e.to_string().contains("segments"), "{e}");
+        }
+        assert!(vertices(&m, &RangeBox::PAPER, Polytope::Segments { r1: 8, r2: 8 }).is_ok());
     }
 
     #[test]

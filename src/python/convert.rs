@@ -4,9 +4,25 @@
 use nalgebra::{Matrix6, SMatrix, Vector6};
 use numpy::ndarray::{Array1, Array2, Array3, ArrayViewD};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
+use pyo3::exceptions::PyOverflowError;
 use pyo3::prelude::*;
 
 use super::errors::input_error;
+
+/// A count (a non-negative int) from Python. An int outside usize (negative, or beyond
+/// 2⁶⁴ − 1) is an InputError naming `what` and the value, not pyo3's OverflowError; a value
+/// that is not an int keeps its TypeError.
+pub fn count_arg(v: &Bound<'_, PyAny>, what: &str) -> PyResult<usize> {
+    v.extract::<usize>().map_err(|e| {
+        if e.is_instance_of::<PyOverflowError>(v.py()) {
+            input_error(format!(
+                "{what} must be non-negative integers below 2**64, got {v}"
+            ))
+        } else {
+            e
+        }
+    })
+}
 
 /// One 6-state from a (6,) array, checked for finiteness.
 pub fn state6(a: &ArrayViewD<'_, f64>, what: &str) -> PyResult<Vector6<f64>> {

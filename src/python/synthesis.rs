@@ -7,7 +7,7 @@ use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::mat_out;
+use super::convert::{count_arg, mat_out};
 use super::errors::input_error;
 use super::sensing::parse_model;
 use crate::lmi::SolveSettings;
@@ -106,7 +106,7 @@ fn options(
     gain_bound: Option<f64>,
     epsilon: f64,
     polytope: &str,
-    segments: (usize, usize),
+    segments: (Bound<'_, PyAny>, Bound<'_, PyAny>),
     scale: bool,
     decouple: bool,
     max_iter: u32,
@@ -115,8 +115,8 @@ fn options(
     let polytope = match polytope {
         "box" => Polytope::Box,
         "segments" => Polytope::Segments {
-            r1: segments.0,
-            r2: segments.1,
+            r1: count_arg(&segments.0, "segments")?,
+            r2: count_arg(&segments.1, "segments")?,
         },
         other => {
             return Err(input_error(format!(
@@ -173,7 +173,7 @@ pub fn synthesize_py<'py>(
     gain_bound: Option<f64>,
     epsilon: f64,
     polytope: &str,
-    segments: (usize, usize),
+    segments: (Bound<'_, PyAny>, Bound<'_, PyAny>),
     scale: bool,
     decouple: bool,
     max_iter: u32,
@@ -223,7 +223,7 @@ pub fn synthesis_problem_py<'py>(
     gain_bound: Option<f64>,
     epsilon: f64,
     polytope: &str,
-    segments: (usize, usize),
+    segments: (Bound<'py, PyAny>, Bound<'py, PyAny>),
     scale: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let m = model_from(mu, process_weight, noise_kind, &noise_params)?;

@@ -1,0 +1,79 @@
+"""Regressions of the fuzzing pass (issue 19): each case crashed, hung, returned nonsense or
+raised the wrong exception type before its fix.
+
+Cases that could abort the interpreter or allocate without bound run in a subprocess with a
+4 GiB address-space cap, so a regression fails the test instead of killing pytest."""
+
+import resource
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import cislunar_nav as cn
+from cislunar_nav import model, orbits, synthesis
+
+GOOD = np.array([1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0])
+MEMORY_CAP = 4 << 30
+
+
+def _cap_memory() -> None:
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP, MEMORY_CAP))
+
+
+def run_isolated(body: str) -> str:
+    """Runs `body` in a fresh interpreter (4 GiB cap, 60 s): it must print a line starting
+    "InputError:" (the caught error's message follows) and exit normally."""
+    code = "import cislunar_nav as cn\ntry:\n" + textwrap.indent(textwrap.dedent(body), "    ")
+    code += "\nexcept cn.InputError as e:\n    print('InputError:', e)\n"
+    p = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        preexec_fn=_cap_memory,
+    )
+    assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
+    assert p.stdout.startswith("InputError:"), (p.stdout, p.stderr[-2000:])
+    return p.stdout
+
+
+# -- 1. segment counts that overflow r1·r2 ---------------------------------------------------
+SEGMENT_CASES = [(2**32, 2**32), (2**63, 2), (2**64 - 1, 2**64 - 1)]
+
+
+@pytest.mark.parametrize("segments", SEGMENT_CASES)
+def test_overflowing_segments_are_input_errors(segments):
+    out = run_isolated(
+        f"""
+        from cislunar_nav import model, orbits, synthesis
+        synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I,
+                             polytope="segments", segments={segments!r})
+        """
+    )
+    assert "segments" in out and str(segments[0]) in out
+
+
+@pytest.mark.parametrize("segments", SEGMENT_CASES)
+def test_overflowing_segments_in_the_problem_binding(segments):
+    out = run_isolated(
+        f"""
+        from cislunar_nav import _core, model, orbits
+        _core._synthesis_problem(
+            *model.LpvModel.paper()._spec(), model._as_box(orbits.PAPER_TABLE_I), decay_rate=None,
+            disk_radius=None, gain_bound=None, epsilon=1e-7, polytope="segments",
+            segments={segments!r}, scale=True)
+        """
+    )
+    assert "segments" in out and str(segments[0]) in out
+
+
+@pytest.mark.parametrize("segments", [(-1, 2), (2, 2**64), (0, 3), (8, 9)])
+def test_segments_outside_usize_or_the_limit(segments):
+    # Outside usize it was pyo3's OverflowError; 0 and r1·r2 > 64 were already refused.
+    with pytest.raises(cn.InputError, match=r"segments .*got"):
+        synthesis.synthesize(
+            model.LpvModel.paper(), orbits.PAPER_TABLE_I, polytope="segments", segments=segments
+        )
