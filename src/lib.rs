@@ -15,6 +15,7 @@ pub mod error;
 pub mod expm;
 pub mod filters;
 pub mod integration;
+pub mod limits;
 pub mod lmi;
 pub mod model;
 pub mod observer;

@@ -77,3 +77,35 @@ def test_segments_outside_usize_or_the_limit(segments):
         synthesis.synthesize(
             model.LpvModel.paper(), orbits.PAPER_TABLE_I, polytope="segments", segments=segments
         )
+
+
+# -- 2. stored output of propagate beyond the 2 GiB cap ------------------------------------
+@pytest.mark.parametrize(
+    "kwargs, argument",
+    [
+        ("method='RK4', step=1.0001e-9", "step"),  # passed span/step <= 1e9: 56 GB, abort
+        ("method='RK4', step=1e-7, stm=True", "step"),  # 1e7 steps of the 42-state
+        ("max_step=1e-7, stm=True, t_span=(0, 10)", "max_step"),  # 9.5 GB over 68 s
+        ("max_step=1e-9, method='taylor'", "max_step"),
+        ("t_eval=np.linspace(0, 1, 10**7), stm=True", "t_eval"),  # 10⁷ STMs: 6.9 GB
+    ],
+)
+def test_propagate_refuses_outputs_beyond_the_cap(kwargs, argument):
+    if "t_span" not in kwargs:
+        kwargs += ", t_span=(0, 1)"
+    out = run_isolated(
+        f"""
+        import numpy as np
+        x0 = np.array({GOOD.tolist()!r})
+        cn.propagate(cn.Cr3bp(), x0, **dict({kwargs}))
+        """
+    )
+    # The message says how much it would take, the cap, and which argument to change.
+    assert "GB" in out and "2 GiB" in out and f"`{argument}`" in out, out
+
+
+def test_outputs_below_the_cap_are_untouched(system, x0):
+    # 10⁶ RK4 steps without STM: 112 MB, far below the cap.
+    sol = cn.propagate(system, x0, (0, 1e-3), method="RK4", step=1e-9)
+    assert sol.success and sol.t.size == 10**6 + 1
+

@@ -143,7 +143,12 @@ def propagate(
     Raises
     ------
     ValueError
-        Wrong shapes, non-finite or singular states, bad tolerances or times.
+        Wrong shapes, non-finite or singular states, bad tolerances or times; or an output
+        above the 2 GiB cap on stored output (``MAX_STORED_OUTPUT_BYTES`` in
+        ``src/limits.rs``), estimated before it is allocated: 112 bytes per stored time, 688
+        with ``stm=True``, times ``len(t_eval)``, or without `t_eval` times span / `step`
+        (RK4) or span / `max_step`, and counted as the adaptive methods go. The message says
+        which argument to change.
     """
     sys_ = _check_system(system)
     t0, tf = _t_span(t_span)

@@ -21,6 +21,7 @@ use rayon::prelude::*;
 
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
+use crate::limits::{ensure_output_fits, max_stored_items};
 pub use events::{Event, EventKind};
 pub use taylor::solve_taylor;
 
@@ -168,6 +169,60 @@ pub fn check_times(t0: f64, tf: f64, t_eval: Option<&[f64]>) -> Result<()> {
     Ok(())
 }
 
+/// Bytes one stored output step of an N-component integration takes until the caller has it:
+/// its time and state in the core, and as much again in the caller's copy (the NumPy arrays
+/// of the Python binding). 112 bytes for the state, 688 with the STM (N = 42).
+pub const fn stored_step_bytes(n: usize) -> usize {
+    2 * 8 * (1 + n)
+}
+
+/// Refuses up front an output above the cap of [`crate::limits`]: the times of `t_eval`, or,
+/// when every step is stored, the steps that a step of at most `step` (the argument `name`:
+/// RK4's `step`, the adaptive methods' `max_step`) needs across the span.
+pub fn check_output_size<const N: usize>(
+    t0: f64,
+    tf: f64,
+    t_eval: Option<&[f64]>,
+    step: f64,
+    name: &str,
+) -> Result<()> {
+    let bytes = stored_step_bytes(N);
+    match t_eval {
+        Some(te) => ensure_output_fits(
+            te.len() as f64,
+            bytes,
+            &format!("`t_eval` of {} times ({N} components each)", te.len()),
+            "pass fewer output times in `t_eval`",
+        ),
+        None => {
+            let span = (tf - t0).abs();
+            ensure_output_fits(
+                span / step + 1.0,
+                bytes,
+                &format!(
+                    "every step at `{name}` = {step:e} over a span of {span} \
+                     ({N} components each)"
+                ),
+                &format!("increase `{name}`, or pass `t_eval` to store only those times"),
+            )
+        }
+    }
+}
+
+/// While every step is stored (no `t_eval`): refuses the next one when it would pass the cap
+/// (an adaptive method's step count is known only as it goes).
+fn ensure_room<const N: usize>(stored: usize, t: f64) -> Result<()> {
+    if stored < max_stored_items(stored_step_bytes(N)) {
+        return Ok(());
+    }
+    ensure_output_fits(
+        (stored + 1) as f64,
+        stored_step_bytes(N),
+        &format!("every step so far ({N} components each, at t = {t})"),
+        "pass `t_eval` to store only those times, or increase `max_step`, `rtol` or `atol`",
+    )
+}
+
 fn all_finite<const N: usize>(y: &SVector<f64, N>) -> bool {
     y.iter().all(|v| v.is_finite())
 }
@@ -193,6 +248,7 @@ pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
     );
     tol.validate()?;
     check_times(t0, tf, t_eval)?;
+    check_output_size::<N>(t0, tf, t_eval, tol.max_step, "max_step")?;
     ensure(all_finite(&y0), || {
         "initial state must be finite".to_string()
     })?;
@@ -351,6 +407,7 @@ pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
         let t_end = stop_at.unwrap_or(t_new);
         match t_eval {
             None => {
+                ensure_room::<N>(sol.t.len(), t_end)?;
                 sol.t.push(t_end);
                 sol.y.push(match stop_at {
                     Some(ts) => dense.as_ref().map_or(y_new, |d| d.eval(ts)),
@@ -412,6 +469,7 @@ pub fn solve_rk4<S: OdeSystem<N>, const N: usize>(
     ensure(span / step <= 1e9, || {
         format!("RK4 step {step} is too small for a span of {span}")
     })?;
+    check_output_size::<N>(t0, tf, t_eval, step, "step")?;
     let mut nodes: Vec<f64> = match t_eval {
         None => vec![t0, tf],
         Some(te) => {
@@ -553,6 +611,23 @@ mod tests {
         for (t, y) in s.t.iter().zip(&s.y) {
             assert!((y[0] - (-t).exp()).abs() < 1e-12, "t = {t}");
         }
+    }
+
+    /// Storing every step stops at the cap: 42-state steps of 688 bytes, 3.1 million of them.
+    #[test]
+    fn stored_steps_stop_at_the_cap() {
+        let cap = max_stored_items(stored_step_bytes(42));
+        assert_eq!(cap, (2usize << 30) / 688);
+        assert!(ensure_room::<42>(cap - 1, 0.5).is_ok());
+        let e = ensure_room::<42>(cap, 0.5).unwrap_err().to_string();
+        assert!(e.contains("t = 0.5") && e.contains("`t_eval`"), "{e}");
+        // Up front: RK4's step and the adaptive methods' max_step over the span, or t_eval.
+        assert!(check_output_size::<6>(0.0, 1.0, None, 1e-7, "step").is_ok());
+        assert!(check_output_size::<42>(0.0, 1.0, None, 1e-7, "step").is_err());
+        assert!(check_output_size::<42>(0.0, 1.0, None, f64::INFINITY, "max_step").is_ok());
+        let te = vec![0.5; cap + 1];
+        assert!(check_output_size::<42>(0.0, 1.0, Some(&te), 1.0, "step").is_err());
+        assert!(check_output_size::<42>(0.0, 1.0, Some(&te[..cap]), 1.0, "step").is_ok());
     }
 
     #[test]

@@ -28,7 +28,7 @@
 
 use nalgebra::Vector6;
 
-use super::{check_times, Solution, Status, Tolerances};
+use super::{check_output_size, check_times, ensure_room, Solution, Status, Tolerances};
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, Result};
 
@@ -306,6 +306,7 @@ pub fn solve_taylor(
         "max_steps must be positive".to_string()
     })?;
     check_times(t0, tf, t_eval)?;
+    check_output_size::<6>(t0, tf, t_eval, tol.max_step, "max_step")?;
     ensure(x0.iter().all(|v| v.is_finite()), || {
         "initial state must be finite".to_string()
     })?;
@@ -366,6 +367,7 @@ pub fn solve_taylor(
         sol.n_steps += 1;
         match t_eval {
             None => {
+                ensure_room::<6>(sol.t.len(), t_new)?;
                 sol.t.push(t_new);
                 sol.y.push(x_new);
             }
