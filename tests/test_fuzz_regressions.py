@@ -109,3 +109,11 @@ def test_outputs_below_the_cap_are_untouched(system, x0):
     sol = cn.propagate(system, x0, (0, 1e-3), method="RK4", step=1e-9)
     assert sol.success and sol.t.size == 10**6 + 1
 
+
+# -- 3. generator helpers asked for more values than memory holds ----------------------------
+@pytest.mark.parametrize(
+    "call", ["_rng_u64(0, 0, 2**40)", "_rng_u64(0, 0, 2**62)", "_rng_normal(0, 0, 2**61)"]
+)
+def test_rng_helpers_refuse_huge_outputs(call):
+    out = run_isolated(f"from cislunar_nav import _core\n_core.{call}")
+    assert "`n`" in out and "GB" in out and "2 GiB" in out, out

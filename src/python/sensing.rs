@@ -16,6 +16,7 @@ use pyo3::types::PyDict;
 
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
+use crate::limits::ensure_output_fits;
 use crate::random::Rng;
 use crate::sensing::noise::{self, GaussMarkov, NoiseMode, NoiseModel, RangeBox};
 use crate::sensing::range::{self, RangeSettings};
@@ -355,18 +356,41 @@ pub fn visibility_py<'py>(
     Ok(out)
 }
 
+/// Refuses `n` values (8 bytes each, one array that NumPy then owns) above the stored-output
+/// cap of `crate::limits`.
+fn check_rng_n(n: usize) -> PyResult<()> {
+    Ok(ensure_output_fits(
+        n as f64,
+        8,
+        &format!("`n` = {n}"),
+        "ask for fewer values (a smaller `n`)",
+    )?)
+}
+
 /// The first `n` 64-bit outputs of stream (seed, stream) of the generator.
 #[pyfunction(name = "_rng_u64")]
-pub fn rng_u64_py(py: Python<'_>, seed: u64, stream: u64, n: usize) -> Bound<'_, PyArray1<u64>> {
+pub fn rng_u64_py(
+    py: Python<'_>,
+    seed: u64,
+    stream: u64,
+    n: usize,
+) -> PyResult<Bound<'_, PyArray1<u64>>> {
+    check_rng_n(n)?;
     let mut rng = Rng::stream(seed, stream);
-    Array1::from_iter((0..n).map(|_| rng.next_u64())).into_pyarray(py)
+    Ok(Array1::from_iter((0..n).map(|_| rng.next_u64())).into_pyarray(py))
 }
 
 /// The first `n` standard normals of stream (seed, stream).
 #[pyfunction(name = "_rng_normal")]
-pub fn rng_normal_py(py: Python<'_>, seed: u64, stream: u64, n: usize) -> Bound<'_, PyArray1<f64>> {
+pub fn rng_normal_py(
+    py: Python<'_>,
+    seed: u64,
+    stream: u64,
+    n: usize,
+) -> PyResult<Bound<'_, PyArray1<f64>>> {
+    check_rng_n(n)?;
     let mut rng = Rng::stream(seed, stream);
-    Array1::from_iter((0..n).map(|_| rng.normal())).into_pyarray(py)
+    Ok(Array1::from_iter((0..n).map(|_| rng.normal())).into_pyarray(py))
 }
 
 /// The physical constants and defaults of the sensing core.
