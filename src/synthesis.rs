@@ -508,6 +508,24 @@ fn add_block(
     Ok((p, y))
 }
 
+/// The solver's word is not the certificate: every LMI is evaluated again at the solution
+/// (its largest eigenvalue, `LmiProblem::margins` without the margin ε) and must be strictly
+/// negative definite, or the design is refused. A loose tolerance (or a solver stopping at its
+/// starting point) otherwise returns "Solved" with a gain that is not even stable.
+fn recheck(pb: &LmiProblem, sol: &crate::lmi::LmiSolution) -> Result<()> {
+    for (lmi, m) in pb.lmis().iter().zip(pb.margins(&sol.x)) {
+        let eig = m - lmi.margin;
+        if !(eig < 0.0) {
+            return Err(CoreError::Synthesis(format!(
+                "the solution fails its own LMI re-check: {} has largest eigenvalue {eig:e} \
+                 (must be < 0) although Clarabel reported {} after {} iterations",
+                lmi.name, sol.status, sol.iterations
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Solves the LMIs of the module notes and returns the design.
 pub fn synthesize(
     model: &LpvModel,
@@ -553,6 +571,7 @@ pub fn synthesize(
             sol.status, sol.iterations
         )));
     }
+    recheck(&pb, &sol)?;
     // Assemble P̄ and L̄ = P̄⁻¹Ȳ block by block, so that a decoupled design has exact zeros
     // off its blocks (the observer then uses the split exponential).
     let mut p_bar = DMatrix::<f64>::zeros(6, 6);
@@ -608,6 +627,26 @@ mod tests {
             assert!(e.to_string().contains("segments"), "{e}");
         }
         assert!(vertices(&m, &RangeBox::PAPER, Polytope::Segments { r1: 8, r2: 8 }).is_ok());
+    }
+
+    /// A point that is no solution (all variables zero: P = 0, γ = 0) fails the re-check
+    /// whatever the solver's status says.
+    #[test]
+    fn recheck_refuses_a_non_solution() {
+        let m = paper_model();
+        let opts = SynthesisOptions::default();
+        let sp = ScaledProblem::new(&m, &RangeBox::PAPER, &opts).unwrap();
+        let mut pb = LmiProblem::new();
+        let gamma = pb.scalar();
+        add_block(&mut pb, &sp, FULL_BLOCK, gamma, "").unwrap();
+        let sol = pb.solve(&opts.settings).unwrap();
+        assert!(recheck(&pb, &sol).is_ok());
+        let bad = crate::lmi::LmiSolution {
+            x: vec![0.0; pb.n_scalars()],
+            ..sol
+        };
+        let e = recheck(&pb, &bad).unwrap_err().to_string();
+        assert!(e.contains("re-check") && e.contains("Solved"), "{e}");
     }
 
     #[test]

@@ -117,3 +117,16 @@ def test_outputs_below_the_cap_are_untouched(system, x0):
 def test_rng_helpers_refuse_huge_outputs(call):
     out = run_isolated(f"from cislunar_nav import _core\n_core.{call}")
     assert "`n`" in out and "GB" in out and "2 GiB" in out, out
+
+
+# -- 4. a loose solver tolerance returned an unstable gain as "Solved" -----------------------
+@pytest.mark.parametrize("tol", [1e3, 1.0, 2e-3])
+def test_loose_solver_tolerance_is_refused(tol):
+    # tol = 1e3 gave "Solved" after 0 iterations, γ = 1.7e-11 and poles at Re ≈ +50.
+    with pytest.raises(cn.InputError, match=rf"tol must .*got {tol!r}"):
+        synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, tol=tol)
+
+
+def test_the_loosest_allowed_tolerance_still_certifies():
+    d = synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, tol=1e-3)
+    assert (d.verify()["max_eig"] < 0).all()

@@ -240,6 +240,14 @@ def synthesize(
         Solve the in-plane and out-of-plane parts as two LMI blocks sharing γ. Exact: the
         model's axis structure makes the block-diagonal problem equivalent to the full one
         (``src/synthesis.rs``, AXIS_BLOCKS); False solves the full 6-state LMIs.
+    max_iter : int
+        Clarabel's iteration limit.
+    tol : float
+        Clarabel's gap and feasibility tolerance, in (0, 1e-3]: looser ones certify nothing
+        (at 1e3 the solver stopped at its starting point with an unstable gain).
+
+    Every LMI is evaluated again at the solution; a design that fails that re-check is never
+    returned (SynthesisError).
 
     Returns
     -------
@@ -248,7 +256,8 @@ def synthesize(
     Raises
     ------
     SynthesisError
-        Infeasible or failed solve (the message has Clarabel's status).
+        Infeasible or failed solve (the message has Clarabel's status), or a solution that
+        fails its own LMI re-check.
     ValueError
         A bad box, weight or option.
     """

@@ -99,6 +99,9 @@ pub fn lpv_matrices_py<'py>(
     Ok(d)
 }
 
+/// Loosest solver tolerance a synthesis accepts (see `options`).
+const MAX_SOLVER_TOL: f64 = 1e-3;
+
 #[allow(clippy::too_many_arguments)]
 fn options(
     decay_rate: Option<f64>,
@@ -124,9 +127,14 @@ fn options(
             )))
         }
     };
-    if !(tol.is_finite() && tol > 0.0) {
+    // Clarabel stops when its relative gap and feasibility residuals are below `tol`. The
+    // LMIs are posed in balanced units (O(1) entries, margin ε = 1e-7), so residuals of 1e-3
+    // still leave the paper's design certified (worst LMI eigenvalue −1e-5, γ within 0.1 %
+    // of the 1e-9 optimum); at tol ≥ 1 the starting point passes the test and "Solved" after
+    // 0 iterations returned an unstable gain. Above 1e-3 nothing is gained but risk.
+    if !(tol.is_finite() && tol > 0.0 && tol <= MAX_SOLVER_TOL) {
         return Err(input_error(format!(
-            "tol must be positive and finite, got {tol}"
+            "tol must be positive and at most {MAX_SOLVER_TOL:e}, got {tol:?}"
         )));
     }
     if max_iter == 0 {
