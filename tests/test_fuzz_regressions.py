@@ -4,6 +4,7 @@ raised the wrong exception type before its fix.
 Cases that could abort the interpreter or allocate without bound run in a subprocess with a
 4 GiB address-space cap, so a regression fails the test instead of killing pytest."""
 
+import re
 import resource
 import subprocess
 import sys
@@ -130,3 +131,51 @@ def test_loose_solver_tolerance_is_refused(tol):
 def test_the_loosest_allowed_tolerance_still_certifies():
     d = synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, tol=1e-3)
     assert (d.verify()["max_eig"] < 0).all()
+
+
+# -- 5. strict types for Scenario fields -----------------------------------------------------
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("clamp_to_box", "no"),  # truthy: meant clamping on
+        ("clamp_to_box", "false"),
+        ("clamp_to_box", 0),
+        ("eta_min_arcsec", "1"),
+        ("seed", True),
+        ("seed", 1.0),
+        ("seed", 2**64),
+        ("rtol", True),
+        ("mu", "0.01215"),
+        ("sun_exclusion_deg", False),
+        ("x0", 5),
+        ("x0", "abcdef"),
+        ("x0", (1.0, 0.0, 0.0, 0.0, "1", 0.0)),
+        ("outages", [1, 2]),
+        ("outages", [[0.1, True]]),
+        ("name", 3),
+        ("noise_mode", None),
+    ],
+)
+def test_scenario_field_types_are_strict(field, value):
+    from cislunar_nav.simulation import Scenario
+
+    with pytest.raises(cn.InputError, match=rf"'{field}'.*got {re.escape(repr(value))}"):
+        Scenario(**{field: value})
+
+
+def test_scenario_toml_string_boolean_is_refused(tmp_path):
+    from cislunar_nav.simulation import Scenario
+
+    p = tmp_path / "s.toml"
+    p.write_text('[scenario]\nclamp_to_box = "false"\n', encoding="utf-8")
+    with pytest.raises(cn.InputError, match="clamp_to_box"):
+        Scenario.load(p)
+
+
+def test_scenario_accepts_numpy_scalars_unchanged():
+    from cislunar_nav.simulation import Scenario
+
+    s = Scenario(clamp_to_box=np.bool_(False), seed=np.int64(3), rtol=np.float64(1e-11), mu=1)
+    assert s.clamp_to_box is False and s.seed == 3 and type(s.seed) is int
+    assert s == Scenario(clamp_to_box=False, seed=3, rtol=1e-11, mu=1)
+

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._core import Cr3bp
+from ._core import Cr3bp, InputError
 from .sensing import ARCSEC, EARTH_RADIUS_KM, MOON_RADIUS_KM, SUN_RATE, RangeLinearNoise
 from .units import Units
 
@@ -59,6 +60,38 @@ PAPER_X0 = (1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0)
 # x̃(0) of the paper's Simulation Setup (x̂(0) = x(0) − x̃(0)).
 PAPER_X0_ERROR = (0.26e-4, -0.13e-4, 0.13e-4, 0.68e-4, -0.29e-4, 0.29e-4)
 PAPER_BOX = (0.9495, 1.1112, 0.0111, 0.2010)
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _reals(v: Any, n: int | None = None) -> bool:
+    """A sequence (not a string) of real numbers, of length n when given."""
+    if isinstance(v, (str, bytes)) or not hasattr(v, "__iter__"):
+        return False
+    items = list(v)
+    return all(_is_real(x) for x in items) and (n is None or len(items) == n)
+
+
+#: What each field's annotation admits: (admitted?, what it must be) for a value.
+_FIELD_TYPES: dict[str, Any] = {
+    "str": lambda v: (isinstance(v, str), "a string"),
+    "bool": lambda v: (isinstance(v, (bool, np.bool_)), "a boolean (true or false)"),
+    "int": lambda v: (
+        isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_)),
+        "an integer",
+    ),
+    "float": lambda v: (_is_real(v), "a real number"),
+    "float | None": lambda v: (v is None or _is_real(v), "a real number or absent"),
+    "tuple[float, ...]": lambda v: (_reals(v), "a sequence of real numbers"),
+    "tuple[tuple[float, float], ...]": lambda v: (
+        not isinstance(v, (str, bytes))
+        and hasattr(v, "__iter__")
+        and all(_reals(w, 2) for w in v),
+        "a sequence of (start, end) pairs of real numbers",
+    ),
+}
 
 
 @dataclass(frozen=True)
@@ -157,6 +190,8 @@ class Scenario:
     atol: float = 1e-12
 
     def __post_init__(self) -> None:
+        self._check_types()
+
         def positive(name: str) -> None:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -205,10 +240,28 @@ class Scenario:
                     )
             object.__setattr__(self, name, outs)
         self._check_truth_fields()
-        if not (isinstance(self.seed, int) and self.seed >= 0):
-            raise ValueError(f"scenario field 'seed' must be a non-negative int, got {self.seed!r}")
+        if not 0 <= self.seed < 2**64:
+            raise InputError(
+                f"scenario field 'seed' must be an integer in [0, 2**64), got {self.seed!r}"
+            )
         # Noise parameters are checked by the noise model itself.
         self.noise_model  # noqa: B018
+
+    def _check_types(self) -> None:
+        """Every field has the type its annotation declares, before any value is read: a
+        TOML ``clamp_to_box = "false"`` is a string (truthy), not False. Booleans are bool
+        (NumPy's too), numbers real and never bool, integers integral; NumPy scalars of
+        bool and int fields become Python ones."""
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            kind = _FIELD_TYPES[str(f.type)]
+            ok, what = kind(v)
+            if not ok:
+                raise InputError(f"scenario field {f.name!r} must be {what}, got {v!r}")
+            if isinstance(v, np.bool_):
+                object.__setattr__(self, f.name, bool(v))
+            elif isinstance(v, np.integer):
+                object.__setattr__(self, f.name, int(v))
 
     def _check_truth_fields(self) -> None:
         def choice(name: str, options: tuple[str, ...]) -> None:
