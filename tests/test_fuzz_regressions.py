@@ -179,3 +179,46 @@ def test_scenario_accepts_numpy_scalars_unchanged():
     assert s.clamp_to_box is False and s.seed == 3 and type(s.seed) is int
     assert s == Scenario(clamp_to_box=False, seed=3, rtol=1e-11, mu=1)
 
+
+# -- 6. InputError instead of ZeroDivisionError, AttributeError, IndexError -----------------
+@pytest.mark.parametrize("length, gm", [(1e-300, 1e300), (1e300, 1e-300), (1e200, 1.0)])
+def test_units_whose_scales_are_not_representable(length, gm):
+    # (1e-300, 1e300): L³ underflows to 0 and the velocity divided by zero; L³ overflows.
+    with pytest.raises(cn.InputError, match=r"length_km.*gm_km3_s2"):
+        cn.Units(length, gm)
+
+
+@pytest.mark.parametrize("kwargs", [{"dt_minutes": 0}, {"dt_minutes": -1.0}, {"n_periods": 0}])
+def test_paper_nrho_visibility_bad_sampling(kwargs):
+    from cislunar_nav import sensing
+
+    (name, value), = kwargs.items()
+    with pytest.raises(cn.InputError, match=rf"{name}.*got {value!r}"):
+        sensing.paper_nrho_visibility(**kwargs)
+
+
+def test_a_design_that_is_none_is_named():
+    from cislunar_nav import trade
+    from cislunar_nav.simulation import Scenario
+
+    sc = Scenario(duration=0.01)
+    with pytest.raises(cn.InputError, match=r"designs\['d'\].*got None"):
+        trade.monte_carlo(sc, ["hinf:d"], 1, designs={"d": None})
+
+
+@pytest.fixture(scope="module")
+def observer():
+    from cislunar_nav import filters
+
+    design = synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, max_speed=1e5)
+    return filters.HinfObserver(design)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name", [({"rho": (1,)}, "rho"), ({"visible": (True,)}, "visible")]
+)
+def test_observer_step_needs_pairs(observer, kwargs, name):
+    y = np.zeros(6)
+    y[0] = y[3] = 1.0
+    with pytest.raises(cn.InputError, match=rf"{name} must be a pair.*got"):
+        observer.step(GOOD, y, 1e-4, **kwargs)

@@ -20,7 +20,7 @@ from filterpy.kalman import (  # type: ignore[import-untyped]
 from numpy.typing import ArrayLike
 
 from . import _core
-from ._core import Cr3bp
+from ._core import Cr3bp, InputError
 from .integration import propagate, propagate_batch
 from .sensing import measurement, ranges
 from .simulation import Truth
@@ -55,6 +55,17 @@ class Estimate:
     x: np.ndarray
     P: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
+
+
+def _pair(v: Any, name: str, what: str) -> tuple[Any, Any]:
+    """`v` as a pair, or an InputError naming the argument (indexing gave IndexError)."""
+    try:
+        items = tuple(v)
+    except TypeError:
+        items = ()
+    if len(items) != 2:
+        raise InputError(f"{name} must be a pair {what}, got {v!r}")
+    return items[0], items[1]
 
 
 class HinfObserver:
@@ -128,6 +139,9 @@ class HinfObserver:
         y = np.ascontiguousarray(y_m, dtype=float)
         if y.shape != (6,):
             raise ValueError(f"y_m must have shape (6,), got {y.shape}")
+        visible = _pair(visible, "visible", "(earth, moon) flags")
+        if rho is not None:
+            rho = _pair(rho, "rho", "(r1, r2)")
         out = _core._observer_step(
             self.mu,
             self.L,

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import enum
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -863,6 +864,9 @@ def paper_nrho_visibility(
     """
     from .integration import propagate
 
+    for name, v in (("n_periods", n_periods), ("dt_minutes", dt_minutes)):
+        if not (isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be positive and finite, got {v!r}")
     u = Units()
     dt = float(dt_minutes) * 60.0 / u.time_s
     tf = float(n_periods) * PAPER_NRHO_PERIOD

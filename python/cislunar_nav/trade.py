@@ -49,10 +49,11 @@ import pandas as pd
 from tqdm import tqdm
 
 from . import _core
-from ._core import Cr3bp
+from ._core import Cr3bp, InputError
 from .analysis import AXES, nees_bounds
 from .filters import HinfObserver, default_P0
 from .simulation import Scenario, _truth_args
+from .synthesis import ObserverDesign
 
 __all__ = [
     "DERIVED_KEYS",
@@ -88,9 +89,14 @@ class _ObserverSpec(NamedTuple):
     one_body: str
 
     @classmethod
-    def of(cls, d: Any) -> _ObserverSpec:
+    def of(cls, d: Any, key: str) -> _ObserverSpec:
+        """The spec of ``designs[key]`` (an ObserverDesign, a HinfObserver or a spec)."""
         if isinstance(d, _ObserverSpec):
             return d
+        if not isinstance(d, (ObserverDesign, HinfObserver)):
+            raise InputError(
+                f"designs[{key!r}] must be an ObserverDesign or a HinfObserver, got {d!r}"
+            )
         obs = d if isinstance(d, HinfObserver) else HinfObserver(d)
         return cls(
             obs.mu, obs.L, obs.range_threshold, obs.clamp_box, obs.discretization, obs.one_body
@@ -102,7 +108,7 @@ def _observer_args(name: str, designs: Mapping[str, Any] | None) -> tuple[Any, .
     if designs is None or key not in designs:
         known = sorted(designs) if designs else []
         raise ValueError(f"filters: {name!r} names no design in `designs` (known: {known})")
-    return tuple(_ObserverSpec.of(designs[key]))
+    return tuple(_ObserverSpec.of(designs[key], key))
 
 
 def _filter_kinds(
@@ -513,7 +519,7 @@ def _resolve_designs(
         d = designs[key]
         if callable(d) and not isinstance(d, HinfObserver):
             d = d(sc)
-        out[key] = _ObserverSpec.of(d)
+        out[key] = _ObserverSpec.of(d, key)
     return out
 
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._core import InputError
+
 SECONDS_PER_DAY = 86_400.0
 
 
@@ -46,10 +48,19 @@ class Units:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be positive and finite, got {v!r}")
-        t = math.sqrt(self.length_km**3 / self.gm_km3_s2)
-        object.__setattr__(self, "time_s", t)
-        object.__setattr__(self, "velocity_km_s", self.length_km / t)
-        object.__setattr__(self, "acceleration_m_s2", 1e3 * self.length_km / t**2)
+        try:
+            t = math.sqrt(self.length_km**3 / self.gm_km3_s2)
+            scales = (t, self.length_km / t, 1e3 * self.length_km / t**2)
+        except (OverflowError, ZeroDivisionError):
+            scales = (math.nan,) * 3
+        if not all(math.isfinite(v) and v > 0 for v in scales):
+            # L³ or the time scale under- or overflows double precision (e.g. 1e-300, 1e300).
+            raise InputError(
+                f"length_km = {self.length_km!r} and gm_km3_s2 = {self.gm_km3_s2!r} give time, "
+                f"velocity and acceleration scales {scales} that are not positive finite doubles"
+            )
+        for name, v in zip(("time_s", "velocity_km_s", "acceleration_m_s2"), scales):
+            object.__setattr__(self, name, v)
 
     @classmethod
     def earth_moon(cls) -> Units:
