@@ -59,7 +59,7 @@ class Units:
                 f"length_km = {self.length_km!r} and gm_km3_s2 = {self.gm_km3_s2!r} give time, "
                 f"velocity and acceleration scales {scales} that are not positive finite doubles"
             )
-        for name, v in zip(("time_s", "velocity_km_s", "acceleration_m_s2"), scales):
+        for name, v in zip(("time_s", "velocity_km_s", "acceleration_m_s2"), scales, strict=True):
             object.__setattr__(self, name, v)
 
     @classmethod
