@@ -192,7 +192,7 @@ def test_units_whose_scales_are_not_representable(length, gm):
 def test_paper_nrho_visibility_bad_sampling(kwargs):
     from cislunar_nav import sensing
 
-    (name, value), = kwargs.items()
+    ((name, value),) = kwargs.items()
     with pytest.raises(cn.InputError, match=rf"{name}.*got {value!r}"):
         sensing.paper_nrho_visibility(**kwargs)
 
@@ -222,3 +222,126 @@ def test_observer_step_needs_pairs(observer, kwargs, name):
     y[0] = y[3] = 1.0
     with pytest.raises(cn.InputError, match=rf"{name} must be a pair.*got"):
         observer.step(GOOD, y, 1e-4, **kwargs)
+
+
+# -- 7. the command line: "error: ..." and exit 2, outputs checked first, all or nothing ----
+def _cli(argv, capsys):
+    from cislunar_nav import cli
+
+    code = cli.main(argv)
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "toml, field",
+    [
+        ("x0 = 5", "x0"),  # TypeError traceback
+        ("outages = [1, 2]", "outages"),  # TypeError traceback
+        ("eta_min_arcsec = 0.0\neta_max_arcsec = 0.0", "status"),  # uncaught SynthesisError
+    ],
+)
+def test_cli_bad_scenario_is_an_error_line(tmp_path, capsys, toml, field):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(f"[scenario]\nduration = 0.01\n{toml}\n", encoding="utf-8")
+    code, err = _cli(
+        ["reproduce", "--config", str(cfg), "--out", str(tmp_path / "o"), "--quiet"], capsys
+    )
+    assert code == 2 and err.startswith("error: ") and field in err, err
+    assert "Traceback" not in err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", ["reproduce", "stress"])
+def test_cli_seed_beyond_u64(tmp_path, capsys, command):
+    # OverflowError traceback at the Rust boundary.
+    argv = [command, "--seed", "99999999999999999999999", "--out", str(tmp_path / "o")]
+    code, err = _cli([*argv, "--duration", "0.01", "--quiet"], capsys)
+    assert code == 2 and err.startswith("error: ") and "seed" in err, err
+
+
+def test_cli_sweep_seed_beyond_u64(tmp_path, capsys):
+    cfg = tmp_path / "w.toml"
+    cfg.write_text(
+        '[scenario]\nduration = 0.01\n[sweep]\nfilters = ["ekf"]\nn_runs = 1\n'
+        "[sweep.grid]\neta_max_arcsec = [500.0]\n",
+        encoding="utf-8",
+    )
+    code, err = _cli(
+        ["sweep", str(cfg), "--seed", str(2**64), "--out", str(tmp_path / "x.parquet")], capsys
+    )
+    assert code == 2 and err.startswith("error: ") and "seed" in err, err
+
+
+def _never(*args, **kwargs):
+    raise AssertionError("computed although the output path is unusable")
+
+
+def test_cli_refuses_an_empty_out(tmp_path, capsys, monkeypatch):
+    # `reproduce --out ""` exited 0 and wrote errors.png etc. into the current directory.
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(synthesis, "synthesize", _never)
+    code, err = _cli(["reproduce", "--out", "", "--duration", "0.01", "--quiet"], capsys)
+    assert code == 2 and err.startswith("error: ") and "out" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_checks_output_paths_before_computing(tmp_path, capsys, monkeypatch):
+    from cislunar_nav import _core, robustness
+
+    monkeypatch.setattr(synthesis, "synthesize", _never)
+    monkeypatch.setattr(robustness, "stress_suite", _never)
+    monkeypatch.setattr(_core, "_monte_carlo", _never)
+    cfg = tmp_path / "w.toml"
+    cfg.write_text(
+        '[sweep]\nfilters = ["ekf"]\nn_runs = 1\n[sweep.grid]\neta_max_arcsec = [500.0]\n',
+        encoding="utf-8",
+    )
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x", encoding="utf-8")
+    cases = [
+        ["sweep", str(cfg), "--out", "/proc/nope/x.parquet"],
+        ["sweep", str(cfg), "--out", str(tmp_path)],  # a directory, not a file
+        ["sweep", str(cfg), "--out", ""],
+        ["stress", "--runs", "1", "--out", str(a_file / "sub")],
+        ["stress", "--runs", "1", "--out", ""],
+        ["reproduce", "--out", str(a_file)],
+    ]
+    for argv in cases:
+        code, err = _cli([*argv, "--quiet"], capsys)
+        assert code == 2 and err.startswith("error: ") and "out" in err, (argv, err)
+
+
+def test_reproduce_writes_all_or_nothing(tmp_path, monkeypatch):
+    from cislunar_nav import reproduce
+    from cislunar_nav.simulation import Scenario
+
+    res = reproduce.reproduce(Scenario(duration=0.01), filters_to_run=("H∞ paper",), progress=False)
+    out = tmp_path / "out"
+
+    def fail(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(Scenario, "save", fail)  # the last of the three files
+    with pytest.raises(OSError, match="disk full"):
+        reproduce.write_outputs(res, out)
+    assert list(out.iterdir()) == []  # no figure, no metrics, no temporary left behind
+    monkeypatch.undo()
+    paths = reproduce.write_outputs(res, out)
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in paths.values())
+
+
+def test_stress_writes_all_or_nothing(tmp_path, monkeypatch):
+    from cislunar_nav import robustness
+
+    result = robustness.stress_suite(["nominal"], 1, duration=0.01)
+    out = tmp_path / "out"
+
+    def fail(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(robustness, "plot_stress", fail)  # the figure comes last
+    with pytest.raises(OSError, match="disk full"):
+        robustness.write_stress(result, out)
+    assert list(out.iterdir()) == []
+    monkeypatch.undo()
+    paths = robustness.write_stress(result, out)
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in paths.values())

@@ -21,9 +21,23 @@ import numpy as np
 import pandas as pd
 
 from . import events
-from ._core import Cr3bp
+from ._core import ConvergenceError, Cr3bp, IntegrationError, SolverError, SynthesisError
+from ._outputs import output_dir
 from .integration import propagate
 from .units import Units
+
+#: What `main` reports as "error: ..." with exit code 2 instead of a traceback: bad input
+#: (InputError is a ValueError), files, an int too large for the core (OverflowError), and
+#: the package's numerical failures. A SweepError is the sweep command's own (exit 1).
+PACKAGE_ERRORS = (
+    ValueError,
+    OSError,
+    OverflowError,
+    ConvergenceError,
+    IntegrationError,
+    SolverError,
+    SynthesisError,
+)
 
 # The paper's initial state (Simulation Setup): an L2 southern NRHO at a y = 0 crossing.
 PAPER_X0 = np.array([1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0])
@@ -228,6 +242,7 @@ def _stress_cmd(args: argparse.Namespace) -> int:
     cases = None if args.cases is None else [c.strip() for c in args.cases.split(",") if c.strip()]
     if args.runs < 1:
         raise ValueError(f"--runs must be at least 1, got {args.runs}")
+    output_dir(args.out)  # before the suite runs, not after it
     start = time.perf_counter()
     result = stress_suite(
         cases,
@@ -309,7 +324,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--periods must be at least 1")
     try:
         return int(args.func(args))
-    except (ValueError, OSError) as e:
+    except PACKAGE_ERRORS as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

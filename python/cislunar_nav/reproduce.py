@@ -19,6 +19,7 @@ import pandas as pd
 
 from . import analysis, filters, model, sensing, synthesis
 from ._core import Cr3bp
+from ._outputs import output_dir, write_all
 from .simulation import Scenario, Truth, simulate
 
 __all__ = ["ReproduceResult", "empirical_l2_ratio", "plot_errors", "reproduce"]
@@ -120,6 +121,8 @@ def reproduce(
     """
     from tqdm.auto import tqdm
 
+    if out is not None:
+        output_dir(out)  # before minutes of computing
     sc = scenario or Scenario.paper()
     if seed is not None:
         sc = sc.replace(seed=int(seed))
@@ -187,17 +190,20 @@ def reproduce(
 
 
 def write_outputs(result: ReproduceResult, out: str | Path) -> dict[str, Path]:
-    """errors.png, metrics.csv and scenario.toml in `out`."""
-    d = Path(out)
-    d.mkdir(parents=True, exist_ok=True)
+    """errors.png, metrics.csv and scenario.toml in `out`, all or none of them."""
+    d = output_dir(out)
     paths = {
         "figure": d / "errors.png",
         "metrics": d / "metrics.csv",
         "scenario": d / "scenario.toml",
     }
-    plot_errors(result).savefig(paths["figure"], dpi=120)
-    result.metrics.to_csv(paths["metrics"])
-    result.scenario.save(paths["scenario"])
+    write_all(
+        {
+            paths["figure"]: lambda p: plot_errors(result).savefig(p, dpi=120),
+            paths["metrics"]: result.metrics.to_csv,
+            paths["scenario"]: result.scenario.save,
+        }
+    )
     return paths
 
 

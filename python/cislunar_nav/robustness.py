@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ._outputs import output_dir, write_all
 from .analysis import pcrlb
 from .model import LpvModel
 from .simulation import Scenario
@@ -259,18 +260,24 @@ def plot_stress(result: StressResult):  # type: ignore[no-untyped-def]
 def write_stress(result: StressResult, out: str | Path) -> dict[str, Path]:
     """Write the table (CSV and Markdown), the per-run rows (CSV) and the figure (PNG) to
     directory `out`; returns the paths."""
-    d = Path(out)
-    d.mkdir(parents=True, exist_ok=True)
+    d = output_dir(out)
     paths = {
         "table": d / "stress.csv",
         "markdown": d / "stress.md",
         "runs": d / "stress_runs.csv",
         "figure": d / "stress.png",
     }
-    result.table.to_csv(paths["table"], index=False)
-    result.runs.to_csv(paths["runs"], index=False)
-    paths["markdown"].write_text(_markdown(result.table) + "\n", encoding="utf-8")
-    plot_stress(result).savefig(paths["figure"], dpi=120)
+    # All or none: the four files are renamed into place only when every one was written.
+    write_all(
+        {
+            paths["table"]: lambda p: result.table.to_csv(p, index=False),
+            paths["runs"]: lambda p: result.runs.to_csv(p, index=False),
+            paths["markdown"]: lambda p: p.write_text(
+                _markdown(result.table) + "\n", encoding="utf-8"
+            ),
+            paths["figure"]: lambda p: plot_stress(result).savefig(p, dpi=120),
+        }
+    )
     return paths
 
 

@@ -86,9 +86,7 @@ _FIELD_TYPES: dict[str, Any] = {
     "float | None": lambda v: (v is None or _is_real(v), "a real number or absent"),
     "tuple[float, ...]": lambda v: (_reals(v), "a sequence of real numbers"),
     "tuple[tuple[float, float], ...]": lambda v: (
-        not isinstance(v, (str, bytes))
-        and hasattr(v, "__iter__")
-        and all(_reals(w, 2) for w in v),
+        not isinstance(v, (str, bytes)) and hasattr(v, "__iter__") and all(_reals(w, 2) for w in v),
         "a sequence of (start, end) pairs of real numbers",
     ),
 }
@@ -343,11 +341,8 @@ class Scenario:
         unknown = set(data) - known
         if unknown:
             raise ValueError(f"unknown scenario field(s): {sorted(unknown)}")
-        kw = dict(data)
-        for name in ("outages", "earth_outages"):
-            if name in kw:
-                kw[name] = tuple(tuple(w) for w in kw[name])
-        return cls(**kw)
+        # The fields' types are checked (and the windows made tuples) by the constructor.
+        return cls(**data)
 
     @classmethod
     def load(cls, path: str | Path) -> Scenario:

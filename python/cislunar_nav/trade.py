@@ -50,6 +50,7 @@ from tqdm import tqdm
 
 from . import _core
 from ._core import Cr3bp, InputError
+from ._outputs import output_file
 from .analysis import AXES, nees_bounds
 from .filters import HinfObserver, default_P0
 from .simulation import Scenario, _truth_args
@@ -680,14 +681,18 @@ def sweep(
         raise ValueError(
             f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
         )
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64
+    ):
+        raise InputError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     if initial_error not in ("fixed", "drawn"):
         raise ValueError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
     if n_threads is not None and (
         isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
     ):
         raise ValueError(f"n_threads must be a positive integer or None, got {n_threads!r}")
+    if out is not None:
+        output_file(out)  # before the study, not after it
     points = grid_points(scenario, grid)
     # Everything a run needs is settled here, before any run: the filter names, the designs
     # (synthesized on this machine) and the seeds.
