@@ -515,7 +515,7 @@ fn add_block(
 fn recheck(pb: &LmiProblem, sol: &crate::lmi::LmiSolution) -> Result<()> {
     for (lmi, m) in pb.lmis().iter().zip(pb.margins(&sol.x)) {
         let eig = m - lmi.margin;
-        if !(eig < 0.0) {
+        if eig.is_nan() || eig >= 0.0 {
             return Err(CoreError::Synthesis(format!(
                 "the solution fails its own LMI re-check: {} has largest eigenvalue {eig:e} \
                  (must be < 0) although Clarabel reported {} after {} iterations",
