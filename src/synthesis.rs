@@ -233,7 +233,9 @@ pub fn vertices(model: &LpvModel, bx: &RangeBox, polytope: Polytope) -> Result<V
     let (n1, n2, geo) = match polytope {
         Polytope::Box => (1, 1, false),
         Polytope::Segments { r1, r2 } => {
-            ensure(r1 >= 1 && r2 >= 1 && r1 * r2 <= 64, || {
+            // checked_mul: a product that overflows usize is as much "too many" as 65.
+            let fits = r1.checked_mul(r2).is_some_and(|n| n <= 64);
+            ensure(r1 >= 1 && r2 >= 1 && fits, || {
                 format!("segments must be at least 1 each and r1·r2 ≤ 64, got ({r1}, {r2})")
             })?;
             (r1, r2, true)
@@ -535,6 +537,24 @@ fn add_block(
     Ok((p, y))
 }
 
+/// The solver's word is not the certificate: every LMI is evaluated again at the solution
+/// (its largest eigenvalue, `LmiProblem::margins` without the margin ε) and must be strictly
+/// negative definite, or the design is refused. A loose tolerance (or a solver stopping at its
+/// starting point) otherwise returns "Solved" with a gain that is not even stable.
+fn recheck(pb: &LmiProblem, sol: &crate::lmi::LmiSolution) -> Result<()> {
+    for (lmi, m) in pb.lmis().iter().zip(pb.margins(&sol.x)) {
+        let eig = m - lmi.margin;
+        if eig.is_nan() || eig >= 0.0 {
+            return Err(CoreError::Synthesis(format!(
+                "the solution fails its own LMI re-check: {} has largest eigenvalue {eig:e} \
+                 (must be < 0) although Clarabel reported {} after {} iterations",
+                lmi.name, sol.status, sol.iterations
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Solves the LMIs of the module notes and returns the design.
 pub fn synthesize(
     model: &LpvModel,
@@ -580,6 +600,7 @@ pub fn synthesize(
             sol.status, sol.iterations
         )));
     }
+    recheck(&pb, &sol)?;
     // Assemble P̄ and L̄ = P̄⁻¹Ȳ block by block, so that a decoupled design has exact zeros
     // off its blocks (the observer then uses the split exponential).
     let mut p_bar = DMatrix::<f64>::zeros(6, 6);
@@ -619,6 +640,42 @@ mod tests {
 
     fn paper_model() -> LpvModel {
         LpvModel::paper()
+    }
+
+    /// r1·r2 that overflows usize (it wrapped to 0, 2 or 1 before) is refused, not allocated.
+    #[test]
+    fn overflowing_segment_counts_are_errors() {
+        let m = paper_model();
+        for (r1, r2) in [
+            (1 << 32, 1 << 32),
+            (1 << 63, 2),
+            (usize::MAX, usize::MAX),
+            (8, 9),
+        ] {
+            let e = vertices(&m, &RangeBox::PAPER, Polytope::Segments { r1, r2 }).unwrap_err();
+            assert!(e.to_string().contains("segments"), "{e}");
+        }
+        assert!(vertices(&m, &RangeBox::PAPER, Polytope::Segments { r1: 8, r2: 8 }).is_ok());
+    }
+
+    /// A point that is no solution (all variables zero: P = 0, γ = 0) fails the re-check
+    /// whatever the solver's status says.
+    #[test]
+    fn recheck_refuses_a_non_solution() {
+        let m = paper_model();
+        let opts = SynthesisOptions::default();
+        let sp = ScaledProblem::new(&m, &RangeBox::PAPER, &opts).unwrap();
+        let mut pb = LmiProblem::new();
+        let gamma = pb.scalar();
+        add_block(&mut pb, &sp, FULL_BLOCK, gamma, "").unwrap();
+        let sol = pb.solve(&opts.settings).unwrap();
+        assert!(recheck(&pb, &sol).is_ok());
+        let bad = crate::lmi::LmiSolution {
+            x: vec![0.0; pb.n_scalars()],
+            ..sol
+        };
+        let e = recheck(&pb, &bad).unwrap_err().to_string();
+        assert!(e.contains("re-check") && e.contains("Solved"), "{e}");
     }
 
     #[test]

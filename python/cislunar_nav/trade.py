@@ -49,10 +49,12 @@ import pandas as pd
 from tqdm import tqdm
 
 from . import _core
-from ._core import Cr3bp
+from ._core import Cr3bp, InputError
+from ._outputs import output_file
 from .analysis import AXES, nees_bounds
 from .filters import HinfObserver, default_P0
 from .simulation import Scenario, _truth_spec
+from .synthesis import ObserverDesign
 
 __all__ = [
     "DERIVED_KEYS",
@@ -88,9 +90,14 @@ class _ObserverSpec(NamedTuple):
     one_body: str
 
     @classmethod
-    def of(cls, d: Any) -> _ObserverSpec:
+    def of(cls, d: Any, key: str) -> _ObserverSpec:
+        """The spec of ``designs[key]`` (an ObserverDesign, a HinfObserver or a spec)."""
         if isinstance(d, _ObserverSpec):
             return d
+        if not isinstance(d, (ObserverDesign, HinfObserver)):
+            raise InputError(
+                f"designs[{key!r}] must be an ObserverDesign or a HinfObserver, got {d!r}"
+            )
         obs = d if isinstance(d, HinfObserver) else HinfObserver(d)
         return cls(
             obs.mu, obs.L, obs.range_threshold, obs.clamp_box, obs.discretization, obs.one_body
@@ -116,7 +123,7 @@ def _observer_args(name: str, designs: Mapping[str, Any] | None) -> Any:
     d = designs[key]
     if isinstance(d, HinfObserver):
         return d._core
-    return _ObserverSpec.of(d).core()
+    return _ObserverSpec.of(d, key).core()
 
 
 def _filter_kinds(
@@ -524,7 +531,7 @@ def _resolve_designs(
         d = designs[key]
         if callable(d) and not isinstance(d, HinfObserver):
             d = d(sc)
-        out[key] = _ObserverSpec.of(d)
+        out[key] = _ObserverSpec.of(d, key)
     return out
 
 
@@ -685,14 +692,18 @@ def sweep(
         raise ValueError(
             f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
         )
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64
+    ):
+        raise InputError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     if initial_error not in ("fixed", "drawn"):
         raise ValueError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
     if n_threads is not None and (
         isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
     ):
         raise ValueError(f"n_threads must be a positive integer or None, got {n_threads!r}")
+    if out is not None:
+        output_file(out)  # before the study, not after it
     points = grid_points(scenario, grid)
     # Everything a run needs is settled here, before any run: the filter names, the designs
     # (synthesized on this machine) and the seeds.

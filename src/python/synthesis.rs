@@ -7,7 +7,7 @@ use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::mat_out;
+use super::convert::{count_arg, mat_out};
 use super::errors::input_error;
 use super::sensing::noise_model;
 use crate::lmi::SolveSettings;
@@ -100,6 +100,9 @@ pub fn lpv_matrices_py<'py>(
     Ok(d)
 }
 
+/// Loosest solver tolerance a synthesis accepts (see `options`).
+const MAX_SOLVER_TOL: f64 = 1e-3;
+
 #[allow(clippy::too_many_arguments)]
 fn options(
     decay_rate: Option<f64>,
@@ -107,16 +110,25 @@ fn options(
     gain_bound: Option<f64>,
     epsilon: f64,
     polytope: &str,
-    segments: (usize, usize),
+    segments: (Bound<'_, PyAny>, Bound<'_, PyAny>),
     scale: bool,
     decouple: bool,
     max_iter: u32,
     tol: f64,
 ) -> PyResult<SynthesisOptions> {
+    let segments = (
+        count_arg(&segments.0, "segments")?,
+        count_arg(&segments.1, "segments")?,
+    );
     let polytope = Polytope::new(PolytopeKind::parse("polytope", polytope)?, segments);
-    if !(tol.is_finite() && tol > 0.0) {
+    // Clarabel stops when its relative gap and feasibility residuals are below `tol`. The
+    // LMIs are posed in balanced units (O(1) entries, margin ε = 1e-7), so residuals of 1e-3
+    // still leave the paper's design certified (worst LMI eigenvalue −1e-5, γ within 0.1 %
+    // of the 1e-9 optimum); at tol ≥ 1 the starting point passes the test and "Solved" after
+    // 0 iterations returned an unstable gain. Above 1e-3 nothing is gained but risk.
+    if !(tol.is_finite() && tol > 0.0 && tol <= MAX_SOLVER_TOL) {
         return Err(input_error(format!(
-            "tol must be positive and finite, got {tol}"
+            "tol must be positive and at most {MAX_SOLVER_TOL:e}, got {tol:?}"
         )));
     }
     if max_iter == 0 {
@@ -163,7 +175,7 @@ pub fn synthesize_py<'py>(
     gain_bound: Option<f64>,
     epsilon: f64,
     polytope: &str,
-    segments: (usize, usize),
+    segments: (Bound<'_, PyAny>, Bound<'_, PyAny>),
     scale: bool,
     decouple: bool,
     max_iter: u32,
@@ -213,7 +225,7 @@ pub fn synthesis_problem_py<'py>(
     gain_bound: Option<f64>,
     epsilon: f64,
     polytope: &str,
-    segments: (usize, usize),
+    segments: (Bound<'py, PyAny>, Bound<'py, PyAny>),
     scale: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let m = model_from(mu, process_weight, noise_kind, &noise_params)?;
