@@ -28,8 +28,10 @@ import numpy as np
 import pandas as pd
 
 from cislunar_nav._core import Cr3bp
-from cislunar_nav.cli import PAPER_MU, PAPER_PERIOD_GUESS, PAPER_X0
 from cislunar_nav.integration import propagate, propagate_batch
+from cislunar_nav.paper import MU as PAPER_MU
+from cislunar_nav.paper import REVOLUTION as PAPER_PERIOD_GUESS
+from cislunar_nav.paper import X0 as PAPER_X0
 
 from .timing import best_time
 

@@ -23,6 +23,7 @@ pub mod observer;
 pub mod ode;
 pub mod options;
 pub mod orbits;
+pub mod paper;
 pub mod parallel;
 pub mod pcrlb;
 pub mod random;

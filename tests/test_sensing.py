@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 import cislunar_nav as cn
-from cislunar_nav import sensing
+from cislunar_nav import paper, sensing
 from cislunar_nav.units import Units
 
 MU = 0.01215
@@ -45,7 +45,7 @@ def ref_ranges(x: np.ndarray) -> np.ndarray:
     )
 
 
-def ref_range_linear(rho: np.ndarray, box=sensing.PAPER_BOX, lo=50.0, hi=500.0) -> np.ndarray:
+def ref_range_linear(rho: np.ndarray, box=paper.TABLE_I, lo=50.0, hi=500.0) -> np.ndarray:
     """Paper eq. sensor-noises (clamped to [η_min, η_max] outside the box), radians."""
     r1min, r1max, r2min, r2max = box
     w1 = lo + (rho[:, 0] - r1min) / (r1max - r1min) * (hi - lo)
@@ -63,8 +63,8 @@ def random_states(n: int, seed: int) -> np.ndarray:
 @pytest.fixture(scope="module")
 def nrho() -> tuple[np.ndarray, np.ndarray]:
     """10 000 samples over one period of the paper's NRHO."""
-    t = np.linspace(0.0, sensing.PAPER_NRHO_PERIOD, 10_000)
-    sol = cn.propagate(SYSTEM, np.array(sensing.PAPER_NRHO_STATE), (0.0, t[-1]), t_eval=t)
+    t = np.linspace(0.0, paper.REVOLUTION, 10_000)
+    sol = cn.propagate(SYSTEM, paper.X0, (0.0, t[-1]), t_eval=t)
     return sol.t, sol.y.T.copy()
 
 
@@ -461,7 +461,7 @@ def test_paper_nrho_gaps(nrho):
     summary = v.summary()
     print("\nPaper NRHO, 4 periods, 10-min samples, 30° Sun exclusion, new moon at t = 0:")
     print(summary.to_string())
-    sol = cn.propagate(SYSTEM, np.array(sensing.PAPER_NRHO_STATE), (0, v.t[-1]), t_eval=v.t)
+    sol = cn.propagate(SYSTEM, paper.X0, (0, v.t[-1]), t_eval=v.t)
     x = sol.y.T
     # Independent geometry: closest approach of the Earth line of sight to the Moon's centre
     # (and of the Moon line of sight to the Earth's), as a fraction of the occulter's radius.

@@ -19,8 +19,9 @@ from scipy.integrate import solve_ivp
 import cislunar_nav as cn
 from cislunar_nav import Cr3bp, synthesis, trade
 from cislunar_nav.model import LpvModel
+from cislunar_nav.paper import X0_ERROR as PAPER_X0_ERROR
 from cislunar_nav.sensing import ARCSEC, SUN_RATE, measurement
-from cislunar_nav.simulation import PAPER_X0_ERROR, STRESS_CASES, Scenario, simulate
+from cislunar_nav.simulation import STRESS_CASES, Scenario, simulate
 from cislunar_nav.units import Units
 
 NAMES = (

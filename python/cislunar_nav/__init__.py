@@ -5,7 +5,20 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 "Robust Cislunar Navigation via LFT-Based H∞ Filtering with Bearing-Only Measurements".
 """
 
-from . import events, filters, lft, model, orbits, sensing, simulation, synthesis, trade
+from . import (
+    analysis,
+    events,
+    filters,
+    lft,
+    model,
+    orbits,
+    paper,
+    robustness,
+    sensing,
+    simulation,
+    synthesis,
+    trade,
+)
 from ._core import (
     ConvergenceError,
     Cr3bp,
@@ -27,13 +40,16 @@ __all__ = [
     "SolverError",
     "SynthesisError",
     "Units",
+    "analysis",
     "events",
     "filters",
     "lft",
     "model",
     "orbits",
+    "paper",
     "propagate",
     "propagate_batch",
+    "robustness",
     "sensing",
     "simulation",
     "synthesis",

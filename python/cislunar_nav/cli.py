@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import events
+from . import events, paper
 from ._core import ConvergenceError, Cr3bp, IntegrationError, SolverError, SynthesisError
 from ._outputs import output_dir
 from .integration import propagate
@@ -39,18 +39,12 @@ PACKAGE_ERRORS = (
     SynthesisError,
 )
 
-# The paper's initial state (Simulation Setup): an L2 southern NRHO at a y = 0 crossing.
-PAPER_X0 = np.array([1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0])
-PAPER_MU = 0.01215
-# Approximate revolution of PAPER_X0 (its second y = 0 crossing, docs/reference_figures.md).
-PAPER_PERIOD_GUESS = 1.60997
-
 
 def _propagate_cmd(args: argparse.Namespace) -> int:
     system = Cr3bp(args.mu)
     units = Units()
-    x0 = PAPER_X0
-    t_end = args.periods * PAPER_PERIOD_GUESS
+    x0 = paper.X0
+    t_end = args.periods * paper.REVOLUTION
     crossing = events.plane_crossing("y", 0.0)
     start = time.perf_counter()
     sol = propagate(system, x0, (0.0, t_end), rtol=args.rtol, atol=args.atol, events=crossing)
@@ -274,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--periods", type=int, default=10, help="revolutions (default 10)")
     p.add_argument("--rtol", type=float, default=1e-12)
     p.add_argument("--atol", type=float, default=1e-12)
-    p.add_argument("--mu", type=float, default=PAPER_MU)
+    p.add_argument("--mu", type=float, default=paper.MU)
     p.set_defaults(func=_propagate_cmd)
     r = sub.add_parser(
         "reproduce",

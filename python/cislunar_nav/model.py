@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, paper
 from .sensing import ConstantNoise, NoiseModel, RangeLinearNoise, SqrtAlphaNoise
 
 __all__ = ["LpvMatrices", "LpvModel"]
@@ -63,7 +63,7 @@ class LpvModel:
         The weight q of the process disturbance on the accelerations (B_w); the paper: 1.
     """
 
-    mu: float = 0.01215
+    mu: float = paper.MU
     noise: NoiseModel = field(default_factory=RangeLinearNoise)
     process_weight: float = 1.0
 
@@ -78,7 +78,7 @@ class LpvModel:
         self.matrices([[1.0, 0.1]])
 
     @classmethod
-    def paper(cls, box: object = None, *, mu: float = 0.01215) -> LpvModel:
+    def paper(cls, box: object = None, *, mu: float = paper.MU) -> LpvModel:
         """The paper's weights: a unit process channel and W_k rising from 50″ to 500″ across
         the box (eq. ``sensor-noises``; default Table I)."""
         kw = {} if box is None else {"box": _as_box(box)}

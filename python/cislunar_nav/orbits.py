@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import events
+from . import events, paper
 from ._core import ConvergenceError, Cr3bp, InputError, _correct_periodic, _HaloFamily
 from ._core import _range_extremes as _core_range_extremes
 from .integration import PropagationResult, propagate
@@ -65,9 +65,8 @@ __all__ = [
     "plot",
 ]
 
-# The paper's initial state (Simulation Setup): an L2 southern NRHO at a y = 0 crossing.
-PAPER_X0 = np.array([1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0])
-PAPER_X0.setflags(write=False)
+#: The paper's initial state x(0) (`paper.X0`): an L2 southern NRHO at a y = 0 crossing.
+PAPER_X0 = paper.X0
 
 # Mean synodic month (new moon to new moon), days. The CR3BP has no Sun; "synodic resonance"
 # refers to the real month, as in the Gateway NRHO's 9:2 design (9 revolutions per 2 months).
@@ -77,7 +76,7 @@ SYNODIC_MONTH_DAYS = 29.530589
 NRHO_PRESETS: dict[str, float] = {"9:2": 2.0 / 9.0 * SYNODIC_MONTH_DAYS}
 
 # The paper's Table I exactly as printed (r1, r2 in normalized units).
-_TABLE_I = (0.9495, 1.1112, 0.0111, 0.2010)
+_TABLE_I = paper.TABLE_I
 
 
 def _frozen(a: ArrayLike, dtype: Any = float) -> np.ndarray:
@@ -596,7 +595,7 @@ class ParameterBox:
     r1_max: float
     r2_min: float
     r2_max: float
-    mu: float = 0.01215
+    mu: float = paper.MU
 
     def __post_init__(self) -> None:
         for name in ("r1_min", "r1_max", "r2_min", "r2_max"):

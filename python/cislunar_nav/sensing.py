@@ -45,7 +45,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, paper
 from ._core import Cr3bp, InputError
 from .units import Units
 
@@ -54,9 +54,6 @@ __all__ = [
     "DEFAULT_THRESHOLD",
     "EARTH_RADIUS_KM",
     "MOON_RADIUS_KM",
-    "PAPER_BOX",
-    "PAPER_NRHO_PERIOD",
-    "PAPER_NRHO_STATE",
     "SUN_RATE",
     "SYNODIC_MONTH_DAYS",
     "ConstantNoise",
@@ -89,12 +86,6 @@ SYNODIC_MONTH_DAYS: float = _C["SYNODIC_MONTH_DAYS"]
 SUN_RATE: float = _C["SUN_RATE"]
 #: Default conditioning threshold on 1 − c² (an Earth–spacecraft–Moon angle of 1.8°).
 DEFAULT_THRESHOLD: float = _C["DEFAULT_THRESHOLD"]
-#: The paper's parameter box (Table I): (r1_min, r1_max, r2_min, r2_max).
-PAPER_BOX: tuple[float, float, float, float] = (0.9495, 1.1112, 0.0111, 0.2010)
-#: The paper's initial state x(0), on a southern L2 NRHO.
-PAPER_NRHO_STATE: tuple[float, ...] = (1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0)
-#: Period of that orbit (second crossing of y = 0), TU.
-PAPER_NRHO_PERIOD: float = 1.60997
 
 _BITS = {
     "earth_occulted": _C["EARTH_OCCULTED"],
@@ -298,7 +289,7 @@ class RangeLinearNoise(_NoiseModel):
 
     eta_min_arcsec: float = 50.0
     eta_max_arcsec: float = 500.0
-    box: tuple[float, float, float, float] = PAPER_BOX
+    box: tuple[float, float, float, float] = paper.TABLE_I
     clamp: bool = True
 
     def __post_init__(self) -> None:
@@ -844,7 +835,7 @@ def paper_nrho_visibility(
     sun_phase: float = 0.0,
     outages: Sequence[tuple[float, float]] = (),
 ) -> Visibility:
-    """Visibility along the paper's NRHO (x(0) of `PAPER_NRHO_STATE`, period ≈ 1.60997 TU).
+    """Visibility along the paper's NRHO (`paper.X0`, revolutions of `paper.REVOLUTION` TU).
 
     Propagates the orbit with `cislunar_nav.propagate` (DOP853, 1e-12) and samples it every
     `dt_minutes`; ``.summary()`` gives the gap table quoted in the README.
@@ -869,11 +860,11 @@ def paper_nrho_visibility(
             raise InputError(f"{name} must be positive and finite, got {v!r}")
     u = Units()
     dt = float(dt_minutes) * 60.0 / u.time_s
-    tf = float(n_periods) * PAPER_NRHO_PERIOD
+    tf = float(n_periods) * paper.REVOLUTION
     t = np.arange(0.0, tf + 0.5 * dt, dt)
     t = t[t <= tf]
     system = Cr3bp()
-    sol = propagate(system, np.array(PAPER_NRHO_STATE), (0.0, tf), t_eval=t)
+    sol = propagate(system, np.array(paper.X0), (0.0, tf), t_eval=t)
     return visibility(
         system,
         sol.t,

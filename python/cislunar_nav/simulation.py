@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _core
+from . import _core, paper
 from ._core import Cr3bp, InputError
 from .sensing import ARCSEC, EARTH_RADIUS_KM, MOON_RADIUS_KM, SUN_RATE, RangeLinearNoise
 from .units import Units
@@ -56,10 +56,9 @@ else:  # pragma: no cover
 
 __all__ = ["STRESS_CASES", "Scenario", "Truth", "simulate"]
 
-PAPER_X0 = (1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0)
-# x̃(0) of the paper's Simulation Setup (x̂(0) = x(0) − x̃(0)).
-PAPER_X0_ERROR = (0.26e-4, -0.13e-4, 0.13e-4, 0.68e-4, -0.29e-4, 0.29e-4)
-PAPER_BOX = (0.9495, 1.1112, 0.0111, 0.2010)
+# The paper's x(0), x̃(0) (x̂(0) = x(0) − x̃(0)) and Table I as the Scenario's tuples.
+_X0 = tuple(float(v) for v in paper.X0)
+_X0_ERROR = tuple(float(v) for v in paper.X0_ERROR)
 
 
 def _is_real(v: Any) -> bool:
@@ -156,12 +155,12 @@ class Scenario:
     """
 
     name: str = "paper"
-    mu: float = 0.01215
-    x0: tuple[float, ...] = PAPER_X0
-    x0_error: tuple[float, ...] = PAPER_X0_ERROR
+    mu: float = paper.MU
+    x0: tuple[float, ...] = _X0
+    x0_error: tuple[float, ...] = _X0_ERROR
     duration: float = 3.0
     dt_seconds: float = 10.0
-    box: tuple[float, ...] = PAPER_BOX
+    box: tuple[float, ...] = paper.TABLE_I
     eta_min_arcsec: float = 50.0
     eta_max_arcsec: float = 500.0
     noise_mode: str = "additive"
@@ -458,7 +457,7 @@ DROPOUT_STRESS_P = 0.2
 #: the lunar disc, and where the Moon's bearing changes fastest, so the Earth is missed most.
 OCCULTATION_HOURS = 14.0
 _PERILUNE_T0 = 0.80498
-_NRHO_PERIOD = 1.60995
+_NRHO_PERIOD = round(paper.PERIOD, 5)
 
 #: The stress suite: name → what the case changes from the paper's scenario. Each case changes
 #: one thing, in the truth only (or, for x0_*, the initial estimate).
@@ -489,7 +488,7 @@ def _occultation_windows(duration: float) -> tuple[tuple[float, float], ...]:
 
 def _stress_fields(name: str, duration: float) -> dict[str, Any]:
     """The fields of stress case `name` (the levels above)."""
-    e0 = np.asarray(PAPER_X0_ERROR)
+    e0 = np.asarray(paper.X0_ERROR)
     return {
         "nominal": {},
         "bicircular": {"truth_model": "bicircular", "sun_phase": BICIRCULAR_STRESS_SUN_PHASE},

@@ -29,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sensing::register(m)?;
     m.add_function(wrap_pyfunction!(simulation::simulate_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::truth_constants_py, m)?)?;
+    m.add_function(wrap_pyfunction!(simulation::paper_py, m)?)?;
     m.add_class::<simulation::PyHinfObserver>()?;
     m.add_function(wrap_pyfunction!(filters::ekf_run_py, m)?)?;
     m.add_function(wrap_pyfunction!(filters::ekf_predict_py, m)?)?;

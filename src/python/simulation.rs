@@ -87,6 +87,22 @@ pub fn simulate_py<'py>(
     Ok(d)
 }
 
+/// The paper's numbers (`src/paper.rs`), for `cislunar_nav.paper`.
+#[pyfunction(name = "_paper")]
+pub fn paper_py(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    use crate::paper;
+    let d = PyDict::new(py);
+    d.set_item("MU", paper::MU)?;
+    d.set_item("X0", paper::X0.to_vec())?;
+    d.set_item("X0_ERROR", paper::X0_ERROR.to_vec())?;
+    let b = paper::TABLE_I;
+    d.set_item("TABLE_I", (b.r1_min, b.r1_max, b.r2_min, b.r2_max))?;
+    d.set_item("ETA_ARCSEC", paper::ETA_ARCSEC)?;
+    d.set_item("REVOLUTION", paper::REVOLUTION)?;
+    d.set_item("PERIOD", paper::PERIOD)?;
+    Ok(d)
+}
+
 /// The constants of the truth models (`src/truth.rs`).
 #[pyfunction(name = "_truth_constants")]
 pub fn truth_constants_py(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
