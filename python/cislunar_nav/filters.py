@@ -68,6 +68,43 @@ def _pair(v: Any, name: str, what: str) -> tuple[Any, Any]:
     return items[0], items[1]
 
 
+def observer_core(
+    mu: float,
+    L: np.ndarray,
+    range_threshold: float,
+    clamp_box: tuple[float, float, float, float] | None,
+    discretization: str,
+    one_body: str,
+) -> Any:
+    """The core's H∞ observer (`_core.HinfObserverCore`) with these settings.
+
+    Parameters
+    ----------
+    mu : float
+        CR3BP mass ratio.
+    L : ndarray (6, 6)
+        The observer gain.
+    range_threshold : float
+        Conditioning threshold of the range solver on 1 − c².
+    clamp_box : (r1_min, r1_max, r2_min, r2_max) or None
+        Box the ranges are clamped to, or None for no clamping.
+    discretization : {"predictor", "zoh"}
+    one_body : {"predict", "partial"}
+
+    Returns
+    -------
+    _core.HinfObserverCore
+    """
+    return _core.HinfObserverCore(
+        mu,
+        L,
+        range_threshold=range_threshold,
+        clamp_box=clamp_box,
+        discretization=discretization,
+        one_body=one_body,
+    )
+
+
 class HinfObserver:
     """The H∞ observer of paper eq. ``obs`` with a synthesized gain, run in Rust.
 
@@ -127,14 +164,14 @@ class HinfObserver:
         self._core = self._build_core()
 
     def _build_core(self) -> Any:
-        # Built once: run() and step() use the same core observer.
-        return _core.HinfObserverCore(
+        # Built once: run() and step() use the same core observer (and `trade` passes it on).
+        return observer_core(
             self.mu,
             self.L,
-            range_threshold=self.range_threshold,
-            clamp_box=self.clamp_box,
-            discretization=self.discretization,
-            one_body=self.one_body,
+            self.range_threshold,
+            self.clamp_box,
+            self.discretization,
+            self.one_body,
         )
 
     def __getstate__(self) -> dict[str, Any]:

@@ -52,7 +52,7 @@ from . import _core
 from ._core import Cr3bp, InputError
 from ._outputs import output_file
 from .analysis import AXES, nees_bounds
-from .filters import HinfObserver, default_P0
+from .filters import HinfObserver, default_P0, observer_core
 from .simulation import Scenario, _truth_spec
 from .synthesis import ObserverDesign
 
@@ -105,14 +105,7 @@ class _ObserverSpec(NamedTuple):
 
     def core(self) -> Any:
         """The core's observer (`_core.HinfObserverCore`) with these settings."""
-        return _core.HinfObserverCore(
-            self.mu,
-            self.L,
-            range_threshold=self.range_threshold,
-            clamp_box=self.clamp_box,
-            discretization=self.discretization,
-            one_body=self.one_body,
-        )
+        return observer_core(*self)
 
 
 def _observer_args(name: str, designs: Mapping[str, Any] | None) -> Any:

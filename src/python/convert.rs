@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix6, SMatrix, Vector6};
 use numpy::ndarray::{Array1, Array2, Array3, ArrayViewD};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyOverflowError;
 use pyo3::prelude::*;
 
@@ -87,4 +87,36 @@ pub fn mat_out<'py, const R: usize, const C: usize>(
 /// An (N, 6, 6) array from matrices.
 pub fn mats6_out<'py>(py: Python<'py>, m: &[Matrix6<f64>]) -> Bound<'py, PyArray3<f64>> {
     Array3::from_shape_fn((m.len(), 6, 6), |(k, i, j)| m[k][(i, j)]).into_pyarray(py)
+}
+
+/// The arrays of a run, copied into owned values.
+type RunArrays = (Vec<f64>, Vec<Vector6<f64>>, Vec<(bool, bool)>);
+
+pub fn run_arrays(
+    t: &PyReadonlyArray1<'_, f64>,
+    measurements: &PyReadonlyArray2<'_, f64>,
+    visible: &PyReadonlyArray2<'_, bool>,
+) -> PyResult<RunArrays> {
+    let ts: Vec<f64> = t.as_array().iter().copied().collect();
+    let n = ts.len();
+    let ym = measurements.as_array();
+    if ym.shape() != [n, 6] {
+        return Err(input_error(format!(
+            "measurements must have shape ({n}, 6), got {:?}",
+            ym.shape()
+        )));
+    }
+    let vis = visible.as_array();
+    if vis.shape() != [n, 2] {
+        return Err(input_error(format!(
+            "visible must have shape ({n}, 2), got {:?}",
+            vis.shape()
+        )));
+    }
+    let ys = ym
+        .outer_iter()
+        .map(|r| Vector6::from_iterator(r.iter().copied()))
+        .collect();
+    let vs = vis.outer_iter().map(|r| (r[0], r[1])).collect();
+    Ok((ts, ys, vs))
 }

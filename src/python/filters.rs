@@ -1,51 +1,18 @@
 //! Bindings of the native EKF and UKF (`cislunar_nav.filters.ekf` / `ukf` with
 //! `backend="rust"`).
 
-use nalgebra::Vector6;
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::{mats6_out, rows6_out, state6};
+use super::convert::{mats6_out, rows6_out, run_arrays, state6};
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
 use super::scenario::{matrix6, FilterModelSpec};
 use crate::filters::{predict_with_stm, Ekf, FilterRun, MerwePoints, StmMethod, Ukf};
 use crate::integration::Tolerances;
 use crate::options::Choice;
-
-/// The arrays of a run, copied into owned values.
-type RunArrays = (Vec<f64>, Vec<Vector6<f64>>, Vec<(bool, bool)>);
-
-fn run_arrays(
-    t: &PyReadonlyArray1<'_, f64>,
-    measurements: &PyReadonlyArray2<'_, f64>,
-    visible: &PyReadonlyArray2<'_, bool>,
-) -> PyResult<RunArrays> {
-    let ts: Vec<f64> = t.as_array().iter().copied().collect();
-    let n = ts.len();
-    let ym = measurements.as_array();
-    if ym.shape() != [n, 6] {
-        return Err(input_error(format!(
-            "measurements must have shape ({n}, 6), got {:?}",
-            ym.shape()
-        )));
-    }
-    let vis = visible.as_array();
-    if vis.shape() != [n, 2] {
-        return Err(input_error(format!(
-            "visible must have shape ({n}, 2), got {:?}",
-            vis.shape()
-        )));
-    }
-    let ys = ym
-        .outer_iter()
-        .map(|r| Vector6::from_iterator(r.iter().copied()))
-        .collect();
-    let vs = vis.outer_iter().map(|r| (r[0], r[1])).collect();
-    Ok((ts, ys, vs))
-}
 
 fn run_out<'py>(py: Python<'py>, r: &FilterRun) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);

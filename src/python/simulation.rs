@@ -1,16 +1,16 @@
 //! Bindings of the truth simulation and the H∞ observer (`cislunar_nav.simulation`,
 //! `cislunar_nav.filters`).
 
-use nalgebra::{Matrix6, Vector6};
+use nalgebra::Vector6;
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::state6;
+use super::convert::{run_arrays, state6};
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
-use super::scenario::TruthSpec;
+use super::scenario::{matrix6, TruthSpec};
 use super::sensing::rows2;
 use crate::model::{LpvModel, RangeBox};
 use crate::observer::{Discretization, HinfObserver, OneBody};
@@ -114,17 +114,6 @@ pub fn truth_constants_py(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(d)
 }
 
-fn gain(l: &PyReadonlyArray2<'_, f64>) -> PyResult<Matrix6<f64>> {
-    let a = l.as_array();
-    if a.shape() != [6, 6] {
-        return Err(input_error(format!(
-            "L must have shape (6, 6), got {:?}",
-            a.shape()
-        )));
-    }
-    Ok(Matrix6::from_fn(|i, j| a[(i, j)]))
-}
-
 /// The H∞ observer of paper eq. `obs`, built once and held by
 /// `cislunar_nav.filters.HinfObserver` (and passed to `_monte_carlo`).
 #[pyclass(name = "HinfObserverCore", module = "cislunar_nav._core", frozen)]
@@ -155,7 +144,7 @@ impl PyHinfObserver {
         };
         let mut obs = HinfObserver::new(
             model,
-            gain(&L)?,
+            matrix6(&L, "L")?,
             RangeSettings::new(range_threshold, None)?,
             clamp,
         )?;
@@ -176,27 +165,8 @@ impl PyHinfObserver {
         rho: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let obs = &self.inner;
-        let ts: Vec<f64> = t.as_array().iter().copied().collect();
+        let (ts, ys, vs) = run_arrays(&t, &measurements, &visible)?;
         let n = ts.len();
-        let ym = measurements.as_array();
-        if ym.shape() != [n, 6] {
-            return Err(input_error(format!(
-                "measurements must have shape ({n}, 6), got {:?}",
-                ym.shape()
-            )));
-        }
-        let vis = visible.as_array();
-        if vis.shape() != [n, 2] {
-            return Err(input_error(format!(
-                "visible must have shape ({n}, 2), got {:?}",
-                vis.shape()
-            )));
-        }
-        let ys: Vec<Vector6<f64>> = ym
-            .outer_iter()
-            .map(|r| Vector6::from_iterator(r.iter().copied()))
-            .collect();
-        let vs: Vec<(bool, bool)> = vis.outer_iter().map(|r| (r[0], r[1])).collect();
         let given = match &rho {
             Some(r) => {
                 let a = r.as_array();
