@@ -22,39 +22,6 @@ def paper_design():
     return synthesis.synthesize(model.LpvModel.paper(), SHORT.box, max_speed=SHORT.max_speed)
 
 
-def test_same_seed_same_truth_other_run_other_noise():
-    a = simulation.simulate(SHORT)
-    b = simulation.simulate(SHORT)
-    c = simulation.simulate(SHORT, run=1)
-    np.testing.assert_array_equal(a.measurements, b.measurements)
-    np.testing.assert_array_equal(a.states, b.states)
-    assert not np.array_equal(a.measurements, c.measurements)
-    assert len(a) == SHORT.n_samples and a.t[1] == pytest.approx(SHORT.dt)
-    # The paper's disturbance: uniform in ±0.01 per component, held over each interval.
-    assert np.abs(a.process).max() <= 0.01 and np.abs(a.process).max() > 0.0099
-
-
-def test_truth_between_samples_is_the_forced_cr3bp(system):
-    tr = simulation.simulate(SHORT)
-    k = 100
-    d = tr.process[k]
-
-    def rhs(t, s):
-        f = system.eom(s)
-        f[3:] += d
-        return f
-
-    ref = solve_ivp(
-        rhs, (tr.t[k], tr.t[k + 1]), tr.states[k], method="DOP853", rtol=1e-13, atol=1e-14
-    )
-    np.testing.assert_allclose(tr.states[k + 1], ref.y[:, -1], rtol=0, atol=1e-13)
-    # Noise-free LOS at the true state plus the recorded weights reproduce the measurement
-    # statistics: the residuals divided by W are standard normal (additive mode).
-    clean = sensing.measurement(system, tr.states)
-    z = (tr.measurements - clean) / np.repeat(tr.sigmas, 3, axis=1)
-    assert abs(z.mean()) < 0.02 and z.std() == pytest.approx(1.0, abs=0.02)
-
-
 def test_sampled_observer_matches_fine_integration_of_eq_obs(slow_design):
     tr = simulation.simulate(SHORT)
     obs = filters.HinfObserver(slow_design, discretization="zoh")
@@ -195,16 +162,6 @@ def test_bad_input():
         obs.step(np.asarray(SHORT.x0), np.zeros(5), 1e-4)
     with pytest.raises(ValueError, match="rho"):
         obs.run(simulation.simulate(SHORT.replace(duration=0.01)), rho="guess")
-
-
-def test_scenario_toml_round_trip(tmp_path):
-    sc = simulation.Scenario.paper(duration=0.5, outages=[(0.1, 0.2)], sun_exclusion_deg=30.0)
-    path = tmp_path / "s.toml"
-    sc.save(path)
-    assert simulation.Scenario.load(path) == sc
-    path.write_text("[scenario]\nduration = 1.0\nspeed = 3\n")
-    with pytest.raises(ValueError, match="speed"):
-        simulation.Scenario.load(path)
 
 
 def test_one_body_policy(paper_design):

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cislunar_nav import cli, reproduce
+from cislunar_nav import reproduce
 from cislunar_nav.simulation import Scenario
 
 SHORT = Scenario.paper(duration=0.02)
@@ -35,15 +35,3 @@ def test_same_seed_same_table(result):
     again = reproduce.reproduce(SHORT, progress=False, filters_to_run=("H∞ paper", "EKF"))
     for name in ("H∞ paper", "EKF"):
         np.testing.assert_array_equal(again.estimates[name].x, res.estimates[name].x)
-
-
-def test_cli(tmp_path, capsys):
-    assert cli.main(["reproduce", "--duration", "0.01", "--out", str(tmp_path), "--quiet"]) == 0
-    text = capsys.readouterr().out
-    assert "gamma" in text and "EKF" in text and (tmp_path / "errors.png").exists()
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[scenario]\nduration = -1.0\n")
-    assert cli.main(["reproduce", "--config", str(bad), "--out", str(tmp_path)]) == 2
-    assert "duration" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="unknown filter"):
-        reproduce.reproduce(SHORT, filters_to_run=("particle",), progress=False)

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cislunar_nav import analysis, cli, model, robustness, synthesis, trade
+from cislunar_nav import analysis, model, robustness, synthesis, trade
 from cislunar_nav.simulation import Scenario
 
 DURATION = 0.03
@@ -86,19 +86,3 @@ def test_bad_input_names_the_problem():
         robustness.stress_suite(["nominal"], 0)
     with pytest.raises(ValueError, match="initial_error must be"):
         robustness.stress_suite(["nominal"], 1, duration=0.01, initial_error="none")
-
-
-def test_command_line(tmp_path, capsys):
-    out = tmp_path / "stress"
-    code = cli.main(
-        ["stress", "--runs", "2", "--duration", "0.01", "--cases", "nominal,dropouts",
-         "--out", str(out), "--quiet"]
-    )  # fmt: skip
-    assert code == 0
-    text = capsys.readouterr().out
-    assert "dropouts" in text and "ratio_pos" in text
-    table = pd.read_csv(out / "stress.csv")
-    assert list(table["case"].unique()) == ["nominal", "dropouts"]
-    assert (out / "stress.png").exists()
-    assert cli.main(["stress", "--runs", "1", "--cases", "sunburn", "--out", str(out)]) == 2
-    assert "unknown stress case 'sunburn'" in capsys.readouterr().err

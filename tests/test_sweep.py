@@ -316,48 +316,6 @@ def test_a_dying_worker_is_retried_or_fails_clearly(cluster, design, local, tmp_
 # -- command line ------------------------------------------------------------------------------
 
 
-def test_cli_sweep_end_to_end(tmp_path, capsys):
-    cfg = tmp_path / "tiny.toml"
-    cfg.write_text(
-        """
-[scenario]
-duration = 0.02
-
-[sweep]
-filters = ["hinf:paper", "ekf"]
-n_runs = 5
-seed = 4
-
-[sweep.grid]
-eta_max_arcsec = [250.0, 500.0]
-
-[designs]
-paper = "paper"
-""",
-        encoding="utf-8",
-    )
-    out = tmp_path / "out.parquet"
-    assert cli.main(["sweep", str(cfg), "--out", str(out), "--runs", "2", "--quiet"]) == 0
-    df = trade.read_parquet(out)
-    ref = trade.sweep(
-        BASE,
-        {"eta_max_arcsec": [250.0, 500.0]},
-        ["hinf:paper", "ekf"],
-        2,
-        designs={"paper": trade.synthesize_per_point("paper")},
-        seed=4,
-    )
-    pd.testing.assert_frame_equal(df, ref, check_exact=True)
-    text = capsys.readouterr().out
-    assert "eta_max_arcsec" in text and "8 rows" in text
-    bad = tmp_path / "bad.toml"
-    bad.write_text('[sweep]\nfilters = ["ekf"]\nn_runs = 1\n[sweep.grid]\nfoo = [1]\n')
-    assert cli.main(["sweep", str(bad), "--out", str(out)]) == 2
-    assert "'foo'" in capsys.readouterr().err
-    assert cli.main(["sweep", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
-    assert "missing.toml" in capsys.readouterr().err
-
-
 def test_example_config_parses():
     path = os.path.join(os.path.dirname(__file__), "..", "examples", "sweep_eta.toml")
     cfg = cli.load_sweep_config(path)

@@ -17,7 +17,7 @@ from scipy import stats
 from scipy.integrate import solve_ivp
 
 import cislunar_nav as cn
-from cislunar_nav import Cr3bp, synthesis, trade
+from cislunar_nav import Cr3bp, sensing, simulation, synthesis, trade
 from cislunar_nav.model import LpvModel
 from cislunar_nav.paper import X0_ERROR as PAPER_X0_ERROR
 from cislunar_nav.sensing import ARCSEC, SUN_RATE, measurement
@@ -369,3 +369,49 @@ def test_monte_carlo_runs_every_stress_case(design) -> None:
     # first estimate is already updated by the first sample).
     hinf = tables["x0_100x"].query("filter == 'hinf:p'")
     assert (hinf["max_x"] >= 100 * PAPER_X0_ERROR[0] * (1 - 1e-12)).all()
+
+
+SHORT = simulation.Scenario.paper(duration=0.2)
+
+
+def test_same_seed_same_truth_other_run_other_noise():
+    a = simulation.simulate(SHORT)
+    b = simulation.simulate(SHORT)
+    c = simulation.simulate(SHORT, run=1)
+    np.testing.assert_array_equal(a.measurements, b.measurements)
+    np.testing.assert_array_equal(a.states, b.states)
+    assert not np.array_equal(a.measurements, c.measurements)
+    assert len(a) == SHORT.n_samples and a.t[1] == pytest.approx(SHORT.dt)
+    # The paper's disturbance: uniform in ±0.01 per component, held over each interval.
+    assert np.abs(a.process).max() <= 0.01 and np.abs(a.process).max() > 0.0099
+
+
+def test_truth_between_samples_is_the_forced_cr3bp(system):
+    tr = simulation.simulate(SHORT)
+    k = 100
+    d = tr.process[k]
+
+    def rhs(t, s):
+        f = system.eom(s)
+        f[3:] += d
+        return f
+
+    ref = solve_ivp(
+        rhs, (tr.t[k], tr.t[k + 1]), tr.states[k], method="DOP853", rtol=1e-13, atol=1e-14
+    )
+    np.testing.assert_allclose(tr.states[k + 1], ref.y[:, -1], rtol=0, atol=1e-13)
+    # Noise-free LOS at the true state plus the recorded weights reproduce the measurement
+    # statistics: the residuals divided by W are standard normal (additive mode).
+    clean = sensing.measurement(system, tr.states)
+    z = (tr.measurements - clean) / np.repeat(tr.sigmas, 3, axis=1)
+    assert abs(z.mean()) < 0.02 and z.std() == pytest.approx(1.0, abs=0.02)
+
+
+def test_scenario_toml_round_trip(tmp_path):
+    sc = simulation.Scenario.paper(duration=0.5, outages=[(0.1, 0.2)], sun_exclusion_deg=30.0)
+    path = tmp_path / "s.toml"
+    sc.save(path)
+    assert simulation.Scenario.load(path) == sc
+    path.write_text("[scenario]\nduration = 1.0\nspeed = 3\n")
+    with pytest.raises(ValueError, match="speed"):
+        simulation.Scenario.load(path)
