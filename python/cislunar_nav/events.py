@@ -36,6 +36,22 @@ def plane_crossing(
     """The state component `axis` ('x', 'y', 'z', 'vx', 'vy' or 'vz') crossing `value`.
 
     ``plane_crossing("y", 0.0, direction=+1)`` finds crossings of the x–z plane with ẏ > 0.
+
+    Parameters
+    ----------
+    axis : {'x', 'y', 'z', 'vx', 'vy', 'vz'}
+        The state component.
+    value : float
+        The level it crosses (normalized units).
+    direction : {-1, 0, 1}
+        As in scipy's events: the sign of the component's rate at the crossing (0: both).
+    terminal : bool or int
+        Stop the integration at the first (or the n-th) occurrence.
+
+    Returns
+    -------
+    Event
+        A built-in event for `cislunar_nav.propagate`.
     """
     try:
         index = _AXES[axis]
@@ -50,11 +66,42 @@ def distance(
     """The distance to `body` ('earth' or 'moon') crossing `radius` (normalized units).
 
     The default direction −1 reports the distance falling below the radius.
+
+    Parameters
+    ----------
+    body : {'earth', 'moon'}
+        The primary.
+    radius : float
+        Distance from the primary's centre (DU).
+    direction : {-1, 0, 1}
+        As in scipy's events: the sign of the event function's slope at the zero.
+    terminal : bool or int
+        Stop the integration at the first (or the n-th) occurrence.
+
+    Returns
+    -------
+    Event
+        A built-in event for `cislunar_nav.propagate`.
     """
     return Event.distance(body, float(radius), _direction(direction), _terminal(terminal))
 
 
 def range_extremum(body: str, *, direction: int = 0, terminal: bool | int = False) -> Event:
     """An extremum of the range to `body`: dr/dt = 0. Direction +1 gives minima (perilune for
-    the Moon), −1 maxima."""
+    the Moon), −1 maxima.
+
+    Parameters
+    ----------
+    body : {'earth', 'moon'}
+        The primary.
+    direction : {-1, 0, 1}
+        +1 minima, −1 maxima, 0 both.
+    terminal : bool or int
+        Stop the integration at the first (or the n-th) occurrence.
+
+    Returns
+    -------
+    Event
+        A built-in event for `cislunar_nav.propagate`.
+    """
     return Event.range_extremum(body, _direction(direction), _terminal(terminal))

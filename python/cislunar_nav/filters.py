@@ -191,7 +191,26 @@ class HinfObserver:
         visible: tuple[bool, bool] = (True, True),
         rho: tuple[float, float] | None = None,
     ) -> np.ndarray:
-        """x̂ after one sample interval `dt` using measurement `y_m` (6,)."""
+        """x̂ after one sample interval `dt` using measurement `y_m` (6,).
+
+        Parameters
+        ----------
+        x_hat : array_like (6,)
+            Estimate at the start of the interval.
+        y_m : array_like (6,)
+            The measurement (ê₁, ê₂) at the start of the interval.
+        dt : float
+            Sample interval (TU).
+        visible : (bool, bool)
+            Earth and Moon measured.
+        rho : (float, float), optional
+            Ranges to use instead of the range solver's.
+
+        Returns
+        -------
+        ndarray (6,)
+            The estimate at the end of the interval.
+        """
         x = np.ascontiguousarray(x_hat, dtype=float)
         y = np.ascontiguousarray(y_m, dtype=float)
         if y.shape != (6,):
@@ -218,6 +237,12 @@ class HinfObserver:
             Initial estimate; default the scenario's x̂(0).
         rho : {"measured", "truth"}
             ρ from the noisy bearings (the paper's setting) or from the true states.
+
+        Returns
+        -------
+        Estimate
+            x̂ at every sample (no covariance); ``info`` holds the ρ used, the range status and
+            whether ρ was clamped.
         """
         if rho not in ("measured", "truth"):
             raise ValueError(f'rho must be "measured" or "truth", got {rho!r}')
@@ -266,6 +291,18 @@ def measurement_jacobian(system: Cr3bp, x: ArrayLike) -> np.ndarray:
     With r_k the position relative to primary k and u_k = r_k/|r_k|, ê_k = −u_k and
     ∂ê_k/∂r = −(I − u_k u_kᵀ)/|r_k|. Rows 0–2 are the Earth vector, 3–5 the Moon's; the
     velocity columns are zero.
+
+    Parameters
+    ----------
+    system : Cr3bp
+        The dynamics (μ places the primaries).
+    x : array_like (6,)
+        The state.
+
+    Returns
+    -------
+    ndarray (6, 6)
+        H at `x`.
     """
     xa = np.asarray(x, dtype=float)
     if xa.shape != (6,):
@@ -286,6 +323,20 @@ def process_noise_matrix(A: ArrayLike, dt: float, sigma: float) -> np.ndarray:
 
     Γ = ∫₀^dt Φ(dt, s) B ds, B = [0; I₃], by the series Σ_{k=0}^{3} A^k dt^{k+1}/(k+1)! B
     (module notes). `A` is the dynamics Jacobian (6, 6), `sigma` the 1-σ of each component.
+
+    Parameters
+    ----------
+    A : array_like (6, 6)
+        Dynamics Jacobian at the start of the interval.
+    dt : float
+        Interval length (TU).
+    sigma : float
+        1-σ of each held acceleration component (DU/TU²).
+
+    Returns
+    -------
+    ndarray (6, 6)
+        Q.
     """
     Aa = np.asarray(A, dtype=float)
     term = _B * dt
@@ -328,6 +379,16 @@ def default_P0(scenario: Any) -> np.ndarray:
     orbit determination", i.e. 1-σ values; the filters take them as such. (A larger P0, e.g.
     diag((3 x̃(0))²), is safe but makes the filter pessimistic: its NEES then sits below the
     lower 95 % bound until the measurements have shrunk P.)
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``x0_error`` is x̃(0).
+
+    Returns
+    -------
+    ndarray (6, 6)
+        diag(x̃(0)²).
     """
     e = np.asarray(scenario.x0_error, dtype=float)
     return np.diag(e**2)

@@ -245,6 +245,16 @@ class LftModel:
         ------
         InputError
             δ_k not a finite number in [−1, 1].
+
+        Parameters
+        ----------
+        delta1, delta2 : float
+            The normalized uncertainties δ_1, δ_2 in [−1, 1].
+
+        Returns
+        -------
+        ndarray
+            Δ, square of size n1 + n2.
         """
         d1 = _check_delta(delta1, "delta1")
         d2 = _check_delta(delta2, "delta2")
@@ -273,6 +283,16 @@ class LftModel:
         ------
         InputError
             ρ not of shape (2,) or outside the box.
+
+        Parameters
+        ----------
+        rho : array_like (2,)
+            Ranges (r1, r2) inside the box.
+
+        Returns
+        -------
+        ndarray (2,)
+            (δ_1, δ_2) in [−1, 1].
         """
         r = np.asarray(rho, dtype=float)
         if r.shape != (2,):
@@ -283,7 +303,18 @@ class LftModel:
         return d
 
     def close(self, delta1: float, delta2: float) -> np.ndarray:
-        """F_u(M, Δ): the plant data [[A, B_w, b], [C_y, D_w, d], [C_z, 0, 0]] at δ, (15, 16)."""
+        """F_u(M, Δ): the plant data [[A, B_w, b], [C_y, D_w, d], [C_z, 0, 0]] at δ, (15, 16).
+
+        Parameters
+        ----------
+        delta1, delta2 : float
+            δ_1, δ_2 in [−1, 1].
+
+        Returns
+        -------
+        ndarray (15, 16)
+            The closed plant data.
+        """
         return upper_lft(self.M, self.Delta(delta1, delta2))
 
     def evaluate(self, delta1: float, delta2: float) -> LpvMatrices:
@@ -313,6 +344,16 @@ class LftModel:
 
         ẋ = A(δ) x + B_w w, [y_m; z] = [C_y(δ); C_z] x + [D_w(δ); 0] w. The affine terms b, d
         are not part of a StateSpace; they are in `evaluate` (and the unit-input column of M).
+
+        Parameters
+        ----------
+        delta1, delta2 : float
+            δ_1, δ_2 in [−1, 1].
+
+        Returns
+        -------
+        control.StateSpace
+            6 states, 9 inputs w, 9 outputs (y_m, z).
         """
         import control
 
@@ -334,6 +375,11 @@ class LftModel:
             Observer gain (eq. ``obs``).
         delta1, delta2 : float
             In [−1, 1].
+
+        Returns
+        -------
+        control.StateSpace
+            6 states, 9 inputs w, 3 outputs z̃.
         """
         import control
 

@@ -26,7 +26,21 @@ __all__ = ["LpvMatrices", "LpvModel"]
 
 @dataclass(frozen=True)
 class LpvMatrices:
-    """The LPV matrices at N parameter values (leading axis N, or none for one ρ)."""
+    """The LPV matrices at N parameter values (leading axis N, or none for one ρ).
+
+    Attributes
+    ----------
+    theta : ndarray (N, 5)
+        θ = (s, 1/r1, 1/r2, W1, W2) at each ρ.
+    A, b : ndarray (N, 6, 6), (N, 6)
+        Dynamics x' = A x + B_w w + b (eq. ``lft_dynamics``).
+    C_y, d : ndarray (N, 6, 6), (N, 6)
+        Measurement y = C_y x + D_w w + d (eq. ``sensor``).
+    B_w, D_w : ndarray (6, 9), (N, 6, 9)
+        Disturbance inputs.
+    C_z : ndarray (3, 6)
+        Performance output z = C_z x (the position).
+    """
 
     theta: np.ndarray
     A: np.ndarray
@@ -89,7 +103,18 @@ class LpvModel:
         return self.mu, self.process_weight, kind, params
 
     def matrices(self, rho: ArrayLike) -> LpvMatrices:
-        """The LPV matrices at ρ = (r1, r2), shape (2,) or (N, 2)."""
+        """The LPV matrices at ρ = (r1, r2), shape (2,) or (N, 2).
+
+        Parameters
+        ----------
+        rho : array_like (2,) or (N, 2)
+            Ranges (r1, r2), DU.
+
+        Returns
+        -------
+        LpvMatrices
+            A, B_w, b, C_y, D_w, d, C_z at each ρ (a leading axis of N for (N, 2) input).
+        """
         r = np.asarray(rho, dtype=float)
         single = r.ndim == 1
         r2d = np.ascontiguousarray(np.atleast_2d(r))
@@ -102,7 +127,20 @@ class LpvModel:
 
     def error_system(self, L: ArrayLike, r1: float, r2: float):  # type: ignore[no-untyped-def]
         """The frozen estimation-error system of eq. ``estim-error`` at (r1, r2) as a
-        python-control StateSpace: e' = (A + L C_y) e + (B_w + L D_w) w, z̃ = C_z e."""
+        python-control StateSpace: e' = (A + L C_y) e + (B_w + L D_w) w, z̃ = C_z e.
+
+        Parameters
+        ----------
+        L : array_like (6, 6)
+            Observer gain (eq. ``obs``).
+        r1, r2 : float
+            The frozen ranges (DU).
+
+        Returns
+        -------
+        control.StateSpace
+            6 states, 9 inputs w, 3 outputs z̃.
+        """
         import control
 
         m = self.matrices([r1, r2])

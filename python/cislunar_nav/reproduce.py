@@ -27,7 +27,23 @@ __all__ = ["ReproduceResult", "empirical_l2_ratio", "plot_errors", "reproduce"]
 
 @dataclass
 class ReproduceResult:
-    """What `reproduce` computed."""
+    """What `reproduce` computed.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    truth : Truth
+    designs : dict of str to ObserverDesign
+        The "paper" and "noise" weight presets.
+    estimates : dict of str to Estimate
+        One per filter run.
+    metrics : DataFrame
+        One row per filter (`analysis.compare`), with γ and the run's ‖z̃‖₂/‖w‖₂.
+    timings : dict of str to float
+        Wall time of each step (s).
+    l2_ratios : dict of str to float
+        ‖z̃‖₂/‖w‖₂ of each H∞ observer (`empirical_l2_ratio`).
+    """
 
     scenario: Scenario
     truth: Truth
@@ -45,6 +61,20 @@ def empirical_l2_ratio(truth: Truth, estimate: filters.Estimate, design: Any) ->
     design's process weight, and n the bearing noise divided by the design's weights
     W_k(r_k) (additive noise: n = (y_m − e(x)) / W). Both norms are sums over the samples times
     Δt (the signals are piecewise constant). A hidden body's samples are left out of n.
+
+    Parameters
+    ----------
+    truth : Truth
+        The truth run.
+    estimate : Estimate
+        The observer's estimate on it.
+    design : ObserverDesign
+        The design whose weights define w.
+
+    Returns
+    -------
+    float
+        ‖z̃‖₂ / ‖w‖₂, to compare with the design's γ.
     """
     sc = truth.scenario
     dt = float(np.diff(truth.t).mean())
@@ -61,7 +91,19 @@ def empirical_l2_ratio(truth: Truth, estimate: filters.Estimate, design: Any) ->
 
 def plot_errors(result: ReproduceResult, *, every: int = 10):  # type: ignore[no-untyped-def]
     """The paper's Fig. ``errors``: x, y, z, ẋ, ẏ, ż errors over the run, every filter
-    overlaid, normalized units on the left axis and km, m/s on the right."""
+    overlaid, normalized units on the left axis and km, m/s on the right.
+
+    Parameters
+    ----------
+    result : ReproduceResult
+        What `reproduce` returned.
+    every : int
+        Plot every n-th sample.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     from matplotlib.figure import Figure
 
     units = result.scenario.units
@@ -118,6 +160,11 @@ def reproduce(
         Directory for errors.png, metrics.csv and scenario.toml.
     progress : bool
         Show a tqdm progress bar.
+
+    Returns
+    -------
+    ReproduceResult
+        The scenario, truth, designs, estimates, the metrics table and timings.
     """
     from tqdm.auto import tqdm
 

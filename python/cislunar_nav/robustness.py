@@ -159,6 +159,11 @@ def stress_suite(
     ------
     ValueError
         An unknown or repeated case, n_runs < 1, a bad duration or seed.
+
+    Returns
+    -------
+    StressResult
+        The summary table, the per-run rows, each case's bound and the settings.
     """
     names = list(Scenario.stress_names() if cases is None else cases)
     if not names:
@@ -226,7 +231,13 @@ def stress_suite(
 
 def plot_stress(result: StressResult):  # type: ignore[no-untyped-def]
     """RMS position error of each filter in each case against the case's PCRLB (top, km, log)
-    and the fraction of diverged runs (bottom). Returns a `matplotlib.figure.Figure`."""
+    and the fraction of diverged runs (bottom). Returns a `matplotlib.figure.Figure`.
+
+    Parameters
+    ----------
+    result : StressResult
+        What `stress_suite` returned.
+    """
     from matplotlib.figure import Figure
 
     if not isinstance(result, StressResult):
@@ -259,7 +270,20 @@ def plot_stress(result: StressResult):  # type: ignore[no-untyped-def]
 
 def write_stress(result: StressResult, out: str | Path) -> dict[str, Path]:
     """Write the table (CSV and Markdown), the per-run rows (CSV) and the figure (PNG) to
-    directory `out`; returns the paths."""
+    directory `out`; returns the paths.
+
+    Parameters
+    ----------
+    result : StressResult
+        What `stress_suite` returned.
+    out : path
+        Directory to write into (created if missing).
+
+    Returns
+    -------
+    dict of str to Path
+        The files written, by kind.
+    """
     d = output_dir(out)
     paths = {
         "table": d / "stress.csv",

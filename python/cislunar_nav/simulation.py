@@ -327,7 +327,18 @@ class Scenario:
         return cls(**{**fields, **changes})
 
     def replace(self, **changes: Any) -> Scenario:
-        """A copy with some fields changed (and checked)."""
+        """A copy with some fields changed (and checked).
+
+        Parameters
+        ----------
+        **changes
+            Field name → new value.
+
+        Returns
+        -------
+        Scenario
+            The changed copy (this one is unchanged).
+        """
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
             raise ValueError(f"unknown scenario field(s): {sorted(unknown)}")
@@ -351,7 +362,13 @@ class Scenario:
         return cls.from_dict(data.get("scenario", data))
 
     def to_dict(self) -> dict[str, Any]:
-        """The fields, None ones left out (TOML has no null)."""
+        """The fields, None ones left out (TOML has no null).
+
+        Returns
+        -------
+        dict
+            Field name → value, as `from_dict` and the TOML files take them.
+        """
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
@@ -363,7 +380,17 @@ class Scenario:
         return out
 
     def save(self, path: str | Path) -> None:
-        """Write the scenario as TOML under a [scenario] table."""
+        """Write the scenario as TOML under a [scenario] table.
+
+        Parameters
+        ----------
+        path : path
+            The TOML file to write.
+
+        Returns
+        -------
+        None
+        """
         lines = ["[scenario]"]
         for k, v in self.to_dict().items():
             lines.append(f"{k} = {_toml_value(v)}")
@@ -418,7 +445,13 @@ class Scenario:
         return float(self.units.m_s2_to_acceleration(self.unmodeled_accel_mps2))
 
     def noise_spec(self) -> Any:
-        """The noise this scenario draws, for the ``weights="noise"`` synthesis preset."""
+        """The noise this scenario draws, for the ``weights="noise"`` synthesis preset.
+
+        Returns
+        -------
+        synthesis.NoiseSpec
+            The process σ, the bearing-noise model and the sample interval.
+        """
         from .synthesis import NoiseSpec
 
         return NoiseSpec(self.process_sigma, self.noise_model, self.dt)
@@ -624,6 +657,11 @@ def simulate(scenario: Scenario, *, seed: int | None = None, run: int = 0) -> Tr
     ------
     ValueError
         A bad scenario, or a trajectory that leaves the scenario's box (the field 'box').
+
+    Returns
+    -------
+    Truth
+        The run's samples (states, measurements, visibility, ranges, disturbance).
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")

@@ -61,7 +61,18 @@ class NoiseSpec:
             raise ValueError(f"dt must be positive and finite, got {dt!r}")
 
     def model(self, mu: float) -> LpvModel:
-        """The LPV model weighted by these intensities."""
+        """The LPV model weighted by these intensities.
+
+        Parameters
+        ----------
+        mu : float
+            CR3BP mass ratio.
+
+        Returns
+        -------
+        LpvModel
+            The model whose B_w and D_w carry these intensities.
+        """
         k = math.sqrt(self.dt)
         m = self.measurement
         if isinstance(m, RangeLinearNoise):
@@ -140,6 +151,12 @@ class ObserverDesign:
         diag(T, I, I), time scale ω and a positive factor, which change no sign but keep the
         entries O(1) so that roundoff cannot flip one (in raw units the matrix spans 15 orders
         of magnitude). Negative margins certify the design; the last row is −λ_min(P).
+
+        Returns
+        -------
+        DataFrame
+            One row per LMI (``lmi``, ``max_eig``, ``norm``): ``max_eig`` negative everywhere for
+            a valid certificate.
         """
         T, omega = self._congruence()
         p_len = float(self.scaling["p"])
@@ -176,7 +193,18 @@ class ObserverDesign:
         return pd.DataFrame(rows)
 
     def poles(self, r1: float, r2: float) -> np.ndarray:
-        """Eigenvalues of the frozen error dynamics A(ρ) + L C_y(ρ) (per TU)."""
+        """Eigenvalues of the frozen error dynamics A(ρ) + L C_y(ρ) (per TU).
+
+        Parameters
+        ----------
+        r1, r2 : float
+            The frozen ranges (DU).
+
+        Returns
+        -------
+        ndarray (6,) of complex
+            The eigenvalues.
+        """
         m = self.model.matrices([r1, r2])
         return np.linalg.eigvals(m.A + self.L @ m.C_y)
 
@@ -184,7 +212,20 @@ class ObserverDesign:
         """Frozen-parameter check on an n × n grid of the box with python-control: the poles
         of A + L C_y (Hurwitz?) and, when asked, the H∞ norm of the error system (eq.
         ``estim-error``, w → C_z e), which must not exceed γ. See
-        `cislunar_nav.synthesis_crosscheck.frozen_grid`."""
+        `cislunar_nav.synthesis_crosscheck.frozen_grid`.
+
+        Parameters
+        ----------
+        n : int
+            Points per range.
+        norms : bool
+            Also compute the H∞ norms (slower).
+
+        Returns
+        -------
+        DataFrame
+            One row per grid point (see `synthesis_crosscheck.frozen_grid`).
+        """
         from .synthesis_crosscheck import frozen_grid
 
         return frozen_grid(self, n=n, norms=norms)

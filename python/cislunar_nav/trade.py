@@ -374,7 +374,17 @@ class SweepError(RuntimeError):
 
 @dataclass(frozen=True)
 class SweepPoint:
-    """One point of a sweep grid: its index, the grid values and the scenario they give."""
+    """One point of a sweep grid: its index, the grid values and the scenario they give.
+
+    Attributes
+    ----------
+    index : int
+        Position in the product order.
+    values : dict
+        Grid key → value at this point.
+    scenario : Scenario
+        The point's scenario (`point_scenario`).
+    """
 
     index: int
     values: dict[str, Any]
@@ -393,6 +403,18 @@ def point_scenario(scenario: Scenario, changes: Mapping[str, Any]) -> Scenario:
       it and the run shows the recovery after it, whatever the duration.
     - ``initial_error_scale`` (s ≥ 0): ``x0_error`` multiplied by s. The EKF and UKF take
       P0 = diag(x̃(0)²) (`filters.default_P0`), so their initial covariance scales with it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The base scenario.
+    changes : mapping of str to value
+        Grid key → value.
+
+    Returns
+    -------
+    Scenario
+        The point's scenario.
     """
     known = {f.name for f in dataclasses.fields(Scenario)}
     unknown = sorted(set(changes) - known - set(DERIVED_KEYS))
@@ -429,6 +451,18 @@ def grid_points(scenario: Scenario, grid: Mapping[str, Sequence[Any]]) -> list[S
     ValueError
         An empty grid, a key with no values (or a single string for values), an unknown key,
         or a value that gives a bad scenario: the message names the key.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The base scenario.
+    grid : mapping of str to sequence
+        Grid key (a Scenario field or a derived key of `point_scenario`) → values.
+
+    Returns
+    -------
+    list of SweepPoint
+        One per point, in product order.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
@@ -475,6 +509,13 @@ class synthesize_per_point:  # noqa: N801 - used like a function
     ``range_threshold`` and ``clamp_to_box`` (as `reproduce` does). Designs are synthesized on
     this machine before any run starts, once per distinct input (μ, box, disk radius and, for
     ``weights="noise"``, the noise the scenario draws), and cached.
+
+    Parameters
+    ----------
+    weights : {"paper", "noise", "model"}
+        The weight preset of `synthesis.synthesize`.
+    **options
+        Further options of `synthesis.synthesize` (e.g. ``polytope``).
     """
 
     def __init__(self, weights: str = "paper", **options: Any) -> None:
@@ -823,12 +864,34 @@ def write_parquet(df: pd.DataFrame, path: str | os.PathLike[str]) -> None:
 
     Every column keeps its type on `read_parquet`: int64 ``run``, str ``filter``, float
     metrics, bool ``diverged``, and the grid columns as they were.
+
+    Parameters
+    ----------
+    df : DataFrame
+        The table.
+    path : path
+        The file to write.
+
+    Returns
+    -------
+    None
     """
     df.to_parquet(path, engine="pyarrow", index=False)
 
 
 def read_parquet(path: str | os.PathLike[str]) -> pd.DataFrame:
-    """Read a table written by `write_parquet` (or ``sweep(..., out=path)``)."""
+    """Read a table written by `write_parquet` (or ``sweep(..., out=path)``).
+
+    Parameters
+    ----------
+    path : path
+        The Parquet file.
+
+    Returns
+    -------
+    DataFrame
+        The table as written.
+    """
     return pd.read_parquet(path, engine="pyarrow")
 
 
@@ -841,6 +904,21 @@ def summary(
     The RMS position error of a run is √(rms_x² + rms_y² + rms_z²), the RMS of ‖e_pos‖ over
     its samples. The grid columns are those before ``run``. Diverged runs are kept (a failed
     filter's NaN is skipped by the quantiles): read the ``diverged`` fraction beside them.
+
+    Parameters
+    ----------
+    df : DataFrame
+        A `sweep` (or `monte_carlo`) table.
+    quantiles : sequence of float
+        Quantiles of the per-run RMS position error to report.
+    units : Units, optional
+        Scales to km; default Earth–Moon.
+
+    Returns
+    -------
+    DataFrame
+        One row per grid point and filter: ``rms_pos_km_q<percent>`` columns (q10, q50, ...)
+        and the ``diverged`` fraction.
     """
     from .units import Units
 

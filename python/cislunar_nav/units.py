@@ -74,50 +74,171 @@ class Units:
 
     # Length
     def length_to_km(self, x: ArrayLike) -> np.ndarray | float:
-        """Normalized length → km."""
+        """Normalized length → km.
+
+        Parameters
+        ----------
+        x : float or array_like
+            Values in normalized length.
+
+        Returns
+        -------
+        float or ndarray
+            The values in km (a float for a scalar input).
+        """
         return _scale(x, self.length_km)
 
     def km_to_length(self, km: ArrayLike) -> np.ndarray | float:
-        """km → normalized length."""
+        """km → normalized length.
+
+        Parameters
+        ----------
+        km : float or array_like
+            Values in km.
+
+        Returns
+        -------
+        float or ndarray
+            The values in normalized length (a float for a scalar input).
+        """
         return _scale(km, 1.0 / self.length_km)
 
     # Time
     def time_to_s(self, t: ArrayLike) -> np.ndarray | float:
-        """Normalized time → seconds."""
+        """Normalized time → seconds.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Values in normalized time.
+
+        Returns
+        -------
+        float or ndarray
+            The values in seconds (a float for a scalar input).
+        """
         return _scale(t, self.time_s)
 
     def s_to_time(self, s: ArrayLike) -> np.ndarray | float:
-        """Seconds → normalized time."""
+        """Seconds → normalized time.
+
+        Parameters
+        ----------
+        s : float or array_like
+            Values in seconds.
+
+        Returns
+        -------
+        float or ndarray
+            The values in normalized time (a float for a scalar input).
+        """
         return _scale(s, 1.0 / self.time_s)
 
     def time_to_days(self, t: ArrayLike) -> np.ndarray | float:
-        """Normalized time → days."""
+        """Normalized time → days.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Values in normalized time.
+
+        Returns
+        -------
+        float or ndarray
+            The values in days (a float for a scalar input).
+        """
         return _scale(t, self.time_days)
 
     def days_to_time(self, days: ArrayLike) -> np.ndarray | float:
-        """Days → normalized time."""
+        """Days → normalized time.
+
+        Parameters
+        ----------
+        days : float or array_like
+            Values in days.
+
+        Returns
+        -------
+        float or ndarray
+            The values in normalized time (a float for a scalar input).
+        """
         return _scale(days, 1.0 / self.time_days)
 
     # Velocity
     def velocity_to_km_s(self, v: ArrayLike) -> np.ndarray | float:
-        """Normalized velocity → km/s."""
+        """Normalized velocity → km/s.
+
+        Parameters
+        ----------
+        v : float or array_like
+            Values in normalized velocity.
+
+        Returns
+        -------
+        float or ndarray
+            The values in km/s (a float for a scalar input).
+        """
         return _scale(v, self.velocity_km_s)
 
     def velocity_to_m_s(self, v: ArrayLike) -> np.ndarray | float:
-        """Normalized velocity → m/s."""
+        """Normalized velocity → m/s.
+
+        Parameters
+        ----------
+        v : float or array_like
+            Values in normalized velocity.
+
+        Returns
+        -------
+        float or ndarray
+            The values in m/s (a float for a scalar input).
+        """
         return _scale(v, 1e3 * self.velocity_km_s)
 
     def m_s_to_velocity(self, v: ArrayLike) -> np.ndarray | float:
-        """m/s → normalized velocity."""
+        """m/s → normalized velocity.
+
+        Parameters
+        ----------
+        v : float or array_like
+            Values in m/s.
+
+        Returns
+        -------
+        float or ndarray
+            The values in normalized velocity (a float for a scalar input).
+        """
         return _scale(v, 1.0 / (1e3 * self.velocity_km_s))
 
     # Acceleration
     def acceleration_to_m_s2(self, a: ArrayLike) -> np.ndarray | float:
-        """Normalized acceleration → m/s²."""
+        """Normalized acceleration → m/s².
+
+        Parameters
+        ----------
+        a : float or array_like
+            Values in normalized acceleration.
+
+        Returns
+        -------
+        float or ndarray
+            The values in m/s² (a float for a scalar input).
+        """
         return _scale(a, self.acceleration_m_s2)
 
     def m_s2_to_acceleration(self, a: ArrayLike) -> np.ndarray | float:
-        """m/s² → normalized acceleration."""
+        """m/s² → normalized acceleration.
+
+        Parameters
+        ----------
+        a : float or array_like
+            Values in m/s².
+
+        Returns
+        -------
+        float or ndarray
+            The values in normalized acceleration (a float for a scalar input).
+        """
         return _scale(a, 1.0 / self.acceleration_m_s2)
 
 

@@ -9,6 +9,11 @@ use super::convert::{mat_out, mats6_out, rows6_out, states6, vec6_out};
 use crate::dynamics::{Body, Cr3bp, MU_EARTH_MOON};
 
 /// Circular restricted three-body problem in the normalized rotating frame.
+///
+/// Parameters
+/// ----------
+/// mu : float
+///     Mass ratio μ = m₂ / (m₁ + m₂), in (0, 0.5]; default the paper's 0.01215.
 #[pyclass(name = "Cr3bp", module = "cislunar_nav._core", frozen)]
 #[derive(Clone)]
 pub struct PyCr3bp {

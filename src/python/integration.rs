@@ -15,6 +15,15 @@ use crate::integration::{self, Event, EventKind, Solution, Tolerances};
 use crate::options::Choice;
 
 /// A built-in event: a scalar function of the state whose zeros the integrator locates.
+///
+/// Built by `cislunar_nav.events.plane_crossing`, `distance` and `range_extremum`.
+///
+/// Attributes
+/// ----------
+/// direction : int
+///     −1, 0 or +1: the sign of the event function's slope at a reported zero (0: both).
+/// terminal : int
+///     Stop at this occurrence (0: never).
 #[pyclass(name = "Event", module = "cislunar_nav._core", frozen)]
 #[derive(Clone)]
 pub struct PyEvent {

@@ -61,7 +61,14 @@ class Pcrlb:
     units: Units
 
     def to_dataframe(self) -> pd.DataFrame:
-        """One row per sample: t, position and velocity bounds (normalized, km, m/s), per axis."""
+        """One row per sample: t, position and velocity bounds (normalized, km, m/s), per axis.
+
+        Returns
+        -------
+        DataFrame
+            ``t`` (TU), ``position`` and ``velocity`` (normalized), ``position_km``,
+            ``velocity_m_s`` and the per-axis bounds.
+        """
         df = pd.DataFrame({"t": self.t, "position": self.position, "velocity": self.velocity})
         df["position_km"] = self.units.length_to_km(self.position)
         df["velocity_m_s"] = self.units.velocity_to_m_s(self.velocity)
@@ -160,6 +167,12 @@ def pcrlb(
         A bad scenario or P0; both ``truth`` and ``runs``; time-correlated bearing noise
         (``noise_cutoff_hz``: the recursion assumes white measurement noise); zero bearing
         noise (the bound is singular).
+
+    Returns
+    -------
+    Pcrlb
+        The bound on the position and velocity errors at each sample (and the full covariances
+        with ``full=True``).
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")

@@ -19,7 +19,20 @@ AXES = ("x", "y", "z", "vx", "vy", "vz")
 
 
 def nees_bounds(dof: int = 6, level: float = 0.95) -> tuple[float, float]:
-    """Two-sided χ² bounds of the NEES of one sample (``level`` probability inside)."""
+    """Two-sided χ² bounds of the NEES of one sample (``level`` probability inside).
+
+    Parameters
+    ----------
+    dof : int
+        Degrees of freedom (the state dimension).
+    level : float
+        Probability inside the bounds, in (0, 1).
+
+    Returns
+    -------
+    (float, float)
+        The lower and upper χ²(dof) quantiles at (1 ∓ level)/2.
+    """
     if dof < 1:
         raise ValueError(f"dof must be >= 1, got {dof}")
     if not 0 < level < 1:
@@ -70,7 +83,18 @@ class Evaluation:
     units: Units
 
     def physical(self, values: np.ndarray) -> np.ndarray:
-        """Per-axis values (6,) in km (position) and m/s (velocity)."""
+        """Per-axis values (6,) in km (position) and m/s (velocity).
+
+        Parameters
+        ----------
+        values : ndarray (6,)
+            Per-axis values in normalized units (x, y, z, vx, vy, vz).
+
+        Returns
+        -------
+        ndarray (6,)
+            Positions in km, velocities in m/s.
+        """
         v = np.asarray(values, dtype=float)
         return np.concatenate(
             [
@@ -90,7 +114,13 @@ class Evaluation:
         return self.physical(self.max_abs)
 
     def summary(self) -> dict[str, float | str | None]:
-        """One flat row: the filter's metrics with physical units in the column names."""
+        """One flat row: the filter's metrics with physical units in the column names.
+
+        Returns
+        -------
+        dict
+            Column name → value (``filter`` first, then the metrics, units in the names).
+        """
         row: dict[str, float | str | None] = {"filter": self.name}
         for stat, phys in (("rms", self.rms_physical), ("max", self.max_physical)):
             for i, ax in enumerate(AXES):
@@ -110,6 +140,11 @@ class Evaluation:
         Columns: ``filter``, ``quantity`` (rms, max, rms_norm, nees_inside, nees_above,
         nees_below, settle_time), ``axis`` (x … vz, position, velocity, or ""), ``normalized``,
         ``physical`` and ``unit`` (of the physical column).
+
+        Returns
+        -------
+        DataFrame
+            The columns above, one row per quantity and axis.
         """
         rows = []
         units = ["km"] * 3 + ["m/s"] * 3
@@ -270,6 +305,20 @@ def compare(
     ------
     ValueError
         No estimates, two with the same name, or any error of `evaluate`.
+
+    Parameters
+    ----------
+    truth : Truth
+        The truth run every estimate was made on.
+    estimates : sequence of Estimate
+        One per filter, with distinct names.
+    settle_tol : float
+        Position-error norm (DU) below which a filter counts as settled (`evaluate`).
+
+    Returns
+    -------
+    DataFrame
+        One row per filter, the columns of `Evaluation.summary`.
     """
     ests = list(estimates)
     if not ests:

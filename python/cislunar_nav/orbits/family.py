@@ -184,6 +184,11 @@ class HaloFamily:
         ------
         ValueError
             No target, several, or a target outside the family's range.
+
+        Returns
+        -------
+        PeriodicOrbit
+            The corrected member at the target.
         """
         given = [v is not None for v in (period_days, perilune_km, period)]
         if sum(given) != 1:
@@ -199,7 +204,13 @@ class HaloFamily:
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per member: initial state, period (TU and days), Jacobi constant,
-        perilune/apolune (km) and stability index."""
+        perilune/apolune (km) and stability index.
+
+        Returns
+        -------
+        DataFrame
+            One row per member, in continuation order.
+        """
         import pandas as pd
 
         x = self.state0
@@ -227,7 +238,22 @@ class HaloFamily:
 
 
 def halo_family(system: Cr3bp, seed: ArrayLike | None = None, **kwargs: Any) -> HaloFamily:
-    """The L2 halo family through `seed` (default the paper's x(0)); see `HaloFamily`."""
+    """The L2 halo family through `seed` (default the paper's x(0)); see `HaloFamily`.
+
+    Parameters
+    ----------
+    system : Cr3bp
+        The dynamics.
+    seed : array_like (6,), optional
+        A state near a halo orbit at a y = 0 crossing; default `paper.X0`.
+    **kwargs
+        Continuation settings of `HaloFamily`.
+
+    Returns
+    -------
+    HaloFamily
+        The continued family.
+    """
     return HaloFamily(system, seed, **kwargs)
 
 

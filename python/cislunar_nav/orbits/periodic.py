@@ -115,7 +115,13 @@ class PeriodicOrbit:
 
     def mirrored(self) -> PeriodicOrbit:
         """The mirror image under z → −z (northern from southern and back): same period, Jacobi
-        constant, ranges and spectrum; monodromy S Φ S with S = diag(1, 1, −1, 1, 1, −1)."""
+        constant, ranges and spectrum; monodromy S Φ S with S = diag(1, 1, −1, 1, 1, −1).
+
+        Returns
+        -------
+        PeriodicOrbit
+            The mirrored orbit.
+        """
         s = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
         return PeriodicOrbit(
             system=self.system,
@@ -151,6 +157,11 @@ class PeriodicOrbit:
             Output times in [0, n_periods · period]; default every step.
         **kwargs
             Passed on to `propagate` (rtol, atol, stm, events, ...).
+
+        Returns
+        -------
+        PropagationResult
+            As `cislunar_nav.propagate` returns it (``.t``, ``.y``, ...).
         """
         if not (math.isfinite(n_periods) and n_periods > 0):
             raise InputError(f"n_periods must be positive and finite, got {n_periods!r}")

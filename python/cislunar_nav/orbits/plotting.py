@@ -31,6 +31,21 @@ def plot(
     behind the Moon).
 
     Returns a `matplotlib.figure.Figure` (created without pyplot, so no GUI backend is used).
+
+    Parameters
+    ----------
+    orbit : PeriodicOrbit
+        The orbit to draw.
+    n_points : int
+        Samples along one period.
+    units : Units, optional
+        Scales to km; default Earth–Moon.
+    figsize : (float, float)
+        Figure size in inches.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator

@@ -75,11 +75,28 @@ class ParameterBox:
         object.__setattr__(self, "mu", float(self.mu))
 
     def as_tuple(self) -> tuple[float, float, float, float]:
-        """(r1_min, r1_max, r2_min, r2_max)."""
+        """(r1_min, r1_max, r2_min, r2_max).
+
+        Returns
+        -------
+        tuple of 4 floats
+            The bounds, DU.
+        """
         return (self.r1_min, self.r1_max, self.r2_min, self.r2_max)
 
     def contains(self, r1: ArrayLike, r2: ArrayLike) -> bool | np.ndarray:
-        """Whether (r1, r2) lies in the closed box; elementwise for arrays."""
+        """Whether (r1, r2) lies in the closed box; elementwise for arrays.
+
+        Parameters
+        ----------
+        r1, r2 : float or array_like
+            Ranges (DU), broadcast together.
+
+        Returns
+        -------
+        bool or ndarray of bool
+            Inside (bounds included).
+        """
         a = np.asarray(r1, dtype=float)
         b = np.asarray(r2, dtype=float)
         inside = (a >= self.r1_min) & (a <= self.r1_max) & (b >= self.r2_min) & (b <= self.r2_max)
@@ -115,7 +132,18 @@ class ParameterBox:
         )
 
     def widened(self, margin: float) -> ParameterBox:
-        """Each extreme moved out by the relative `margin`: min·(1 − m), max·(1 + m)."""
+        """Each extreme moved out by the relative `margin`: min·(1 − m), max·(1 + m).
+
+        Parameters
+        ----------
+        margin : float
+            Relative margin m ≥ 0 (the paper's Table I: 0.05).
+
+        Returns
+        -------
+        ParameterBox
+            The widened box.
+        """
         if not (math.isfinite(margin) and 0 <= margin < 1):
             raise InputError(f"margin must lie in [0, 1), got {margin!r}")
         return ParameterBox(
@@ -128,7 +156,18 @@ class ParameterBox:
 
     def to_dataframe(self, units: Units | None = None) -> pd.DataFrame:
         """Table I layout for people: min and max of r1, r2 (normalized and km) and of the
-        derived s, 1/r1, 1/r2."""
+        derived s, 1/r1, 1/r2.
+
+        Parameters
+        ----------
+        units : Units, optional
+            Scales for the km columns; default Earth–Moon.
+
+        Returns
+        -------
+        DataFrame
+            Rows ``min`` and ``max``, one column per quantity.
+        """
         import pandas as pd
 
         u = units if units is not None else Units()

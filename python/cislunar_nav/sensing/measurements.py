@@ -65,6 +65,13 @@ def ranges(system: Cr3bp, states: ArrayLike) -> np.ndarray:
     Returns
     -------
     rho : ndarray, shape (2,) or (N, 2)
+
+    Parameters
+    ----------
+    system : Cr3bp
+        The dynamics (μ places the primaries).
+    states : array_like (6,) or (N, 6)
+        States in the rotating frame.
     """
     sys_ = _check_system(system)
     xs, single = _rows(states, 6, "states")

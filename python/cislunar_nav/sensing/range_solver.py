@@ -73,7 +73,13 @@ class RangeSolution:
         return np.asarray(self.status) == RangeStatus.OK
 
     def counts(self) -> dict[str, int]:
-        """Number of samples with each status."""
+        """Number of samples with each status.
+
+        Returns
+        -------
+        dict of str to int
+            Status name → number of samples.
+        """
         st = np.atleast_1d(np.asarray(self.status))
         return {s.name: int(np.count_nonzero(st == s)) for s in RangeStatus}
 

@@ -129,7 +129,18 @@ class Visibility:
         return np.column_stack([self.earth, self.moon])
 
     def gaps(self, body: Literal["earth", "moon", "both"] = "both") -> list[tuple[float, float]]:
-        """Gaps (start, end) in TU for `body` (``"both"``: either body missing)."""
+        """Gaps (start, end) in TU for `body` (``"both"``: either body missing).
+
+        Parameters
+        ----------
+        body : {'earth', 'moon', 'both'}
+            Which body's gaps.
+
+        Returns
+        -------
+        list of (float, float)
+            (start, end) of each gap, in time order.
+        """
         vis = {"earth": self.earth, "moon": self.moon, "both": self.both}.get(body)
         if vis is None:
             raise InputError(f"body must be 'earth', 'moon' or 'both', got {body!r}")
