@@ -63,9 +63,10 @@ def test_overflowing_segments_in_the_problem_binding(segments):
         f"""
         from cislunar_nav import _core, model, orbits
         _core._synthesis_problem(
-            *model.LpvModel.paper()._spec(), model._as_box(orbits.PAPER_TABLE_I), decay_rate=None,
-            disk_radius=None, gain_bound=None, epsilon=1e-7, polytope="segments",
-            segments={segments!r}, scale=True)
+            model.LpvModel.paper()._spec(), model._as_box(orbits.PAPER_TABLE_I),
+            dict(decay_rate=None, disk_radius=None, gain_bound=None, epsilon=1e-7,
+                 polytope="segments", segments={segments!r}, scale=True, decouple=False,
+                 max_iter=200, tol=1e-9))
         """
     )
     assert "segments" in out and str(segments[0]) in out

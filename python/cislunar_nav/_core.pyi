@@ -225,52 +225,39 @@ def _sensing_constants() -> dict[str, Any]:
 # Bindings of src/model.rs and src/synthesis.rs, used by cislunar_nav.model and
 # cislunar_nav.synthesis. Noise models cross as (kind, params) as in the sensing section.
 
+_ModelSpec = tuple[float, float, tuple[str, list[float]]]
+
 def _lpv_matrices(
-    mu: float,
-    process_weight: float,
-    noise_kind: str,
-    noise_params: list[float],
-    rho: npt.NDArray[np.float64],
+    model: _ModelSpec, rho: npt.NDArray[np.float64]
 ) -> dict[str, npt.NDArray[np.float64]]:
-    """LPV matrices (theta, A, b, C_y, d, D_w batched over rho (N, 2); B_w, C_z)."""
+    """LPV matrices (theta, A, b, C_y, d, D_w batched over rho (N, 2); B_w, C_z). `model` is
+    (mu, process_weight, (noise kind, noise parameters))."""
+
+class _SynthesisOptions(TypedDict):
+    """The options of a synthesis (src/python/synthesis.rs, SynthesisSpec)."""
+
+    decay_rate: float | None
+    disk_radius: float | None
+    gain_bound: float | None
+    epsilon: float
+    polytope: str
+    segments: tuple[int, int]
+    scale: bool
+    decouple: bool
+    max_iter: int
+    tol: float
 
 def _synthesize(
-    mu: float,
-    process_weight: float,
-    noise_kind: str,
-    noise_params: list[float],
-    box_: tuple[float, float, float, float],
-    *,
-    decay_rate: float | None,
-    disk_radius: float | None,
-    gain_bound: float | None,
-    epsilon: float,
-    polytope: str,
-    segments: tuple[int, int],
-    scale: bool,
-    decouple: bool,
-    max_iter: int,
-    tol: float,
+    model: _ModelSpec, box_: tuple[float, float, float, float], options: _SynthesisOptions
 ) -> dict[str, Any]:
     """H-infinity observer synthesis: L, P, gamma, vertices, status, iterations, solve_time,
     scaling."""
 
 def _synthesis_problem(
-    mu: float,
-    process_weight: float,
-    noise_kind: str,
-    noise_params: list[float],
-    box_: tuple[float, float, float, float],
-    *,
-    decay_rate: float | None,
-    disk_radius: float | None,
-    gain_bound: float | None,
-    epsilon: float,
-    polytope: str,
-    segments: tuple[int, int],
-    scale: bool,
+    model: _ModelSpec, box_: tuple[float, float, float, float], options: _SynthesisOptions
 ) -> dict[str, Any]:
-    """The balanced LMI data the synthesis solves (for the cvxpy cross-check)."""
+    """The balanced LMI data the synthesis solves (for the cvxpy cross-check; always the full,
+    not decoupled, problem)."""
 
 # --- end model and synthesis ---
 

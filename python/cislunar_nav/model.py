@@ -98,9 +98,9 @@ class LpvModel:
         kw = {} if box is None else {"box": _as_box(box)}
         return cls(mu=mu, noise=RangeLinearNoise(50.0, 500.0, **kw), process_weight=1.0)
 
-    def _spec(self) -> tuple[float, float, str, list[float]]:
-        kind, params = self.noise._spec()
-        return self.mu, self.process_weight, kind, params
+    def _spec(self) -> tuple[float, float, tuple[str, list[float]]]:
+        # The core's ModelSpec (src/python/synthesis.rs): μ, process weight, noise model.
+        return self.mu, self.process_weight, self.noise._spec()
 
     def matrices(self, rho: ArrayLike) -> LpvMatrices:
         """The LPV matrices at ρ = (r1, r2), shape (2,) or (N, 2).
@@ -120,7 +120,7 @@ class LpvModel:
         r2d = np.ascontiguousarray(np.atleast_2d(r))
         if r2d.ndim != 2 or r2d.shape[1] != 2:
             raise ValueError(f"rho must have shape (2,) or (N, 2), got {r.shape}")
-        out = _core._lpv_matrices(*self._spec(), r2d)
+        out = _core._lpv_matrices(self._spec(), r2d)
         if single:
             out = {k: (v[0] if k not in ("B_w", "C_z") else v) for k, v in out.items()}
         return LpvMatrices(**out)

@@ -325,10 +325,11 @@ def synthesize(
         polytope=str(polytope),
         segments=(int(segments[0]), int(segments[1])),
         scale=bool(scale),
+        decouple=bool(decouple),
+        max_iter=int(max_iter),
+        tol=float(tol),
     )
-    out = _core._synthesize(
-        *m._spec(), bx, **opts, decouple=bool(decouple), max_iter=int(max_iter), tol=float(tol)
-    )
+    out = _core._synthesize(m._spec(), bx, opts)
     return ObserverDesign(model=m, box=bx, options=opts, **out)
 
 

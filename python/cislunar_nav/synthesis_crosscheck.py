@@ -26,18 +26,7 @@ from . import _core
 
 
 def _problem_data(design: Any) -> dict[str, Any]:
-    o = design.options
-    return _core._synthesis_problem(
-        *design.model._spec(),
-        design.box,
-        decay_rate=o["decay_rate"],
-        disk_radius=o["disk_radius"],
-        gain_bound=o["gain_bound"],
-        epsilon=o["epsilon"],
-        polytope=o["polytope"],
-        segments=o["segments"],
-        scale=o["scale"],
-    )
+    return _core._synthesis_problem(design.model._spec(), design.box, design.options)
 
 
 # Each solver's settings, stated rather than left to cvxpy's defaults (which move between

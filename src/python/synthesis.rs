@@ -9,18 +9,38 @@ use pyo3::types::PyDict;
 
 use super::convert::{count_arg, mat_out};
 use super::errors::input_error;
-use super::sensing::noise_model;
+use super::scenario::NoiseSpec;
 use crate::lmi::SolveSettings;
 use crate::model::{LpvModel, RangeBox, Theta};
 use crate::options::Choice;
 use crate::synthesis::{self, Polytope, PolytopeKind, ScaledProblem, SynthesisOptions};
 
-fn model_from(mu: f64, process_weight: f64, kind: &str, params: &[f64]) -> PyResult<LpvModel> {
-    Ok(LpvModel::new(
-        mu,
-        process_weight,
-        noise_model(kind, params)?,
-    )?)
+/// An LPV model as `model.LpvModel._spec()` describes it: (μ, process weight, noise model).
+#[derive(FromPyObject)]
+pub struct ModelSpec(pub f64, pub f64, pub NoiseSpec);
+
+impl ModelSpec {
+    /// The core's model.
+    pub fn to_internal(&self) -> PyResult<LpvModel> {
+        Ok(LpvModel::new(self.0, self.1, self.2.to_internal()?)?)
+    }
+}
+
+/// The options of a synthesis (`synthesis.synthesize`'s, as `ObserverDesign.options` keeps
+/// them), read once into the core's `SynthesisOptions`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct SynthesisSpec<'py> {
+    pub decay_rate: Option<f64>,
+    pub disk_radius: Option<f64>,
+    pub gain_bound: Option<f64>,
+    pub epsilon: f64,
+    pub polytope: String,
+    pub segments: (Bound<'py, PyAny>, Bound<'py, PyAny>),
+    pub scale: bool,
+    pub decouple: bool,
+    pub max_iter: u32,
+    pub tol: f64,
 }
 
 fn box_from(b: (f64, f64, f64, f64)) -> PyResult<RangeBox> {
@@ -42,16 +62,12 @@ fn thetas_out<'py>(py: Python<'py>, v: &[Theta]) -> Bound<'py, PyArray2<f64>> {
 
 /// The LPV matrices of eq. `lft_system` at ranges rho (N, 2).
 #[pyfunction(name = "_lpv_matrices")]
-#[pyo3(signature = (mu, process_weight, noise_kind, noise_params, rho))]
 pub fn lpv_matrices_py<'py>(
     py: Python<'py>,
-    mu: f64,
-    process_weight: f64,
-    noise_kind: &str,
-    noise_params: Vec<f64>,
+    model: ModelSpec,
     rho: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let m = model_from(mu, process_weight, noise_kind, &noise_params)?;
+    let m = model.to_internal()?;
     let r = rho.as_array();
     if r.ncols() != 2 {
         return Err(input_error(format!(
@@ -103,47 +119,39 @@ pub fn lpv_matrices_py<'py>(
 /// Loosest solver tolerance a synthesis accepts (see `options`).
 const MAX_SOLVER_TOL: f64 = 1e-3;
 
-#[allow(clippy::too_many_arguments)]
-fn options(
-    decay_rate: Option<f64>,
-    disk_radius: Option<f64>,
-    gain_bound: Option<f64>,
-    epsilon: f64,
-    polytope: &str,
-    segments: (Bound<'_, PyAny>, Bound<'_, PyAny>),
-    scale: bool,
-    decouple: bool,
-    max_iter: u32,
-    tol: f64,
-) -> PyResult<SynthesisOptions> {
-    let segments = (
-        count_arg(&segments.0, "segments")?,
-        count_arg(&segments.1, "segments")?,
-    );
-    let polytope = Polytope::new(PolytopeKind::parse("polytope", polytope)?, segments);
-    // Clarabel stops when its relative gap and feasibility residuals are below `tol`. The
-    // LMIs are posed in balanced units (O(1) entries, margin ε = 1e-7), so residuals of 1e-3
-    // still leave the paper's design certified (worst LMI eigenvalue −1e-5, γ within 0.1 %
-    // of the 1e-9 optimum); at tol ≥ 1 the starting point passes the test and "Solved" after
-    // 0 iterations returned an unstable gain. Above 1e-3 nothing is gained but risk.
-    if !(tol.is_finite() && tol > 0.0 && tol <= MAX_SOLVER_TOL) {
-        return Err(input_error(format!(
-            "tol must be positive and at most {MAX_SOLVER_TOL:e}, got {tol:?}"
-        )));
+impl SynthesisSpec<'_> {
+    /// The core's options.
+    pub fn to_internal(&self) -> PyResult<SynthesisOptions> {
+        let (tol, max_iter) = (self.tol, self.max_iter);
+        let segments = (
+            count_arg(&self.segments.0, "segments")?,
+            count_arg(&self.segments.1, "segments")?,
+        );
+        let polytope = Polytope::new(PolytopeKind::parse("polytope", &self.polytope)?, segments);
+        // Clarabel stops when its relative gap and feasibility residuals are below `tol`. The
+        // LMIs are posed in balanced units (O(1) entries, margin ε = 1e-7), so residuals of 1e-3
+        // still leave the paper's design certified (worst LMI eigenvalue −1e-5, γ within 0.1 %
+        // of the 1e-9 optimum); at tol ≥ 1 the starting point passes the test and "Solved" after
+        // 0 iterations returned an unstable gain. Above 1e-3 nothing is gained but risk.
+        if !(tol.is_finite() && tol > 0.0 && tol <= MAX_SOLVER_TOL) {
+            return Err(input_error(format!(
+                "tol must be positive and at most {MAX_SOLVER_TOL:e}, got {tol:?}"
+            )));
+        }
+        if max_iter == 0 {
+            return Err(input_error("max_iter must be positive"));
+        }
+        Ok(SynthesisOptions {
+            decay_rate: self.decay_rate,
+            disk_radius: self.disk_radius,
+            gain_bound: self.gain_bound,
+            epsilon: self.epsilon,
+            polytope,
+            scale_states: self.scale,
+            decouple: self.decouple,
+            settings: SolveSettings { max_iter, tol },
+        })
     }
-    if max_iter == 0 {
-        return Err(input_error("max_iter must be positive"));
-    }
-    Ok(SynthesisOptions {
-        decay_rate,
-        disk_radius,
-        gain_bound,
-        epsilon,
-        polytope,
-        scale_states: scale,
-        decouple,
-        settings: SolveSettings { max_iter, tol },
-    })
 }
 
 fn scaling_dict<'py>(py: Python<'py>, sp: &synthesis::Scaling) -> PyResult<Bound<'py, PyDict>> {
@@ -160,41 +168,15 @@ fn scaling_dict<'py>(py: Python<'py>, sp: &synthesis::Scaling) -> PyResult<Bound
 
 /// H∞ observer synthesis; see `cislunar_nav.synthesis.synthesize`.
 #[pyfunction(name = "_synthesize")]
-#[pyo3(signature = (mu, process_weight, noise_kind, noise_params, box_, *, decay_rate, disk_radius,
-                    gain_bound, epsilon, polytope, segments, scale, decouple, max_iter, tol))]
-#[allow(clippy::too_many_arguments)]
 pub fn synthesize_py<'py>(
     py: Python<'py>,
-    mu: f64,
-    process_weight: f64,
-    noise_kind: &str,
-    noise_params: Vec<f64>,
+    model: ModelSpec,
     box_: (f64, f64, f64, f64),
-    decay_rate: Option<f64>,
-    disk_radius: Option<f64>,
-    gain_bound: Option<f64>,
-    epsilon: f64,
-    polytope: &str,
-    segments: (Bound<'_, PyAny>, Bound<'_, PyAny>),
-    scale: bool,
-    decouple: bool,
-    max_iter: u32,
-    tol: f64,
+    options: SynthesisSpec<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let m = model_from(mu, process_weight, noise_kind, &noise_params)?;
+    let m = model.to_internal()?;
     let bx = box_from(box_)?;
-    let opts = options(
-        decay_rate,
-        disk_radius,
-        gain_bound,
-        epsilon,
-        polytope,
-        segments,
-        scale,
-        decouple,
-        max_iter,
-        tol,
-    )?;
+    let opts = options.to_internal()?;
     let design = py.detach(|| synthesis::synthesize(&m, &bx, &opts))?;
     let d = PyDict::new(py);
     d.set_item("L", mat_out(py, &design.l))?;
@@ -210,38 +192,17 @@ pub fn synthesize_py<'py>(
 
 /// The scaled LMI data the synthesis solves, for the cvxpy cross-check.
 #[pyfunction(name = "_synthesis_problem")]
-#[pyo3(signature = (mu, process_weight, noise_kind, noise_params, box_, *, decay_rate, disk_radius,
-                    gain_bound, epsilon, polytope, segments, scale))]
-#[allow(clippy::too_many_arguments)]
 pub fn synthesis_problem_py<'py>(
     py: Python<'py>,
-    mu: f64,
-    process_weight: f64,
-    noise_kind: &str,
-    noise_params: Vec<f64>,
+    model: ModelSpec,
     box_: (f64, f64, f64, f64),
-    decay_rate: Option<f64>,
-    disk_radius: Option<f64>,
-    gain_bound: Option<f64>,
-    epsilon: f64,
-    polytope: &str,
-    segments: (Bound<'py, PyAny>, Bound<'py, PyAny>),
-    scale: bool,
+    options: SynthesisSpec<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let m = model_from(mu, process_weight, noise_kind, &noise_params)?;
+    let m = model.to_internal()?;
     let bx = box_from(box_)?;
-    let opts = options(
-        decay_rate,
-        disk_radius,
-        gain_bound,
-        epsilon,
-        polytope,
-        segments,
-        scale,
-        false,
-        200,
-        1e-9,
-    )?;
+    let mut opts = options.to_internal()?;
+    // The full 6-state problem, as the cvxpy cross-check poses it.
+    opts.decouple = false;
     let sp = ScaledProblem::new(&m, &bx, &opts)?;
     let d = PyDict::new(py);
     d.set_item("vertices", thetas_out(py, &sp.vertices))?;
