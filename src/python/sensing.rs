@@ -57,15 +57,27 @@ pub fn measurement_py<'py>(
     system: &PyCr3bp,
     states: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    per_state(py, system, &states, 6, core::measurements_into)
+}
+
+/// Applies a row-wise core function `f(sys, states, out)` to states (N, 6) into a new NumPy
+/// array (N, `width`), filled in place with the interpreter lock released.
+fn per_state<'py>(
+    py: Python<'py>,
+    system: &PyCr3bp,
+    states: &PyReadonlyArray2<'py, f64>,
+    width: usize,
+    f: fn(&crate::dynamics::Cr3bp, &[f64], &mut [f64]) -> crate::error::Result<()>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let sys = system.inner;
-    let xs = flat(&states, 6, "states")?;
-    let out = PyArray2::<f64>::zeros(py, [xs.len() / 6, 6], false);
+    let xs = flat(states, 6, "states")?;
+    let out = PyArray2::<f64>::zeros(py, [xs.len() / 6, width], false);
     {
         let mut rw = out.readwrite();
         let o = rw
             .as_slice_mut()
             .map_err(|_| input_error("output array is not contiguous"))?;
-        py.detach(|| core::measurements_into(&sys, xs, o))?;
+        py.detach(|| f(&sys, xs, o))?;
     }
     Ok(out)
 }
@@ -77,17 +89,7 @@ pub fn ranges_py<'py>(
     system: &PyCr3bp,
     states: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let sys = system.inner;
-    let xs = flat(&states, 6, "states")?;
-    let out = PyArray2::<f64>::zeros(py, [xs.len() / 6, 2], false);
-    {
-        let mut rw = out.readwrite();
-        let o = rw
-            .as_slice_mut()
-            .map_err(|_| input_error("output array is not contiguous"))?;
-        py.detach(|| core::ranges_into(&sys, xs, o))?;
-    }
-    Ok(out)
+    per_state(py, system, &states, 2, core::ranges_into)
 }
 
 /// C_y (N, 6, 6) and d (N, 6) as NumPy arrays.

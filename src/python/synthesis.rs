@@ -43,8 +43,17 @@ pub struct SynthesisSpec<'py> {
     pub tol: f64,
 }
 
-fn box_from(b: (f64, f64, f64, f64)) -> PyResult<RangeBox> {
-    Ok(RangeBox::new(b.0, b.1, b.2, b.3)?)
+/// The model, box and options of a synthesis, converted and checked.
+fn problem(
+    model: &ModelSpec,
+    b: (f64, f64, f64, f64),
+    options: &SynthesisSpec<'_>,
+) -> PyResult<(LpvModel, RangeBox, SynthesisOptions)> {
+    Ok((
+        model.to_internal()?,
+        RangeBox::new(b.0, b.1, b.2, b.3)?,
+        options.to_internal()?,
+    ))
 }
 
 fn dmat_out<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
@@ -174,9 +183,7 @@ pub fn synthesize_py<'py>(
     box_: (f64, f64, f64, f64),
     options: SynthesisSpec<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let m = model.to_internal()?;
-    let bx = box_from(box_)?;
-    let opts = options.to_internal()?;
+    let (m, bx, opts) = problem(&model, box_, &options)?;
     let design = py.detach(|| synthesis::synthesize(&m, &bx, &opts))?;
     let d = PyDict::new(py);
     d.set_item("L", mat_out(py, &design.l))?;
@@ -198,9 +205,7 @@ pub fn synthesis_problem_py<'py>(
     box_: (f64, f64, f64, f64),
     options: SynthesisSpec<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let m = model.to_internal()?;
-    let bx = box_from(box_)?;
-    let mut opts = options.to_internal()?;
+    let (m, bx, mut opts) = problem(&model, box_, &options)?;
     // The full 6-state problem, as the cvxpy cross-check poses it.
     opts.decouple = false;
     let sp = ScaledProblem::new(&m, &bx, &opts)?;
