@@ -29,15 +29,23 @@ impl RangeBox {
 
     /// A checked box: finite, positive (the model has 1/r), min < max for each range.
     pub fn new(r1_min: f64, r1_max: f64, r2_min: f64, r2_max: f64) -> Result<Self> {
-        for (name, lo, hi) in [("r1", r1_min, r1_max), ("r2", r2_min, r2_max)] {
-            ensure(lo.is_finite() && hi.is_finite(), || {
-                format!("parameter box bounds of {name} must be finite, got [{lo}, {hi}]")
+        let bounds = [
+            ("r1_min", r1_min),
+            ("r1_max", r1_max),
+            ("r2_min", r2_min),
+            ("r2_max", r2_max),
+        ];
+        for (name, v) in bounds {
+            ensure(v.is_finite(), || {
+                format!("parameter box: {name} must be finite, got {v}")
             })?;
+        }
+        for (name, lo, hi) in [("r1", r1_min, r1_max), ("r2", r2_min, r2_max)] {
             ensure(lo > 0.0, || {
                 format!("parameter box: {name}_min must be positive, got {lo}")
             })?;
             ensure(lo < hi, || {
-                format!("parameter box: {name}_min must be < {name}_max, got [{lo}, {hi}]")
+                format!("parameter box: {name}_min must be below {name}_max, got [{lo}, {hi}]")
             })?;
         }
         Ok(Self {

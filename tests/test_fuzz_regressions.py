@@ -63,7 +63,7 @@ def test_overflowing_segments_in_the_problem_binding(segments):
         f"""
         from cislunar_nav import _core, model, orbits
         _core._synthesis_problem(
-            model.LpvModel.paper()._spec(), model._as_box(orbits.PAPER_TABLE_I),
+            model.LpvModel.paper()._spec(), orbits.PAPER_TABLE_I.as_tuple(),
             dict(decay_rate=None, disk_radius=None, gain_bound=None, epsilon=1e-7,
                  polytope="segments", segments={segments!r}, scale=True, decouple=False,
                  max_iter=200, tol=1e-9))

@@ -303,6 +303,11 @@ class _TruthSpec(TypedDict):
     rtol: float
     atol: float
 
+def _range_box(
+    box: tuple[float, float, float, float],
+) -> tuple[float, float, float, float]:
+    """The box checked by the core (finite, positive, min below max), or InputError."""
+
 def _paper() -> dict[str, Any]:
     """The paper's numbers (src/paper.rs): MU, X0, X0_ERROR, TABLE_I, ETA_ARCSEC, REVOLUTION,
     PERIOD."""

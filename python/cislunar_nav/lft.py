@@ -57,14 +57,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ._core import InputError
 from .model import LpvMatrices, LpvModel
-from .orbits import PAPER_TABLE_I, ParameterBox
+from .orbits import PAPER_TABLE_I
+from .parameter_box import ParameterBox, as_box
 from .sensing import ARCSEC, ConstantNoise, RangeLinearNoise, SqrtAlphaNoise
 
 __all__ = ["LftModel", "lft_model", "upper_lft"]
@@ -123,24 +123,8 @@ def _check_delta(value: object, name: str) -> float:
 
 
 def _parameter_box(box: object, mu: float) -> ParameterBox:
-    if box is None:
-        return ParameterBox(*PAPER_TABLE_I.as_tuple(), mu=mu)
-    vals: tuple[Any, ...]
-    if isinstance(box, ParameterBox):
-        vals = box.as_tuple()
-    else:
-        try:
-            vals = tuple(box)  # type: ignore[arg-type]
-        except TypeError:
-            raise InputError(
-                f"box must be a ParameterBox or (r1_min, r1_max, r2_min, r2_max), got {box!r}"
-            ) from None
-        if len(vals) != 4:
-            raise InputError(
-                f"box must have 4 values (r1_min, r1_max, r2_min, r2_max), got {box!r}"
-            )
-    # ParameterBox checks: real, positive, finite, min < max (InputError naming the field).
-    return ParameterBox(vals[0], vals[1], vals[2], vals[3], mu=mu)
+    # The one box check (`parameter_box.as_box`, by the core); None is the paper's Table I.
+    return ParameterBox(*as_box(PAPER_TABLE_I if box is None else box), mu=mu)
 
 
 def _noise_affine(noise: object, box: ParameterBox) -> tuple[np.ndarray, np.ndarray]:

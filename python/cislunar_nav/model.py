@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, paper
+from .parameter_box import as_box
 from .sensing import ConstantNoise, NoiseModel, RangeLinearNoise, SqrtAlphaNoise
 
 __all__ = ["LpvMatrices", "LpvModel"]
@@ -50,17 +51,6 @@ class LpvMatrices:
     B_w: np.ndarray
     D_w: np.ndarray
     C_z: np.ndarray
-
-
-def _as_box(box: object) -> tuple[float, float, float, float]:
-    if hasattr(box, "as_tuple"):
-        return tuple(float(v) for v in box.as_tuple())  # type: ignore[return-value]
-    if all(hasattr(box, k) for k in ("r1_min", "r1_max", "r2_min", "r2_max")):
-        return tuple(float(getattr(box, k)) for k in ("r1_min", "r1_max", "r2_min", "r2_max"))  # type: ignore[return-value]
-    vals = tuple(float(v) for v in box)  # type: ignore[attr-defined]
-    if len(vals) != 4:
-        raise ValueError(f"box must be (r1_min, r1_max, r2_min, r2_max), got {box!r}")
-    return vals  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -95,7 +85,7 @@ class LpvModel:
     def paper(cls, box: object = None, *, mu: float = paper.MU) -> LpvModel:
         """The paper's weights: a unit process channel and W_k rising from 50″ to 500″ across
         the box (eq. ``sensor-noises``; default Table I)."""
-        kw = {} if box is None else {"box": _as_box(box)}
+        kw = {} if box is None else {"box": as_box(box)}
         return cls(mu=mu, noise=RangeLinearNoise(50.0, 500.0, **kw), process_weight=1.0)
 
     def _spec(self) -> tuple[float, float, tuple[str, list[float]]]:

@@ -46,6 +46,7 @@ import numpy as np
 
 from . import _core, paper
 from ._core import Cr3bp, InputError
+from .parameter_box import as_box
 from .sensing import ARCSEC, EARTH_RADIUS_KM, MOON_RADIUS_KM, SUN_RATE, RangeLinearNoise
 from .units import Units
 
@@ -201,9 +202,10 @@ class Scenario:
             if len(v) != n or not all(math.isfinite(x) for x in v):
                 raise ValueError(f"scenario field {name!r} must hold {n} finite numbers, got {v!r}")
             object.__setattr__(self, name, v)
-        b = self.box
-        if not (0 < b[0] < b[1] and 0 < b[2] < b[3]):
-            raise ValueError(f"scenario field 'box' must have 0 < min < max per range, got {b!r}")
+        try:
+            object.__setattr__(self, "box", as_box(self.box))
+        except InputError as e:
+            raise InputError(f"scenario field 'box': {e}") from None
         if self.dt > self.duration:
             raise ValueError("scenario field 'dt_seconds' exceeds the duration")
         if self.noise_mode not in ("additive", "tangent"):

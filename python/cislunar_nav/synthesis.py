@@ -23,7 +23,8 @@ import pandas as pd
 
 from . import _core
 from ._core import SynthesisError
-from .model import LpvModel, _as_box
+from .model import LpvModel
+from .parameter_box import as_box
 from .sensing import ConstantNoise, NoiseModel, RangeLinearNoise, SqrtAlphaNoise
 
 __all__ = ["NoiseSpec", "ObserverDesign", "SynthesisError", "crosscheck", "synthesize"]
@@ -304,7 +305,7 @@ def synthesize(
     """
     if not isinstance(model, LpvModel):
         raise TypeError(f"model must be a cislunar_nav.model.LpvModel, got {type(model).__name__}")
-    bx = _as_box(box)
+    bx = as_box(box)
     if weights == "paper":
         m = LpvModel.paper(bx, mu=model.mu)
     elif weights == "model":

@@ -31,11 +31,12 @@ drift grows from there).
 from __future__ import annotations
 
 from .._core import ConvergenceError
+from ..parameter_box import ParameterBox
 from ._common import NRHO_PRESETS, PAPER_X0, SYNODIC_MONTH_DAYS
 from .family import HaloFamily, halo_family, nrho
 from .periodic import PeriodicOrbit, correct_periodic
 from .plotting import plot
-from .range_envelope import PAPER_TABLE_I, ParameterBox, parameter_box
+from .range_envelope import PAPER_TABLE_I, parameter_box
 
 __all__ = [
     "NRHO_PRESETS",

@@ -51,7 +51,6 @@ from .noise import (
     NoiseModel,
     RangeLinearNoise,
     SqrtAlphaNoise,
-    _box,  # noqa: F401
     add_noise,
     correlation_time_from_cutoff,
 )

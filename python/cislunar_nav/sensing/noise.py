@@ -12,32 +12,12 @@ from numpy.typing import ArrayLike
 
 from .. import _core, paper
 from .._core import Cr3bp, InputError
+from ..parameter_box import as_box
 from ..units import Units
 from ._common import ARCSEC, _check_system, _positive, _rows, _seed
 
 # --------------------------------------------------------------------------------------------
 # Noise models
-
-
-def _box(box: object) -> tuple[float, float, float, float]:
-    """(r1_min, r1_max, r2_min, r2_max) from a 4-sequence or an object with those attributes."""
-    names = ("r1_min", "r1_max", "r2_min", "r2_max")
-    if all(hasattr(box, n) for n in names):
-        vals = tuple(getattr(box, n) for n in names)
-    else:
-        try:
-            vals = tuple(box)  # type: ignore[arg-type]
-        except TypeError:
-            raise InputError(
-                "box must be (r1_min, r1_max, r2_min, r2_max) or have those attributes, "
-                f"got {box!r}"
-            ) from None
-        if len(vals) != 4:
-            raise InputError(
-                f"box must have 4 values (r1_min, r1_max, r2_min, r2_max), got {box!r}"
-            )
-    out = tuple(float(v) for v in vals)
-    return out  # type: ignore[return-value]
 
 
 class _NoiseModel:
@@ -87,7 +67,7 @@ class RangeLinearNoise(_NoiseModel):
     clamp: bool = True
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "box", _box(self.box))
+        object.__setattr__(self, "box", as_box(self.box))
         object.__setattr__(self, "eta_min_arcsec", float(self.eta_min_arcsec))
         object.__setattr__(self, "eta_max_arcsec", float(self.eta_max_arcsec))
         object.__setattr__(self, "clamp", bool(self.clamp))
