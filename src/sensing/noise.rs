@@ -180,32 +180,6 @@ impl NoiseModel {
         }
     }
 
-    /// The same model with every weight multiplied by k ≥ 0 (a change of units, or per-sample
-    /// σ to a continuous-time intensity).
-    pub fn scaled(&self, k: f64) -> Self {
-        match *self {
-            NoiseModel::RangeLinear {
-                eta_min,
-                eta_max,
-                bounds,
-                clamp,
-            } => NoiseModel::RangeLinear {
-                eta_min: eta_min * k,
-                eta_max: eta_max * k,
-                bounds,
-                clamp,
-            },
-            NoiseModel::SqrtAlpha { alpha1, alpha2 } => NoiseModel::SqrtAlpha {
-                alpha1: alpha1 * k * k,
-                alpha2: alpha2 * k * k,
-            },
-            NoiseModel::Constant { sigma1, sigma2 } => NoiseModel::Constant {
-                sigma1: sigma1 * k,
-                sigma2: sigma2 * k,
-            },
-        }
-    }
-
     /// The weights (W₁(r₁), W₂(r₂)) in radians: the 1-σ noise per axis.
     pub fn sigmas(&self, r1: f64, r2: f64) -> Result<(f64, f64)> {
         super::check_rho(r1, r2)?;

@@ -134,7 +134,7 @@ def pcrlb(
     by convexity of the inverse, P̄_k ≤ mean_r P_{r,k}, so averaging information gives the lower
     of the two natural combinations). For the paper's disturbance the truths of different runs
     stay within ~1e-6 DU of each other over 0.1 TU, far inside the scale on which the Jacobians
-    change, so one run and an average agree closely (`tests/test_pcrlb.py` checks this).
+    change, so one run and an average agree closely (`tests/test_analysis.py` checks this).
 
     The bound's prior is P0 (default `filters.default_P0`, diag(x̃(0)²)), as the filters
     assume: it bounds studies whose initial errors are drawn from N(0, P0)
