@@ -42,6 +42,9 @@ pub enum CoreError {
         /// Why it stopped: the iteration limit, an integration failure, a missing crossing.
         reason: String,
     },
+    /// The call was cancelled (Ctrl-C) through [`crate::cancel`]; nothing was returned.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 /// Shorthand for results of the core.

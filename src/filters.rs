@@ -318,6 +318,7 @@ impl Ekf {
         let mut out = FilterRun::with_capacity(n);
         let (mut x, mut p) = (*x0, *p0);
         for k in 0..n {
+            crate::cancel::check()?;
             if k > 0 {
                 let dt = t[k] - t[k - 1];
                 let q = m.q_at(&x, dt);
@@ -462,6 +463,7 @@ impl Ukf {
         let (mut x, mut p) = (*x0, *p0);
         let mut sigmas = w.sigma_points(&x, &p, &mut fb);
         for k in 0..n {
+            crate::cancel::check()?;
             if k > 0 {
                 let dt = t[k] - t[k - 1];
                 let q = m.q_at(&x, dt);

@@ -1,4 +1,6 @@
-//! The one cap on how much output the core stores for a caller, and its check.
+//! The caps on how much the core stores and computes for one call, in one place: stored
+//! output ([`MAX_STORED_OUTPUT_BYTES`]), thread pools ([`MAX_THREADS`]), the work of a Monte
+//! Carlo study ([`MAX_STUDY_STEPS`]) and the H∞ predictor ([`MAX_OBSERVER_SUBSTEPS`]).
 //!
 //! Outputs whose size the caller chooses (every step of an integration, the values of a
 //! generator helper) are estimated before they are allocated: above
@@ -11,6 +13,32 @@ use crate::error::{CoreError, Result};
 /// Largest stored output of one call: 2 GiB. The estimates count what the output holds while
 /// it is handed over (see each caller), so the peak of a call stays near this.
 pub const MAX_STORED_OUTPUT_BYTES: usize = 2 << 30;
+
+/// Largest number of RK4 substeps of the H∞ observer's predictor in one step or one run:
+/// 10⁸ substeps of 10⁻⁴ TU (about 20 s of work, interruptible), i.e. a Δt or a run span of
+/// at most 10⁴ TU (120 years). A `dt` of 10³⁰⁰ would otherwise loop ~10³⁰⁴ times.
+pub const MAX_OBSERVER_SUBSTEPS: usize = 100_000_000;
+
+/// Largest thread pool a caller may ask for (`n_threads`): 256. A fixed number, not a multiple
+/// of the machine's cores, so that a call accepted on one machine is accepted on every one;
+/// beyond it threads only cost start-up time (5 000 threads took 34 s to start).
+pub const MAX_THREADS: usize = 256;
+
+/// Largest work of one Monte Carlo call, counted as filter steps n_runs × n_samples ×
+/// n_filters: 10¹⁰, about a day on two cores at a few µs per step (the paper's 1 000-run
+/// study of three filters is 3.4 × 10⁸). Larger studies are split into run ranges
+/// (`first_run`), which give the same runs.
+pub const MAX_STUDY_STEPS: f64 = 1e10;
+
+/// Refuses `n` threads above [`MAX_THREADS`] (and zero).
+pub fn ensure_threads(n: usize) -> Result<()> {
+    if n > 0 && n <= MAX_THREADS {
+        return Ok(());
+    }
+    Err(CoreError::InvalidInput(format!(
+        "n_threads must be between 1 and {MAX_THREADS}, got {n}"
+    )))
+}
 
 /// The cap in GiB, for messages.
 const CAP_GIB: usize = MAX_STORED_OUTPUT_BYTES >> 30;

@@ -96,6 +96,7 @@ pub struct HinfObserver {
 /// Largest RK4 substep of the predictor (TU): 1e-4 TU ≈ 37.5 s keeps the local error below
 /// 1e-11 relative even at perilune (natural frequency √(2 s_max) ≈ 133 per TU).
 const PREDICTOR_MAX_STEP: f64 = 1e-4;
+use crate::limits::MAX_OBSERVER_SUBSTEPS;
 
 fn is_axis_structured(l: &Matrix6<f64>) -> bool {
     XY.iter()
@@ -185,6 +186,7 @@ impl HinfObserver {
         ensure(dt.is_finite() && dt > 0.0, || {
             format!("dt must be positive and finite, got {dt}")
         })?;
+        self.check_substeps(dt, "dt")?;
         let th = self.model.theta(r1, r2);
         let mut l = self.l;
         let mut y0 = *y;
@@ -232,26 +234,46 @@ impl HinfObserver {
             zoh_block::<6, 7>(&f, &g, &start, &all, dt, &mut out).ok_or_else(fail)?;
         }
         if self.discretization == Discretization::Predictor {
-            out += self.predict(x_hat, dt);
+            out += self.predict(x_hat, dt)?;
         }
         Ok(out)
     }
 
     /// The CR3BP flow of the estimate over Δt (RK4 in equal substeps of at most
     /// [`PREDICTOR_MAX_STEP`]).
-    fn predict(&self, x: &Vector6<f64>, dt: f64) -> Vector6<f64> {
+    fn predict(&self, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
         let sys = &self.sys;
         let n = (dt / PREDICTOR_MAX_STEP).ceil().max(1.0) as usize;
         let h = dt / n as f64;
         let mut y = *x;
-        for _ in 0..n {
+        for i in 0..n {
+            if i % 4096 == 4095 {
+                crate::cancel::check()?;
+            }
             let k1 = sys.eom(&y);
             let k2 = sys.eom(&(y + k1 * (0.5 * h)));
             let k3 = sys.eom(&(y + k2 * (0.5 * h)));
             let k4 = sys.eom(&(y + k3 * h));
             y += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
         }
-        y
+        Ok(y)
+    }
+
+    /// Refuses a predictor span (one step's Δt, or a whole run's) that needs more RK4
+    /// substeps than [`MAX_OBSERVER_SUBSTEPS`]; `what` names the argument.
+    fn check_substeps(&self, span: f64, what: &str) -> Result<()> {
+        if self.discretization != Discretization::Predictor {
+            return Ok(());
+        }
+        let n = (span / PREDICTOR_MAX_STEP).ceil();
+        ensure(n <= MAX_OBSERVER_SUBSTEPS as f64, || {
+            format!(
+                "{what} = {span:e} TU needs {n:.3e} predictor substeps of {PREDICTOR_MAX_STEP} TU, \
+                 above the limit of {MAX_OBSERVER_SUBSTEPS:.0e} (at most {:e} TU); use a \
+                 shorter {what}",
+                MAX_OBSERVER_SUBSTEPS as f64 * PREDICTOR_MAX_STEP
+            )
+        })
     }
 
     /// Runs over whole arrays. `rho_given` (one per sample) replaces the range solver.
@@ -286,10 +308,14 @@ impl HinfObserver {
                 format!("times must increase, t[{k}] = {} after {}", t[k], t[k - 1])
             })?;
         }
+        if n > 1 {
+            self.check_substeps(t[n - 1] - t[0], "the span of t (t[-1] - t[0])")?;
+        }
         let mut xs = Vec::with_capacity(n);
         let mut info = Vec::with_capacity(n);
         let mut x = *x0_hat;
         for k in 0..n {
+            crate::cancel::check()?;
             xs.push(x);
             let s = self.select_rho(&x, &ys[k], visible[k], rho_given.map(|r| r[k]));
             info.push(s);

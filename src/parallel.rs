@@ -1,7 +1,7 @@
 //! Where batch work runs: rayon's global pool, or a dedicated pool of a given size. Work is
 //! split by item and collected in item order, so results do not depend on the thread count.
 
-use crate::error::{ensure, CoreError, Result};
+use crate::error::{CoreError, Result};
 
 /// Runs `work` on rayon's global pool (`None`) or on a new pool of `n` threads.
 pub fn with_threads<T: Send>(
@@ -11,7 +11,7 @@ pub fn with_threads<T: Send>(
     match n_threads {
         None => work(),
         Some(n) => {
-            ensure(n > 0, || format!("n_threads must be positive, got {n}"))?;
+            crate::limits::ensure_threads(n)?;
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()

@@ -205,6 +205,15 @@ impl SimulationConfig {
                 self.duration / self.dt
             )
         })?;
+        crate::limits::ensure_output_fits(
+            self.duration / self.dt + 1.0,
+            TRUTH_SAMPLE_BYTES,
+            &format!(
+                "a truth run of duration / dt = {} / {} samples",
+                self.duration, self.dt
+            ),
+            "use a shorter duration or a longer dt",
+        )?;
         self.process.validate()?;
         self.visibility.validate()?;
         self.truth.validate()?;
@@ -212,6 +221,14 @@ impl SimulationConfig {
         self.tol.validate()
     }
 }
+
+/// Bytes a [`Truth`] holds per sample (the output cap counts them).
+const TRUTH_SAMPLE_BYTES: usize = std::mem::size_of::<f64>()
+    + 2 * std::mem::size_of::<Vector6<f64>>()
+    + std::mem::size_of::<Vector3<f64>>()
+    + std::mem::size_of::<u8>()
+    + std::mem::size_of::<(f64, f64)>()
+    + std::mem::size_of::<RangeSample>();
 
 /// A truth run, one entry per sample.
 #[derive(Debug, Clone)]
@@ -254,6 +271,7 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
     let mut g = Vector6::<f64>::zeros();
     let mut x = cfg.x0;
     for k in 0..n {
+        crate::cancel::check()?;
         let t = k as f64 * cfg.dt;
         let (r1, r2) = sys.ranges(&x);
         ensure(

@@ -252,6 +252,7 @@ pub fn study_run(
     seed: u64,
     run: u64,
 ) -> Result<RunResult> {
+    crate::cancel::check()?;
     let tr = simulate(sys, cfg, seed, run)?;
     let visible: Vec<(bool, bool)> = tr
         .visibility
@@ -312,6 +313,30 @@ pub fn monte_carlo(
         },
     )?;
     cfg.validate(sys)?;
+    let samples = cfg.n_samples() as f64;
+    let steps = n_runs as f64 * samples * filters.len() as f64;
+    ensure(steps <= crate::limits::MAX_STUDY_STEPS, || {
+        format!(
+            "n_runs = {n_runs} runs × {samples} samples × {} filters = {steps:.3e} filter \
+             steps, above the limit of {:.0e} per call; use fewer n_runs (split the study \
+             with first_run) or a shorter duration",
+            filters.len(),
+            crate::limits::MAX_STUDY_STEPS
+        )
+    })?;
+    let run_bytes = filters.len()
+        * (std::mem::size_of::<RunMetrics>()
+            + if s.keep_errors {
+                cfg.n_samples() * std::mem::size_of::<Vector6<f64>>()
+            } else {
+                0
+            });
+    crate::limits::ensure_output_fits(
+        n_runs as f64,
+        run_bytes,
+        &format!("a study of n_runs = {n_runs}"),
+        "use fewer n_runs (split the study with first_run) or do not keep the errors",
+    )?;
     let work = || {
         (first_run..end)
             .into_par_iter()

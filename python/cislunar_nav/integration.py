@@ -207,7 +207,8 @@ def propagate_batch(
     t_final : float
         Common final time.
     n_threads : int, optional
-        Size of a dedicated thread pool; default: rayon's global pool (all cores).
+        Size of a dedicated thread pool, 1 … 256 (``InputError`` above); default: rayon's
+        global pool (all cores).
 
     Returns
     -------

@@ -182,7 +182,11 @@ def monte_carlo(
     filters : sequence of str
         ``"ekf"``, ``"ukf"`` or ``"hinf:<name>"`` (``designs[<name>]``), each at most once.
     n_runs : int
-        Runs first_run … first_run + n_runs − 1 (generator streams (seed, k)).
+        Runs first_run … first_run + n_runs − 1 (generator streams (seed, k)). One call
+        does at most 1e10 filter steps (n_runs × n_samples × n_filters) and stores at most
+        2 GiB of output (src/limits.rs); a larger study is refused with an ``InputError``
+        and can be split into run ranges with ``first_run``. Ctrl-C stops a study with
+        KeyboardInterrupt.
     designs : mapping of str to ObserverDesign or HinfObserver, optional
         The H∞ observers that ``"hinf:<name>"`` refers to.
     seed : int, optional
@@ -192,8 +196,8 @@ def monte_carlo(
         rows of the whole study (``run`` is the global index), which is how `sweep` ships
         chunks of runs to a cluster.
     n_threads : int, optional
-        Worker threads; default all cores (rayon's global pool). The result does not depend
-        on it.
+        Worker threads, 1 … 256 (``InputError`` above); default all cores (rayon's global
+        pool). The result does not depend on it.
     keep_errors : bool
         Also return the error histories.
     as_xarray : bool

@@ -295,6 +295,7 @@ pub fn solve_dop853<S: OdeSystem<N>, const N: usize>(
     let mut attempts = 0usize;
 
     loop {
+        crate::cancel::check()?;
         // One accepted step.
         let min_step =
             10.0 * ((t + direction * f64::EPSILON * t.abs().max(f64::MIN_POSITIVE)) - t).abs();
@@ -487,6 +488,7 @@ pub fn solve_rk4<S: OdeSystem<N>, const N: usize>(
         let n = ((b - a).abs() / step).ceil().max(1.0) as usize;
         let h = (b - a) / n as f64;
         for i in 0..n {
+            crate::cancel::check()?;
             let t = a + h * i as f64;
             let k1 = sys.rhs(t, &y);
             let k2 = sys.rhs(t + 0.5 * h, &(y + k1 * (0.5 * h)));

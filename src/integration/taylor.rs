@@ -333,6 +333,7 @@ pub fn solve_taylor(
     let mut x = x0;
     let mut jet = Jet::new();
     loop {
+        crate::cancel::check()?;
         if sol.n_steps >= tol.max_steps {
             sol.status = Status::Failed(format!(
                 "too many steps ({}) before t = {tf}",

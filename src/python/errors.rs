@@ -46,6 +46,7 @@ impl From<CoreError> for PyErr {
                 InputError::new_err(e.to_string())
             }
             CoreError::IntegrationFailed { .. } => IntegrationError::new_err(e.to_string()),
+            CoreError::Interrupted => pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string()),
             CoreError::Solver(_) => SolverError::new_err(e.to_string()),
             CoreError::Synthesis(_) => SynthesisError::new_err(e.to_string()),
             CoreError::Convergence {

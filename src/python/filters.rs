@@ -5,6 +5,8 @@ use nalgebra::Vector6;
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
+
+use super::interrupt::interruptible_here;
 use pyo3::types::PyDict;
 
 use super::convert::{mats6_out, rows6_out, state6};
@@ -97,7 +99,7 @@ pub fn ekf_run_py<'py>(
         model,
         stm: StmMethod::parse("stm", stm)?,
     };
-    let r = py.detach(|| f.run(&x0, &p0, &ts, &ys, &vs))?;
+    let r = interruptible_here(py, || f.run(&x0, &p0, &ts, &ys, &vs))?;
     run_out(py, &r)
 }
 
@@ -129,7 +131,7 @@ pub fn ekf_predict_py<'py>(
             "dt must be positive and finite, got {dt}"
         )));
     }
-    let (x1, phi) = py.detach(|| predict_with_stm(&system.inner, &tol, &x, dt, stm))?;
+    let (x1, phi) = interruptible_here(py, || predict_with_stm(&system.inner, &tol, &x, dt, stm))?;
     Ok((
         Array1::from_iter(x1.iter().copied()).into_pyarray(py),
         Array2::from_shape_fn((6, 6), |(i, j)| phi[(i, j)]).into_pyarray(py),
@@ -155,6 +157,6 @@ pub fn ukf_run_py<'py>(
         model,
         points: MerwePoints::new(alpha, beta, kappa)?,
     };
-    let r = py.detach(|| f.run(&x0, &p0, &ts, &ys, &vs))?;
+    let r = interruptible_here(py, || f.run(&x0, &p0, &ts, &ys, &vs))?;
     run_out(py, &r)
 }

@@ -5,6 +5,8 @@ use nalgebra::{SVector, Vector6};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLike1, PyArrayLike2};
 use pyo3::prelude::*;
+
+use super::interrupt::{interruptible, interruptible_here};
 use pyo3::types::PyDict;
 
 use super::convert::{mats6_out, state6};
@@ -185,7 +187,7 @@ pub fn propagate_py<'py>(
             }
             if stm {
                 let y = augment_with_identity(&x0);
-                let sol = py.detach(|| {
+                let sol = interruptible_here(py, || {
                     integration::solve_dop853(
                         &Variational(&sys),
                         t0,
@@ -199,7 +201,7 @@ pub fn propagate_py<'py>(
                 })?;
                 solution_dict(py, &sol, true)
             } else {
-                let sol = py.detach(|| {
+                let sol = interruptible_here(py, || {
                     integration::solve_dop853(&sys, t0, x0, tf, &tol, te.as_deref(), &evs, &sys)
                 })?;
                 solution_dict(py, &sol, false)
@@ -215,13 +217,14 @@ pub fn propagate_py<'py>(
             }
             if stm {
                 let y: SVector<f64, STM_DIM> = augment_with_identity(&x0);
-                let sol = py.detach(|| {
+                let sol = interruptible_here(py, || {
                     integration::solve_rk4(&Variational(&sys), t0, y, tf, h, te.as_deref())
                 })?;
                 solution_dict(py, &sol, true)
             } else {
-                let sol =
-                    py.detach(|| integration::solve_rk4(&sys, t0, x0, tf, h, te.as_deref()))?;
+                let sol = interruptible_here(py, || {
+                    integration::solve_rk4(&sys, t0, x0, tf, h, te.as_deref())
+                })?;
                 solution_dict(py, &sol, false)
             }
         }
@@ -241,8 +244,9 @@ pub fn propagate_py<'py>(
                     "stm=True needs method='DOP853' or 'RK4'; taylor integrates the state only",
                 ));
             }
-            let sol =
-                py.detach(|| integration::solve_taylor(&sys, t0, x0, tf, &tol, te.as_deref()))?;
+            let sol = interruptible_here(py, || {
+                integration::solve_taylor(&sys, t0, x0, tf, &tol, te.as_deref())
+            })?;
             solution_dict(py, &sol, false)
         }
         other => Err(input_error(format!(
@@ -293,7 +297,8 @@ pub fn propagate_batch_py<'py>(
         max_step,
         ..Default::default()
     };
-    let out =
-        py.detach(|| integration::propagate_batch(&sys, &xs, t0, tf, &tol, n_threads, &sys))?;
+    let out = interruptible(py, || {
+        integration::propagate_batch(&sys, &xs, t0, tf, &tol, n_threads, &sys)
+    })?;
     Ok(Array2::from_shape_fn((out.len(), 6), |(i, j)| out[i][j]).into_pyarray(py))
 }

@@ -6,6 +6,7 @@ mod dynamics;
 mod errors;
 mod filters;
 mod integration;
+mod interrupt;
 mod orbits;
 mod pcrlb;
 mod scenario;

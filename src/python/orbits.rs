@@ -5,6 +5,8 @@
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{AllowTypeChange, Complex64, IntoPyArray, PyArrayLike1};
 use pyo3::prelude::*;
+
+use super::interrupt::{interruptible, interruptible_here};
 use pyo3::types::PyDict;
 
 use super::convert::{mat_out, state6, vec6_out};
@@ -59,7 +61,7 @@ pub fn correct_periodic_py<'py>(
         max_iter,
         ..Default::default()
     };
-    let o = py.detach(|| orbits::correct_periodic(&sys, &x0, fix, &s))?;
+    let o = interruptible_here(py, || orbits::correct_periodic(&sys, &x0, fix, &s))?;
     orbit_dict(py, &o)
 }
 
@@ -81,7 +83,7 @@ pub fn range_extremes_py(
         atol,
         ..Default::default()
     };
-    let e = py.detach(|| orbits::range_extremes(&sys, &x0, duration, &tol))?;
+    let e = interruptible_here(py, || orbits::range_extremes(&sys, &x0, duration, &tol))?;
     Ok((e.r1_min, e.r1_max, e.r2_min, e.r2_max))
 }
 
@@ -124,7 +126,7 @@ impl PyHaloFamily {
             z_planar,
             ..d
         };
-        let inner = py.detach(|| HaloFamily::continue_from(&sys, &x0, &settings))?;
+        let inner = interruptible(py, || HaloFamily::continue_from(&sys, &x0, &settings))?;
         Ok(Self {
             sys,
             settings,
@@ -206,7 +208,7 @@ impl PyHaloFamily {
     /// re-corrected from the bracketing member.
     fn search<'py>(&self, py: Python<'py>, kind: &str, value: f64) -> PyResult<Bound<'py, PyDict>> {
         let target = FamilyTarget::new(TargetKind::parse("kind", kind)?, value);
-        let o = py.detach(|| self.inner.search(&self.sys, target, &self.settings))?;
+        let o = interruptible_here(py, || self.inner.search(&self.sys, target, &self.settings))?;
         orbit_dict(py, &o)
     }
 }

@@ -5,6 +5,8 @@ use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
 use numpy::ndarray::{Array3, ArrayView3};
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
+
+use super::interrupt::interruptible;
 use pyo3::types::PyDict;
 
 use super::convert::mats6_out;
@@ -42,7 +44,7 @@ pub fn pcrlb_linear_py<'py>(
         matrices(H.as_array()),
         matrices(R.as_array()),
     );
-    let out = py.detach(|| linear_gaussian(&p0, &f, &q, &h, &r))?;
+    let out = interruptible(py, || linear_gaussian(&p0, &f, &q, &h, &r))?;
     let n = p0.nrows();
     Ok(Array3::from_shape_fn((out.len(), n, n), |(k, i, j)| out[k][(i, j)]).into_pyarray(py))
 }
@@ -151,7 +153,7 @@ pub fn pcrlb_py<'py>(
             ..Default::default()
         },
     };
-    let (p, mismatch) = py.detach(|| {
+    let (p, mismatch) = interruptible(py, || {
         let views: Vec<TruthView> = owned
             .iter()
             .map(|o| TruthView {

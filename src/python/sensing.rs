@@ -12,6 +12,8 @@ use numpy::{
     PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
+
+use super::interrupt::interruptible;
 use pyo3::types::PyDict;
 
 use super::dynamics::PyCr3bp;
@@ -272,7 +274,13 @@ pub fn solve_ranges_py<'py>(
             positive: wp.as_slice_mut().map_err(|_| contiguous())?,
             status: wst.as_slice_mut().map_err(|_| contiguous())?,
         };
-        py.detach(|| range::solve_into(ym, &settings, vis, fb, cols))?;
+        let work = || range::solve_into(ym, &settings, vis, fb, cols);
+        // Many samples take long enough for Ctrl-C to matter; a few are not worth a thread.
+        if ym.len() > 6 * 65536 {
+            interruptible(py, work)?;
+        } else {
+            py.detach(work)?;
+        }
     }
     let d = PyDict::new(py);
     d.set_item("r1", r1)?;

@@ -5,6 +5,8 @@ use nalgebra::{Matrix6, Vector6};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
+
+use super::interrupt::interruptible_here;
 use pyo3::types::PyDict;
 
 use super::convert::state6;
@@ -31,7 +33,7 @@ pub fn simulate_py<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let sys = system.inner;
     let cfg = truth.to_internal()?;
-    let tr = py.detach(|| simulation::simulate(&sys, &cfg, seed, run))?;
+    let tr = interruptible_here(py, || simulation::simulate(&sys, &cfg, seed, run))?;
     let n = tr.t.len();
     let d = PyDict::new(py);
     d.set_item("t", Array1::from_vec(tr.t).into_pyarray(py))?;
@@ -195,7 +197,7 @@ impl PyHinfObserver {
             None => None,
         };
         let x0 = state6(&x0_hat.as_array().into_dyn(), "x0")?;
-        let (xs, info) = py.detach(|| obs.run(&x0, &ts, &ys, &vs, given.as_deref()))?;
+        let (xs, info) = interruptible_here(py, || obs.run(&x0, &ts, &ys, &vs, given.as_deref()))?;
         let d = PyDict::new(py);
         d.set_item(
             "x",
@@ -243,7 +245,8 @@ impl PyHinfObserver {
         }
         let yv = Vector6::from_iterator(ya.iter().copied());
         let s = obs.select_rho(&x, &yv, visible, rho);
-        let next = obs.step(&x, &yv, visible, s.rho, dt)?;
+        // A long Δt runs many predictor substeps: let Ctrl-C stop it.
+        let next = interruptible_here(py, || obs.step(&x, &yv, visible, s.rho, dt))?;
         let d = PyDict::new(py);
         d.set_item(
             "x",

@@ -5,6 +5,8 @@ use nalgebra::DMatrix;
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
+
+use super::interrupt::interruptible;
 use pyo3::types::PyDict;
 
 use super::convert::{count_arg, mat_out};
@@ -195,7 +197,7 @@ pub fn synthesize_py<'py>(
         max_iter,
         tol,
     )?;
-    let design = py.detach(|| synthesis::synthesize(&m, &bx, &opts))?;
+    let design = interruptible(py, || synthesis::synthesize(&m, &bx, &opts))?;
     let d = PyDict::new(py);
     d.set_item("L", mat_out(py, &design.l))?;
     d.set_item("P", mat_out(py, &design.p))?;

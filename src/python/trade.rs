@@ -3,6 +3,8 @@
 use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
+
+use super::interrupt::interruptible;
 use pyo3::types::PyDict;
 
 use super::dynamics::PyCr3bp;
@@ -61,7 +63,7 @@ pub fn monte_carlo_py<'py>(
     let (seed, first_run, n_runs, n_threads) =
         (study.seed, study.first_run, study.n_runs, study.n_threads);
     let keep_errors = study.keep_errors;
-    let runs = py.detach(|| {
+    let runs = interruptible(py, || {
         trade::monte_carlo(
             &sys, &cfg, &fs, &settings, seed, first_run, n_runs, n_threads,
         )

@@ -296,7 +296,8 @@ pub fn solve_into(
         .zip(out.positive.par_chunks_mut(CHUNK))
         .zip(out.status.par_chunks_mut(CHUNK))
         .enumerate()
-        .for_each(|(k, (((((r1, r2), s), res), pos), st))| {
+        .try_for_each(|(k, (((((r1, r2), s), res), pos), st))| {
+            crate::cancel::check()?;
             for j in 0..r1.len() {
                 let i = k * CHUNK + j;
                 let vis = visible.map_or((true, true), |v| (v[2 * i] != 0, v[2 * i + 1] != 0));
@@ -309,8 +310,8 @@ pub fn solve_into(
                 pos[j] = sample.positive;
                 st[j] = sample.status as u8;
             }
-        });
-    Ok(())
+            Ok(())
+        })
 }
 
 #[cfg(test)]
