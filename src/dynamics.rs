@@ -50,8 +50,8 @@ impl Body {
 impl Cr3bp {
     /// A system with mass ratio `mu`, which must lie in (0, 0.5].
     pub fn new(mu: f64) -> Result<Self> {
-        ensure(mu.is_finite() && mu > 0.0 && mu <= 0.5, || {
-            format!("mu must lie in (0, 0.5], got {mu}")
+        ensure(mu.is_finite() && (MIN_MU..=0.5).contains(&mu), || {
+            format!("mu must lie in [{MIN_MU:e}, 0.5], got {mu}")
         })?;
         Ok(Self { mu })
     }
@@ -83,6 +83,13 @@ impl Cr3bp {
     pub fn check_state(&self, x: &Vector6<f64>) -> Result<()> {
         ensure(x.iter().all(|v| v.is_finite()), || {
             format!("state must be finite, got {:?}", x.as_slice())
+        })?;
+        ensure(x.iter().all(|v| v.abs() <= MAX_STATE_COMPONENT), || {
+            format!(
+                "state components must be at most {MAX_STATE_COMPONENT:e} in magnitude (DU, \
+                 DU/TU), got {:?}",
+                x.as_slice()
+            )
         })?;
         let (r1, r2) = self.ranges(x);
         // 1e-10 DU is 3.8 cm: no trajectory of interest comes this close to a centre (both
@@ -172,6 +179,10 @@ impl Cr3bp {
     /// each one to the last bit.
     pub fn lagrange_points(&self) -> [Vector3<f64>; 5] {
         let mu = self.mu;
+        // L1 and L2 from their distance γ to the Moon (the quintics of Szebehely 1967,
+        // §4.5), so that a small γ ≈ (μ/3)^(1/3) keeps its relative precision.
+        let l1 = 1.0 - mu - moon_distance(mu, -1.0);
+        let l2 = 1.0 - mu + moon_distance(mu, 1.0);
         let ux = |x: f64| {
             let d1 = x + mu;
             let d2 = x - 1.0 + mu;
@@ -192,10 +203,7 @@ impl Cr3bp {
             }
             0.5 * (lo + hi)
         };
-        let tiny = 1e-12;
-        let l1 = bisect(-mu + tiny, 1.0 - mu - tiny);
-        let l2 = bisect(1.0 - mu + tiny, 3.0);
-        let l3 = bisect(-3.0, -mu - tiny);
+        let l3 = bisect(-3.0, -mu - 1e-12);
         let h = 3f64.sqrt() / 2.0;
         [
             Vector3::new(l1, 0.0, 0.0),
@@ -205,6 +213,56 @@ impl Cr3bp {
             Vector3::new(0.5 - mu, -h, 0.0),
         ]
     }
+}
+
+/// Smallest mass ratio accepted: 10⁻¹² (a 6-kg moon of a 6·10²⁴-kg planet). The L1/L2
+/// distance to the smaller primary, ≈ (μ/3)^(1/3), is then 7·10⁻⁵ DU; near μ = 3·10⁻³⁰ it
+/// falls below the 10⁻¹⁰ DU singular radius of [`Cr3bp::check_state`], and the Lagrange
+/// points could not be propagated.
+pub const MIN_MU: f64 = 1e-12;
+
+/// Largest magnitude of a state component accepted by [`Cr3bp::check_state`]: 10⁵⁰ (DU or
+/// DU/TU). Inside it r⁵ and v² stay finite, so the vector field, its Jacobian, the potential
+/// and the Jacobi constant are finite and the bearings are unit vectors.
+pub const MAX_STATE_COMPONENT: f64 = 1e50;
+
+/// Distance γ from the Moon of L1 (`side` = −1) or L2 (`side` = +1): the root in (0, 1) of
+/// γ⁵ ± (3−μ)γ⁴ + (3−2μ)γ³ − μγ² ± 2μγ − μ (upper signs L2), by Newton's method kept inside
+/// a bisection bracket, from the Hill radius (μ/3)^(1/3).
+fn moon_distance(mu: f64, side: f64) -> f64 {
+    let s = -side;
+    let p = |g: f64| {
+        let f =
+            ((((g - s * (3.0 - mu)) * g + (3.0 - 2.0 * mu)) * g - mu) * g + s * 2.0 * mu) * g - mu;
+        let df = (((5.0 * g - 4.0 * s * (3.0 - mu)) * g + 3.0 * (3.0 - 2.0 * mu)) * g - 2.0 * mu)
+            * g
+            + s * 2.0 * mu;
+        (f, df)
+    };
+    let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+    let mut g = (mu / 3.0).cbrt().min(0.9);
+    for _ in 0..200 {
+        let (f, df) = p(g);
+        if f == 0.0 {
+            return g;
+        }
+        if f < 0.0 {
+            lo = g;
+        } else {
+            hi = g;
+        }
+        let newton = g - f / df;
+        let next = if newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+        if (next - g).abs() <= 4.0 * f64::EPSILON * g {
+            return next;
+        }
+        g = next;
+    }
+    g
 }
 
 impl OdeSystem<6> for Cr3bp {

@@ -52,9 +52,8 @@ pub struct LpvModel {
 impl LpvModel {
     /// A checked model.
     pub fn new(mu: f64, process_weight: f64, noise: NoiseModel) -> Result<Self> {
-        ensure(mu.is_finite() && mu > 0.0 && mu <= 0.5, || {
-            format!("mu must lie in (0, 0.5], got {mu}")
-        })?;
+        // The one check of μ (its domain is documented at `dynamics::MIN_MU`).
+        crate::dynamics::Cr3bp::new(mu)?;
         ensure(process_weight.is_finite() && process_weight >= 0.0, || {
             format!("process_weight must be finite and >= 0, got {process_weight}")
         })?;

@@ -610,8 +610,9 @@ class ParameterBox:
             lo, hi = getattr(self, f"{k}_min"), getattr(self, f"{k}_max")
             if not lo < hi:
                 raise InputError(f"{k}_min must be below {k}_max, got {lo!r} >= {hi!r}")
-        if not (math.isfinite(self.mu) and 0 < self.mu <= 0.5):
-            raise InputError(f"mu must lie in (0, 0.5], got {self.mu!r}")
+        if not (math.isfinite(self.mu) and 1e-12 <= self.mu <= 0.5):
+            # The domain of Cr3bp (src/dynamics.rs MIN_MU).
+            raise InputError(f"mu must lie in [1e-12, 0.5], got {self.mu!r}")
         object.__setattr__(self, "mu", float(self.mu))
 
     def as_tuple(self) -> tuple[float, float, float, float]:

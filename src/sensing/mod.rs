@@ -93,8 +93,22 @@ pub fn check_rho(r1: f64, r2: f64) -> Result<()> {
     })?;
     ensure(r2.is_finite() && r2 > 0.0, || {
         format!("r2 must be positive and finite, got {r2}")
-    })
+    })?;
+    ensure(
+        (MIN_RANGE..=MAX_RANGE).contains(&r1) && (MIN_RANGE..=MAX_RANGE).contains(&r2),
+        || {
+            format!(
+                "ranges must lie in [{MIN_RANGE:e}, {MAX_RANGE:e}] DU, where 1/r and μ/r are \
+                 finite, got ({r1:e}, {r2:e})"
+            )
+        },
+    )
 }
+
+/// Smallest range accepted as an input (DU): below it 1/r and μ/r overflow.
+pub const MIN_RANGE: f64 = 1e-150;
+/// Largest range accepted as an input (DU).
+pub const MAX_RANGE: f64 = 1e150;
 
 /// The paper's linear-in-state measurement form (eq. `sensor`): y = C_y(ρ) x + d(ρ) with
 /// C_y(ρ) = −[I₃/r₁ 0; I₃/r₂ 0] and d(ρ) = (−μ/r₁, 0, 0, (1−μ)/r₂, 0, 0).
