@@ -102,8 +102,9 @@ class ParameterBox:
         vals = as_box(tuple(getattr(self, n) for n in _NAMES))
         for name, v in zip(_NAMES, vals, strict=True):
             object.__setattr__(self, name, v)
-        if not (math.isfinite(self.mu) and 0 < self.mu <= 0.5):
-            raise InputError(f"mu must lie in (0, 0.5], got {self.mu!r}")
+        if not (math.isfinite(self.mu) and 1e-12 <= self.mu <= 0.5):
+            # The domain of Cr3bp (src/dynamics.rs MIN_MU).
+            raise InputError(f"mu must lie in [1e-12, 0.5], got {self.mu!r}")
         object.__setattr__(self, "mu", float(self.mu))
 
     def as_tuple(self) -> tuple[float, float, float, float]:
