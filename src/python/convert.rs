@@ -123,7 +123,7 @@ pub fn run_arrays(
 
 /// The one check of a range box (`crate::range_box::RangeBox::new`), for every Python box.
 #[pyfunction(name = "_range_box")]
-pub fn range_box_py(b: (f64, f64, f64, f64)) -> PyResult<(f64, f64, f64, f64)> {
-    let r = crate::range_box::RangeBox::new(b.0, b.1, b.2, b.3)?;
+pub fn range_box_py(r#box: (f64, f64, f64, f64)) -> PyResult<(f64, f64, f64, f64)> {
+    let r = crate::range_box::RangeBox::new(r#box.0, r#box.1, r#box.2, r#box.3)?;
     Ok((r.r1_min, r.r1_max, r.r2_min, r.r2_max))
 }
