@@ -157,12 +157,14 @@ def test_numpy_grid_values_are_plain_numbers():
 
 
 def test_a_short_chunk_is_an_error_not_a_short_table(monkeypatch):
-    real = trade._run_chunk
+    from cislunar_nav.trade import sweeps
+
+    real = sweeps._run_chunk
 
     def lossy(*args):
         return real(*args).iloc[:-1]
 
-    monkeypatch.setattr(trade, "_run_chunk", lossy)
+    monkeypatch.setattr(sweeps, "_run_chunk", lossy)
     with pytest.raises(trade.SweepError, match="incomplete"):
         trade.sweep(BASE, {"eta_max_arcsec": [500.0]}, ["ekf"], 2)
 

@@ -1,0 +1,94 @@
+"""What the study modules share: the table's columns and the H∞ observers a study names."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .._core import InputError
+from ..analysis import AXES
+from ..filters import HinfObserver, observer_core
+from ..simulation import Scenario
+from ..synthesis import ObserverDesign
+
+#: Metric columns of the study table, after ``run`` and ``filter``.
+COLUMNS = (
+    [f"rms_{a}" for a in AXES]
+    + [f"max_{a}" for a in AXES]
+    + ["nees_mean", "nees_inside", "diverged"]
+)
+
+
+class _ObserverSpec(NamedTuple):
+    """What the study core needs of an H∞ observer: small and picklable (shipped to workers)."""
+
+    mu: float
+    L: np.ndarray
+    range_threshold: float
+    clamp_box: tuple[float, float, float, float] | None
+    discretization: str
+    one_body: str
+
+    @classmethod
+    def of(cls, d: Any, key: str) -> _ObserverSpec:
+        """The spec of ``designs[key]`` (an ObserverDesign, a HinfObserver or a spec)."""
+        if isinstance(d, _ObserverSpec):
+            return d
+        if not isinstance(d, (ObserverDesign, HinfObserver)):
+            raise InputError(
+                f"designs[{key!r}] must be an ObserverDesign or a HinfObserver, got {d!r}"
+            )
+        obs = d if isinstance(d, HinfObserver) else HinfObserver(d)
+        return cls(
+            obs.mu, obs.L, obs.range_threshold, obs.clamp_box, obs.discretization, obs.one_body
+        )
+
+    def core(self) -> Any:
+        """The core's observer (`_core.HinfObserverCore`) with these settings."""
+        return observer_core(*self)
+
+
+def _observer_args(name: str, designs: Mapping[str, Any] | None) -> Any:
+    key = name.split(":", 1)[1]
+    if designs is None or key not in designs:
+        known = sorted(designs) if designs else []
+        raise ValueError(f"filters: {name!r} names no design in `designs` (known: {known})")
+    d = designs[key]
+    if isinstance(d, HinfObserver):
+        return d._core
+    return _ObserverSpec.of(d, key).core()
+
+
+def _filter_kinds(
+    names: list[str], designs: Mapping[str, Any] | None
+) -> tuple[list[str], list[Any]]:
+    """The core's filter kinds and observers for filter `names` (checked)."""
+    if not names:
+        raise ValueError("filters is empty")
+    if len(set(names)) != len(names):
+        raise ValueError(f"filters must be unique, got {names}")
+    kinds: list[str] = []
+    observers: list[Any] = []
+    for name in names:
+        if name in ("ekf", "ukf"):
+            kinds.append(name)
+        elif name.startswith("hinf:"):
+            kinds.append("hinf")
+            observers.append(_observer_args(name, designs))
+        else:
+            raise ValueError(
+                f"filters: unknown filter {name!r} (expected 'ekf', 'ukf' or 'hinf:<design>')"
+            )
+    return kinds, observers
+
+
+def _check_prior(scenario: Scenario, names: Sequence[str], initial_error: str) -> None:
+    """The EKF/UKF's P0 = diag(x̃(0)²), and drawn initial errors, need every x̃(0) nonzero."""
+    needs = initial_error == "drawn" or any(n in ("ekf", "ukf") for n in names)
+    if needs and not all(e != 0 for e in scenario.x0_error):
+        raise ValueError(
+            "scenario field 'x0_error': the EKF/UKF prior P0 = diag(x̃(0)²) (and drawn initial "
+            f"errors) need every component nonzero, got {scenario.x0_error}"
+        )

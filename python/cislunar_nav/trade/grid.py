@@ -1,0 +1,222 @@
+"""The grid of a sweep: its points, the keys derived from the scenario, designs per point."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..filters import HinfObserver
+from ..simulation import Scenario
+from ._common import _ObserverSpec
+
+DERIVED_KEYS = ("outage_hours", "initial_error_scale")
+
+
+class SweepError(RuntimeError):
+    """A sweep lost a chunk of runs: a worker died, a task failed or rows went missing.
+
+    No table is returned or written when this is raised.
+    """
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One point of a sweep grid: its index, the grid values and the scenario they give.
+
+    Attributes
+    ----------
+    index : int
+        Position in the product order.
+    values : dict
+        Grid key → value at this point.
+    scenario : Scenario
+        The point's scenario (`point_scenario`).
+    """
+
+    index: int
+    values: dict[str, Any]
+    scenario: Scenario
+
+
+def point_scenario(scenario: Scenario, changes: Mapping[str, Any]) -> Scenario:
+    """The scenario of one grid point: `scenario` with `changes` (grid key → value) applied.
+
+    Scenario fields are replaced first (and checked by `Scenario`); then the derived keys,
+    which read the changed scenario:
+
+    - ``outage_hours`` (h ≥ 0): one window with no measurement at all, h hours long, centred
+      on the middle of the run, [T/2 − h/2, T/2 + h/2] clipped to [0, T], added to the
+      scenario's own ``outages``; 0 adds none. Centred, so the filters have converged before
+      it and the run shows the recovery after it, whatever the duration.
+    - ``initial_error_scale`` (s ≥ 0): ``x0_error`` multiplied by s. The EKF and UKF take
+      P0 = diag(x̃(0)²) (`filters.default_P0`), so their initial covariance scales with it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The base scenario.
+    changes : mapping of str to value
+        Grid key → value.
+
+    Returns
+    -------
+    Scenario
+        The point's scenario.
+    """
+    known = {f.name for f in dataclasses.fields(Scenario)}
+    unknown = sorted(set(changes) - known - set(DERIVED_KEYS))
+    if unknown:
+        raise ValueError(
+            f"grid: unknown key(s) {unknown} (expected Scenario fields or {list(DERIVED_KEYS)})"
+        )
+    fields = {k: v for k, v in changes.items() if k in known}
+    sc = scenario.replace(**fields) if fields else scenario
+    if "initial_error_scale" in changes:
+        s = _nonnegative("initial_error_scale", changes["initial_error_scale"])
+        sc = sc.replace(x0_error=tuple(s * e for e in sc.x0_error))
+    if "outage_hours" in changes:
+        h = _nonnegative("outage_hours", changes["outage_hours"])
+        if h > 0:
+            half = float(sc.units.s_to_time(h * 3600.0)) / 2
+            mid = sc.duration / 2
+            window = (max(0.0, mid - half), min(sc.duration, mid + half))
+            sc = sc.replace(outages=(*sc.outages, window))
+    return sc
+
+
+def _nonnegative(key: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        raise ValueError(f"grid key {key!r}: values must be finite numbers >= 0, got {v!r}")
+    return float(v)
+
+
+def grid_points(scenario: Scenario, grid: Mapping[str, Sequence[Any]]) -> list[SweepPoint]:
+    """The Cartesian product of `grid`, first key slowest (``itertools.product`` order).
+
+    Raises
+    ------
+    ValueError
+        An empty grid, a key with no values (or a single string for values), an unknown key,
+        or a value that gives a bad scenario: the message names the key.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The base scenario.
+    grid : mapping of str to sequence
+        Grid key (a Scenario field or a derived key of `point_scenario`) → values.
+
+    Returns
+    -------
+    list of SweepPoint
+        One per point, in product order.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    if not isinstance(grid, Mapping):
+        raise TypeError(f"grid must be a mapping of key to values, got {type(grid).__name__}")
+    if not grid:
+        raise ValueError("grid is empty: give at least one key with values")
+    known = {f.name for f in dataclasses.fields(Scenario)} | set(DERIVED_KEYS)
+    keys = [str(k) for k in grid]
+    for k in keys:
+        if k not in known:
+            raise ValueError(
+                f"grid: unknown key {k!r} (expected a Scenario field or one of "
+                f"{list(DERIVED_KEYS)})"
+            )
+    values: list[list[Any]] = []
+    for k in keys:
+        v = grid[k]
+        if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
+            raise ValueError(f"grid key {k!r}: give a sequence of values, got {v!r}")
+        # NumPy scalars (from np.linspace, say) as Python ones: Scenario and the table's
+        # columns then see plain numbers.
+        v = [x.item() if isinstance(x, np.generic) else x for x in v]
+        if not v:
+            raise ValueError(f"grid key {k!r} has no values")
+        values.append(v)
+    points = []
+    for i, combo in enumerate(itertools.product(*values)):
+        changes = dict(zip(keys, combo, strict=True))
+        try:
+            sc = point_scenario(scenario, changes)
+        except ValueError as e:
+            raise ValueError(f"grid point {changes}: {e}") from e
+        points.append(SweepPoint(i, changes, sc))
+    return points
+
+
+class synthesize_per_point:  # noqa: N801 - used like a function
+    """A design that follows the grid: synthesized for each point's scenario.
+
+    ``designs={"paper": synthesize_per_point("paper")}`` gives, at each point, the design
+    ``synthesis.synthesize(LpvModel.paper(sc.box, mu=sc.mu), sc.box, weights=weights,
+    noise=sc.noise_spec(), max_speed=sc.max_speed, **options)``, run with the scenario's
+    ``range_threshold`` and ``clamp_to_box`` (as `reproduce` does). Designs are synthesized on
+    this machine before any run starts, once per distinct input (μ, box, disk radius and, for
+    ``weights="noise"``, the noise the scenario draws), and cached.
+
+    Parameters
+    ----------
+    weights : {"paper", "noise", "model"}
+        The weight preset of `synthesis.synthesize`.
+    **options
+        Further options of `synthesis.synthesize` (e.g. ``polytope``).
+    """
+
+    def __init__(self, weights: str = "paper", **options: Any) -> None:
+        if weights not in ("paper", "noise", "model"):
+            raise ValueError(f"weights must be 'paper', 'noise' or 'model', got {weights!r}")
+        self.weights = weights
+        self.options = options
+        self._cache: dict[tuple[Any, ...], Any] = {}
+
+    def __repr__(self) -> str:
+        return f"synthesize_per_point({self.weights!r})"
+
+    def __call__(self, sc: Scenario) -> HinfObserver:
+        from ..model import LpvModel
+        from ..synthesis import synthesize
+
+        noise_key: tuple[Any, ...] = ()
+        if self.weights == "noise":
+            noise_key = (sc.process_sigma, sc.eta_min_arcsec, sc.eta_max_arcsec, sc.dt)
+        key = (sc.mu, sc.box, sc.max_speed, noise_key)
+        if key not in self._cache:
+            self._cache[key] = synthesize(
+                LpvModel.paper(sc.box, mu=sc.mu),
+                sc.box,
+                weights=self.weights,
+                noise=sc.noise_spec(),
+                max_speed=sc.max_speed,
+                **self.options,
+            )
+        return HinfObserver(
+            self._cache[key], range_threshold=sc.range_threshold, clamp_to_box=sc.clamp_to_box
+        )
+
+
+def _resolve_designs(
+    filters: Sequence[str], designs: Mapping[str, Any] | None, sc: Scenario
+) -> dict[str, _ObserverSpec]:
+    """The observers of one point: designs as given, callables called with its scenario."""
+    out: dict[str, _ObserverSpec] = {}
+    for name in filters:
+        if not name.startswith("hinf:"):
+            continue
+        key = name.split(":", 1)[1]
+        if designs is None or key not in designs:
+            known = sorted(designs) if designs else []
+            raise ValueError(f"filters: {name!r} names no design in `designs` (known: {known})")
+        d = designs[key]
+        if callable(d) and not isinstance(d, HinfObserver):
+            d = d(sc)
+        out[key] = _ObserverSpec.of(d, key)
+    return out

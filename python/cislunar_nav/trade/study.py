@@ -1,0 +1,236 @@
+"""A Monte Carlo study in Rust (`monte_carlo`) and its error histories as labelled arrays."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from .. import _core
+from .._core import Cr3bp
+from ..analysis import AXES, nees_bounds
+from ..filters import default_P0
+from ..simulation import Scenario, _truth_spec
+from ._common import COLUMNS, _check_prior, _filter_kinds
+
+
+def monte_carlo(
+    scenario: Scenario,
+    filters: Sequence[str],
+    n_runs: int,
+    *,
+    designs: Mapping[str, Any] | None = None,
+    seed: int | None = None,
+    first_run: int = 0,
+    n_threads: int | None = None,
+    keep_errors: bool = False,
+    as_xarray: bool = False,
+    divergence_threshold: float = 1e-2,
+    initial_error: str = "fixed",
+    progress: bool | None = None,
+) -> pd.DataFrame | tuple[pd.DataFrame, Any]:
+    """A Monte Carlo study of `filters` over `n_runs` truth runs of `scenario`, in Rust.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    filters : sequence of str
+        ``"ekf"``, ``"ukf"`` or ``"hinf:<name>"`` (``designs[<name>]``), each at most once.
+    n_runs : int
+        Runs first_run … first_run + n_runs − 1 (generator streams (seed, k)). One call
+        does at most 1e10 filter steps (n_runs × n_samples × n_filters) and stores at most
+        2 GiB of output (src/limits.rs); a larger study is refused with an ``InputError``
+        and can be split into run ranges with ``first_run``. Ctrl-C stops a study with
+        KeyboardInterrupt.
+    designs : mapping of str to ObserverDesign or HinfObserver, optional
+        The H∞ observers that ``"hinf:<name>"`` refers to.
+    seed : int, optional
+        Default ``scenario.seed``, as in `simulation.simulate`.
+    first_run : int
+        Index of the first run. A study split into contiguous run ranges gives exactly the
+        rows of the whole study (``run`` is the global index), which is how `sweep` ships
+        chunks of runs to a cluster.
+    n_threads : int, optional
+        Worker threads, 1 … 256 (``InputError`` above); default all cores (rayon's global
+        pool). The result does not depend on it.
+    keep_errors : bool
+        Also return the error histories.
+    as_xarray : bool
+        Return them as an xarray Dataset (`errors_dataset`) rather than an ndarray.
+    divergence_threshold : float
+        Position-error norm (DU) above which a run counts as diverged (module notes).
+    initial_error : {"fixed", "drawn"}
+        ``"fixed"``: every run starts from ``scenario.x0_hat`` (the paper's x̃(0)), so the
+        study is conditional on that one initial error. ``"drawn"``: run k starts from
+        x̂(0) = x(0) − L z, L Lᵀ = P0 = `filters.default_P0`, z ~ N(0, I) from the run's own
+        derived generator (the truth's draws are unchanged): the setting of the posterior
+        Cramér–Rao bound, whose prior is P0 (`analysis.pcrlb`).
+    progress : bool, optional
+        A tqdm bar (on stderr): the runs are then computed in contiguous chunks of run indices,
+        which gives exactly the same rows (``first_run`` above). None: shown when stderr is a
+        terminal and the study is long (at least 10⁷ filter steps).
+
+    Returns
+    -------
+    DataFrame
+        One row per run and filter (run-major, filters in the given order): ``run``,
+        ``filter``, ``rms_x`` … ``rms_vz``, ``max_x`` … ``max_vz`` (normalized units),
+        ``nees_mean``, ``nees_inside`` (NaN for the observer), ``diverged``.
+    errors : ndarray (n_runs, n_filters, n_samples, 6) or xarray.Dataset
+        Only with ``keep_errors=True``: x − x̂ at each sample (NaN for a failed filter); with
+        ``as_xarray=True`` the Dataset of `errors_dataset`.
+
+    Raises
+    ------
+    ValueError
+        n_runs < 1, no filters, an unknown or repeated filter name, a missing design, bad
+        n_threads or threshold, or a bad scenario.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    if isinstance(filters, str):
+        raise TypeError("filters must be a sequence of names, not a single string")
+    names = [str(f) for f in filters]
+    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
+        raise ValueError(f"n_runs must be a positive integer, got {n_runs!r}")
+    seed = scenario.seed if seed is None else int(seed)
+    if seed < 0:
+        raise ValueError(f"seed must be non-negative, got {seed}")
+    if isinstance(first_run, bool) or not isinstance(first_run, int) or first_run < 0:
+        raise ValueError(f"first_run must be a non-negative integer, got {first_run!r}")
+    if as_xarray and not keep_errors:
+        raise ValueError("as_xarray=True needs keep_errors=True")
+    if n_threads is not None and (
+        isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
+    ):
+        raise ValueError(f"n_threads must be a positive integer or None, got {n_threads!r}")
+    if not (math.isfinite(divergence_threshold) and divergence_threshold > 0):
+        raise ValueError(
+            f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
+        )
+    if initial_error not in ("fixed", "drawn"):
+        raise ValueError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
+    kinds, observers = _filter_kinds(names, designs)
+    _check_prior(scenario, names, initial_error)
+    if progress is None:
+        steps = n_runs * scenario.n_samples * len(names)
+        progress = n_runs > 1 and steps >= 10_000_000 and sys.stderr.isatty()
+    if progress and n_runs > 1:
+        # Chunks of whole runs, each still on all cores; at least one run per thread.
+        size = max(os.cpu_count() or 1, -(-n_runs // 50))
+        parts = []
+        with tqdm(total=n_runs, desc="monte_carlo", unit="run") as bar:
+            for k0 in range(first_run, first_run + n_runs, size):
+                n = min(size, first_run + n_runs - k0)
+                parts.append(
+                    monte_carlo(
+                        scenario,
+                        names,
+                        n,
+                        designs=designs,
+                        seed=seed,
+                        first_run=k0,
+                        n_threads=n_threads,
+                        keep_errors=keep_errors,
+                        divergence_threshold=divergence_threshold,
+                        initial_error=initial_error,
+                        progress=False,
+                    )
+                )
+                bar.update(n)
+        if not keep_errors:
+            return pd.concat(parts, ignore_index=True)
+        df = pd.concat([p[0] for p in parts], ignore_index=True)
+        errors = np.concatenate([p[1] for p in parts], axis=0)
+        if as_xarray:
+            return df, errors_dataset(errors, scenario, names, first_run=first_run)
+        return df, errors
+    study = {
+        "seed": seed,
+        "first_run": first_run,
+        "n_runs": n_runs,
+        "filters": kinds,
+        "observers": observers,
+        "x0_hat": np.ascontiguousarray(scenario.x0_hat, dtype=float),
+        "initial_error": initial_error,
+        "P0": np.ascontiguousarray(default_P0(scenario)),
+        "process_sigma": float(scenario.process_sigma),
+        # The Merwe points (α, β, κ) of `filters.ukf`'s defaults.
+        "sigma_points": (1.0, 2.0, 0.0),
+        "nees_bounds": nees_bounds(6),
+        "divergence_threshold": float(divergence_threshold),
+        "n_threads": n_threads,
+        "keep_errors": bool(keep_errors),
+    }
+    out = _core._monte_carlo(Cr3bp(scenario.mu), _truth_spec(scenario), study)
+    nf = len(names)
+    metrics = out["metrics"].reshape(n_runs * nf, 12)
+    df = pd.DataFrame(metrics, columns=COLUMNS[:12])
+    df.insert(0, "filter", names * n_runs)
+    df.insert(0, "run", np.repeat(np.arange(first_run, first_run + n_runs, dtype=np.int64), nf))
+    df["nees_mean"] = out["nees_mean"].reshape(-1)
+    df["nees_inside"] = out["nees_inside"].reshape(-1)
+    df["diverged"] = out["diverged"].reshape(-1)
+    if keep_errors:
+        if as_xarray:
+            return df, errors_dataset(out["errors"], scenario, names, first_run=first_run)
+        return df, out["errors"]
+    return df
+
+
+def errors_dataset(
+    errors: np.ndarray, scenario: Scenario, filters: Sequence[str], *, first_run: int = 0
+) -> Any:
+    """The error histories of `monte_carlo` as an xarray Dataset.
+
+    Parameters
+    ----------
+    errors : ndarray (n_runs, n_filters, n_samples, 6)
+        From ``monte_carlo(..., keep_errors=True)``.
+    scenario : Scenario
+        The study's scenario (for the sample times).
+    filters : sequence of str
+        The study's filter names, in order.
+    first_run : int
+        Global index of the first run.
+
+    Returns
+    -------
+    xarray.Dataset
+        Variable ``error`` (x − x̂, normalized units) with dims (run, filter, t, component);
+        coordinates ``run`` (global indices), ``filter``, ``t`` (sample times, TU, as in
+        `simulation.Truth.t`) and ``component`` (x, y, z, vx, vy, vz).
+    """
+    import xarray as xr
+
+    e = np.asarray(errors)
+    names = [str(f) for f in filters]
+    if e.ndim != 4 or e.shape[1] != len(names) or e.shape[3] != 6:
+        raise ValueError(
+            f"errors must have shape (n_runs, {len(names)}, n_samples, 6), got {e.shape}"
+        )
+    if e.shape[2] != scenario.n_samples:
+        raise ValueError(f"errors have {e.shape[2]} samples, the scenario {scenario.n_samples}")
+    # The simulator's sample times are k·Δt (src/simulation.rs).
+    t = np.arange(scenario.n_samples) * scenario.dt
+    return xr.Dataset(
+        {"error": (("run", "filter", "t", "component"), e)},
+        coords={
+            "run": np.arange(first_run, first_run + e.shape[0], dtype=np.int64),
+            "filter": names,
+            "t": t,
+            "component": list(AXES),
+        },
+        attrs={"units": "normalized (DU, VU)", "definition": "x - x_hat"},
+    )
+
+
+# -- parameter sweeps --------------------------------------------------------------------------
+
+#: Grid keys of `sweep` that are not `Scenario` fields.

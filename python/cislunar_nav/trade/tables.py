@@ -1,0 +1,89 @@
+"""Study tables: Parquet files and the per-point summary."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+
+def write_parquet(df: pd.DataFrame, path: str | os.PathLike[str]) -> None:
+    """Write a study or sweep table as Parquet (pyarrow), without the index.
+
+    Every column keeps its type on `read_parquet`: int64 ``run``, str ``filter``, float
+    metrics, bool ``diverged``, and the grid columns as they were.
+
+    Parameters
+    ----------
+    df : DataFrame
+        The table.
+    path : path
+        The file to write.
+
+    Returns
+    -------
+    None
+    """
+    df.to_parquet(path, engine="pyarrow", index=False)
+
+
+def read_parquet(path: str | os.PathLike[str]) -> pd.DataFrame:
+    """Read a table written by `write_parquet` (or ``sweep(..., out=path)``).
+
+    Parameters
+    ----------
+    path : path
+        The Parquet file.
+
+    Returns
+    -------
+    DataFrame
+        The table as written.
+    """
+    return pd.read_parquet(path, engine="pyarrow")
+
+
+def summary(
+    df: pd.DataFrame, quantiles: Sequence[float] = (0.1, 0.5, 0.9), *, units: Any = None
+) -> pd.DataFrame:
+    """Per grid point and filter: quantiles of the RMS position error over the runs (km) and
+    the fraction of runs flagged diverged.
+
+    The RMS position error of a run is √(rms_x² + rms_y² + rms_z²), the RMS of ‖e_pos‖ over
+    its samples. The grid columns are those before ``run``. Diverged runs are kept (a failed
+    filter's NaN is skipped by the quantiles): read the ``diverged`` fraction beside them.
+
+    Parameters
+    ----------
+    df : DataFrame
+        A `sweep` (or `monte_carlo`) table.
+    quantiles : sequence of float
+        Quantiles of the per-run RMS position error to report.
+    units : Units, optional
+        Scales to km; default Earth–Moon.
+
+    Returns
+    -------
+    DataFrame
+        One row per grid point and filter: ``rms_pos_km_q<percent>`` columns (q10, q50, ...)
+        and the ``diverged`` fraction.
+    """
+    from ..units import Units
+
+    u = Units() if units is None else units
+    keys = list(df.columns[: list(df.columns).index("run")]) + ["filter"]
+    pos = np.sqrt(df["rms_x"] ** 2 + df["rms_y"] ** 2 + df["rms_z"] ** 2) * u.length_km
+    d = df[keys].assign(rms_pos_km=pos, diverged=df["diverged"].astype(float))
+    names = [f"rms_pos_km_q{q * 100:02g}".replace(".", "_") for q in quantiles]
+    if len(set(names)) != len(names) or not all(0 <= q <= 1 for q in quantiles):
+        raise ValueError(f"quantiles must be distinct values in [0, 1], got {list(quantiles)}")
+    # dropna=False: a grid value None (e.g. student_t_dof) is a point like any other.
+    g = d.groupby(keys, sort=False, dropna=False)
+    table = g["rms_pos_km"].quantile(list(quantiles)).unstack()
+    table.columns = names
+    table["diverged_fraction"] = g["diverged"].mean()
+    table["runs"] = g.size()
+    return table.reset_index()
