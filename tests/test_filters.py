@@ -18,16 +18,14 @@ from cislunar_nav import Cr3bp, Units
 from cislunar_nav.analysis import compare, evaluate, nees_bounds
 from cislunar_nav.filters import (
     Estimate,
-    _BatchUKF,
-    _MerwePoints,
-    _PsdSqrt,
-    _setup,
     default_P0,
     ekf,
     measurement_jacobian,
     process_noise_matrix,
     ukf,
 )
+from cislunar_nav.filters.filter_model import _PsdSqrt, _setup
+from cislunar_nav.filters.filterpy_reference import _BatchUKF, _MerwePoints
 from cislunar_nav.sensing import measurement
 from cislunar_nav.simulation import Scenario, simulate
 

@@ -1,0 +1,30 @@
+"""Filters on the same data: the H∞ observer (Rust) and, as references, an EKF and a UKF
+built with filterpy.
+
+All return an `Estimate` (t, x̂ and P where the filter has one).
+"""
+
+from __future__ import annotations
+
+from .estimate import Estimate
+from .filter_model import (  # noqa: F401
+    _Q_at,
+    _R_at,
+    _setup,
+    default_P0,
+    measurement_jacobian,
+    process_noise_matrix,
+)
+from .kalman import ekf, ukf
+from .observer import HinfObserver, observer_core
+
+__all__ = [
+    "Estimate",
+    "HinfObserver",
+    "default_P0",
+    "ekf",
+    "measurement_jacobian",
+    "observer_core",
+    "process_noise_matrix",
+    "ukf",
+]

@@ -1,0 +1,237 @@
+"""The extended and unscented Kalman filters: native Rust, or the filterpy references."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import _core
+from ..sensing import measurement
+from ..simulation import Truth
+from .estimate import Estimate
+from .filter_model import (
+    _PsdSqrt,
+    _Q_at,
+    _R_at,
+    _Setup,
+    _setup,
+    _sym,
+    measurement_jacobian,
+)
+from .filterpy_reference import _BatchUKF, _MerwePoints, _run, _StmEKF
+
+_BACKENDS = ("filterpy", "rust")
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in _BACKENDS:
+        raise ValueError(f'backend must be "filterpy" or "rust", got {backend!r}')
+
+
+def _native_run(
+    truth: Truth, setup: _Setup, name: str, run: Any, setting: Any
+) -> tuple[Estimate, int]:
+    """Run a native filter (`src/filters.rs`) with the same setup as the filterpy one.
+
+    Everything the filterpy path takes from `_setup` is passed as is: x0, P0, the constant Q
+    or R when given, else the noise model's spec (for R at the prior ranges) and the process
+    σ (for the held-disturbance Q), and the scenario's integrator tolerances; `setting` is the
+    filter's own (the EKF's STM method, the UKF's Merwe (α, β, κ)). Returns the estimate and
+    the number of sigma-point square-root fallbacks (UKF).
+    """
+    kind, params = setup.noise._spec()
+    data = {
+        "t": np.ascontiguousarray(truth.t, dtype=float),
+        "measurements": np.ascontiguousarray(truth.measurements, dtype=float),
+        "visible": np.ascontiguousarray(truth.visible, dtype=bool),
+        "x0": np.ascontiguousarray(setup.x0, dtype=float),
+        "P0": np.ascontiguousarray(setup.P0, dtype=float),
+    }
+    model = {
+        "noise": (kind, [float(p) for p in params]),
+        "process_sigma": setup.sigma,
+        "Q": None if setup.Q is None else np.ascontiguousarray(setup.Q),
+        "R": None if setup.R is None else np.ascontiguousarray(setup.R),
+        "rtol": float(setup.scenario.rtol),
+        "atol": float(setup.scenario.atol),
+    }
+    start = time.perf_counter()
+    out = run(setup.system, data, model, setting)
+    wall = time.perf_counter() - start
+    n = len(truth)
+    info = {
+        "used": out["used"],
+        "nis": out["nis"],
+        "wall_time_s": wall,
+        "seconds_per_step": wall / n,
+        "backend": "rust",
+    }
+    return Estimate(name, truth.t.copy(), out["x"], out["P"], info), int(out["sqrt_fallbacks"])
+
+
+def ekf(
+    truth: Truth,
+    *,
+    scenario: Any = None,
+    x0: ArrayLike | None = None,
+    P0: ArrayLike | None = None,
+    Q: ArrayLike | None = None,
+    R: ArrayLike | None = None,
+    name: str = "EKF",
+    backend: str = "filterpy",
+    stm: str = "magnus",
+) -> Estimate:
+    """An extended Kalman filter (filterpy's `ExtendedKalmanFilter`) on a truth run.
+
+    Prediction integrates x̂ in Rust (DOP853 at the scenario's tolerances) and sets filterpy's
+    ``F = Φ(t_{k+1}, t_k)``; P = F P Fᵀ + Q. Φ comes from the fourth-order Magnus expansion on
+    the integrated arc, Φ = exp(h/6 (A₀ + 4A_m + A₁) + h²/12 [A₁, A₀]) with the analytic
+    Jacobian A (``stm="magnus"``, `src/dynamics.rs` ``magnus_stm``: at most 1.0e-12 from the
+    variational equations at 10-s intervals along the NRHO, perilune included, and a quarter
+    of their cost; arcs too long for it fall back to them), or from the 42-state variational
+    equations (``stm="variational"``).
+    The update is filterpy's, in Joseph form, with the analytic H (`measurement_jacobian`) and
+    only the visible bodies' channels; P is symmetrized after each step. Q, R and P0 are
+    described in the module notes and `default_P0`.
+
+    Parameters
+    ----------
+    truth : Truth
+        Gives the times, the measurements and the visibility.
+    scenario : Scenario, optional
+        The filter's model (μ, noise, process level, tolerances); default ``truth.scenario``.
+    x0 : array_like (6,), optional
+        Initial estimate; default ``scenario.x0_hat`` = x(0) − x̃(0).
+    P0 : (6, 6), optional
+        Default `default_P0` (diag(x̃(0)²)).
+    Q : (6, 6), optional
+        A constant process-noise matrix instead of the held-disturbance Q of each interval.
+    R : (6, 6), optional
+        A constant measurement-noise matrix (subset by visibility) instead of the range model.
+    name : str
+    backend : {"filterpy", "rust"}
+        ``"filterpy"``: filterpy's filter with Rust prediction (the reference). ``"rust"``: the
+        native filter of ``src/filters.rs``, the same mathematics in one Rust call (agrees to
+        rounding, ``tests/test_native_filters.py``).
+    stm : {"magnus", "variational"}
+        How F is formed (above); both backends use the same prediction.
+
+    Returns
+    -------
+    Estimate
+        Row k is the state after the update with sample k (the prediction alone when both bodies
+        are hidden). ``info`` holds ``nis`` (normalized innovation squared per sample, NaN when
+        skipped), ``used`` (n, 2) and the wall time per step.
+    """
+    _check_backend(backend)
+    if stm not in ("magnus", "variational"):
+        raise ValueError(f"stm must be 'magnus' or 'variational', got {stm!r}")
+    s = _setup(truth, scenario, x0, P0, Q, R)
+    if backend == "rust":
+        return _native_run(truth, s, name, _core._ekf_run, stm)[0]
+    f = _StmEKF(s, stm)
+    f.x = s.x0.copy()
+    f.P = s.P0.copy()
+
+    def predict(dt: float) -> None:
+        f.dt = dt
+        f.predict()
+        f.P = _sym(f.P)
+
+    def update(z: np.ndarray, idx: np.ndarray) -> float:
+        Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
+        H = measurement_jacobian(s.system, f.x)[idx]
+        hx = measurement(s.system, f.x)[idx]
+        f.update(z, lambda _x: H, lambda _x: hx, R=Rk)
+        f.P = _sym(f.P)
+        return float(f.y @ f.SI @ f.y)
+
+    def get() -> tuple[np.ndarray, np.ndarray]:
+        return f.x, f.P
+
+    est = _run(truth, s, name, predict, update, get)
+    est.info["backend"] = "filterpy"
+    return est
+
+
+def ukf(
+    truth: Truth,
+    *,
+    scenario: Any = None,
+    x0: ArrayLike | None = None,
+    P0: ArrayLike | None = None,
+    Q: ArrayLike | None = None,
+    R: ArrayLike | None = None,
+    alpha: float = 1.0,
+    beta: float = 2.0,
+    kappa: float = 0.0,
+    name: str = "UKF",
+    backend: str = "filterpy",
+) -> Estimate:
+    """An unscented Kalman filter (filterpy's `UnscentedKalmanFilter`) on a truth run.
+
+    Merwe's scaled sigma points; each is propagated by the Rust integrator, all 2n + 1 in one
+    `propagate_batch` call (`_BatchUKF`). The defaults α = 1, κ = 0 (λ = 0) give all sigma points
+    the mean weight 1/12 and no negative weight (W₀ᶜ = β = 2), so the predicted P is a positive
+    combination plus Q and stays positive definite; the spread √6·σ is still far below the
+    scale on which the dynamics' nonlinearity changes (σ_pos ≲ 1e-4 DU against r₂ ≥ 0.011).
+    The update is filterpy's P − K S Kᵀ (a UKF has no Joseph form), symmetrized.
+
+    Parameters
+    ----------
+    As `ekf`, plus
+    alpha, beta, kappa : float
+        `MerweScaledSigmaPoints` parameters.
+    backend : {"filterpy", "rust"}
+        As `ekf`; the native UKF draws the same points with the same weights, in the same
+        order (draw, propagate, transform, redraw from the prior).
+
+    Returns
+    -------
+    Estimate
+        As `ekf`.
+    """
+    s = _setup(truth, scenario, x0, P0, Q, R)
+    for nm, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa)):
+        if not math.isfinite(v):
+            raise ValueError(f"{nm} must be finite, got {v!r}")
+    if alpha <= 0 or alpha**2 * (6 + kappa) <= 0:
+        raise ValueError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
+    _check_backend(backend)
+    if backend == "rust":
+        est, fallbacks = _native_run(
+            truth, s, name, _core._ukf_run, (float(alpha), float(beta), float(kappa))
+        )
+        est.info["sqrt_fallbacks"] = fallbacks
+        return est
+    sqrt = _PsdSqrt()
+    points = _MerwePoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=sqrt)
+    f = _BatchUKF(s, points)
+    f.x = s.x0.copy()
+    f.P = s.P0.copy()
+    # filterpy's predict draws sigma points from (x, P) itself; the first update at t0 needs
+    # them too, so draw them from the initial condition.
+    f.sigmas_f = points.sigma_points(f.x, f.P)
+
+    def predict(dt: float) -> None:
+        f.Q = _Q_at(s, f.x, dt)
+        f.predict(dt=dt)
+        f.P = _sym(f.P)
+
+    def update(z: np.ndarray, idx: np.ndarray) -> float:
+        Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
+        f.update(z, R=Rk, hx=lambda x: _core._measurement(s.system, x.reshape(1, 6))[0, idx])
+        f.P = _sym(f.P)
+        return float(f.y @ f.SI @ f.y)
+
+    def get() -> tuple[np.ndarray, np.ndarray]:
+        return f.x, f.P
+
+    est = _run(truth, s, name, predict, update, get)
+    est.info["sqrt_fallbacks"] = sqrt.fallbacks
+    est.info["backend"] = "filterpy"
+    return est

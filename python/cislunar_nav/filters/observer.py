@@ -1,0 +1,214 @@
+"""The H∞ observer of paper eq. ``obs`` with a synthesized gain, run in Rust."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import _core
+from .._core import InputError
+from ..simulation import Truth
+from .estimate import Estimate
+
+
+def _pair(v: Any, name: str, what: str) -> tuple[Any, Any]:
+    """`v` as a pair, or an InputError naming the argument (indexing gave IndexError)."""
+    try:
+        items = tuple(v)
+    except TypeError:
+        items = ()
+    if len(items) != 2:
+        raise InputError(f"{name} must be a pair {what}, got {v!r}")
+    return items[0], items[1]
+
+
+def observer_core(
+    mu: float,
+    L: np.ndarray,
+    range_threshold: float,
+    clamp_box: tuple[float, float, float, float] | None,
+    discretization: str,
+    one_body: str,
+) -> Any:
+    """The core's H∞ observer (`_core.HinfObserverCore`) with these settings.
+
+    Parameters
+    ----------
+    mu : float
+        CR3BP mass ratio.
+    L : ndarray (6, 6)
+        The observer gain.
+    range_threshold : float
+        Conditioning threshold of the range solver on 1 − c².
+    clamp_box : (r1_min, r1_max, r2_min, r2_max) or None
+        Box the ranges are clamped to, or None for no clamping.
+    discretization : {"predictor", "zoh"}
+    one_body : {"predict", "partial"}
+
+    Returns
+    -------
+    _core.HinfObserverCore
+    """
+    return _core.HinfObserverCore(
+        mu,
+        L,
+        range_threshold=range_threshold,
+        clamp_box=clamp_box,
+        discretization=discretization,
+        one_body=one_body,
+    )
+
+
+class HinfObserver:
+    """The H∞ observer of paper eq. ``obs`` with a synthesized gain, run in Rust.
+
+    Each sample: ρ from the closed-form range solver on the noisy bearings (the estimate's
+    ranges when the sample is flagged or a body hidden), clamped to the design's box unless
+    told otherwise; then one step over the sample interval, stable for any pole speed. A
+    hidden body's channel is not used.
+
+    Discretizations (``src/observer.rs``): "predictor" (default) advances the estimate with the
+    CR3BP and corrects it with the exact solution of the frozen linear error dynamics driven
+    by the held innovation, so with no noise it tracks the truth to integration accuracy;
+    "zoh" is eq. ``obs`` with the measurement and ρ held over the interval, solved exactly,
+    whose error with no noise is the hold itself (first order in Δt, 2e-5 DU at 10 s).
+
+    Parameters
+    ----------
+    design : ObserverDesign
+        From `cislunar_nav.synthesis.synthesize`.
+    range_threshold : float
+        Conditioning threshold on 1 − c².
+    clamp_to_box : bool
+        Clamp ρ to ``design.box``.
+    discretization : {"predictor", "zoh"}
+    one_body : {"predict", "partial"}
+        A sample with one body hidden: ``"predict"`` (default) makes no correction, as with
+        both hidden; ``"partial"`` corrects with the visible body's three columns of L. The
+        gain is designed and certified for both bearings; with one alone the loop has no
+        certificate and is unstable near perilune: in the 14 h Earth-occultation stress case
+        (`Scenario.stress`) ``"partial"`` takes the error from ~130 km to ~8 700 km and flags
+        every run diverged; with ``"predict"`` 20 runs of 3 TU give an RMS of 217 km and at
+        worst 1 900 km (README, "Robustness").
+    name : str
+    """
+
+    def __init__(
+        self,
+        design: Any,
+        *,
+        range_threshold: float = 1e-3,
+        clamp_to_box: bool = True,
+        discretization: str = "predictor",
+        one_body: str = "predict",
+        name: str = "H∞",
+    ) -> None:
+        if discretization not in ("predictor", "zoh"):
+            raise ValueError(f'discretization must be "predictor" or "zoh", got {discretization!r}')
+        if one_body not in ("predict", "partial"):
+            raise ValueError(f'one_body must be "predict" or "partial", got {one_body!r}')
+        self.discretization = discretization
+        self.one_body = one_body
+        self.design = design
+        self.L = np.ascontiguousarray(design.L, dtype=float)
+        self.mu = float(design.model.mu)
+        self.range_threshold = float(range_threshold)
+        self.clamp_box = tuple(design.box) if clamp_to_box else None
+        self.name = name
+        self._core = self._build_core()
+
+    def _build_core(self) -> Any:
+        # Built once: run() and step() use the same core observer (and `trade` passes it on).
+        return observer_core(
+            self.mu,
+            self.L,
+            self.range_threshold,
+            self.clamp_box,
+            self.discretization,
+            self.one_body,
+        )
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The core object is not picklable; it is rebuilt from the settings.
+        return {k: v for k, v in self.__dict__.items() if k != "_core"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._core = self._build_core()
+
+    def step(
+        self,
+        x_hat: ArrayLike,
+        y_m: ArrayLike,
+        dt: float,
+        *,
+        visible: tuple[bool, bool] = (True, True),
+        rho: tuple[float, float] | None = None,
+    ) -> np.ndarray:
+        """x̂ after one sample interval `dt` using measurement `y_m` (6,).
+
+        Parameters
+        ----------
+        x_hat : array_like (6,)
+            Estimate at the start of the interval.
+        y_m : array_like (6,)
+            The measurement (ê₁, ê₂) at the start of the interval.
+        dt : float
+            Sample interval (TU).
+        visible : (bool, bool)
+            Earth and Moon measured.
+        rho : (float, float), optional
+            Ranges to use instead of the range solver's.
+
+        Returns
+        -------
+        ndarray (6,)
+            The estimate at the end of the interval.
+        """
+        x = np.ascontiguousarray(x_hat, dtype=float)
+        y = np.ascontiguousarray(y_m, dtype=float)
+        if y.shape != (6,):
+            raise ValueError(f"y_m must have shape (6,), got {y.shape}")
+        visible = _pair(visible, "visible", "(earth, moon) flags")
+        if rho is not None:
+            rho = _pair(rho, "rho", "(r1, r2)")
+        out = self._core.step(
+            x,
+            y,
+            float(dt),
+            visible=(bool(visible[0]), bool(visible[1])),
+            rho=None if rho is None else (float(rho[0]), float(rho[1])),
+        )
+        return out["x"]
+
+    def run(self, truth: Truth, *, x0: ArrayLike | None = None, rho: str = "measured") -> Estimate:
+        """Run over a whole truth.
+
+        Parameters
+        ----------
+        truth : Truth
+        x0 : array_like, optional
+            Initial estimate; default the scenario's x̂(0).
+        rho : {"measured", "truth"}
+            ρ from the noisy bearings (the paper's setting) or from the true states.
+
+        Returns
+        -------
+        Estimate
+            x̂ at every sample (no covariance); ``info`` holds the ρ used, the range status and
+            whether ρ was clamped.
+        """
+        if rho not in ("measured", "truth"):
+            raise ValueError(f'rho must be "measured" or "truth", got {rho!r}')
+        x0a = truth.scenario.x0_hat if x0 is None else np.asarray(x0, dtype=float)
+        out = self._core.run(
+            np.ascontiguousarray(truth.t),
+            np.ascontiguousarray(truth.measurements),
+            np.ascontiguousarray(truth.visible),
+            np.ascontiguousarray(x0a, dtype=float),
+            rho=np.ascontiguousarray(truth.true_ranges) if rho == "truth" else None,
+        )
+        info = {k: out[k] for k in ("rho", "status", "clamped", "structured")}
+        return Estimate(self.name, truth.t.copy(), out["x"], None, info)
