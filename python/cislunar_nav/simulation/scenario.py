@@ -1,36 +1,5 @@
-"""The paper's navigation scenario and its truth simulation.
-
-`Scenario` holds everything a run needs (the paper's values by default, TOML load/save);
-`simulate` runs the truth in Rust: the CR3BP with the process disturbance held over each sample
-interval (uniform in ±0.01 per component by default), integrated with DOP853 between samples,
-line-of-sight measurements with the range-linear bearing noise, visibility gaps, and the
-closed-form ranges of the noisy bearings. One generator stream per (seed, run) draws, per
-sample and in a fixed order, the six bearing-noise normals and the three disturbance
-components, so a seed reproduces a run exactly on any machine and thread count.
-
-The sample interval: the paper's bearings are "band-limited white noise with a cutoff frequency
-of 0.1 Hz". The default samples at that rate, every 10 s (2.665e-5 TU; 112 558 samples in 3 TU).
-The noise's correlation time 1/(2π · 0.1 Hz) = 1.6 s is six times shorter than the interval, so
-consecutive samples correlate by e^(−10/1.6) ≈ 0.002: white at this rate, and drawn white. The
-observer's disk (pole speed) defaults to 1/Δt, a bandwidth the sensor rate can support.
-
-Truth beyond the filters' model (all off by default, and then every number is what it was
-before these existed; ``src/truth.rs`` and ``src/sensing/faults.rs`` give the equations):
-
-- ``truth_model="bicircular"``: the bicircular restricted four-body problem, the Sun
-  (m_s = 328 900.54 Earth–Moon masses) on a circle of radius a_s = 388.811 14 DU about the
-  barycentre, at the angle θ_s(t) = ``sun_phase`` − ω t of the scenario's one Sun (the Sun
-  exclusion's, ω = `sensing.SUN_RATE`, the synodic-month rate);
-- ``unmodeled_accel_mps2`` (m/s², converted with `units.Units`) of kind ``"constant"`` (along
-  the synodic ``unmodeled_direction``) or ``"srp"`` (away from the Sun, constant magnitude);
-- measurement faults: ``los_bias_arcsec`` on ``los_bias_body`` (a turn of that line of sight
-  away from the other body, in their common plane), ``student_t_dof`` (Student-t noise with the
-  nominal per-axis σ), ``dropout_probability`` (each sample lost with that probability),
-  ``earth_outages`` (windows with no Earth measurement). The random faults draw from a
-  generator derived from (seed, run), never from the run's main stream.
-
-`Scenario.stress` builds the named stress cases (`STRESS_CASES`).
-"""
+"""The scenario: everything a truth run and its filters need, as one checked value that
+round-trips through TOML."""
 
 from __future__ import annotations
 
@@ -44,18 +13,18 @@ from typing import Any
 
 import numpy as np
 
-from . import _core, paper
-from ._core import Cr3bp, InputError
-from .parameter_box import as_box
-from .sensing import ARCSEC, EARTH_RADIUS_KM, MOON_RADIUS_KM, SUN_RATE, RangeLinearNoise
-from .units import Units
+from .. import paper
+from .._core import InputError
+from ..parameter_box import as_box
+from ..sensing import RangeLinearNoise
+from ..units import Units
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["STRESS_CASES", "Scenario", "Truth", "simulate"]
+from .stress import STRESS_CASES, _stress_fields
 
 # The paper's x(0), x̃(0) (x̂(0) = x(0) − x̃(0)) and Table I as the Scenario's tuples.
 _X0 = tuple(float(v) for v in paper.X0)
@@ -454,92 +423,9 @@ class Scenario:
         synthesis.NoiseSpec
             The process σ, the bearing-noise model and the sample interval.
         """
-        from .synthesis import NoiseSpec
+        from ..synthesis import NoiseSpec
 
         return NoiseSpec(self.process_sigma, self.noise_model, self.dt)
-
-
-# -- the stress suite -------------------------------------------------------------------------
-
-#: Sun phase of the bicircular case: 120° from +x at t = 0. The Sun moves the uncorrected CR3BP
-#: orbit by 4e-3–9e-3 DU after 1 TU whatever its phase; at phase 0 (and π) the perilune then
-#: sinks to r2 = 0.0102, 8 % below the paper's box, where the observer's certificate ends and
-#: `simulate` refuses the run. At 120° the truth stays inside the box for 3 TU (r2 ≥ 0.01196
-#: over 20 noisy runs) while drifting furthest from the CR3BP (up to 0.057 DU), so the case
-#: measures dynamics mismatch alone.
-BICIRCULAR_STRESS_SUN_PHASE = 2.0 * math.pi / 3.0
-#: Solar pressure at 1 AU, N/m²: a solar flux of 1367 W/m² over c (Montenbruck & Gill,
-#: Satellite Orbits, sec. 3.4).
-SOLAR_PRESSURE_N_M2 = 4.56e-6
-#: The stress suite's solar-radiation-pressure level: P · C_r · A/m with C_r = 1.3 and
-#: A/m = 0.01 m²/kg (10 m² on 1000 kg), 5.93e-8 m/s² (2.2e-5 DU/TU²).
-SRP_STRESS_MPS2 = SOLAR_PRESSURE_N_M2 * 1.3 * 0.01
-#: The constant-acceleration case: 0.3 mN of unmodeled thrust on 1000 kg (a thruster leak or
-#: outgassing), 3e-7 m/s² = 1.1e-4 DU/TU², five times the SRP level.
-CONSTANT_STRESS_MPS2 = 3e-7
-#: The bias case: 100″ on the Earth line of sight, twice the sensor's best 1-σ (η_min = 50″)
-#: and below the Earth channel's own σ along the NRHO (about 190″–350″): invisible in one
-#: sample, systematic over many.
-BIAS_STRESS_ARCSEC = 100.0
-#: Student-t degrees of freedom of the heavy-tailed case: ν = 3, the heaviest integer tails
-#: with a finite variance (the kurtosis is infinite).
-STUDENT_T_STRESS_DOF = 3.0
-#: Probability that a sample is lost in the dropout case (one frame in five).
-DROPOUT_STRESS_P = 0.2
-#: The Earth occultation: 14 hours (the upper end of the paper's 8–14 hours per orbit),
-#: centred on each perilune passage of the paper's orbit, t = 0.80498 + k · 1.60995 TU. The
-#: paper gives the length, not the timing; perilune is where the lines of sight pass closest to
-#: the lunar disc, and where the Moon's bearing changes fastest, so the Earth is missed most.
-OCCULTATION_HOURS = 14.0
-_PERILUNE_T0 = 0.80498
-_NRHO_PERIOD = round(paper.PERIOD, 5)
-
-#: The stress suite: name → what the case changes from the paper's scenario. Each case changes
-#: one thing, in the truth only (or, for x0_*, the initial estimate).
-STRESS_CASES: dict[str, str] = {
-    "nominal": "the paper's scenario, the filters' own model",
-    "bicircular": "truth in the bicircular four-body problem (the Sun's gravity), Sun at 120°",
-    "srp": f"solar-radiation pressure {SRP_STRESS_MPS2:.3g} m/s² (C_r 1.3, A/m 0.01 m²/kg)",
-    "constant_accel": f"constant unmodeled acceleration {CONSTANT_STRESS_MPS2:.3g} m/s² along +x",
-    "los_bias": f"{BIAS_STRESS_ARCSEC:g}″ bias on the Earth line of sight",
-    "student_t": f"Student-t bearing noise, ν = {STUDENT_T_STRESS_DOF:g}, nominal σ",
-    "dropouts": f"each sample lost with probability {DROPOUT_STRESS_P:g}",
-    "earth_occultation": f"{OCCULTATION_HOURS:g} h Earth outage around each perilune",
-    "x0_10x": "initial estimate error 10 times the paper's x̃(0)",
-    "x0_100x": "initial estimate error 100 times the paper's x̃(0)",
-}
-
-
-def _occultation_windows(duration: float) -> tuple[tuple[float, float], ...]:
-    half = 0.5 * float(Units().s_to_time(OCCULTATION_HOURS * 3600.0))
-    out = []
-    k = 0
-    while _PERILUNE_T0 + k * _NRHO_PERIOD - half < duration:
-        c = _PERILUNE_T0 + k * _NRHO_PERIOD
-        out.append((c - half, c + half))
-        k += 1
-    return tuple(out)
-
-
-def _stress_fields(name: str, duration: float) -> dict[str, Any]:
-    """The fields of stress case `name` (the levels above)."""
-    e0 = np.asarray(paper.X0_ERROR)
-    return {
-        "nominal": {},
-        "bicircular": {"truth_model": "bicircular", "sun_phase": BICIRCULAR_STRESS_SUN_PHASE},
-        "srp": {"unmodeled_accel_mps2": SRP_STRESS_MPS2, "unmodeled_kind": "srp"},
-        "constant_accel": {
-            "unmodeled_accel_mps2": CONSTANT_STRESS_MPS2,
-            "unmodeled_kind": "constant",
-            "unmodeled_direction": (1.0, 0.0, 0.0),
-        },
-        "los_bias": {"los_bias_arcsec": BIAS_STRESS_ARCSEC, "los_bias_body": "earth"},
-        "student_t": {"student_t_dof": STUDENT_T_STRESS_DOF},
-        "dropouts": {"dropout_probability": DROPOUT_STRESS_P},
-        "earth_occultation": {"earth_outages": _occultation_windows(duration)},
-        "x0_10x": {"x0_error": tuple(10.0 * e0)},
-        "x0_100x": {"x0_error": tuple(100.0 * e0)},
-    }[name]
 
 
 def _toml_value(v: Any) -> str:
@@ -552,152 +438,3 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-@dataclass(frozen=True)
-class Truth:
-    """A truth run: one row per sample.
-
-    Attributes
-    ----------
-    t : (n,) sample times (TU)
-    states : (n, 6) true states
-    measurements : (n, 6) noisy LOS vectors (Earth, Moon); a hidden body's part is NaN
-    visible : (n, 2) bool, Earth and Moon measured
-    ranges : (n, 2) closed-form ranges of the noisy bearings (no fallback)
-    range_status : (n,) `sensing.RangeStatus` codes
-    one_minus_c2 : (n,) conditioning 1 − c² of each sample
-    process : (n − 1, 3) disturbance held on [t_k, t_{k+1})
-    sigmas : (n, 2) bearing-noise weights (W1, W2) at the true ranges (rad)
-    visibility : (n,) visibility codes (`sensing.Visibility` decodes them; bit 64: dropped)
-    scenario : the Scenario
-    seed, run : the generator stream
-    """
-
-    t: np.ndarray
-    states: np.ndarray
-    measurements: np.ndarray
-    visible: np.ndarray
-    ranges: np.ndarray
-    range_status: np.ndarray
-    one_minus_c2: np.ndarray
-    process: np.ndarray
-    sigmas: np.ndarray
-    visibility: np.ndarray
-    scenario: Scenario
-    seed: int
-    run: int
-
-    @property
-    def true_ranges(self) -> np.ndarray:
-        """(n, 2) ranges of the true states."""
-        from .sensing import ranges
-
-        return ranges(Cr3bp(self.scenario.mu), self.states)
-
-    @property
-    def dropped(self) -> np.ndarray:
-        """(n,) bool: the sample was lost to the dropout fault."""
-        from .sensing import _BITS
-
-        return (self.visibility & _BITS["dropped"]) != 0
-
-    def __len__(self) -> int:
-        return int(self.t.size)
-
-
-def _truth_spec(scenario: Scenario) -> dict[str, Any]:
-    """The truth of `scenario` as the core reads it (`_core._simulate`, `_core._monte_carlo`;
-    ``src/python/scenario.rs``, TruthSpec): the core's units, options by name."""
-    outages = np.asarray(scenario.outages, dtype=float).reshape(-1, 2)
-    earth_outages = np.asarray(scenario.earth_outages, dtype=float).reshape(-1, 2)
-    direction = tuple(float(v) for v in scenario.unmodeled_direction)
-    return {
-        "x0": np.asarray(scenario.x0, dtype=float),
-        "truth_model": scenario.truth_model,
-        "unmodeled_kind": scenario.unmodeled_kind,
-        "unmodeled_level": scenario.unmodeled_accel,
-        "unmodeled_direction": direction,
-        "los_bias": scenario.los_bias_arcsec * ARCSEC,
-        "los_bias_body": scenario.los_bias_body,
-        "student_t_dof": None if scenario.student_t_dof is None else float(scenario.student_t_dof),
-        "dropout_probability": float(scenario.dropout_probability),
-        "earth_outages": np.ascontiguousarray(earth_outages),
-        "duration": scenario.duration,
-        "dt": scenario.dt,
-        "process_kind": scenario.process_noise,
-        "process_level": scenario.process_level,
-        "noise": scenario.noise_model._spec(),
-        "mode": scenario.noise_mode,
-        "correlation_time": scenario.correlation_time,
-        "earth_radius": EARTH_RADIUS_KM / scenario.units.length_km,
-        "moon_radius": MOON_RADIUS_KM / scenario.units.length_km,
-        "sun_exclusion": None
-        if scenario.sun_exclusion_deg is None
-        else math.radians(scenario.sun_exclusion_deg),
-        "sun_phase": scenario.sun_phase,
-        "sun_rate": SUN_RATE,
-        "outages": np.ascontiguousarray(outages),
-        "range_threshold": scenario.range_threshold,
-        "rtol": scenario.rtol,
-        "atol": scenario.atol,
-    }
-
-
-def simulate(scenario: Scenario, *, seed: int | None = None, run: int = 0) -> Truth:
-    """Simulate the truth of a scenario (Rust, interpreter lock released).
-
-    Parameters
-    ----------
-    scenario : Scenario
-    seed : int, optional
-        Overrides ``scenario.seed``.
-    run : int
-        Generator stream (Monte Carlo run index).
-
-    Raises
-    ------
-    ValueError
-        A bad scenario, or a trajectory that leaves the scenario's box (the field 'box').
-
-    Returns
-    -------
-    Truth
-        The run's samples (states, measurements, visibility, ranges, disturbance).
-    """
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-    seed = scenario.seed if seed is None else int(seed)
-    if seed < 0 or run < 0:
-        raise ValueError("seed and run must be non-negative")
-    out = _core._simulate(Cr3bp(scenario.mu), _truth_spec(scenario), seed, run)
-    code = out["visibility"]
-    visible = np.column_stack(
-        [(code & out["earth_hidden_mask"]) == 0, (code & out["moon_hidden_mask"]) == 0]
-    )
-    truth = Truth(
-        t=out["t"],
-        states=out["states"],
-        measurements=out["measurements"],
-        visible=visible,
-        ranges=out["ranges"],
-        range_status=out["range_status"],
-        one_minus_c2=out["one_minus_c2"],
-        process=out["process"],
-        sigmas=out["sigmas"],
-        visibility=code,
-        scenario=scenario,
-        seed=seed,
-        run=run,
-    )
-    rho = truth.true_ranges
-    b = scenario.box
-    for k, (lo, hi, name) in enumerate(((b[0], b[1], "r1"), (b[2], b[3], "r2"))):
-        bad = np.flatnonzero((rho[:, k] < lo) | (rho[:, k] > hi))
-        if bad.size:
-            i = bad[0]
-            raise ValueError(
-                f"scenario field 'box': the trajectory leaves it, {name} = {rho[i, k]:.6g} "
-                f"outside [{lo}, {hi}] at t = {truth.t[i]:.6g} TU"
-            )
-    return truth
