@@ -47,3 +47,19 @@ def test_core_modules_form_no_cycle():
     assert "filters" not in graph["pcrlb"]
     assert "integration" not in graph["dynamics"]
     assert "model" not in graph["sensing"]
+
+
+def test_bad_input_is_always_an_input_error():
+    """One error vocabulary: the package raises `InputError` (a ValueError) for bad input,
+    never a bare ValueError that callers could not tell from NumPy's own."""
+    pkg = SRC.parent / "python" / "cislunar_nav"
+    offenders = [
+        f"{p.relative_to(pkg)}:{i}"
+        for p in sorted(pkg.rglob("*.py"))
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if re.search(r"\braise ValueError\(", line)
+    ]
+    assert not offenders, offenders
+    import cislunar_nav as cn
+
+    assert issubclass(cn.InputError, ValueError)

@@ -21,7 +21,14 @@ import numpy as np
 import pandas as pd
 
 from . import events, paper
-from ._core import ConvergenceError, Cr3bp, IntegrationError, SolverError, SynthesisError
+from ._core import (
+    ConvergenceError,
+    Cr3bp,
+    InputError,
+    IntegrationError,
+    SolverError,
+    SynthesisError,
+)
 from ._outputs import output_dir
 from .integration import propagate
 from .units import Units
@@ -162,27 +169,27 @@ def load_sweep_config(path: str) -> dict[str, Any]:
         data = tomllib.load(f)
     unknown = sorted(set(data) - {"scenario", "sweep", "designs"})
     if unknown:
-        raise ValueError(f"{path}: unknown table(s) {unknown} (expected scenario, sweep, designs)")
+        raise InputError(f"{path}: unknown table(s) {unknown} (expected scenario, sweep, designs)")
     sc = Scenario.from_dict(data.get("scenario", {}))
     sw = data.get("sweep")
     if not isinstance(sw, dict):
-        raise ValueError(f"{path}: no [sweep] table")
+        raise InputError(f"{path}: no [sweep] table")
     unknown = sorted(set(sw) - set(SWEEP_KEYS))
     if unknown:
-        raise ValueError(f"{path}: unknown key(s) {unknown} in [sweep] (expected {SWEEP_KEYS})")
+        raise InputError(f"{path}: unknown key(s) {unknown} in [sweep] (expected {SWEEP_KEYS})")
     for key in ("grid", "filters", "n_runs"):
         if key not in sw:
-            raise ValueError(f"{path}: [sweep] needs {key!r}")
+            raise InputError(f"{path}: [sweep] needs {key!r}")
     if not isinstance(sw["grid"], dict):
-        raise ValueError(f"{path}: [sweep] grid must be a table of key = [values]")
+        raise InputError(f"{path}: [sweep] grid must be a table of key = [values]")
     if not isinstance(sw["filters"], list) or not all(isinstance(f, str) for f in sw["filters"]):
-        raise ValueError(f"{path}: [sweep] filters must be a list of filter names")
+        raise InputError(f"{path}: [sweep] filters must be a list of filter names")
     if not isinstance(data.get("designs", {}), dict):
-        raise ValueError(f"{path}: [designs] must be a table of name = weights preset")
+        raise InputError(f"{path}: [designs] must be a table of name = weights preset")
     designs = {}
     for name, preset in data.get("designs", {}).items():
         if not isinstance(preset, str):
-            raise ValueError(f"{path}: [designs] {name} must be a weights preset name")
+            raise InputError(f"{path}: [designs] {name} must be a weights preset name")
         designs[name] = synthesize_per_point(preset)
     return {"scenario": sc, "designs": designs, **sw}
 
@@ -235,7 +242,7 @@ def _stress_cmd(args: argparse.Namespace) -> int:
 
     cases = None if args.cases is None else [c.strip() for c in args.cases.split(",") if c.strip()]
     if args.runs < 1:
-        raise ValueError(f"--runs must be at least 1, got {args.runs}")
+        raise InputError(f"--runs must be at least 1, got {args.runs}")
     output_dir(args.out)  # before the suite runs, not after it
     start = time.perf_counter()
     result = stress_suite(

@@ -9,7 +9,7 @@ integer k stops at the k-th. A zero of g at the initial time is not a crossing.
 
 from __future__ import annotations
 
-from ._core import Event
+from ._core import Event, InputError
 
 _AXES = {"x": 0, "y": 1, "z": 2, "vx": 3, "vy": 4, "vz": 5}
 
@@ -21,12 +21,12 @@ def _terminal(terminal: bool | int) -> int:
         return int(terminal)
     if isinstance(terminal, int) and terminal >= 0:
         return terminal
-    raise ValueError(f"terminal must be a bool or a non-negative int, got {terminal!r}")
+    raise InputError(f"terminal must be a bool or a non-negative int, got {terminal!r}")
 
 
 def _direction(direction: int) -> int:
     if direction not in (-1, 0, 1):
-        raise ValueError(f"direction must be -1, 0 or +1, got {direction!r}")
+        raise InputError(f"direction must be -1, 0 or +1, got {direction!r}")
     return int(direction)
 
 
@@ -56,7 +56,7 @@ def plane_crossing(
     try:
         index = _AXES[axis]
     except (KeyError, TypeError):
-        raise ValueError(f"axis must be one of {sorted(_AXES)}, got {axis!r}") from None
+        raise InputError(f"axis must be one of {sorted(_AXES)}, got {axis!r}") from None
     return Event.component(index, float(value), _direction(direction), _terminal(terminal))
 
 

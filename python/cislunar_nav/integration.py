@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._core import Cr3bp, Event, _propagate, _propagate_batch
+from ._core import Cr3bp, Event, InputError, _propagate, _propagate_batch
 
 __all__ = ["PropagationResult", "propagate", "propagate_batch"]
 
@@ -66,12 +66,12 @@ class PropagationResult:
 def _t_span(t_span: ArrayLike) -> tuple[float, float]:
     ts = np.asarray(t_span, dtype=float)
     if ts.shape != (2,):
-        raise ValueError(f"t_span must be a pair (t0, tf), got shape {ts.shape}")
+        raise InputError(f"t_span must be a pair (t0, tf), got shape {ts.shape}")
     t0, tf = float(ts[0]), float(ts[1])
     if not (math.isfinite(t0) and math.isfinite(tf)):
-        raise ValueError(f"t_span must be finite, got ({t0}, {tf})")
+        raise InputError(f"t_span must be finite, got ({t0}, {tf})")
     if t0 == tf:
-        raise ValueError(f"t_span must have nonzero length, got ({t0}, {tf})")
+        raise InputError(f"t_span must have nonzero length, got ({t0}, {tf})")
     return t0, tf
 
 
@@ -84,7 +84,7 @@ def _check_system(system: object) -> Cr3bp:
 def _check_tolerances(rtol: float, atol: float) -> None:
     for name, v in (("rtol", rtol), ("atol", atol)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+            raise InputError(f"{name} must be a positive finite number, got {v!r}")
 
 
 def propagate(
@@ -165,7 +165,7 @@ def propagate(
     te = None if t_eval is None else np.ascontiguousarray(t_eval, dtype=float).reshape(-1)
     y0a = np.asarray(y0, dtype=float)
     if y0a.shape != (6,):
-        raise ValueError(f"y0 must have shape (6,), got {y0a.shape}")
+        raise InputError(f"y0 must have shape (6,), got {y0a.shape}")
     out = _propagate(
         sys_,
         y0a,
@@ -220,9 +220,9 @@ def propagate_batch(
     _t_span((t0, t_final))
     arr = np.asarray(y0s, dtype=float)
     if arr.ndim != 2 or arr.shape[1] != 6:
-        raise ValueError(f"y0s must have shape (N, 6), got {arr.shape}")
+        raise InputError(f"y0s must have shape (N, 6), got {arr.shape}")
     if n_threads is not None and (not isinstance(n_threads, int) or n_threads < 1):
-        raise ValueError(f"n_threads must be a positive int, got {n_threads!r}")
+        raise InputError(f"n_threads must be a positive int, got {n_threads!r}")
     return _propagate_batch(
         sys_,
         np.ascontiguousarray(arr),

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, paper
+from ._core import InputError
 from .parameter_box import as_box
 from .sensing import ConstantNoise, NoiseModel, RangeLinearNoise, SqrtAlphaNoise
 
@@ -109,7 +110,7 @@ class LpvModel:
         single = r.ndim == 1
         r2d = np.ascontiguousarray(np.atleast_2d(r))
         if r2d.ndim != 2 or r2d.shape[1] != 2:
-            raise ValueError(f"rho must have shape (2,) or (N, 2), got {r.shape}")
+            raise InputError(f"rho must have shape (2,) or (N, 2), got {r.shape}")
         out = _core._lpv_matrices(self._spec(), r2d)
         if single:
             out = {k: (v[0] if k not in ("B_w", "C_z") else v) for k, v in out.items()}

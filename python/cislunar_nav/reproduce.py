@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from . import analysis, filters, model, sensing, synthesis
-from ._core import Cr3bp
+from ._core import Cr3bp, InputError
 from ._outputs import output_dir, write_all
 from .simulation import Scenario, Truth, simulate
 
@@ -175,7 +175,7 @@ def reproduce(
         sc = sc.replace(seed=int(seed))
     unknown = set(filters_to_run) - {"H∞ paper", "H∞ noise", "EKF", "UKF"}
     if unknown:
-        raise ValueError(f"unknown filter(s): {sorted(unknown)}")
+        raise InputError(f"unknown filter(s): {sorted(unknown)}")
     steps = ["synthesis", "truth", *filters_to_run, "metrics"]
     bar = tqdm(total=len(steps), disable=not progress, desc="reproduce", unit="step")
     timings: dict[str, float] = {}

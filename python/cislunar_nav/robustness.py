@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ._core import InputError
 from ._outputs import output_dir, write_all
 from .analysis import pcrlb
 from .model import LpvModel
@@ -167,27 +168,27 @@ def stress_suite(
     """
     names = list(Scenario.stress_names() if cases is None else cases)
     if not names:
-        raise ValueError("cases is empty")
+        raise InputError("cases is empty")
     known = Scenario.stress_names()
     for c in names:
         if c not in known:
-            raise ValueError(f"unknown stress case {c!r}; the names are: {', '.join(known)}")
+            raise InputError(f"unknown stress case {c!r}; the names are: {', '.join(known)}")
     if len(set(names)) != len(names):
-        raise ValueError(f"cases must be unique, got {names}")
+        raise InputError(f"cases must be unique, got {names}")
     if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
-        raise ValueError(f"n_runs must be a positive integer, got {n_runs!r}")
+        raise InputError(f"n_runs must be a positive integer, got {n_runs!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     if initial_error not in ("fixed", "drawn"):
-        raise ValueError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
+        raise InputError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
     if not (math.isfinite(divergence_threshold) and divergence_threshold > 0):
-        raise ValueError(
+        raise InputError(
             f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
         )
     if n_threads is not None and (
         isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
     ):
-        raise ValueError(f"n_threads must be a positive integer or None, got {n_threads!r}")
+        raise InputError(f"n_threads must be a positive integer or None, got {n_threads!r}")
     changes: dict[str, Any] = {"seed": seed}
     if duration is not None:
         changes["duration"] = float(duration)

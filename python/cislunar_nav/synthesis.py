@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from . import _core
-from ._core import SynthesisError
+from ._core import InputError, SynthesisError
 from .model import LpvModel
 from .parameter_box import as_box
 from .sensing import ConstantNoise, NoiseModel, RangeLinearNoise, SqrtAlphaNoise
@@ -57,9 +57,9 @@ class NoiseSpec:
     def __post_init__(self) -> None:
         sigma, dt = float(self.process_sigma), float(self.dt)
         if not (math.isfinite(sigma) and sigma >= 0):
-            raise ValueError(f"process_sigma must be finite and >= 0, got {sigma!r}")
+            raise InputError(f"process_sigma must be finite and >= 0, got {sigma!r}")
         if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be positive and finite, got {dt!r}")
+            raise InputError(f"dt must be positive and finite, got {dt!r}")
 
     def model(self, mu: float) -> LpvModel:
         """The LPV model weighted by these intensities.
@@ -312,12 +312,12 @@ def synthesize(
         m = model
     elif weights == "noise":
         if not isinstance(noise, NoiseSpec):
-            raise ValueError(
+            raise InputError(
                 'weights="noise" needs noise=NoiseSpec(process_sigma, measurement, dt)'
             )
         m = noise.model(model.mu)
     else:
-        raise ValueError(f'weights must be "paper", "model" or "noise", got {weights!r}')
+        raise InputError(f'weights must be "paper", "model" or "noise", got {weights!r}')
     opts = dict(
         decay_rate=_opt(decay_rate, "decay_rate"),
         disk_radius=_opt(max_speed, "max_speed"),
@@ -339,7 +339,7 @@ def _opt(v: float | None, name: str) -> float | None:
         return None
     v = float(v)
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be positive and finite, got {v!r}")
+        raise InputError(f"{name} must be positive and finite, got {v!r}")
     return v
 
 

@@ -47,7 +47,7 @@ class Units:
         for name in ("length_km", "gm_km3_s2"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be positive and finite, got {v!r}")
+                raise InputError(f"{name} must be positive and finite, got {v!r}")
         try:
             t = math.sqrt(self.length_km**3 / self.gm_km3_s2)
             scales = (t, self.length_km / t, 1e3 * self.length_km / t**2)

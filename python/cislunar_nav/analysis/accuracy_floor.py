@@ -11,7 +11,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from .. import _core
-from .._core import Cr3bp
+from .._core import Cr3bp, InputError
 from ..filters import default_P0
 from ..simulation import Scenario, Truth, simulate
 from ..units import Units
@@ -84,12 +84,12 @@ def _pcrlb_truths(
         return [simulate(scenario, seed=seed, run=r) for r in runs]
     truths = [truth] if isinstance(truth, Truth) else list(truth)
     if not truths:
-        raise ValueError("truth: an empty sequence")
+        raise InputError("truth: an empty sequence")
     for i, tr in enumerate(truths):
         if not isinstance(tr, Truth):
             raise TypeError(f"truth[{i}] must be a simulation.Truth, got {type(tr).__name__}")
         if tr.t.shape != truths[0].t.shape or not np.array_equal(tr.t, truths[0].t):
-            raise ValueError(f"truth[{i}]: all truths must share the same sample times")
+            raise InputError(f"truth[{i}]: all truths must share the same sample times")
     return truths
 
 
@@ -177,28 +177,28 @@ def pcrlb(
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     if scenario.noise_cutoff_hz is not None:
-        raise ValueError(
+        raise InputError(
             "scenario field 'noise_cutoff_hz': the PCRLB recursion assumes white bearing noise; "
             "time-correlated noise would need the noise in the state"
         )
     if truth is not None and runs is not None:
-        raise ValueError("give either truth or runs, not both")
+        raise InputError("give either truth or runs, not both")
     if runs is None:
         run_list = [run]
     elif isinstance(runs, bool):
-        raise ValueError(f"runs must be a positive integer or a sequence of runs, got {runs}")
+        raise InputError(f"runs must be a positive integer or a sequence of runs, got {runs}")
     elif isinstance(runs, int):
         if runs < 1:
-            raise ValueError(f"runs must be a positive integer or a sequence of runs, got {runs}")
+            raise InputError(f"runs must be a positive integer or a sequence of runs, got {runs}")
         run_list = list(range(runs))
     else:
         run_list = [int(r) for r in runs]
         if not run_list:
-            raise ValueError("runs: an empty sequence")
+            raise InputError("runs: an empty sequence")
     truths = _pcrlb_truths(scenario, truth, seed, run_list)
     P0a = default_P0(scenario) if P0 is None else np.asarray(P0, dtype=float)
     if P0a.shape != (6, 6):
-        raise ValueError(f"P0 must have shape (6, 6), got {P0a.shape}")
+        raise InputError(f"P0 must have shape (6, 6), got {P0a.shape}")
     runs = {
         "t": np.ascontiguousarray(truths[0].t, dtype=float),
         "states": np.ascontiguousarray(np.stack([tr.states for tr in truths]), dtype=float),
@@ -249,7 +249,7 @@ def monte_carlo_rms(errors: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """
     e = np.asarray(errors, dtype=float)
     if e.ndim != 4 or e.shape[-1] != 6:
-        raise ValueError(f"errors must have shape (n_runs, n_filters, n_samples, 6), got {e.shape}")
+        raise InputError(f"errors must have shape (n_runs, n_filters, n_samples, 6), got {e.shape}")
     sq = e**2
     return (
         np.sqrt(sq[..., :3].sum(axis=-1).mean(axis=0)),
@@ -282,7 +282,7 @@ def plot_pcrlb(  # type: ignore[no-untyped-def]
     if not isinstance(bound, Pcrlb):
         raise TypeError(f"bound must be a Pcrlb, got {type(bound).__name__}")
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        raise ValueError(f"every must be a positive integer, got {every!r}")
+        raise InputError(f"every must be a positive integer, got {every!r}")
     u = bound.units
     fig = Figure(figsize=(11, 4), layout="constrained")
     axes = fig.subplots(1, 2, sharex=True)
@@ -292,13 +292,13 @@ def plot_pcrlb(  # type: ignore[no-untyped-def]
     if errors is not None:
         pos, vel = monte_carlo_rms(errors)
         if pos.shape[1] != bound.t.size:
-            raise ValueError(
+            raise InputError(
                 f"errors have {pos.shape[1]} samples, the bound has {bound.t.size}: not the same "
                 "scenario"
             )
         labels = list(names) if names is not None else [f"filter {i}" for i in range(len(pos))]
         if len(labels) != len(pos):
-            raise ValueError(f"names: {len(labels)} names for {len(pos)} filters")
+            raise InputError(f"names: {len(labels)} names for {len(pos)} filters")
         n_runs = np.shape(errors)[0]
         for ax, rms, k in zip(axes, (pos, vel), scale, strict=True):
             for name, r in zip(labels, rms, strict=True):

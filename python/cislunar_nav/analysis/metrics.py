@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import chi2
 
+from .._core import InputError
 from ..filters import Estimate
 from ..simulation import Truth
 from ..units import Units
@@ -34,9 +35,9 @@ def nees_bounds(dof: int = 6, level: float = 0.95) -> tuple[float, float]:
         The lower and upper χ²(dof) quantiles at (1 ∓ level)/2.
     """
     if dof < 1:
-        raise ValueError(f"dof must be >= 1, got {dof}")
+        raise InputError(f"dof must be >= 1, got {dof}")
     if not 0 < level < 1:
-        raise ValueError(f"level must lie in (0, 1), got {level}")
+        raise InputError(f"level must lie in (0, 1), got {level}")
     a = (1 - level) / 2
     lo, hi = chi2.ppf([a, 1 - a], dof)
     return float(lo), float(hi)
@@ -198,19 +199,19 @@ def _check(truth: Truth, estimate: Estimate) -> tuple[np.ndarray, np.ndarray | N
     n = len(truth)
     x = np.asarray(estimate.x, dtype=float)
     if x.shape != (n, 6):
-        raise ValueError(
+        raise InputError(
             f"estimate {estimate.name!r}: x must have shape ({n}, 6) like the truth, got {x.shape}"
         )
     t = np.asarray(estimate.t, dtype=float)
     if t.shape != (n,):
-        raise ValueError(
+        raise InputError(
             f"estimate {estimate.name!r}: t must have shape ({n},) like the truth, got {t.shape}"
         )
     atol = 1e-12 * max(1.0, float(np.abs(truth.t).max()))
     off = np.flatnonzero(~(np.abs(t - truth.t) <= atol))
     if off.size:
         i = int(off[0])
-        raise ValueError(
+        raise InputError(
             f"estimate {estimate.name!r}: t differs from the truth's times "
             f"(sample {i}: {t[i]!r} vs {truth.t[i]!r})"
         )
@@ -218,7 +219,7 @@ def _check(truth: Truth, estimate: Estimate) -> tuple[np.ndarray, np.ndarray | N
     if estimate.P is not None:
         P = np.asarray(estimate.P, dtype=float)
         if P.shape != (n, 6, 6):
-            raise ValueError(
+            raise InputError(
                 f"estimate {estimate.name!r}: P must have shape ({n}, 6, 6), got {P.shape}"
             )
     return x, P
@@ -245,7 +246,7 @@ def evaluate(truth: Truth, estimate: Estimate, *, settle_tol: float = 1e-5) -> E
         An estimate of the wrong length or times, a P of the wrong shape, a bad threshold.
     """
     if not (np.isfinite(settle_tol) and settle_tol > 0):
-        raise ValueError(f"settle_tol must be positive and finite, got {settle_tol!r}")
+        raise InputError(f"settle_tol must be positive and finite, got {settle_tol!r}")
     x, P = _check(truth, estimate)
     units = truth.scenario.units
     e = truth.states - x
@@ -322,9 +323,9 @@ def compare(
     """
     ests = list(estimates)
     if not ests:
-        raise ValueError("estimates is empty")
+        raise InputError("estimates is empty")
     names = [e.name for e in ests]
     if len(set(names)) != len(names):
-        raise ValueError(f"estimate names must be unique, got {names}")
+        raise InputError(f"estimate names must be unique, got {names}")
     rows = [evaluate(truth, e, settle_tol=settle_tol).summary() for e in ests]
     return pd.DataFrame(rows).set_index("filter")

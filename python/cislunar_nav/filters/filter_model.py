@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._core import Cr3bp
+from .._core import Cr3bp, InputError
 from ..sensing import ranges
 from ..simulation import Truth
 
@@ -62,7 +62,7 @@ def measurement_jacobian(system: Cr3bp, x: ArrayLike) -> np.ndarray:
     """
     xa = np.asarray(x, dtype=float)
     if xa.shape != (6,):
-        raise ValueError(f"x must have shape (6,), got {xa.shape}")
+        raise InputError(f"x must have shape (6,), got {xa.shape}")
     mu = system.mu
     H = np.zeros((6, 6))
     for k, xp in enumerate((-mu, 1.0 - mu)):
@@ -162,19 +162,19 @@ def _setup(
         raise TypeError(f"truth must be a simulation.Truth, got {type(truth).__name__}")
     sc = truth.scenario if scenario is None else scenario
     if len(truth) < 1:
-        raise ValueError("truth has no samples")
+        raise InputError("truth has no samples")
     x0a = sc.x0_hat if x0 is None else np.asarray(x0, dtype=float)
     if x0a.shape != (6,) or not np.all(np.isfinite(x0a)):
-        raise ValueError(f"x0 must be 6 finite numbers, got shape {np.shape(x0a)}")
+        raise InputError(f"x0 must be 6 finite numbers, got shape {np.shape(x0a)}")
 
     def matrix(m: ArrayLike | None, what: str) -> np.ndarray | None:
         if m is None:
             return None
         a = np.asarray(m, dtype=float)
         if a.shape != (6, 6) or not np.all(np.isfinite(a)):
-            raise ValueError(f"{what} must be a finite (6, 6) matrix, got shape {a.shape}")
+            raise InputError(f"{what} must be a finite (6, 6) matrix, got shape {a.shape}")
         if not np.allclose(a, a.T, rtol=1e-12, atol=0.0):
-            raise ValueError(f"{what} must be symmetric")
+            raise InputError(f"{what} must be symmetric")
         return a
 
     P0a = matrix(P0, "P0")
@@ -183,12 +183,12 @@ def _setup(
     try:
         np.linalg.cholesky(P0a)
     except np.linalg.LinAlgError:
-        raise ValueError("P0 must be positive definite") from None
+        raise InputError("P0 must be positive definite") from None
     Ra = matrix(R, "R")
     if Ra is None:
         w = sc.noise_model.weights(np.asarray(ranges(Cr3bp(sc.mu), x0a)))
         if np.any(w <= 0):
-            raise ValueError(
+            raise InputError(
                 "R: the scenario's bearing noise is zero, so the default R is singular; "
                 "pass an explicit positive definite R"
             )
@@ -196,7 +196,7 @@ def _setup(
         try:
             np.linalg.cholesky(Ra)
         except np.linalg.LinAlgError:
-            raise ValueError("R must be positive definite") from None
+            raise InputError("R must be positive definite") from None
     Qa = matrix(Q, "Q")
     return _Setup(Cr3bp(sc.mu), sc, x0a.copy(), P0a.copy(), Qa, Ra, float(sc.process_sigma))
 

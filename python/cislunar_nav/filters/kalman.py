@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._core import InputError
 from ..sensing import measurement
 from ..simulation import Truth
 from .estimate import Estimate
@@ -29,7 +30,7 @@ _BACKENDS = ("filterpy", "rust")
 
 def _check_backend(backend: str) -> None:
     if backend not in _BACKENDS:
-        raise ValueError(f'backend must be "filterpy" or "rust", got {backend!r}')
+        raise InputError(f'backend must be "filterpy" or "rust", got {backend!r}')
 
 
 def _native_run(
@@ -129,7 +130,7 @@ def ekf(
     """
     _check_backend(backend)
     if stm not in ("magnus", "variational"):
-        raise ValueError(f"stm must be 'magnus' or 'variational', got {stm!r}")
+        raise InputError(f"stm must be 'magnus' or 'variational', got {stm!r}")
     s = _setup(truth, scenario, x0, P0, Q, R)
     if backend == "rust":
         return _native_run(truth, s, name, _core._ekf_run, stm)[0]
@@ -198,9 +199,9 @@ def ukf(
     s = _setup(truth, scenario, x0, P0, Q, R)
     for nm, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa)):
         if not math.isfinite(v):
-            raise ValueError(f"{nm} must be finite, got {v!r}")
+            raise InputError(f"{nm} must be finite, got {v!r}")
     if alpha <= 0 or alpha**2 * (6 + kappa) <= 0:
-        raise ValueError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
+        raise InputError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
     _check_backend(backend)
     if backend == "rust":
         est, fallbacks = _native_run(

@@ -106,9 +106,9 @@ class HinfObserver:
         name: str = "H∞",
     ) -> None:
         if discretization not in ("predictor", "zoh"):
-            raise ValueError(f'discretization must be "predictor" or "zoh", got {discretization!r}')
+            raise InputError(f'discretization must be "predictor" or "zoh", got {discretization!r}')
         if one_body not in ("predict", "partial"):
-            raise ValueError(f'one_body must be "predict" or "partial", got {one_body!r}')
+            raise InputError(f'one_body must be "predict" or "partial", got {one_body!r}')
         self.discretization = discretization
         self.one_body = one_body
         self.design = design
@@ -170,7 +170,7 @@ class HinfObserver:
         x = np.ascontiguousarray(x_hat, dtype=float)
         y = np.ascontiguousarray(y_m, dtype=float)
         if y.shape != (6,):
-            raise ValueError(f"y_m must have shape (6,), got {y.shape}")
+            raise InputError(f"y_m must have shape (6,), got {y.shape}")
         visible = _pair(visible, "visible", "(earth, moon) flags")
         if rho is not None:
             rho = _pair(rho, "rho", "(r1, r2)")
@@ -201,7 +201,7 @@ class HinfObserver:
             whether ρ was clamped.
         """
         if rho not in ("measured", "truth"):
-            raise ValueError(f'rho must be "measured" or "truth", got {rho!r}')
+            raise InputError(f'rho must be "measured" or "truth", got {rho!r}')
         x0a = truth.scenario.x0_hat if x0 is None else np.asarray(x0, dtype=float)
         out = self._core.run(
             np.ascontiguousarray(truth.t),

@@ -162,33 +162,33 @@ class Scenario:
         def positive(name: str) -> None:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"scenario field {name!r} must be positive and finite, got {v!r}")
+                raise InputError(f"scenario field {name!r} must be positive and finite, got {v!r}")
 
         for name in ("mu", "duration", "dt_seconds", "rtol", "atol"):
             positive(name)
         for name, n in (("x0", 6), ("x0_error", 6), ("box", 4), ("unmodeled_direction", 3)):
             v = tuple(float(x) for x in getattr(self, name))
             if len(v) != n or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"scenario field {name!r} must hold {n} finite numbers, got {v!r}")
+                raise InputError(f"scenario field {name!r} must hold {n} finite numbers, got {v!r}")
             object.__setattr__(self, name, v)
         try:
             object.__setattr__(self, "box", as_box(self.box))
         except InputError as e:
             raise InputError(f"scenario field 'box': {e}") from None
         if self.dt > self.duration:
-            raise ValueError("scenario field 'dt_seconds' exceeds the duration")
+            raise InputError("scenario field 'dt_seconds' exceeds the duration")
         if self.noise_mode not in ("additive", "tangent"):
-            raise ValueError(
+            raise InputError(
                 "scenario field 'noise_mode' must be 'additive' or 'tangent', "
                 f"got {self.noise_mode!r}"
             )
         if self.process_noise not in ("uniform", "gaussian", "none"):
-            raise ValueError(
+            raise InputError(
                 "scenario field 'process_noise' must be 'uniform', 'gaussian' or 'none', "
                 f"got {self.process_noise!r}"
             )
         if not (math.isfinite(self.process_level) and self.process_level >= 0):
-            raise ValueError(
+            raise InputError(
                 f"scenario field 'process_level' must be >= 0, got {self.process_level!r}"
             )
         for name in ("noise_cutoff_hz", "observer_max_speed"):
@@ -196,14 +196,14 @@ class Scenario:
             if v is not None:
                 positive(name)
         if not (0 <= self.range_threshold < 1):
-            raise ValueError(
+            raise InputError(
                 f"scenario field 'range_threshold' must lie in [0, 1), got {self.range_threshold!r}"
             )
         for name in ("outages", "earth_outages"):
             outs = tuple((float(a), float(c)) for a, c in getattr(self, name))
             for i, (a, c) in enumerate(outs):
                 if not a < c:
-                    raise ValueError(
+                    raise InputError(
                         f"scenario field {name!r}[{i}] needs start < end, got {(a, c)!r}"
                     )
             object.__setattr__(self, name, outs)
@@ -235,7 +235,7 @@ class Scenario:
         def choice(name: str, options: tuple[str, ...]) -> None:
             v = getattr(self, name)
             if v not in options:
-                raise ValueError(
+                raise InputError(
                     f"scenario field {name!r} must be one of {', '.join(map(repr, options))}, "
                     f"got {v!r}"
                 )
@@ -243,9 +243,9 @@ class Scenario:
         def number(name: str, ok: Any, what: str) -> None:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"scenario field {name!r} must be a finite number, got {v!r}")
+                raise InputError(f"scenario field {name!r} must be a finite number, got {v!r}")
             if not ok(v):
-                raise ValueError(f"scenario field {name!r} must be {what}, got {v!r}")
+                raise InputError(f"scenario field {name!r} must be {what}, got {v!r}")
 
         choice("truth_model", ("cr3bp", "bicircular"))
         choice("unmodeled_kind", ("constant", "srp"))
@@ -256,7 +256,7 @@ class Scenario:
         if self.student_t_dof is not None:
             number("student_t_dof", lambda v: v > 2, "> 2 (a finite variance)")
         if not any(self.unmodeled_direction):
-            raise ValueError("scenario field 'unmodeled_direction' must not be zero")
+            raise InputError("scenario field 'unmodeled_direction' must not be zero")
 
     # -- constructors and files ------------------------------------------------------------
     @classmethod
@@ -287,12 +287,12 @@ class Scenario:
             An unknown name (the message lists the names), or a bad field.
         """
         if name not in STRESS_CASES:
-            raise ValueError(
+            raise InputError(
                 f"unknown stress case {name!r}; the names are: {', '.join(STRESS_CASES)}"
             )
         unknown = set(changes) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
-            raise ValueError(f"unknown scenario field(s): {sorted(unknown)}")
+            raise InputError(f"unknown scenario field(s): {sorted(unknown)}")
         duration = float(changes.get("duration", cls.duration))
         fields = {"name": name, **_stress_fields(name, duration)}
         return cls(**{**fields, **changes})
@@ -312,7 +312,7 @@ class Scenario:
         """
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
-            raise ValueError(f"unknown scenario field(s): {sorted(unknown)}")
+            raise InputError(f"unknown scenario field(s): {sorted(unknown)}")
         return dataclasses.replace(self, **changes)
 
     @classmethod
@@ -321,7 +321,7 @@ class Scenario:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - known
         if unknown:
-            raise ValueError(f"unknown scenario field(s): {sorted(unknown)}")
+            raise InputError(f"unknown scenario field(s): {sorted(unknown)}")
         # The fields' types are checked (and the windows made tuples) by the constructor.
         return cls(**data)
 

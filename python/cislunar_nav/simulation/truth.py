@@ -18,6 +18,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     pass
 
+from .._core import InputError
 from .scenario import Scenario
 
 
@@ -136,7 +137,7 @@ def simulate(scenario: Scenario, *, seed: int | None = None, run: int = 0) -> Tr
         raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     seed = scenario.seed if seed is None else int(seed)
     if seed < 0 or run < 0:
-        raise ValueError("seed and run must be non-negative")
+        raise InputError("seed and run must be non-negative")
     out = _core._simulate(Cr3bp(scenario.mu), _truth_spec(scenario), seed, run)
     code = out["visibility"]
     visible = np.column_stack(
@@ -163,7 +164,7 @@ def simulate(scenario: Scenario, *, seed: int | None = None, run: int = 0) -> Tr
         bad = np.flatnonzero((rho[:, k] < lo) | (rho[:, k] > hi))
         if bad.size:
             i = bad[0]
-            raise ValueError(
+            raise InputError(
                 f"scenario field 'box': the trajectory leaves it, {name} = {rho[i, k]:.6g} "
                 f"outside [{lo}, {hi}] at t = {truth.t[i]:.6g} TU"
             )

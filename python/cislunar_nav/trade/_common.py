@@ -54,7 +54,7 @@ def _observer_args(name: str, designs: Mapping[str, Any] | None) -> Any:
     key = name.split(":", 1)[1]
     if designs is None or key not in designs:
         known = sorted(designs) if designs else []
-        raise ValueError(f"filters: {name!r} names no design in `designs` (known: {known})")
+        raise InputError(f"filters: {name!r} names no design in `designs` (known: {known})")
     d = designs[key]
     if isinstance(d, HinfObserver):
         return d._core
@@ -66,9 +66,9 @@ def _filter_kinds(
 ) -> tuple[list[str], list[Any]]:
     """The core's filter kinds and observers for filter `names` (checked)."""
     if not names:
-        raise ValueError("filters is empty")
+        raise InputError("filters is empty")
     if len(set(names)) != len(names):
-        raise ValueError(f"filters must be unique, got {names}")
+        raise InputError(f"filters must be unique, got {names}")
     kinds: list[str] = []
     observers: list[Any] = []
     for name in names:
@@ -78,7 +78,7 @@ def _filter_kinds(
             kinds.append("hinf")
             observers.append(_observer_args(name, designs))
         else:
-            raise ValueError(
+            raise InputError(
                 f"filters: unknown filter {name!r} (expected 'ekf', 'ukf' or 'hinf:<design>')"
             )
     return kinds, observers
@@ -88,7 +88,7 @@ def _check_prior(scenario: Scenario, names: Sequence[str], initial_error: str) -
     """The EKF/UKF's P0 = diag(x̃(0)²), and drawn initial errors, need every x̃(0) nonzero."""
     needs = initial_error == "drawn" or any(n in ("ekf", "ukf") for n in names)
     if needs and not all(e != 0 for e in scenario.x0_error):
-        raise ValueError(
+        raise InputError(
             "scenario field 'x0_error': the EKF/UKF prior P0 = diag(x̃(0)²) (and drawn initial "
             f"errors) need every component nonzero, got {scenario.x0_error}"
         )

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from .._core import InputError
 from ..filters import HinfObserver
 from ..simulation import Scenario
 from ._common import _ObserverSpec
@@ -72,7 +73,7 @@ def point_scenario(scenario: Scenario, changes: Mapping[str, Any]) -> Scenario:
     known = {f.name for f in dataclasses.fields(Scenario)}
     unknown = sorted(set(changes) - known - set(DERIVED_KEYS))
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"grid: unknown key(s) {unknown} (expected Scenario fields or {list(DERIVED_KEYS)})"
         )
     fields = {k: v for k, v in changes.items() if k in known}
@@ -92,7 +93,7 @@ def point_scenario(scenario: Scenario, changes: Mapping[str, Any]) -> Scenario:
 
 def _nonnegative(key: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-        raise ValueError(f"grid key {key!r}: values must be finite numbers >= 0, got {v!r}")
+        raise InputError(f"grid key {key!r}: values must be finite numbers >= 0, got {v!r}")
     return float(v)
 
 
@@ -122,12 +123,12 @@ def grid_points(scenario: Scenario, grid: Mapping[str, Sequence[Any]]) -> list[S
     if not isinstance(grid, Mapping):
         raise TypeError(f"grid must be a mapping of key to values, got {type(grid).__name__}")
     if not grid:
-        raise ValueError("grid is empty: give at least one key with values")
+        raise InputError("grid is empty: give at least one key with values")
     known = {f.name for f in dataclasses.fields(Scenario)} | set(DERIVED_KEYS)
     keys = [str(k) for k in grid]
     for k in keys:
         if k not in known:
-            raise ValueError(
+            raise InputError(
                 f"grid: unknown key {k!r} (expected a Scenario field or one of "
                 f"{list(DERIVED_KEYS)})"
             )
@@ -135,12 +136,12 @@ def grid_points(scenario: Scenario, grid: Mapping[str, Sequence[Any]]) -> list[S
     for k in keys:
         v = grid[k]
         if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
-            raise ValueError(f"grid key {k!r}: give a sequence of values, got {v!r}")
+            raise InputError(f"grid key {k!r}: give a sequence of values, got {v!r}")
         # NumPy scalars (from np.linspace, say) as Python ones: Scenario and the table's
         # columns then see plain numbers.
         v = [x.item() if isinstance(x, np.generic) else x for x in v]
         if not v:
-            raise ValueError(f"grid key {k!r} has no values")
+            raise InputError(f"grid key {k!r} has no values")
         values.append(v)
     points = []
     for i, combo in enumerate(itertools.product(*values)):
@@ -148,7 +149,7 @@ def grid_points(scenario: Scenario, grid: Mapping[str, Sequence[Any]]) -> list[S
         try:
             sc = point_scenario(scenario, changes)
         except ValueError as e:
-            raise ValueError(f"grid point {changes}: {e}") from e
+            raise InputError(f"grid point {changes}: {e}") from e
         points.append(SweepPoint(i, changes, sc))
     return points
 
@@ -173,7 +174,7 @@ class synthesize_per_point:  # noqa: N801 - used like a function
 
     def __init__(self, weights: str = "paper", **options: Any) -> None:
         if weights not in ("paper", "noise", "model"):
-            raise ValueError(f"weights must be 'paper', 'noise' or 'model', got {weights!r}")
+            raise InputError(f"weights must be 'paper', 'noise' or 'model', got {weights!r}")
         self.weights = weights
         self.options = options
         self._cache: dict[tuple[Any, ...], Any] = {}
@@ -214,7 +215,7 @@ def _resolve_designs(
         key = name.split(":", 1)[1]
         if designs is None or key not in designs:
             known = sorted(designs) if designs else []
-            raise ValueError(f"filters: {name!r} names no design in `designs` (known: {known})")
+            raise InputError(f"filters: {name!r} names no design in `designs` (known: {known})")
         d = designs[key]
         if callable(d) and not isinstance(d, HinfObserver):
             d = d(sc)

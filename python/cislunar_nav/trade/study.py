@@ -13,7 +13,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from .. import _core
-from .._core import Cr3bp
+from .._core import Cr3bp, InputError
 from ..analysis import AXES, nees_bounds
 from ..filters import default_P0
 from ..simulation import Scenario, _truth_spec
@@ -98,24 +98,24 @@ def monte_carlo(
         raise TypeError("filters must be a sequence of names, not a single string")
     names = [str(f) for f in filters]
     if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
-        raise ValueError(f"n_runs must be a positive integer, got {n_runs!r}")
+        raise InputError(f"n_runs must be a positive integer, got {n_runs!r}")
     seed = scenario.seed if seed is None else int(seed)
     if seed < 0:
-        raise ValueError(f"seed must be non-negative, got {seed}")
+        raise InputError(f"seed must be non-negative, got {seed}")
     if isinstance(first_run, bool) or not isinstance(first_run, int) or first_run < 0:
-        raise ValueError(f"first_run must be a non-negative integer, got {first_run!r}")
+        raise InputError(f"first_run must be a non-negative integer, got {first_run!r}")
     if as_xarray and not keep_errors:
-        raise ValueError("as_xarray=True needs keep_errors=True")
+        raise InputError("as_xarray=True needs keep_errors=True")
     if n_threads is not None and (
         isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
     ):
-        raise ValueError(f"n_threads must be a positive integer or None, got {n_threads!r}")
+        raise InputError(f"n_threads must be a positive integer or None, got {n_threads!r}")
     if not (math.isfinite(divergence_threshold) and divergence_threshold > 0):
-        raise ValueError(
+        raise InputError(
             f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
         )
     if initial_error not in ("fixed", "drawn"):
-        raise ValueError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
+        raise InputError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
     kinds, observers = _filter_kinds(names, designs)
     _check_prior(scenario, names, initial_error)
     if progress is None:
@@ -212,11 +212,11 @@ def errors_dataset(
     e = np.asarray(errors)
     names = [str(f) for f in filters]
     if e.ndim != 4 or e.shape[1] != len(names) or e.shape[3] != 6:
-        raise ValueError(
+        raise InputError(
             f"errors must have shape (n_runs, {len(names)}, n_samples, 6), got {e.shape}"
         )
     if e.shape[2] != scenario.n_samples:
-        raise ValueError(f"errors have {e.shape[2]} samples, the scenario {scenario.n_samples}")
+        raise InputError(f"errors have {e.shape[2]} samples, the scenario {scenario.n_samples}")
     # The simulator's sample times are k·Δt (src/simulation.rs).
     t = np.arange(scenario.n_samples) * scenario.dt
     return xr.Dataset(

@@ -166,17 +166,17 @@ def sweep(
         raise TypeError("filters must be a sequence of names, not a single string")
     names = [str(f) for f in filters]
     if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
-        raise ValueError(f"n_runs must be a positive integer, got {n_runs!r}")
+        raise InputError(f"n_runs must be a positive integer, got {n_runs!r}")
     if chunk_runs is not None and (
         isinstance(chunk_runs, bool) or not isinstance(chunk_runs, int) or chunk_runs < 1
     ):
-        raise ValueError(f"chunk_runs must be a positive integer or None, got {chunk_runs!r}")
+        raise InputError(f"chunk_runs must be a positive integer or None, got {chunk_runs!r}")
     if not (
         isinstance(divergence_threshold, (int, float))
         and math.isfinite(divergence_threshold)
         and divergence_threshold > 0
     ):
-        raise ValueError(
+        raise InputError(
             f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
         )
     if seed is not None and (
@@ -184,11 +184,11 @@ def sweep(
     ):
         raise InputError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     if initial_error not in ("fixed", "drawn"):
-        raise ValueError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
+        raise InputError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
     if n_threads is not None and (
         isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
     ):
-        raise ValueError(f"n_threads must be a positive integer or None, got {n_threads!r}")
+        raise InputError(f"n_threads must be a positive integer or None, got {n_threads!r}")
     if out is not None:
         output_file(out)  # before the study, not after it
     points = grid_points(scenario, grid)
@@ -200,7 +200,7 @@ def sweep(
         try:
             _check_prior(p.scenario, names, initial_error)
         except ValueError as e:
-            raise ValueError(f"grid point {p.values}: {e}") from None
+            raise InputError(f"grid point {p.values}: {e}") from None
     seeds = [p.scenario.seed if seed is None else int(seed) for p in points]
     if chunk_runs is None:
         if client is None:

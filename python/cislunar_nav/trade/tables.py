@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._core import InputError
+
 
 def write_parquet(df: pd.DataFrame, path: str | os.PathLike[str]) -> None:
     """Write a study or sweep table as Parquet (pyarrow), without the index.
@@ -79,7 +81,7 @@ def summary(
     d = df[keys].assign(rms_pos_km=pos, diverged=df["diverged"].astype(float))
     names = [f"rms_pos_km_q{q * 100:02g}".replace(".", "_") for q in quantiles]
     if len(set(names)) != len(names) or not all(0 <= q <= 1 for q in quantiles):
-        raise ValueError(f"quantiles must be distinct values in [0, 1], got {list(quantiles)}")
+        raise InputError(f"quantiles must be distinct values in [0, 1], got {list(quantiles)}")
     # dropna=False: a grid value None (e.g. student_t_dof) is a point like any other.
     g = d.groupby(keys, sort=False, dropna=False)
     table = g["rms_pos_km"].quantile(list(quantiles)).unstack()
