@@ -5,9 +5,6 @@ Cases that could abort the interpreter or allocate without bound run in a subpro
 4 GiB address-space cap, so a regression fails the test instead of killing pytest."""
 
 import re
-import resource
-import subprocess
-import sys
 import textwrap
 
 import numpy as np
@@ -16,12 +13,9 @@ import pytest
 import cislunar_nav as cn
 from cislunar_nav import model, orbits, synthesis
 
+from .isolation import run_python
+
 GOOD = np.array([1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0])
-MEMORY_CAP = 4 << 30
-
-
-def _cap_memory() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP, MEMORY_CAP))
 
 
 def run_isolated(body: str) -> str:
@@ -29,13 +23,7 @@ def run_isolated(body: str) -> str:
     "InputError:" (the caught error's message follows) and exit normally."""
     code = "import cislunar_nav as cn\ntry:\n" + textwrap.indent(textwrap.dedent(body), "    ")
     code += "\nexcept cn.InputError as e:\n    print('InputError:', e)\n"
-    p = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        preexec_fn=_cap_memory,
-    )
+    p = run_python(code)
     assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
     assert p.stdout.startswith("InputError:"), (p.stdout, p.stderr[-2000:])
     return p.stdout

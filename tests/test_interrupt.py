@@ -8,9 +8,6 @@ Before the fix the interpreter lock was released and never checked, so the signa
 seen when the call returned (tens of seconds later, or never)."""
 
 import math
-import resource
-import subprocess
-import sys
 import textwrap
 
 import numpy as np
@@ -19,7 +16,8 @@ import pytest
 import cislunar_nav as cn
 from cislunar_nav import filters, model, orbits, simulation, synthesis, trade
 
-MEMORY_CAP = 4 << 30
+from .isolation import run_python
+
 # L4 of the Earth-Moon system: a stable equilibrium, so a long propagation stays bounded.
 MU = 0.01215
 L4 = f"[0.5 - {MU}, 3 ** 0.5 / 2, 0.0, 0.0, 0.0, 0.0]"
@@ -37,10 +35,6 @@ def kick():
     sent.append(time.monotonic())
     os.kill(os.getpid(), signal.SIGINT)
 """
-
-
-def _cap_memory() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP, MEMORY_CAP))
 
 
 def interrupt_after_setup(setup: str, call: str) -> float:
@@ -61,13 +55,7 @@ def interrupt_after_setup(setup: str, call: str) -> float:
         """
         )
     )
-    p = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        preexec_fn=_cap_memory,
-    )
+    p = run_python(code)
     assert p.returncode == 0, (p.returncode, p.stdout, p.stderr[-2000:])
     word, value = p.stdout.split()[-2:]
     assert word == "INTERRUPTED", (p.stdout, p.stderr[-2000:])
