@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
@@ -92,3 +94,44 @@ def _check_prior(scenario: Scenario, names: Sequence[str], initial_error: str) -
             "scenario field 'x0_error': the EKF/UKF prior P0 = diag(x̃(0)²) (and drawn initial "
             f"errors) need every component nonzero, got {scenario.x0_error}"
         )
+
+
+def _count(value: Any, name: str, *, allow_none: bool = False, minimum: int = 1) -> None:
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        what = "a positive integer" if minimum == 1 else "a non-negative integer"
+        raise InputError(f"{name} must be {what}{' or None' if allow_none else ''}, got {value!r}")
+
+
+def check_study(
+    filters: Any,
+    n_runs: Any,
+    *,
+    seed: Any,
+    n_threads: Any,
+    divergence_threshold: Any,
+    initial_error: Any,
+) -> list[str]:
+    """The checks a study's arguments get before anything runs (`monte_carlo` and `sweep`
+    both), one place for them; returns the filter names."""
+    if isinstance(filters, str):
+        raise TypeError("filters must be a sequence of names, not a single string")
+    _count(n_runs, "n_runs")
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= seed < 2**64
+    ):
+        raise InputError(f"seed must be an integer in [0, 2**64), got {seed!r}")
+    _count(n_threads, "n_threads", allow_none=True)
+    if not (
+        isinstance(divergence_threshold, (int, float))
+        and not isinstance(divergence_threshold, bool)
+        and math.isfinite(divergence_threshold)
+        and divergence_threshold > 0
+    ):
+        raise InputError(
+            f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
+        )
+    if initial_error not in ("fixed", "drawn"):
+        raise InputError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
+    return [str(f) for f in filters]

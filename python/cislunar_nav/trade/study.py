@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 from collections.abc import Mapping, Sequence
@@ -17,7 +16,7 @@ from .._core import Cr3bp, InputError
 from ..analysis import AXES, nees_bounds
 from ..filters import default_P0
 from ..simulation import Scenario, _truth_spec
-from ._common import COLUMNS, _check_prior, _filter_kinds
+from ._common import COLUMNS, _check_prior, _count, _filter_kinds, check_study
 
 
 def monte_carlo(
@@ -94,28 +93,18 @@ def monte_carlo(
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-    if isinstance(filters, str):
-        raise TypeError("filters must be a sequence of names, not a single string")
-    names = [str(f) for f in filters]
-    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
-        raise InputError(f"n_runs must be a positive integer, got {n_runs!r}")
+    names = check_study(
+        filters,
+        n_runs,
+        seed=seed,
+        n_threads=n_threads,
+        divergence_threshold=divergence_threshold,
+        initial_error=initial_error,
+    )
     seed = scenario.seed if seed is None else int(seed)
-    if seed < 0:
-        raise InputError(f"seed must be non-negative, got {seed}")
-    if isinstance(first_run, bool) or not isinstance(first_run, int) or first_run < 0:
-        raise InputError(f"first_run must be a non-negative integer, got {first_run!r}")
+    _count(first_run, "first_run", minimum=0)
     if as_xarray and not keep_errors:
         raise InputError("as_xarray=True needs keep_errors=True")
-    if n_threads is not None and (
-        isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
-    ):
-        raise InputError(f"n_threads must be a positive integer or None, got {n_threads!r}")
-    if not (math.isfinite(divergence_threshold) and divergence_threshold > 0):
-        raise InputError(
-            f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
-        )
-    if initial_error not in ("fixed", "drawn"):
-        raise InputError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
     kinds, observers = _filter_kinds(names, designs)
     _check_prior(scenario, names, initial_error)
     if progress is None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import math
 import os
 import sys
 import uuid
@@ -17,7 +16,7 @@ from tqdm import tqdm
 from .._core import InputError
 from .._outputs import output_file
 from ..simulation import Scenario
-from ._common import _check_prior, _filter_kinds, _ObserverSpec
+from ._common import _check_prior, _count, _filter_kinds, _ObserverSpec, check_study
 from .grid import SweepError, _resolve_designs, grid_points
 from .study import monte_carlo
 from .tables import write_parquet
@@ -162,33 +161,15 @@ def sweep(
     SweepError
         A chunk was lost or failed (the message names the point and runs); no partial table.
     """
-    if isinstance(filters, str):
-        raise TypeError("filters must be a sequence of names, not a single string")
-    names = [str(f) for f in filters]
-    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
-        raise InputError(f"n_runs must be a positive integer, got {n_runs!r}")
-    if chunk_runs is not None and (
-        isinstance(chunk_runs, bool) or not isinstance(chunk_runs, int) or chunk_runs < 1
-    ):
-        raise InputError(f"chunk_runs must be a positive integer or None, got {chunk_runs!r}")
-    if not (
-        isinstance(divergence_threshold, (int, float))
-        and math.isfinite(divergence_threshold)
-        and divergence_threshold > 0
-    ):
-        raise InputError(
-            f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
-        )
-    if seed is not None and (
-        isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64
-    ):
-        raise InputError(f"seed must be an integer in [0, 2**64), got {seed!r}")
-    if initial_error not in ("fixed", "drawn"):
-        raise InputError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
-    if n_threads is not None and (
-        isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
-    ):
-        raise InputError(f"n_threads must be a positive integer or None, got {n_threads!r}")
+    names = check_study(
+        filters,
+        n_runs,
+        seed=seed,
+        n_threads=n_threads,
+        divergence_threshold=divergence_threshold,
+        initial_error=initial_error,
+    )
+    _count(chunk_runs, "chunk_runs", allow_none=True)
     if out is not None:
         output_file(out)  # before the study, not after it
     points = grid_points(scenario, grid)
