@@ -66,32 +66,38 @@ class Event:
     def terminal(self) -> int: ...
     def __call__(self, system: Cr3bp, state: ArrayLike) -> float: ...
 
+class _PropagateOptions(TypedDict):
+    """What `cislunar_nav.propagate` passes besides the state and span (PropagateSpec)."""
+
+    rtol: float
+    atol: float
+    method: str
+    stm: bool
+    events: list[Event]
+    max_step: float
+    step: float | None
+
 def _propagate(
     system: Cr3bp,
     y0: ArrayLike,
-    t0: float,
-    tf: float,
-    *,
+    t_span: tuple[float, float],
     t_eval: ArrayLike | None,
-    rtol: float,
-    atol: float,
-    method: str,
-    stm: bool,
-    events: list[Event],
-    max_step: float,
-    step: float | None,
-) -> dict[str, Any]: ...
+    options: _PropagateOptions,
+) -> dict[str, Any]:
+    """One propagation: a dict of solve_ivp's attributes (t, y, t_events, ...)."""
+
+class _BatchOptions(TypedDict):
+    """What `cislunar_nav.propagate_batch` passes besides the states and span (BatchSpec)."""
+
+    rtol: float
+    atol: float
+    max_step: float
+    n_threads: int | None
+
 def _propagate_batch(
-    system: Cr3bp,
-    y0s: ArrayLike,
-    t0: float,
-    tf: float,
-    *,
-    rtol: float,
-    atol: float,
-    max_step: float,
-    n_threads: int | None,
-) -> NDArray[np.float64]: ...
+    system: Cr3bp, y0s: ArrayLike, t_span: tuple[float, float], options: _BatchOptions
+) -> NDArray[np.float64]:
+    """Final states of many initial states propagated in parallel."""
 
 # --- orbits ---
 # Periodic orbits (src/python/orbits.rs); the public API is cislunar_nav.orbits.

@@ -166,20 +166,16 @@ def propagate(
     y0a = np.asarray(y0, dtype=float)
     if y0a.shape != (6,):
         raise InputError(f"y0 must have shape (6,), got {y0a.shape}")
-    out = _propagate(
-        sys_,
-        y0a,
-        t0,
-        tf,
-        t_eval=te,
-        rtol=float(rtol),
-        atol=float(atol),
-        method=str(method),
-        stm=bool(stm),
-        events=events,
-        max_step=float(max_step),
-        step=None if step is None else float(step),
-    )
+    options = {
+        "rtol": float(rtol),
+        "atol": float(atol),
+        "method": str(method),
+        "stm": bool(stm),
+        "events": list(events),
+        "max_step": float(max_step),
+        "step": None if step is None else float(step),
+    }
+    out = _propagate(sys_, y0a, (t0, tf), te, options)
     return PropagationResult(**out)
 
 
@@ -223,13 +219,10 @@ def propagate_batch(
         raise InputError(f"y0s must have shape (N, 6), got {arr.shape}")
     if n_threads is not None and (not isinstance(n_threads, int) or n_threads < 1):
         raise InputError(f"n_threads must be a positive int, got {n_threads!r}")
-    return _propagate_batch(
-        sys_,
-        np.ascontiguousarray(arr),
-        float(t0),
-        float(t_final),
-        rtol=float(rtol),
-        atol=float(atol),
-        max_step=float(max_step),
-        n_threads=n_threads,
-    )
+    options = {
+        "rtol": float(rtol),
+        "atol": float(atol),
+        "max_step": float(max_step),
+        "n_threads": n_threads,
+    }
+    return _propagate_batch(sys_, np.ascontiguousarray(arr), (float(t0), float(t_final)), options)

@@ -27,6 +27,26 @@ pub use taylor::solve_taylor;
 
 pub use crate::ode::OdeSystem;
 
+/// An integration method by name (`cislunar_nav.propagate`'s ``method``).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// [`solve_dop853`]: adaptive 8(5,3) pair with dense output and events.
+    Dop853,
+    /// [`solve_rk4`]: classical Runge–Kutta with a fixed step.
+    Rk4,
+    /// [`solve_taylor`]: adaptive Taylor series.
+    Taylor,
+}
+
+impl crate::options::Choice for Method {
+    const CHOICES: &'static [(&'static str, Self)] = &[
+        ("DOP853", Method::Dop853),
+        ("RK4", Method::Rk4),
+        ("taylor", Method::Taylor),
+    ];
+    const IGNORE_CASE: bool = true;
+}
+
 /// Step-control settings of the adaptive integrator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tolerances {

@@ -13,7 +13,7 @@ use super::convert::{mats6_out, state6};
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
 use crate::dynamics::{augment_with_identity, Body, Cr3bp, Variational, STM_DIM};
-use crate::integration::{self, Event, EventKind, Solution, Tolerances};
+use crate::integration::{self, Event, EventKind, Method, Solution, Tolerances};
 use crate::options::Choice;
 
 /// A built-in event: a scalar function of the state whose zeros the integrator locates.
@@ -158,24 +158,39 @@ fn solution_dict<'py, const N: usize>(
 }
 
 /// Integration of one initial state; see `cislunar_nav.propagate` for the arguments.
+/// What `cislunar_nav.propagate` passes besides the state and the span.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct PropagateSpec<'py> {
+    pub rtol: f64,
+    pub atol: f64,
+    pub method: String,
+    pub stm: bool,
+    pub events: Vec<PyRef<'py, PyEvent>>,
+    pub max_step: f64,
+    pub step: Option<f64>,
+}
+
+/// One propagation; see `cislunar_nav.propagate`.
 #[pyfunction(name = "_propagate")]
-#[pyo3(signature = (system, y0, t0, tf, *, t_eval, rtol, atol, method, stm, events, max_step, step))]
-#[allow(clippy::too_many_arguments)]
 pub fn propagate_py<'py>(
     py: Python<'py>,
     system: &PyCr3bp,
     y0: PyArrayLike1<'py, f64, AllowTypeChange>,
-    t0: f64,
-    tf: f64,
+    t_span: (f64, f64),
     t_eval: Option<PyArrayLike1<'py, f64, AllowTypeChange>>,
-    rtol: f64,
-    atol: f64,
-    method: &str,
-    stm: bool,
-    events: Vec<PyRef<'py, PyEvent>>,
-    max_step: f64,
-    step: Option<f64>,
+    options: PropagateSpec<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let (t0, tf) = t_span;
+    let PropagateSpec {
+        rtol,
+        atol,
+        method,
+        stm,
+        events,
+        max_step,
+        step,
+    } = options;
     let sys: Cr3bp = system.inner;
     let x0: Vector6<f64> = state6(&y0.as_array().into_dyn(), "y0")?;
     sys.check_state(&x0)?;
@@ -187,8 +202,8 @@ pub fn propagate_py<'py>(
         max_step,
         ..Default::default()
     };
-    match method.to_ascii_uppercase().as_str() {
-        "DOP853" => {
+    match Method::parse("method", &method)? {
+        Method::Dop853 => {
             if step.is_some() {
                 return Err(input_error(
                     "step is for method='RK4'; DOP853 chooses its own steps",
@@ -216,7 +231,7 @@ pub fn propagate_py<'py>(
                 solution_dict(py, &sol, false)
             }
         }
-        "RK4" => {
+        Method::Rk4 => {
             let h =
                 step.ok_or_else(|| input_error("method='RK4' needs a fixed step: pass step=..."))?;
             if !evs.is_empty() {
@@ -237,7 +252,7 @@ pub fn propagate_py<'py>(
                 solution_dict(py, &sol, false)
             }
         }
-        "TAYLOR" => {
+        Method::Taylor => {
             if step.is_some() {
                 return Err(input_error(
                     "step is for method='RK4'; the Taylor method chooses its own steps",
@@ -258,27 +273,36 @@ pub fn propagate_py<'py>(
             })?;
             solution_dict(py, &sol, false)
         }
-        other => Err(input_error(format!(
-            "method must be 'DOP853', 'RK4' or 'taylor', got {other:?}"
-        ))),
     }
 }
 
 /// Final states of many initial states (N, 6) propagated in parallel to `tf`.
+/// What `cislunar_nav.propagate_batch` passes besides the states and the span.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct BatchSpec {
+    pub rtol: f64,
+    pub atol: f64,
+    pub max_step: f64,
+    pub n_threads: Option<usize>,
+}
+
+/// Final states of many initial states (N, 6) propagated in parallel to `tf`.
 #[pyfunction(name = "_propagate_batch")]
-#[pyo3(signature = (system, y0s, t0, tf, *, rtol, atol, max_step, n_threads))]
-#[allow(clippy::too_many_arguments)]
 pub fn propagate_batch_py<'py>(
     py: Python<'py>,
     system: &PyCr3bp,
     y0s: PyArrayLike2<'py, f64, AllowTypeChange>,
-    t0: f64,
-    tf: f64,
-    rtol: f64,
-    atol: f64,
-    max_step: f64,
-    n_threads: Option<usize>,
+    t_span: (f64, f64),
+    options: BatchSpec,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (t0, tf) = t_span;
+    let BatchSpec {
+        rtol,
+        atol,
+        max_step,
+        n_threads,
+    } = options;
     let sys = system.inner;
     let a = y0s.as_array();
     if a.ncols() != 6 {
