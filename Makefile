@@ -74,7 +74,7 @@ lock: $(VENV)/.lock-installed
 
 # The same suite against the newest dependencies pyproject.toml allows: upstream breaks are
 # seen on purpose here, never in `make test`. It installs the built wheel (not the source tree).
-test-latest: wheel
+test-latest: wheel sdist
 	rm -rf $(LATEST)
 	$(UV) venv -q --python $(PY) $(LATEST)
 	$(UV) pip install -q --python $(LATEST)/bin/python --upgrade \
