@@ -216,7 +216,7 @@ def test_bad_input_is_a_value_error(truth) -> None:
                 "P0": np.eye(6),
             },
             {
-                "noise": ("constant", [1e-4, 1e-4]),
+                "noise": _core.NoiseModel("constant", [1e-4, 1e-4]),
                 "mode": "additive",
                 "process_sigma": 0.0,
                 "noise_information": True,

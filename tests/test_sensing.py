@@ -566,3 +566,26 @@ def test_bad_input_raises_value_error(call, match):
     with pytest.raises(ValueError, match=match) as info:
         call()
     assert isinstance(info.value, cn.InputError)
+
+
+def test_noise_models_hold_one_core_model_that_survives_pickling():
+    """The noise classes build the core's model once (and check it there); a pickled copy, as
+    Dask ships a scenario, rebuilds it with the same weights, equal to eq. ``sensor-noises``
+    written out here."""
+    import pickle
+
+    noise = sensing.RangeLinearNoise(eta_min_arcsec=10.0, eta_max_arcsec=90.0)
+    assert isinstance(noise._model, cn._core.NoiseModel)
+    copy = pickle.loads(pickle.dumps(noise))
+    assert copy == noise and copy._model is not noise._model
+    r1_lo, r1_hi, r2_lo, r2_hi = paper.TABLE_I
+    rho = np.array([[r1_lo, r2_hi], [0.5 * (r1_lo + r1_hi), r2_lo]])
+    expected = (
+        np.array([[10.0, 90.0], [50.0, 10.0]]) * sensing.ARCSEC
+    )  # W = η_min + (r − r_min)/(r_max − r_min)(η_max − η_min)
+    np.testing.assert_allclose(copy.weights(rho), expected, rtol=1e-14)
+    np.testing.assert_array_equal(copy.weights(rho), noise.weights(rho))
+    with pytest.raises(cn.InputError, match="noise model"):
+        cn._core.NoiseModel("range-linear", [1.0])
+    with pytest.raises(cn.InputError):
+        sensing.ConstantNoise(-1.0)

@@ -170,13 +170,12 @@ def _linear_form(
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """C_y(rho) (N, 6, 6) and d(rho) (N, 6) of paper eq. `sensor` for rho (N, 2)."""
 
-def _check_noise_model(kind: str, params: list[float]) -> None:
-    """Validates a noise model ('range_linear', 'sqrt_alpha' or 'constant') and its parameters."""
+class NoiseModel:
+    """A bearing-noise model of the core (src/sensing/noise.rs), built and checked once."""
 
-def _noise_sigmas(
-    kind: str, params: list[float], rho: npt.NDArray[np.float64]
-) -> npt.NDArray[np.float64]:
-    """Noise weights (W1(r1), W2(r2)) in radians, shape (N, 2), at rho (N, 2)."""
+    def __new__(cls, kind: str, params: list[float]) -> NoiseModel: ...
+    def sigmas(self, rho: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Noise weights (W1(r1), W2(r2)) in radians, shape (N, 2), at rho (N, 2)."""
 
 def _add_noise(
     y_m: npt.NDArray[np.float64],
@@ -231,7 +230,7 @@ def _sensing_constants() -> dict[str, Any]:
 # Bindings of src/model.rs and src/synthesis.rs, used by cislunar_nav.model and
 # cislunar_nav.synthesis. Noise models cross as (kind, params) as in the sensing section.
 
-_ModelSpec = tuple[float, float, tuple[str, list[float]]]
+_ModelSpec = tuple[float, float, NoiseModel]
 
 def _lpv_matrices(
     model: _ModelSpec, rho: npt.NDArray[np.float64]
@@ -296,7 +295,7 @@ class _TruthSpec(TypedDict):
     earth_outages: npt.NDArray[np.float64]
     process_kind: str
     process_level: float
-    noise: tuple[str, list[float]]
+    noise: NoiseModel
     mode: str
     correlation_time: float | None
     earth_radius: float
@@ -377,7 +376,7 @@ class _FilterModel(TypedDict):
     """A filter's model (src/python/scenario.rs, FilterModelSpec): the noise model for R and
     the held-disturbance sigma for Q, or constant Q and R; the integrator tolerances."""
 
-    noise: tuple[str, list[float]]
+    noise: NoiseModel
     process_sigma: float
     Q: npt.NDArray[np.float64] | None
     R: npt.NDArray[np.float64] | None
@@ -446,7 +445,7 @@ class _TruthRuns(TypedDict):
 class _BoundModel(TypedDict):
     """The model of the bound: noise model and mode, process sigma, tolerances."""
 
-    noise: tuple[str, list[float]]
+    noise: NoiseModel
     mode: str
     process_sigma: float
     noise_information: bool

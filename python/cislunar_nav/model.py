@@ -91,7 +91,7 @@ class LpvModel:
 
     def _spec(self) -> tuple[float, float, tuple[str, list[float]]]:
         # The core's ModelSpec (src/python/synthesis.rs): μ, process weight, noise model.
-        return self.mu, self.process_weight, self.noise._spec()
+        return self.mu, self.process_weight, self.noise._model
 
     def matrices(self, rho: ArrayLike) -> LpvMatrices:
         """The LPV matrices at ρ = (r1, r2), shape (2,) or (N, 2).

@@ -11,30 +11,44 @@ use pyo3::prelude::*;
 use super::convert::state6;
 use super::errors::input_error;
 use super::sensing::rows2;
+use super::sensing::PyNoiseModel;
 use super::simulation::PyHinfObserver;
 use crate::dynamics::{Body, Cr3bp};
 use crate::filters::FilterModel;
 use crate::integration::Tolerances;
 use crate::options::Choice;
 use crate::sensing::faults::MeasurementFaults;
-use crate::sensing::noise::{GaussMarkov, NoiseKind, NoiseMode, NoiseModel};
+use crate::sensing::noise::{GaussMarkov, NoiseMode, NoiseModel};
 use crate::sensing::range::RangeSettings;
 use crate::sensing::visibility::VisibilitySettings;
 use crate::simulation::{ProcessKind, ProcessNoise, SimulationConfig};
 use crate::trade::{FilterKind, InitialError, TradeSettings};
 use crate::truth::{TruthKind, TruthModel, UnmodeledKind};
 
-/// A noise model as the Python noise classes describe it (`_spec()`): its form
-/// ("range_linear", "sqrt_alpha" or "constant") and the parameters of
-/// [`NoiseModel::from_params`].
-#[derive(FromPyObject)]
-pub struct NoiseSpec(pub String, pub Vec<f64>);
+/// A noise model held by a Python noise class (`_core.NoiseModel`, built and checked once
+/// when the class is constructed); the specs read the core's value from it.
+pub struct NoiseSpec(pub NoiseModel);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for NoiseSpec {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let m = obj.cast::<PyNoiseModel>().map_err(|_| {
+            input_error(format!(
+                "noise model must be a cislunar_nav noise model, got {}",
+                obj.get_type()
+                    .name()
+                    .map_or_else(|_| "?".into(), |n| n.to_string())
+            ))
+        })?;
+        Ok(Self(m.get().inner))
+    }
+}
 
 impl NoiseSpec {
     /// The core's noise model.
     pub fn to_internal(&self) -> PyResult<NoiseModel> {
-        let kind = NoiseKind::parse("noise model", &self.0)?;
-        Ok(NoiseModel::from_params(kind, &self.1)?)
+        Ok(self.0)
     }
 }
 

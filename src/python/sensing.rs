@@ -137,48 +137,51 @@ pub fn linear_form_py<'py>(
     Ok((c, d))
 }
 
-/// The core's noise model of the form `kind` with parameters `p`.
-pub(crate) fn noise_model(kind: &str, p: &[f64]) -> PyResult<NoiseModel> {
-    Ok(NoiseModel::from_params(
-        NoiseKind::parse("noise model", kind)?,
-        p,
-    )?)
+/// A noise model of the core (`NoiseModel::from_params`), built and checked once by the
+/// Python noise classes (`sensing.RangeLinearNoise`, ...) and read by every spec that needs
+/// one.
+#[pyclass(name = "NoiseModel", module = "cislunar_nav._core", frozen)]
+pub struct PyNoiseModel {
+    pub inner: NoiseModel,
 }
 
-/// Checks noise-model parameters without evaluating anything.
-#[pyfunction(name = "_check_noise_model")]
-pub fn check_noise_model_py(kind: &str, params: Vec<f64>) -> PyResult<()> {
-    noise_model(kind, &params).map(|_| ())
-}
-
-/// Weights (W₁(r₁), W₂(r₂)) in radians, (N, 2), of a noise model at ρ (N, 2).
-#[pyfunction(name = "_noise_sigmas")]
-pub fn noise_sigmas_py<'py>(
-    py: Python<'py>,
-    kind: &str,
-    params: Vec<f64>,
-    rho: PyReadonlyArray2<'py, f64>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let model = noise_model(kind, &params)?;
-    let rs = flat(&rho, 2, "rho")?;
-    let out = PyArray2::<f64>::zeros(py, [rs.len() / 2, 2], false);
-    {
-        let mut rw = out.readwrite();
-        let o = rw
-            .as_slice_mut()
-            .map_err(|_| input_error("output array is not contiguous"))?;
-        py.detach(|| -> crate::error::Result<()> {
-            for (i, (r, w)) in rs.chunks_exact(2).zip(o.chunks_exact_mut(2)).enumerate() {
-                let (w1, w2) = model
-                    .sigmas(r[0], r[1])
-                    .map_err(|e| core::at_index("rho", i, e))?;
-                w[0] = w1;
-                w[1] = w2;
-            }
-            Ok(())
-        })?;
+#[pymethods]
+impl PyNoiseModel {
+    /// The model of the form `kind` ("range_linear", "sqrt_alpha", "constant") with the
+    /// parameters of `NoiseModel::from_params`.
+    #[new]
+    fn new(kind: &str, params: Vec<f64>) -> PyResult<Self> {
+        let inner = NoiseModel::from_params(NoiseKind::parse("noise model", kind)?, &params)?;
+        Ok(Self { inner })
     }
-    Ok(out)
+
+    /// Weights (W₁(r₁), W₂(r₂)) in radians, (N, 2), at ρ (N, 2).
+    fn sigmas<'py>(
+        &self,
+        py: Python<'py>,
+        rho: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let model = self.inner;
+        let rs = flat(&rho, 2, "rho")?;
+        let out = PyArray2::<f64>::zeros(py, [rs.len() / 2, 2], false);
+        {
+            let mut rw = out.readwrite();
+            let o = rw
+                .as_slice_mut()
+                .map_err(|_| input_error("output array is not contiguous"))?;
+            py.detach(|| -> crate::error::Result<()> {
+                for (i, (r, w)) in rs.chunks_exact(2).zip(o.chunks_exact_mut(2)).enumerate() {
+                    let (w1, w2) = model
+                        .sigmas(r[0], r[1])
+                        .map_err(|e| core::at_index("rho", i, e))?;
+                    w[0] = w1;
+                    w[1] = w2;
+                }
+                Ok(())
+            })?;
+        }
+        Ok(out)
+    }
 }
 
 /// Noisy measurements: `y_m` (N, 6) with weights `sigmas` (N, 2), from stream (seed, stream).
@@ -400,8 +403,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(measurement_py, m)?)?;
     m.add_function(wrap_pyfunction!(ranges_py, m)?)?;
     m.add_function(wrap_pyfunction!(linear_form_py, m)?)?;
-    m.add_function(wrap_pyfunction!(check_noise_model_py, m)?)?;
-    m.add_function(wrap_pyfunction!(noise_sigmas_py, m)?)?;
+    m.add_class::<PyNoiseModel>()?;
     m.add_function(wrap_pyfunction!(add_noise_py, m)?)?;
     m.add_function(wrap_pyfunction!(solve_ranges_py, m)?)?;
     m.add_function(wrap_pyfunction!(visibility_py, m)?)?;

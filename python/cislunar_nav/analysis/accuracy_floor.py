@@ -209,7 +209,7 @@ def pcrlb(
         "P0": np.ascontiguousarray(P0a),
     }
     model = {
-        "noise": scenario.noise_model._spec(),
+        "noise": scenario.noise_model._model,
         "mode": scenario.noise_mode,
         "process_sigma": float(scenario.process_sigma),
         "noise_information": bool(noise_information),

@@ -44,7 +44,6 @@ def _native_run(
     filter's own (the EKF's STM method, the UKF's Merwe (α, β, κ)). Returns the estimate and
     the number of sigma-point square-root fallbacks (UKF).
     """
-    kind, params = setup.noise._spec()
     data = {
         "t": np.ascontiguousarray(truth.t, dtype=float),
         "measurements": np.ascontiguousarray(truth.measurements, dtype=float),
@@ -53,7 +52,7 @@ def _native_run(
         "P0": np.ascontiguousarray(setup.P0, dtype=float),
     }
     model = {
-        "noise": (kind, [float(p) for p in params]),
+        "noise": setup.noise._model,
         "process_sigma": setup.sigma,
         "Q": None if setup.Q is None else np.ascontiguousarray(setup.Q),
         "R": None if setup.R is None else np.ascontiguousarray(setup.R),

@@ -21,10 +21,28 @@ from ._common import ARCSEC, _check_system, _positive, _rows, _seed
 
 
 class _NoiseModel:
-    """Shared behaviour: the Rust spec and the weights at given ranges."""
+    """Shared behaviour: the core's model, built and checked once at construction, and the
+    weights at given ranges."""
+
+    _model: _core.NoiseModel
 
     def _spec(self) -> tuple[str, list[float]]:  # pragma: no cover - overridden
         raise NotImplementedError
+
+    def _build(self) -> None:
+        # The core checks the parameters (InputError naming the field) and holds the model
+        # that every scenario, filter and synthesis spec reads.
+        object.__setattr__(self, "_model", _core.NoiseModel(*self._spec()))
+
+    # The core object is not picklable (Dask ships scenarios to workers): pickle the fields and
+    # rebuild it.
+    def __getstate__(self) -> dict[str, object]:
+        return {k: v for k, v in self.__dict__.items() if k != "_model"}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+        self._build()
 
     def weights(self, rho: ArrayLike) -> np.ndarray:
         """The weights (W₁(r₁), W₂(r₂)) in radians: the 1-σ noise per axis.
@@ -38,8 +56,7 @@ class _NoiseModel:
         ndarray, shape (2,) or (N, 2)
         """
         rs, single = _rows(rho, 2, "rho")
-        kind, params = self._spec()
-        s = _core._noise_sigmas(kind, params, rs)
+        s = self._model.sigmas(rs)
         return s[0] if single else s
 
 
@@ -71,7 +88,7 @@ class RangeLinearNoise(_NoiseModel):
         object.__setattr__(self, "eta_min_arcsec", float(self.eta_min_arcsec))
         object.__setattr__(self, "eta_max_arcsec", float(self.eta_max_arcsec))
         object.__setattr__(self, "clamp", bool(self.clamp))
-        _core._check_noise_model(*self._spec())
+        self._build()
 
     def _spec(self) -> tuple[str, list[float]]:
         return (
@@ -101,7 +118,7 @@ class SqrtAlphaNoise(_NoiseModel):
     def __post_init__(self) -> None:
         object.__setattr__(self, "alpha1", float(self.alpha1))
         object.__setattr__(self, "alpha2", float(self.alpha2))
-        _core._check_noise_model(*self._spec())
+        self._build()
 
     def _spec(self) -> tuple[str, list[float]]:
         return ("sqrt_alpha", [self.alpha1, self.alpha2])
@@ -126,7 +143,7 @@ class ConstantNoise(_NoiseModel):
         object.__setattr__(self, "sigma", float(self.sigma))
         s2 = self.sigma if self.sigma2 is None else float(self.sigma2)
         object.__setattr__(self, "sigma2", s2)
-        _core._check_noise_model(*self._spec())
+        self._build()
 
     def _spec(self) -> tuple[str, list[float]]:
         return ("constant", [self.sigma, float(self.sigma2)])  # type: ignore[arg-type]

@@ -95,7 +95,7 @@ def _truth_spec(scenario: Scenario) -> dict[str, Any]:
         "dt": scenario.dt,
         "process_kind": scenario.process_noise,
         "process_level": scenario.process_level,
-        "noise": scenario.noise_model._spec(),
+        "noise": scenario.noise_model._model,
         "mode": scenario.noise_mode,
         "correlation_time": scenario.correlation_time,
         "earth_radius": EARTH_RADIUS_KM / scenario.units.length_km,
