@@ -27,9 +27,9 @@ use nalgebra::{Cholesky, Matrix6, SMatrix, SVector, SymmetricEigen, Vector6};
 use crate::disturbance::{check_process_sigma, process_noise_matrix};
 use crate::dynamics::{augment_with_identity, magnus_stm, split_augmented, Cr3bp, Variational};
 use crate::error::{ensure, CoreError, Result};
-use crate::integration::{solve_dop853, Status, Tolerances};
+use crate::integration::{solve_dop853, Tolerances};
 use crate::sensing::noise::NoiseModel;
-use crate::sensing::{measurement_jacobian, measurement_unchecked};
+use crate::sensing::{check_samples, measurement_jacobian, measurement_unchecked};
 
 /// Number of Merwe sigma points for the 6-state (2n + 1).
 pub const N_SIGMA: usize = 13;
@@ -132,14 +132,7 @@ fn flow(m: &FilterModel, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
 }
 
 fn flow_of(sys: &Cr3bp, tol: &Tolerances, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
-    let s = solve_dop853(sys, 0.0, *x, dt, tol, Some(&[dt]), &[], sys)?;
-    match s.status {
-        Status::Finished => Ok(s.y[s.y.len() - 1]),
-        other => Err(CoreError::IntegrationFailed {
-            t: s.t.last().copied().unwrap_or(0.0),
-            reason: other.message(),
-        }),
-    }
+    solve_dop853(sys, 0.0, *x, dt, tol, Some(&[dt]), &[], sys)?.final_state(0.0)
 }
 
 /// The state and Φ over `dt`.
@@ -160,13 +153,7 @@ fn flow_stm(
         &[],
         sys,
     )?;
-    match s.status {
-        Status::Finished => Ok(split_augmented(&s.y[s.y.len() - 1])),
-        other => Err(CoreError::IntegrationFailed {
-            t: s.t.last().copied().unwrap_or(0.0),
-            reason: other.message(),
-        }),
-    }
+    Ok(split_augmented(&s.final_state(0.0)?))
 }
 
 /// How the EKF's prediction forms F = Φ(t_{k+1}, t_k).
@@ -212,15 +199,7 @@ fn check_run(
     ys: &[Vector6<f64>],
     visible: &[(bool, bool)],
 ) -> Result<()> {
-    let n = t.len();
-    ensure(n > 0, || "need at least one sample".to_string())?;
-    ensure(ys.len() == n && visible.len() == n, || {
-        format!(
-            "need one measurement and visibility per time, got {n}, {} and {}",
-            ys.len(),
-            visible.len()
-        )
-    })?;
+    check_samples(t, ys, visible)?;
     ensure(x0.iter().all(|v| v.is_finite()), || {
         "x0 must be finite".to_string()
     })?;
@@ -228,14 +207,6 @@ fn check_run(
         p0.iter().all(|v| v.is_finite()) && Cholesky::new(*p0).is_some(),
         || "P0 must be finite and positive definite".to_string(),
     )?;
-    ensure(t.iter().all(|v| v.is_finite()), || {
-        "times must be finite".to_string()
-    })?;
-    for k in 1..n {
-        ensure(t[k] > t[k - 1], || {
-            format!("times must increase, t[{k}] = {} after {}", t[k], t[k - 1])
-        })?;
-    }
     Ok(())
 }
 

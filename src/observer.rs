@@ -25,6 +25,7 @@ use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
 use crate::expm::expm;
 use crate::model::{LpvModel, RangeBox};
+use crate::sensing::check_samples;
 use crate::sensing::range::{solve_sample, RangeSettings, RangeStatus};
 
 const XY: [usize; 4] = [0, 1, 3, 4];
@@ -287,14 +288,8 @@ impl HinfObserver {
         visible: &[(bool, bool)],
         rho_given: Option<&[(f64, f64)]>,
     ) -> Result<(Vec<Vector6<f64>>, Vec<StepInfo>)> {
+        check_samples(t, ys, visible)?;
         let n = t.len();
-        ensure(ys.len() == n && visible.len() == n, || {
-            format!(
-                "need one measurement and visibility per time, got {n}, {} and {}",
-                ys.len(),
-                visible.len()
-            )
-        })?;
         if let Some(r) = rho_given {
             ensure(r.len() == n, || {
                 format!("need one rho per time, got {n} and {}", r.len())
@@ -303,11 +298,6 @@ impl HinfObserver {
         ensure(x0_hat.iter().all(|v| v.is_finite()), || {
             "initial estimate must be finite".to_string()
         })?;
-        for k in 1..n {
-            ensure(t[k] > t[k - 1], || {
-                format!("times must increase, t[{k}] = {} after {}", t[k], t[k - 1])
-            })?;
-        }
         if n > 1 {
             self.check_substeps(t[n - 1] - t[0], "the span of t (t[-1] - t[0])")?;
         }

@@ -348,13 +348,8 @@ fn finish(
         Some(&[period]),
         &[ev],
         sys,
-    )?;
-    if sol.status != Status::Finished {
-        return Err(CoreError::IntegrationFailed {
-            t: sol.t.last().copied().unwrap_or(0.0),
-            reason: sol.status.message(),
-        });
-    }
+    )?
+    .finished(0.0)?;
     let (xt, phi) = split_augmented(&sol.y[0]);
     let r2 = |x: &Vector6<f64>| sys.ranges(x).1;
     let (mut rmin, mut rmax) = (r2(x0).min(r2(&xt)), r2(x0).max(r2(&xt)));
@@ -422,13 +417,8 @@ pub fn range_extremes(
         Some(&[duration]),
         &events,
         sys,
-    )?;
-    if sol.status != Status::Finished {
-        return Err(CoreError::IntegrationFailed {
-            t: sol.t.last().copied().unwrap_or(0.0),
-            reason: sol.status.message(),
-        });
-    }
+    )?
+    .finished(0.0)?;
     let ends = [*x0, sol.y[0]];
     let mut out = RangeExtremes {
         r1_min: f64::INFINITY,
@@ -578,13 +568,8 @@ fn shoot_fixed(
         Some(&[tau]),
         &[],
         sys,
-    )?;
-    if sol.status != Status::Finished {
-        return Err(CoreError::IntegrationFailed {
-            t: sol.t.last().copied().unwrap_or(0.0),
-            reason: sol.status.message(),
-        });
-    }
+    )?
+    .finished(0.0)?;
     let (x, phi) = split_augmented(&sol.y[0]);
     let f = sys.eom(&x);
     let rows = [1, 3, 5];

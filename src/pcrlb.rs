@@ -52,7 +52,7 @@ use rayon::prelude::*;
 use crate::disturbance::check_process_sigma;
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
-use crate::integration::{solve_dop853, OdeSystem, Status, Tolerances};
+use crate::integration::{solve_dop853, OdeSystem, Tolerances};
 use crate::sensing::measurement_jacobian;
 use crate::sensing::noise::{NoiseMode, NoiseModel};
 
@@ -166,14 +166,7 @@ pub fn transition(
         accel: *accel,
         inv_dt: 1.0 / dt,
     };
-    let s = solve_dop853(&var, 0.0, y0, dt, tol, Some(&[dt]), &[], sys)?;
-    if s.status != Status::Finished {
-        return Err(CoreError::IntegrationFailed {
-            t: s.t.last().copied().unwrap_or(0.0),
-            reason: s.status.message(),
-        });
-    }
-    let y = &s.y[s.y.len() - 1];
+    let y = &solve_dop853(&var, 0.0, y0, dt, tol, Some(&[dt]), &[], sys)?.final_state(0.0)?;
     let xe = y.fixed_rows::<6>(0).into_owned();
     let phi = Matrix6::from_column_slice(&y.as_slice()[6..42]);
     let gamma = SMatrix::<f64, 6, 3>::from_column_slice(&y.as_slice()[42..]) * dt;

@@ -20,8 +20,8 @@
 use nalgebra::{Vector3, Vector6};
 
 use crate::dynamics::Cr3bp;
-use crate::error::{ensure, CoreError, Result};
-use crate::integration::{self, OdeSystem, Status, Tolerances};
+use crate::error::{ensure, Result};
+use crate::integration::{self, OdeSystem, Tolerances};
 use crate::random::Rng;
 use crate::sensing::faults::{FaultDraw, MeasurementFaults, FAULT_STREAM};
 use crate::sensing::measurement_unchecked;
@@ -328,13 +328,7 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
                 };
                 integration::solve_dop853(&field, t, x, t1, &cfg.tol, Some(&[t1]), &[], sys)?
             };
-            if sol.status != Status::Finished {
-                return Err(CoreError::IntegrationFailed {
-                    t,
-                    reason: sol.status.message(),
-                });
-            }
-            x = sol.y[0];
+            x = sol.final_state(t)?;
             out.process.push(d);
         }
     }

@@ -157,6 +157,26 @@ impl<const N: usize> Solution<N> {
             status: Status::Finished,
         }
     }
+
+    /// The solution of an integration that had to reach the end of its span: a terminal
+    /// event or a failed step is an `IntegrationFailed` error at the last output time (`t0`
+    /// when there is none).
+    pub fn finished(self, t0: f64) -> Result<Self> {
+        if self.status == Status::Finished {
+            return Ok(self);
+        }
+        Err(CoreError::IntegrationFailed {
+            t: self.t.last().copied().unwrap_or(t0),
+            reason: self.status.message(),
+        })
+    }
+
+    /// The last state of an integration that had to reach the end of its span
+    /// ([`Self::finished`]).
+    pub fn final_state(self, t0: f64) -> Result<SVector<f64, N>> {
+        let s = self.finished(t0)?;
+        Ok(s.y[s.y.len() - 1])
+    }
 }
 
 /// Checks a time span and optional output times (inside the span, monotone in the direction of
@@ -549,14 +569,7 @@ pub fn propagate_batch<S: OdeSystem<N>, const N: usize>(
     tol.validate()?;
     check_times(t0, t_final, None)?;
     let run = |y0: &SVector<f64, N>| -> Result<SVector<f64, N>> {
-        let s = solve_dop853(sys, t0, *y0, t_final, tol, Some(&[t_final]), &[], geometry)?;
-        match s.status {
-            Status::Finished => Ok(s.y[s.y.len() - 1]),
-            other => Err(CoreError::IntegrationFailed {
-                t: s.t.last().copied().unwrap_or(t0),
-                reason: other.message(),
-            }),
-        }
+        solve_dop853(sys, t0, *y0, t_final, tol, Some(&[t_final]), &[], geometry)?.final_state(t0)
     };
     let work = || y0s.par_iter().map(run).collect::<Result<Vec<_>>>();
     crate::parallel::with_threads(n_threads, work)

@@ -37,6 +37,30 @@ pub(crate) fn at_index(what: &str, i: usize, e: CoreError) -> CoreError {
     }
 }
 
+/// Checks the sample arrays an estimator runs over: at least one sample, one measurement and
+/// one visibility pair per time, finite times that increase strictly. (Measurement values are
+/// each estimator's own policy.)
+pub fn check_samples(t: &[f64], ys: &[Vector6<f64>], visible: &[(bool, bool)]) -> Result<()> {
+    let n = t.len();
+    ensure(n > 0, || "need at least one sample".to_string())?;
+    ensure(ys.len() == n && visible.len() == n, || {
+        format!(
+            "need one measurement and visibility per time, got {n}, {} and {}",
+            ys.len(),
+            visible.len()
+        )
+    })?;
+    ensure(t.iter().all(|v| v.is_finite()), || {
+        "times must be finite".to_string()
+    })?;
+    for k in 1..n {
+        ensure(t[k] > t[k - 1], || {
+            format!("times must increase, t[{k}] = {} after {}", t[k], t[k - 1])
+        })?;
+    }
+    Ok(())
+}
+
 /// Line-of-sight unit vectors (ê₁ to the Earth, ê₂ to the Moon) at a state, paper eq.
 /// `unit_vectors`: ê₁ = −r₁/r₁, ê₂ = −r₂/r₂ with r_k the vector from the body to the spacecraft.
 /// Unchecked: at a primary's centre the result is not finite (see [`Cr3bp::check_state`]).
