@@ -121,21 +121,21 @@ def _range_extremes(
     """(r1_min, r1_max, r2_min, r2_max) along the trajectory from y0 over duration."""
 
 @final
+class _ContinuationSpec(TypedDict):
+    ds0: float
+    ds_max: float
+    ds_min: float
+    max_members: int
+    perilune_min: float
+    z_planar: float
+    tol: float
+
+@final
 class _HaloFamily:
     """The L2 halo family computed by pseudo-arclength continuation."""
 
     def __new__(
-        cls,
-        system: Cr3bp,
-        seed: ArrayLike,
-        *,
-        ds0: float,
-        ds_max: float,
-        ds_min: float,
-        max_members: int,
-        perilune_min: float,
-        z_planar: float,
-        tol: float,
+        cls, system: Cr3bp, seed: ArrayLike, settings: _ContinuationSpec
     ) -> _HaloFamily: ...
     def __len__(self) -> int: ...
     @property
@@ -170,6 +170,7 @@ def _linear_form(
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """C_y(rho) (N, 6, 6) and d(rho) (N, 6) of paper eq. `sensor` for rho (N, 2)."""
 
+@final
 class NoiseModel:
     """A bearing-noise model of the core (src/sensing/noise.rs), built and checked once."""
 
@@ -177,15 +178,15 @@ class NoiseModel:
     def sigmas(self, rho: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Noise weights (W1(r1), W2(r2)) in radians, shape (N, 2), at rho (N, 2)."""
 
+class _NoiseDraw(TypedDict):
+    mode: str
+    seed: int
+    stream: int
+    correlation_time: float | None
+    dt: float | None
+
 def _add_noise(
-    y_m: npt.NDArray[np.float64],
-    sigmas: npt.NDArray[np.float64],
-    *,
-    mode: str,
-    seed: int,
-    stream: int,
-    correlation_time: float | None,
-    dt: float | None,
+    y_m: npt.NDArray[np.float64], sigmas: npt.NDArray[np.float64], draw: _NoiseDraw
 ) -> npt.NDArray[np.float64]:
     """y_m (N, 6) with noise of weights sigmas (N, 2) from stream (seed, stream)."""
 
@@ -200,17 +201,19 @@ def _solve_ranges(
     """Closed-form ranges (paper eq. `range-formula`): r1, r2, one_minus_c2, residual, positive,
     status arrays of shape (N,)."""
 
+class _VisibilitySpec(TypedDict):
+    earth_radius: float
+    moon_radius: float
+    sun_exclusion: float | None
+    sun_phase: float
+    sun_rate: float
+    outages: npt.NDArray[np.float64]
+
 def _visibility(
     system: Cr3bp,
     t: npt.NDArray[np.float64],
     states: npt.NDArray[np.float64],
-    *,
-    earth_radius: float,
-    moon_radius: float,
-    sun_exclusion: float | None,
-    sun_phase: float,
-    sun_rate: float,
-    outages: npt.NDArray[np.float64],
+    settings: _VisibilitySpec,
 ) -> npt.NDArray[np.uint8]:
     """Visibility bit codes (N,): 1 Earth occulted, 2 Moon occulted, 4/8 Earth/Moon in the Sun
     cone, 16 outage."""

@@ -157,7 +157,6 @@ fn solution_dict<'py, const N: usize>(
     Ok(d)
 }
 
-/// Integration of one initial state; see `cislunar_nav.propagate` for the arguments.
 /// What `cislunar_nav.propagate` passes besides the state and the span.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]

@@ -95,24 +95,39 @@ pub struct PyHaloFamily {
     inner: HaloFamily,
 }
 
+/// The continuation settings `orbits.HaloFamily` passes (pseudo-arclength steps, the member
+/// cap, the low-perilune and near-planar stops, the corrector's tolerance).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct ContinuationSpec {
+    pub ds0: f64,
+    pub ds_max: f64,
+    pub ds_min: f64,
+    pub max_members: usize,
+    pub perilune_min: f64,
+    pub z_planar: f64,
+    pub tol: f64,
+}
+
 #[pymethods]
 impl PyHaloFamily {
-    /// Continues the family through `seed`.
+    /// Continues the family through `seed` with the steps and stops of `settings`.
     #[new]
-    #[pyo3(signature = (system, seed, *, ds0, ds_max, ds_min, max_members, perilune_min, z_planar, tol))]
-    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         system: &PyCr3bp,
         seed: PyArrayLike1<'_, f64, AllowTypeChange>,
-        ds0: f64,
-        ds_max: f64,
-        ds_min: f64,
-        max_members: usize,
-        perilune_min: f64,
-        z_planar: f64,
-        tol: f64,
+        settings: ContinuationSpec,
     ) -> PyResult<Self> {
+        let ContinuationSpec {
+            ds0,
+            ds_max,
+            ds_min,
+            max_members,
+            perilune_min,
+            z_planar,
+            tol,
+        } = settings;
         let sys = system.inner;
         let x0 = state6(&seed.as_array().into_dyn(), "seed")?;
         let d = ContinuationSettings::default();

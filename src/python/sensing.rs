@@ -184,21 +184,34 @@ impl PyNoiseModel {
     }
 }
 
-/// Noisy measurements: `y_m` (N, 6) with weights `sigmas` (N, 2), from stream (seed, stream).
+/// How `sensing.add_noise` draws the noise: the mode, the random stream (seed, stream) and
+/// the Gauss–Markov correlation time with the sample interval (both or neither).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct NoiseDraw {
+    pub mode: String,
+    pub seed: u64,
+    pub stream: u64,
+    pub correlation_time: Option<f64>,
+    pub dt: Option<f64>,
+}
+
+/// Noisy measurements: `y_m` (N, 6) with weights `sigmas` (N, 2), drawn as `draw` says.
 #[pyfunction(name = "_add_noise")]
-#[pyo3(signature = (y_m, sigmas, *, mode, seed, stream, correlation_time, dt))]
-#[allow(clippy::too_many_arguments)]
 pub fn add_noise_py<'py>(
     py: Python<'py>,
     y_m: PyReadonlyArray2<'py, f64>,
     sigmas: PyReadonlyArray2<'py, f64>,
-    mode: &str,
-    seed: u64,
-    stream: u64,
-    correlation_time: Option<f64>,
-    dt: Option<f64>,
+    draw: NoiseDraw,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let mode = NoiseMode::parse("mode", mode)?;
+    let NoiseDraw {
+        mode,
+        seed,
+        stream,
+        correlation_time,
+        dt,
+    } = draw;
+    let mode = NoiseMode::parse("mode", &mode)?;
     let corr = match (correlation_time, dt) {
         (None, _) => None,
         (Some(tau), Some(dt)) => Some(GaussMarkov::new(tau, dt)?),
@@ -297,23 +310,36 @@ pub fn solve_ranges_py<'py>(
     Ok(d)
 }
 
+/// The visibility settings of `sensing.visibility` in the core's units (DU, rad, rad/TU).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct VisibilitySpec<'py> {
+    pub earth_radius: f64,
+    pub moon_radius: f64,
+    pub sun_exclusion: Option<f64>,
+    pub sun_phase: f64,
+    pub sun_rate: f64,
+    pub outages: PyReadonlyArray2<'py, f64>,
+}
+
 /// Visibility codes (N,) u8 of (t, state) samples; see `visibility` for the bits.
 #[pyfunction(name = "_visibility")]
-#[pyo3(signature = (system, t, states, *, earth_radius, moon_radius, sun_exclusion, sun_phase, sun_rate, outages))]
-#[allow(clippy::too_many_arguments)]
 pub fn visibility_py<'py>(
     py: Python<'py>,
     system: &PyCr3bp,
     t: PyReadonlyArray1<'py, f64>,
     states: PyReadonlyArray2<'py, f64>,
-    earth_radius: f64,
-    moon_radius: f64,
-    sun_exclusion: Option<f64>,
-    sun_phase: f64,
-    sun_rate: f64,
-    outages: PyReadonlyArray2<'py, f64>,
+    settings: VisibilitySpec<'py>,
 ) -> PyResult<Bound<'py, PyArray1<u8>>> {
     let sys = system.inner;
+    let VisibilitySpec {
+        earth_radius,
+        moon_radius,
+        sun_exclusion,
+        sun_phase,
+        sun_rate,
+        outages,
+    } = settings;
     let settings = visibility::VisibilitySettings {
         earth_radius,
         moon_radius,

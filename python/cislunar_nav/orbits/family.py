@@ -95,13 +95,15 @@ class HaloFamily:
         self._core = _HaloFamily(
             self.system,
             x,
-            ds0=float(ds0),
-            ds_max=float(ds_max),
-            ds_min=float(ds_min),
-            max_members=int(max_members),
-            perilune_min=float(self.units.km_to_length(perilune_min_km)),
-            z_planar=float(z_planar),
-            tol=float(tol),
+            {
+                "ds0": float(ds0),
+                "ds_max": float(ds_max),
+                "ds_min": float(ds_min),
+                "max_members": int(max_members),
+                "perilune_min": float(self.units.km_to_length(perilune_min_km)),
+                "z_planar": float(z_planar),
+                "tol": float(tol),
+            },
         )
         t = self._core.table()
         s = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0]) if self.northern else np.ones(6)

@@ -248,13 +248,12 @@ def add_noise(
     else:
         raise InputError(f"data_kind must be 'states' or 'y_m', got {data_kind!r}")
     sig = model.weights(rs)
-    out = _core._add_noise(
-        y,
-        np.ascontiguousarray(sig),
-        mode=mode,
-        seed=_seed(seed, "seed"),
-        stream=_seed(stream, "stream"),
-        correlation_time=tau,
-        dt=step,
-    )
+    draw = {
+        "mode": mode,
+        "seed": _seed(seed, "seed"),
+        "stream": _seed(stream, "stream"),
+        "correlation_time": tau,
+        "dt": step,
+    }
+    out = _core._add_noise(y, np.ascontiguousarray(sig), draw)
     return out[0] if single else out

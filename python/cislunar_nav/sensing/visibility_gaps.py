@@ -239,17 +239,15 @@ def visibility(
         psi = math.radians(float(sun_exclusion_deg))
     win = np.asarray(outages, dtype=float).reshape(-1, 2) if len(outages) else np.zeros((0, 2))
     sun_rate = 2.0 * math.pi * u.time_s / (SYNODIC_MONTH_DAYS * 86_400.0)
-    code = _core._visibility(
-        sys_,
-        ts,
-        xs,
-        earth_radius=float(earth_radius_km) / u.length_km,
-        moon_radius=float(moon_radius_km) / u.length_km,
-        sun_exclusion=psi,
-        sun_phase=float(sun_phase),
-        sun_rate=sun_rate,
-        outages=np.ascontiguousarray(win),
-    )
+    settings = {
+        "earth_radius": float(earth_radius_km) / u.length_km,
+        "moon_radius": float(moon_radius_km) / u.length_km,
+        "sun_exclusion": psi,
+        "sun_phase": float(sun_phase),
+        "sun_rate": sun_rate,
+        "outages": np.ascontiguousarray(win),
+    }
+    code = _core._visibility(sys_, ts, xs, settings)
     return Visibility(t=ts, code=code, units=u)
 
 
