@@ -164,9 +164,22 @@ def test_scenario_toml_string_boolean_is_refused(tmp_path):
 def test_scenario_accepts_numpy_scalars_unchanged():
     from cislunar_nav.simulation import Scenario
 
-    s = Scenario(clamp_to_box=np.bool_(False), seed=np.int64(3), rtol=np.float64(1e-11), mu=1)
+    s = Scenario(
+        clamp_to_box=np.bool_(False), seed=np.int64(3), rtol=np.float64(1e-11), duration=1
+    )
     assert s.clamp_to_box is False and s.seed == 3 and type(s.seed) is int
-    assert s == Scenario(clamp_to_box=False, seed=3, rtol=1e-11, mu=1)
+    assert s == Scenario(clamp_to_box=False, seed=3, rtol=1e-11, duration=1)
+
+
+def test_scenario_is_checked_by_the_core_when_built():
+    """A scenario the core would refuse to run is refused when it is built, with the core's
+    message (Scenario(mu=1) used to pass until simulate)."""
+    from cislunar_nav.simulation import Scenario
+
+    with pytest.raises(cn.InputError, match=r"scenario field mu must lie in \[1e-12, 0.5\]"):
+        Scenario(mu=1)
+    with pytest.raises(cn.InputError, match="scenario field noise_mode must be 'additive' or"):
+        Scenario(noise_mode="rotate")
 
 
 # -- 6. InputError instead of ZeroDivisionError, AttributeError, IndexError -----------------

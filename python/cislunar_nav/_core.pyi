@@ -320,6 +320,9 @@ def _paper() -> dict[str, Any]:
     """The paper's numbers (src/paper.rs): MU, X0, X0_ERROR, TABLE_I, ETA_ARCSEC, REVOLUTION,
     PERIOD."""
 
+def _check_truth(system: Cr3bp, truth: _TruthSpec) -> None:
+    """Checks a scenario's truth as the core will run it, without running it."""
+
 def _simulate(system: Cr3bp, truth: _TruthSpec, seed: int, run: int) -> dict[str, Any]:
     """One truth run: t, states, process, measurements, visibility, sigmas, ranges,
     one_minus_c2, range_status and the visibility masks."""

@@ -22,6 +22,13 @@ use crate::sensing::range::RangeSettings;
 use crate::sensing::visibility::{DROPPED, EARTH_HIDDEN, MOON_HIDDEN};
 use crate::simulation;
 
+/// Checks a scenario's truth as the core will run it (options parsed, values against the
+/// dynamics), without running it: `Scenario` calls this when it is built.
+#[pyfunction(name = "_check_truth")]
+pub fn check_truth_py(system: &PyCr3bp, truth: TruthSpec<'_>) -> PyResult<()> {
+    Ok(truth.to_internal()?.validate(&system.inner)?)
+}
+
 /// One truth run; see `cislunar_nav.simulation.simulate`.
 #[pyfunction(name = "_simulate")]
 pub fn simulate_py<'py>(

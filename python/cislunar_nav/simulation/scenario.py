@@ -177,16 +177,6 @@ class Scenario:
             raise InputError(f"scenario field 'box': {e}") from None
         if self.dt > self.duration:
             raise InputError("scenario field 'dt_seconds' exceeds the duration")
-        if self.noise_mode not in ("additive", "tangent"):
-            raise InputError(
-                "scenario field 'noise_mode' must be 'additive' or 'tangent', "
-                f"got {self.noise_mode!r}"
-            )
-        if self.process_noise not in ("uniform", "gaussian", "none"):
-            raise InputError(
-                "scenario field 'process_noise' must be 'uniform', 'gaussian' or 'none', "
-                f"got {self.process_noise!r}"
-            )
         if not (math.isfinite(self.process_level) and self.process_level >= 0):
             raise InputError(
                 f"scenario field 'process_level' must be >= 0, got {self.process_level!r}"
@@ -212,8 +202,16 @@ class Scenario:
             raise InputError(
                 f"scenario field 'seed' must be an integer in [0, 2**64), got {self.seed!r}"
             )
-        # Noise parameters are checked by the noise model itself.
-        self.noise_model  # noqa: B018
+        # The options (noise_mode, process_noise, truth_model, unmodeled_kind, los_bias_body)
+        # and the noise parameters are the core's to check, on the spec it will run.
+        from .._core import Cr3bp, _check_truth
+        from .truth import _truth_spec
+
+        spec = _truth_spec(self)  # the noise model checks its own parameters here
+        try:
+            _check_truth(Cr3bp(self.mu), spec)
+        except InputError as e:
+            raise InputError(f"scenario field {e}") from None
 
     def _check_types(self) -> None:
         """Every field has the type its annotation declares, before any value is read: a
@@ -232,14 +230,6 @@ class Scenario:
                 object.__setattr__(self, f.name, int(v))
 
     def _check_truth_fields(self) -> None:
-        def choice(name: str, options: tuple[str, ...]) -> None:
-            v = getattr(self, name)
-            if v not in options:
-                raise InputError(
-                    f"scenario field {name!r} must be one of {', '.join(map(repr, options))}, "
-                    f"got {v!r}"
-                )
-
         def number(name: str, ok: Any, what: str) -> None:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -247,9 +237,6 @@ class Scenario:
             if not ok(v):
                 raise InputError(f"scenario field {name!r} must be {what}, got {v!r}")
 
-        choice("truth_model", ("cr3bp", "bicircular"))
-        choice("unmodeled_kind", ("constant", "srp"))
-        choice("los_bias_body", ("earth", "moon"))
         number("unmodeled_accel_mps2", lambda v: v >= 0, ">= 0")
         number("los_bias_arcsec", lambda v: abs(v) <= 3600, "at most 3600 (1 degree) in size")
         number("dropout_probability", lambda v: 0 <= v < 1, "in [0, 1)")
