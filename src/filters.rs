@@ -28,7 +28,11 @@ use crate::disturbance::{check_process_sigma, process_noise_matrix};
 use crate::dynamics::{augment_with_identity, magnus_stm, split_augmented, Cr3bp, Variational};
 use crate::error::{ensure, CoreError, Result};
 use crate::integration::{solve_dop853, Status, Tolerances};
+use crate::limits::ensure_covariance;
 use crate::sensing::noise::NoiseModel;
+// The channels of one sample: a body is used when flagged visible and its three measurement
+// components are finite (the one policy of every estimator).
+use crate::sensing::measured_bodies as channels;
 use crate::sensing::{measurement_jacobian, measurement_unchecked};
 
 /// Number of Merwe sigma points for the 6-state (2n + 1).
@@ -117,6 +121,9 @@ impl FilterModel {
                 })?;
             }
         }
+        if let Some(q) = self.q {
+            ensure_covariance(&q, "Q")?;
+        }
         if let Some(r) = self.r {
             ensure(Cholesky::new(r).is_some(), || {
                 "R must be positive definite".to_string()
@@ -204,7 +211,7 @@ pub fn predict_with_stm(
     flow_stm(sys, tol, x, dt)
 }
 
-/// Checks the arrays of a run and returns, per sample, the channels to use.
+/// Checks the arrays of a run (the filterpy references call it too, `check_filter_inputs`).
 fn check_run(
     x0: &Vector6<f64>,
     p0: &Matrix6<f64>,
@@ -228,6 +235,7 @@ fn check_run(
         p0.iter().all(|v| v.is_finite()) && Cholesky::new(*p0).is_some(),
         || "P0 must be finite and positive definite".to_string(),
     )?;
+    ensure_covariance(p0, "P0")?;
     ensure(t.iter().all(|v| v.is_finite()), || {
         "times must be finite".to_string()
     })?;
@@ -237,13 +245,6 @@ fn check_run(
         })?;
     }
     Ok(())
-}
-
-/// The channels of one sample: a body is used when flagged visible and its three measurement
-/// components are finite.
-fn channels(y: &Vector6<f64>, vis: (bool, bool)) -> (bool, bool) {
-    let fin = |a: usize| (a..a + 3).all(|i| y[i].is_finite());
-    (vis.0 && fin(0), vis.1 && fin(3))
 }
 
 fn inverse<const M: usize>(s: &SMatrix<f64, M, M>) -> Result<SMatrix<f64, M, M>> {
@@ -290,6 +291,20 @@ fn ekf_update<const M: usize>(
     let ikh = Matrix6::identity() - k * h;
     *p = sym(&(ikh * *p * ikh.transpose() + k * r * k.transpose()));
     Ok((y.transpose() * si * y)[(0, 0)])
+}
+
+/// Everything a filter run checks before its first step (the model, x0, P0, the times and the
+/// arrays), for callers that run the same filter elsewhere (the filterpy references).
+pub fn check_filter_inputs(
+    model: &FilterModel,
+    x0: &Vector6<f64>,
+    p0: &Matrix6<f64>,
+    t: &[f64],
+    ys: &[Vector6<f64>],
+    visible: &[(bool, bool)],
+) -> Result<()> {
+    model.check()?;
+    check_run(x0, p0, t, ys, visible)
 }
 
 /// The extended Kalman filter.

@@ -1,6 +1,7 @@
 //! The caps on how much the core stores and computes for one call, in one place: stored
 //! output ([`MAX_STORED_OUTPUT_BYTES`]), thread pools ([`MAX_THREADS`]), the work of a Monte
-//! Carlo study ([`MAX_STUDY_STEPS`]) and the H∞ predictor ([`MAX_OBSERVER_SUBSTEPS`]).
+//! Carlo study ([`MAX_STUDY_STEPS`]), the H∞ predictor ([`MAX_OBSERVER_SUBSTEPS`]) and the
+//! size of a filter's covariances ([`MAX_COVARIANCE`]).
 //!
 //! Outputs whose size the caller chooses (every step of an integration, the values of a
 //! generator helper) are estimated before they are allocated: above
@@ -29,6 +30,28 @@ pub const MAX_THREADS: usize = 256;
 /// study of three filters is 3.4 × 10⁸). Larger studies are split into run ranges
 /// (`first_run`), which give the same runs.
 pub const MAX_STUDY_STEPS: f64 = 1e10;
+
+/// Largest entry of a filter's process-noise matrix Q or initial covariance P0: 10⁴ (DU² and
+/// (DU/TU)²), a 1-σ of 100 DU (3.8 × 10⁷ km, a hundred Earth–Moon distances) or 100 DU/TU
+/// (100 km/s). Beyond it a covariance is no navigation prior, and the Kalman update
+/// P − K S Kᵀ cancels the prior's size down to the posterior's (~10⁻⁸ DU² at the paper's
+/// noise): at 10⁴ about 4 of 16 digits are left, at 10³⁰⁰ none, and Q = 10³⁰⁰ I gave
+/// estimates 10¹⁵⁰ DU off without an error.
+pub const MAX_COVARIANCE: f64 = 1e4;
+
+/// Refuses a covariance-like matrix with an entry above [`MAX_COVARIANCE`] in magnitude;
+/// `what` names the argument.
+pub fn ensure_covariance(m: &nalgebra::Matrix6<f64>, what: &str) -> Result<()> {
+    let big = m.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    if big <= MAX_COVARIANCE {
+        return Ok(());
+    }
+    Err(CoreError::InvalidInput(format!(
+        "{what} has an entry of magnitude {big:e}, above the limit of {MAX_COVARIANCE:e} \
+         (a 1-sigma of 100 DU or 100 DU/TU); the Kalman update loses every digit at such \
+         sizes: use a smaller {what}"
+    )))
+}
 
 /// Refuses `n` threads above [`MAX_THREADS`] (and zero).
 pub fn ensure_threads(n: usize) -> Result<()> {

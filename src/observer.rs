@@ -25,6 +25,7 @@ use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
 use crate::expm::expm;
 use crate::model::{LpvModel, RangeBox};
+use crate::sensing::measured_bodies;
 use crate::sensing::range::{solve_sample, RangeSettings, RangeStatus};
 
 const XY: [usize; 4] = [0, 1, 3, 4];
@@ -132,7 +133,7 @@ impl HinfObserver {
     }
 
     /// ρ for one sample: the closed form on the bearings, or the estimate's ranges when the
-    /// sample is flagged; `given` overrides both (for runs with ρ from the truth).
+    /// sample is flagged (a non-finite measurement counts as a hidden body); `given` overrides both (for runs with ρ from the truth).
     pub fn select_rho(
         &self,
         x_hat: &Vector6<f64>,
@@ -140,6 +141,7 @@ impl HinfObserver {
         visible: (bool, bool),
         given: Option<(f64, f64)>,
     ) -> StepInfo {
+        let visible = measured_bodies(y, visible);
         let (mut rho, status) = match given {
             Some(r) => (r, RangeStatus::Ok),
             None => {
@@ -169,7 +171,8 @@ impl HinfObserver {
         }
     }
 
-    /// One sample interval Δt from x̂ with measurement y (hidden components may be NaN) and ρ.
+    /// One sample interval Δt from x̂ with measurement y and ρ. Hidden components may be NaN;
+    /// a body flagged visible whose measurement is not finite is treated as hidden.
     pub fn step(
         &self,
         x_hat: &Vector6<f64>,
@@ -187,6 +190,8 @@ impl HinfObserver {
             format!("dt must be positive and finite, got {dt}")
         })?;
         self.check_substeps(dt, "dt")?;
+        // A visible body with a non-finite measurement is a missing one (`measured_bodies`).
+        let visible = measured_bodies(y, visible);
         let th = self.model.theta(r1, r2);
         let mut l = self.l;
         let mut y0 = *y;
@@ -201,12 +206,6 @@ impl HinfObserver {
                 }
             }
         }
-        ensure(y0.iter().all(|v| v.is_finite()), || {
-            format!(
-                "a visible measurement must be finite, got {:?}",
-                y.as_slice()
-            )
-        })?;
         let c = self.model.c_y(&th);
         let f = self.model.a(&th) + l * c;
         let fail = || CoreError::IntegrationFailed {

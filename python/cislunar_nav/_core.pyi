@@ -387,6 +387,9 @@ class _FilterModel(TypedDict):
 def _ekf_run(system: Cr3bp, data: _FilterData, model: _FilterModel, stm: str) -> dict[str, Any]:
     """The native EKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks."""
 
+def _filter_check(system: Cr3bp, data: _FilterData, model: _FilterModel) -> None:
+    """The checks of `_ekf_run` and `_ukf_run` without the run (InputError when refused)."""
+
 def _ekf_predict(
     system: Cr3bp, x: npt.NDArray[np.float64], dt: float, *, stm: str, rtol: float, atol: float
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:

@@ -1,6 +1,7 @@
 //! Bindings of the native EKF and UKF (`cislunar_nav.filters.ekf` / `ukf` with
 //! `backend="rust"`).
 
+use nalgebra::{Matrix6, Vector6};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -12,7 +13,9 @@ use super::convert::{mats6_out, rows6_out, run_arrays, state6};
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
 use super::scenario::{matrix6, FilterModelSpec};
-use crate::filters::{predict_with_stm, Ekf, FilterRun, MerwePoints, StmMethod, Ukf};
+use crate::filters::{
+    check_filter_inputs, predict_with_stm, Ekf, FilterRun, MerwePoints, StmMethod, Ukf,
+};
 use crate::integration::Tolerances;
 use crate::options::Choice;
 
@@ -49,6 +52,25 @@ pub struct FilterData<'py> {
     pub P0: PyReadonlyArray2<'py, f64>,
 }
 
+/// The owned arrays of a run: x0, P0, t, measurements, visibility.
+type RunInputs = (
+    Vector6<f64>,
+    Matrix6<f64>,
+    Vec<f64>,
+    Vec<Vector6<f64>>,
+    Vec<(bool, bool)>,
+);
+
+impl FilterData<'_> {
+    /// The arrays, shape-checked and copied (converted once for every binding).
+    fn to_internal(&self) -> PyResult<RunInputs> {
+        let (ts, ys, vs) = run_arrays(&self.t, &self.measurements, &self.visible)?;
+        let x0 = state6(&self.x0.as_array().into_dyn(), "x0")?;
+        let p0 = matrix6(&self.P0, "P0")?;
+        Ok((x0, p0, ts, ys, vs))
+    }
+}
+
 /// The native EKF over a truth's arrays; see `cislunar_nav.filters.ekf`.
 #[pyfunction(name = "_ekf_run")]
 pub fn ekf_run_py<'py>(
@@ -59,15 +81,26 @@ pub fn ekf_run_py<'py>(
     stm: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = model.to_internal(system.inner)?;
-    let (ts, ys, vs) = run_arrays(&data.t, &data.measurements, &data.visible)?;
-    let x0 = state6(&data.x0.as_array().into_dyn(), "x0")?;
-    let p0 = matrix6(&data.P0, "P0")?;
+    let (x0, p0, ts, ys, vs) = data.to_internal()?;
     let f = Ekf {
         model,
         stm: StmMethod::parse("stm", stm)?,
     };
     let r = interruptible_here(py, || f.run(&x0, &p0, &ts, &ys, &vs))?;
     run_out(py, &r)
+}
+
+/// The checks of `_ekf_run` and `_ukf_run` without the run: the filterpy references call it so
+/// that both backends refuse the same input with the same message.
+#[pyfunction(name = "_filter_check")]
+pub fn filter_check_py<'py>(
+    system: &PyCr3bp,
+    data: FilterData<'py>,
+    model: FilterModelSpec<'py>,
+) -> PyResult<()> {
+    let model = model.to_internal(system.inner)?;
+    let (x0, p0, ts, ys, vs) = data.to_internal()?;
+    Ok(check_filter_inputs(&model, &x0, &p0, &ts, &ys, &vs)?)
 }
 
 /// A state and a 6×6 matrix, as NumPy arrays.
@@ -116,9 +149,7 @@ pub fn ukf_run_py<'py>(
     sigma_points: (f64, f64, f64),
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = model.to_internal(system.inner)?;
-    let (ts, ys, vs) = run_arrays(&data.t, &data.measurements, &data.visible)?;
-    let x0 = state6(&data.x0.as_array().into_dyn(), "x0")?;
-    let p0 = matrix6(&data.P0, "P0")?;
+    let (x0, p0, ts, ys, vs) = data.to_internal()?;
     let (alpha, beta, kappa) = sigma_points;
     let f = Ukf {
         model,

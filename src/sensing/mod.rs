@@ -62,6 +62,18 @@ pub fn measurement_unchecked(sys: &Cr3bp, x: &Vector6<f64>) -> Vector6<f64> {
     Vector6::new(e1[0], e1[1], e1[2], e2[0], e2[1], e2[2])
 }
 
+/// The bodies a sample measures: flagged visible *and* with three finite components.
+///
+/// One policy for every estimator (EKF, UKF, H∞ observer): a non-finite measurement on a body
+/// flagged visible is a missing measurement of that body, exactly as if it were hidden (the
+/// convention of state-space tools where NaN marks a missing observation). The Python
+/// estimators count such samples in ``info["nonfinite"]``.
+#[inline]
+pub fn measured_bodies(y: &Vector6<f64>, visible: (bool, bool)) -> (bool, bool) {
+    let fin = |a: usize| (a..a + 3).all(|i| y[i].is_finite());
+    (visible.0 && fin(0), visible.1 && fin(3))
+}
+
 /// Checked measurement y_m of one state.
 pub fn measurement(sys: &Cr3bp, x: &Vector6<f64>) -> Result<Vector6<f64>> {
     sys.check_state(x)?;

@@ -13,6 +13,7 @@ from .filter_model import (  # noqa: F401
     _setup,
     default_P0,
     measurement_jacobian,
+    nonfinite_measurements,
     process_noise_matrix,
 )
 from .kalman import ekf, ukf
@@ -24,6 +25,7 @@ __all__ = [
     "default_P0",
     "ekf",
     "measurement_jacobian",
+    "nonfinite_measurements",
     "observer_core",
     "process_noise_matrix",
     "ukf",

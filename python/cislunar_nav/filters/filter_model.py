@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .. import _core
+from .._arrays import as_real
 from .._core import Cr3bp, InputError
 from ..sensing import ranges
 from ..simulation import Truth
@@ -60,9 +62,12 @@ def measurement_jacobian(system: Cr3bp, x: ArrayLike) -> np.ndarray:
     ndarray (6, 6)
         H at `x`.
     """
-    xa = np.asarray(x, dtype=float)
+    xa = as_real(x, "x")
     if xa.shape != (6,):
         raise InputError(f"x must have shape (6,), got {xa.shape}")
+    # The core's state check (finite, not at a primary, in the CR3BP's domain): the formula
+    # divides by the ranges.
+    _core._measurement(system, np.ascontiguousarray(xa).reshape(1, 6))
     mu = system.mu
     H = np.zeros((6, 6))
     for k, xp in enumerate((-mu, 1.0 - mu)):
@@ -94,13 +99,55 @@ def process_noise_matrix(A: ArrayLike, dt: float, sigma: float) -> np.ndarray:
     ndarray (6, 6)
         Q.
     """
-    Aa = np.asarray(A, dtype=float)
-    term = _B * dt
-    G = term.copy()
-    for k in range(1, 4):
-        term = Aa @ term * (dt / (k + 1))
-        G += term
-    return sigma**2 * (G @ G.T)
+    Aa = as_real(A, "A")
+    if Aa.shape != (6, 6) or not np.isfinite(Aa).all():
+        raise InputError(f"A must be a finite (6, 6) matrix, got shape {Aa.shape}")
+    for name, v in (("dt", dt), ("sigma", sigma)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise TypeError(f"{name} must be a real number, got {type(v).__name__}")
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(f"{name} must be finite and >= 0, got {v!r}")
+    with np.errstate(all="ignore"):
+        term = _B * dt
+        G = term.copy()
+        for k in range(1, 4):
+            term = Aa @ term * (dt / (k + 1))
+            G += term
+    with np.errstate(all="ignore"):  # overflow is reported below, not warned about
+        Q = sigma**2 * (G @ G.T)
+    if not np.isfinite(Q).all():
+        raise InputError(f"Q overflows for dt = {dt!r}, sigma = {sigma!r} and this A")
+    return Q
+
+
+def nonfinite_measurements(truth: Truth) -> np.ndarray:
+    """Which bodies flagged visible have a non-finite measurement, per sample.
+
+    The one policy of every estimator (`ekf`, `ukf` on both backends, `HinfObserver`): such a
+    measurement is a *missing* measurement of that body, exactly as if the body were hidden
+    (NaN marks a missing observation, as in statsmodels' state-space models), and the
+    estimators report these samples in ``info["nonfinite"]``. The core decides it in one
+    place (``src/sensing/mod.rs``, ``measured_bodies``).
+
+    Parameters
+    ----------
+    truth : Truth
+        Its ``measurements`` (n, 6) and ``visible`` (n, 2).
+
+    Returns
+    -------
+    ndarray (n, 2) of bool
+        True where the Earth (column 0) or the Moon (column 1) is flagged visible but one of
+        its three components is NaN or infinite.
+    """
+    y = np.asarray(truth.measurements, dtype=float)
+    vis = np.asarray(truth.visible, dtype=bool)
+    if y.ndim != 2 or y.shape[1] != 6 or vis.shape != (y.shape[0], 2):
+        raise InputError(
+            f"truth.measurements must be (n, 6) and truth.visible (n, 2), got {y.shape} "
+            f"and {vis.shape}"
+        )
+    return vis & ~np.isfinite(y.reshape(-1, 2, 3)).all(axis=2)
 
 
 def _channels(visible: np.ndarray) -> np.ndarray:
@@ -163,14 +210,14 @@ def _setup(
     sc = truth.scenario if scenario is None else scenario
     if len(truth) < 1:
         raise InputError("truth has no samples")
-    x0a = sc.x0_hat if x0 is None else np.asarray(x0, dtype=float)
+    x0a = sc.x0_hat if x0 is None else as_real(x0, "x0")
     if x0a.shape != (6,) or not np.all(np.isfinite(x0a)):
         raise InputError(f"x0 must be 6 finite numbers, got shape {np.shape(x0a)}")
 
     def matrix(m: ArrayLike | None, what: str) -> np.ndarray | None:
         if m is None:
             return None
-        a = np.asarray(m, dtype=float)
+        a = as_real(m, what)
         if a.shape != (6, 6) or not np.all(np.isfinite(a)):
             raise InputError(f"{what} must be a finite (6, 6) matrix, got shape {a.shape}")
         if not np.allclose(a, a.T, rtol=1e-12, atol=0.0):
@@ -199,6 +246,30 @@ def _setup(
             raise InputError("R must be positive definite") from None
     Qa = matrix(Q, "Q")
     return _Setup(Cr3bp(sc.mu), sc, x0a.copy(), P0a.copy(), Qa, Ra, float(sc.process_sigma))
+
+
+def _filter_arrays(truth: Truth, setup: _Setup) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The run's arrays and the filter model as the core takes them (`_core._FilterData`,
+    `_core._FilterModel`): x0, P0, the constant Q or R when given, else the noise model's spec
+    (for R at the prior ranges) and the process σ (for the held-disturbance Q), and the
+    scenario's integrator tolerances."""
+    kind, params = setup.noise._spec()
+    data = {
+        "t": np.ascontiguousarray(truth.t, dtype=float),
+        "measurements": np.ascontiguousarray(truth.measurements, dtype=float),
+        "visible": np.ascontiguousarray(truth.visible, dtype=bool),
+        "x0": np.ascontiguousarray(setup.x0, dtype=float),
+        "P0": np.ascontiguousarray(setup.P0, dtype=float),
+    }
+    model = {
+        "noise": (kind, [float(p) for p in params]),
+        "process_sigma": setup.sigma,
+        "Q": None if setup.Q is None else np.ascontiguousarray(setup.Q),
+        "R": None if setup.R is None else np.ascontiguousarray(setup.R),
+        "rtol": float(setup.scenario.rtol),
+        "atol": float(setup.scenario.atol),
+    }
+    return data, model
 
 
 def _R_at(setup: _Setup, x: np.ndarray) -> np.ndarray:

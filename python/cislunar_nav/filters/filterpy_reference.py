@@ -13,11 +13,12 @@ from filterpy.kalman import (  # type: ignore[import-untyped]
 )
 
 from .. import _core
+from .._core import InputError
 from ..integration import propagate, propagate_batch
 from ..sensing import measurement
 from ..simulation import Truth
 from .estimate import Estimate
-from .filter_model import _channels, _Q_at, _Setup
+from .filter_model import _channels, _filter_arrays, _Q_at, _Setup, nonfinite_measurements
 
 
 class _StmEKF(ExtendedKalmanFilter):  # type: ignore[misc]
@@ -129,6 +130,14 @@ def _run(
     update: Any,
     get: Any,
 ) -> Estimate:
+    """Run a filterpy reference over a truth: the native filters' checks first
+    (`_core._filter_check`: shapes, finite and strictly increasing times, x0, P0, Q, R), so that
+    both backends refuse the same input; a non-finite measurement on a visible body is a missing
+    one (`nonfinite_measurements`); a singular matrix (numpy's LinAlgError) is an InputError
+    naming the sample, as the native filters report a singular S."""
+    _core._filter_check(setup.system, *_filter_arrays(truth, setup))
+    nonfinite = nonfinite_measurements(truth)
+    measured = np.asarray(truth.visible, dtype=bool) & ~nonfinite
     n = len(truth)
     xs = np.empty((n, 6))
     Ps = np.empty((n, 6, 6))
@@ -137,15 +146,18 @@ def _run(
     t = truth.t
     start = time.perf_counter()
     for k in range(n):
-        if k > 0:
-            predict(float(t[k] - t[k - 1]))
-        vis = np.asarray(truth.visible[k], dtype=bool) & np.isfinite(
-            truth.measurements[k].reshape(2, 3)
-        ).all(axis=1)
-        idx = _channels(vis)
-        if idx.size:
-            nis[k] = update(truth.measurements[k][idx], idx)
-            used[k] = vis
+        try:
+            if k > 0:
+                predict(float(t[k] - t[k - 1]))
+            idx = _channels(measured[k])
+            if idx.size:
+                nis[k] = update(truth.measurements[k][idx], idx)
+                used[k] = measured[k]
+        except np.linalg.LinAlgError as e:
+            raise InputError(
+                f"sample {k} (t = {t[k]!r}): a singular matrix in the filter ({e}); check R, Q "
+                "and P0"
+            ) from None
         xs[k], Ps[k] = get()
     wall = time.perf_counter() - start
     info = {
@@ -153,5 +165,6 @@ def _run(
         "nis": nis,
         "wall_time_s": wall,
         "seconds_per_step": wall / n,
+        "nonfinite": nonfinite,
     }
     return Estimate(name, t.copy(), xs, Ps, info)

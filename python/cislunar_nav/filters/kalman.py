@@ -15,6 +15,7 @@ from ..sensing import measurement
 from ..simulation import Truth
 from .estimate import Estimate
 from .filter_model import (
+    _filter_arrays,
     _PsdSqrt,
     _Q_at,
     _R_at,
@@ -22,6 +23,7 @@ from .filter_model import (
     _setup,
     _sym,
     measurement_jacobian,
+    nonfinite_measurements,
 )
 from .filterpy_reference import _BatchUKF, _MerwePoints, _run, _StmEKF
 
@@ -38,28 +40,11 @@ def _native_run(
 ) -> tuple[Estimate, int]:
     """Run a native filter (`src/filters.rs`) with the same setup as the filterpy one.
 
-    Everything the filterpy path takes from `_setup` is passed as is: x0, P0, the constant Q
-    or R when given, else the noise model's spec (for R at the prior ranges) and the process
-    σ (for the held-disturbance Q), and the scenario's integrator tolerances; `setting` is the
-    filter's own (the EKF's STM method, the UKF's Merwe (α, β, κ)). Returns the estimate and
-    the number of sigma-point square-root fallbacks (UKF).
+    Everything the filterpy path takes from `_setup` is passed as is (`_filter_arrays`);
+    `setting` is the filter's own (the EKF's STM method, the UKF's Merwe (α, β, κ)). Returns
+    the estimate and the number of sigma-point square-root fallbacks (UKF).
     """
-    kind, params = setup.noise._spec()
-    data = {
-        "t": np.ascontiguousarray(truth.t, dtype=float),
-        "measurements": np.ascontiguousarray(truth.measurements, dtype=float),
-        "visible": np.ascontiguousarray(truth.visible, dtype=bool),
-        "x0": np.ascontiguousarray(setup.x0, dtype=float),
-        "P0": np.ascontiguousarray(setup.P0, dtype=float),
-    }
-    model = {
-        "noise": (kind, [float(p) for p in params]),
-        "process_sigma": setup.sigma,
-        "Q": None if setup.Q is None else np.ascontiguousarray(setup.Q),
-        "R": None if setup.R is None else np.ascontiguousarray(setup.R),
-        "rtol": float(setup.scenario.rtol),
-        "atol": float(setup.scenario.atol),
-    }
+    data, model = _filter_arrays(truth, setup)
     start = time.perf_counter()
     out = run(setup.system, data, model, setting)
     wall = time.perf_counter() - start
@@ -69,6 +54,7 @@ def _native_run(
         "nis": out["nis"],
         "wall_time_s": wall,
         "seconds_per_step": wall / n,
+        "nonfinite": nonfinite_measurements(truth),
         "backend": "rust",
     }
     return Estimate(name, truth.t.copy(), out["x"], out["P"], info), int(out["sqrt_fallbacks"])
@@ -96,7 +82,8 @@ def ekf(
     of their cost; arcs too long for it fall back to them), or from the 42-state variational
     equations (``stm="variational"``).
     The update is filterpy's, in Joseph form, with the analytic H (`measurement_jacobian`) and
-    only the visible bodies' channels; P is symmetrized after each step. Q, R and P0 are
+    only the visible bodies' channels (a non-finite measurement on a visible body is a missing
+    one, `nonfinite_measurements`); P is symmetrized after each step. Q, R and P0 are
     described in the module notes and `default_P0`.
 
     Parameters
@@ -126,7 +113,17 @@ def ekf(
     Estimate
         Row k is the state after the update with sample k (the prediction alone when both bodies
         are hidden). ``info`` holds ``nis`` (normalized innovation squared per sample, NaN when
-        skipped), ``used`` (n, 2) and the wall time per step.
+        skipped), ``used`` (n, 2), ``nonfinite`` (n, 2: a body flagged visible whose
+        measurement was not finite, used as a missing measurement, `nonfinite_measurements`)
+        and the wall time per step.
+
+    Raises
+    ------
+    InputError
+        Both backends refuse the same input with the core's checks: times not finite or not
+        strictly increasing, arrays of the wrong shape, x0, P0, Q or R not finite, P0 or R not
+        positive definite, an entry of Q or P0 above 1e4 (a 1-σ of 100 DU, where the update
+        loses every digit), a singular innovation covariance.
     """
     _check_backend(backend)
     if stm not in ("magnus", "variational"):

@@ -8,9 +8,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._arrays import as_real
 from .._core import InputError
 from ..simulation import Truth
 from .estimate import Estimate
+from .filter_model import nonfinite_measurements
 
 
 def _pair(v: Any, name: str, what: str) -> tuple[Any, Any]:
@@ -67,7 +69,8 @@ class HinfObserver:
     Each sample: ρ from the closed-form range solver on the noisy bearings (the estimate's
     ranges when the sample is flagged or a body hidden), clamped to the design's box unless
     told otherwise; then one step over the sample interval, stable for any pole speed. A
-    hidden body's channel is not used.
+    hidden body's channel is not used; a visible body with a non-finite measurement is a
+    missing measurement and treated as hidden (`nonfinite_measurements`).
 
     Discretizations (``src/observer.rs``): "predictor" (default) advances the estimate with the
     CR3BP and corrects it with the exact solution of the frozen linear error dynamics driven
@@ -154,7 +157,9 @@ class HinfObserver:
         x_hat : array_like (6,)
             Estimate at the start of the interval.
         y_m : array_like (6,)
-            The measurement (ê₁, ê₂) at the start of the interval.
+            The measurement (ê₁, ê₂) at the start of the interval. A body whose three
+            components are not all finite is treated as hidden (missing measurement), the
+            policy of every estimator (`nonfinite_measurements`).
         dt : float
             Sample interval (TU).
         visible : (bool, bool)
@@ -167,8 +172,8 @@ class HinfObserver:
         ndarray (6,)
             The estimate at the end of the interval.
         """
-        x = np.ascontiguousarray(x_hat, dtype=float)
-        y = np.ascontiguousarray(y_m, dtype=float)
+        x = np.ascontiguousarray(as_real(x_hat, "x_hat"))
+        y = np.ascontiguousarray(as_real(y_m, "y_m"))
         if y.shape != (6,):
             raise InputError(f"y_m must have shape (6,), got {y.shape}")
         visible = _pair(visible, "visible", "(earth, moon) flags")
@@ -197,12 +202,13 @@ class HinfObserver:
         Returns
         -------
         Estimate
-            x̂ at every sample (no covariance); ``info`` holds the ρ used, the range status and
-            whether ρ was clamped.
+            x̂ at every sample (no covariance); ``info`` holds the ρ used, the range status,
+            whether ρ was clamped, and ``nonfinite`` (n, 2): the visible bodies whose
+            measurement was not finite and was treated as missing (`nonfinite_measurements`).
         """
         if rho not in ("measured", "truth"):
             raise InputError(f'rho must be "measured" or "truth", got {rho!r}')
-        x0a = truth.scenario.x0_hat if x0 is None else np.asarray(x0, dtype=float)
+        x0a = truth.scenario.x0_hat if x0 is None else as_real(x0, "x0")
         out = self._core.run(
             np.ascontiguousarray(truth.t),
             np.ascontiguousarray(truth.measurements),
@@ -211,4 +217,5 @@ class HinfObserver:
             rho=np.ascontiguousarray(truth.true_ranges) if rho == "truth" else None,
         )
         info = {k: out[k] for k in ("rho", "status", "clamped", "structured")}
+        info["nonfinite"] = nonfinite_measurements(truth)
         return Estimate(self.name, truth.t.copy(), out["x"], None, info)
