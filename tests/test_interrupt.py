@@ -8,15 +8,20 @@ Before the fix the interpreter lock was released and never checked, so the signa
 seen when the call returned (tens of seconds later, or never)."""
 
 import math
+import signal
+import subprocess
+import sys
 import textwrap
+import time
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import cislunar_nav as cn
 from cislunar_nav import filters, model, orbits, simulation, synthesis, trade
 
-from .isolation import run_python
+from .isolation import _cap_memory, run_python
 
 # L4 of the Earth-Moon system: a stable equilibrium, so a long propagation stays bounded.
 MU = 0.01215
@@ -181,3 +186,77 @@ def test_the_substep_limit_is_1e4_tu(observer):
     y = cn.sensing.measurement(cn.Cr3bp(MU), X)
     out = observer.step(X, y, 1e-3)
     assert np.all(np.isfinite(out))
+
+
+# -- D. an interrupted command leaves no output --------------------------------------------
+def _interrupt_cli(argv: list[str]) -> subprocess.CompletedProcess:
+    """Runs ``cislunar-nav ARGV`` in a child (memory cap), sends it a real SIGINT 1.5 s after
+    the command started computing, and returns the finished process."""
+    code = textwrap.dedent(
+        f"""
+        import sys
+        from cislunar_nav import cli
+        print("READY", flush=True)
+        sys.exit(cli.main({argv!r}))
+        """
+    )
+    p = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_cap_memory,
+    )
+    try:
+        assert p.stdout is not None
+        assert p.stdout.readline().strip() == "READY"
+        time.sleep(1.5)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    return subprocess.CompletedProcess(argv, p.returncode, out, err)
+
+
+def test_an_interrupted_sweep_command_leaves_no_file(tmp_path):
+    cfg = tmp_path / "long.toml"
+    cfg.write_text(
+        '[scenario]\nduration = 3.0\n[sweep]\nfilters = ["ekf"]\nn_runs = 500\n'
+        "[sweep.grid]\nprocess_level = [0.01, 0.02]\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    out.mkdir()
+    p = _interrupt_cli(["sweep", str(cfg), "--out", str(out / "s.parquet"), "--quiet"])
+    assert p.returncode == 130, (p.returncode, p.stderr[-2000:])
+    assert "interrupted: no output written" in p.stderr
+    assert list(out.iterdir()) == []  # neither the table nor a temporary file
+
+
+def test_an_interrupted_stress_command_leaves_no_folder(tmp_path):
+    out = tmp_path / "stress"
+    p = _interrupt_cli(["stress", "--runs", "200", "--duration", "3", "--out", str(out), "--quiet"])
+    assert p.returncode == 130, (p.returncode, p.stderr[-2000:])
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_a_parquet_write_interrupted_midway_leaves_nothing(tmp_path, monkeypatch):
+    # Ctrl-C while pyarrow writes: before, the half-written file stayed under the final name.
+    import pyarrow.parquet as pq
+
+    def half_written(table, where, **kwargs):
+        if hasattr(where, "write"):
+            where.write(b"PAR1 half")
+        else:
+            with open(where, "wb") as f:
+                f.write(b"PAR1 half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pq, "write_table", half_written)
+    df = pd.DataFrame({"run": [0, 1], "rms": [1.0, 2.0]})
+    with pytest.raises(KeyboardInterrupt):
+        trade.write_parquet(df, tmp_path / "t.parquet")
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.undo()
+    trade.write_parquet(df, tmp_path / "t.parquet")
+    pd.testing.assert_frame_equal(trade.read_parquet(tmp_path / "t.parquet"), df)

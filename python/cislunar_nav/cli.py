@@ -328,6 +328,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PACKAGE_ERRORS as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Ctrl-C: the long calls stop within a second and no output was renamed into place.
+        print("interrupted: no output written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -4,19 +4,23 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from .._core import InputError
+from .._outputs import write_all
 
 
 def write_parquet(df: pd.DataFrame, path: str | os.PathLike[str]) -> None:
     """Write a study or sweep table as Parquet (pyarrow), without the index.
 
     Every column keeps its type on `read_parquet`: int64 ``run``, str ``filter``, float
-    metrics, bool ``diverged``, and the grid columns as they were.
+    metrics, bool ``diverged``, and the grid columns as they were. The file is written to a
+    temporary name in the target folder and renamed when complete, so an error or a Ctrl-C
+    during the write leaves no partial file (and no temporary one).
 
     Parameters
     ----------
@@ -29,7 +33,7 @@ def write_parquet(df: pd.DataFrame, path: str | os.PathLike[str]) -> None:
     -------
     None
     """
-    df.to_parquet(path, engine="pyarrow", index=False)
+    write_all({Path(path): lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False)})
 
 
 def read_parquet(path: str | os.PathLike[str]) -> pd.DataFrame:
