@@ -237,9 +237,13 @@ def test_summary_quantiles_by_hand(local):
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     distributed = pytest.importorskip("distributed")
+    import cloudpickle
+
+    from . import dask_faults
+
     kill = tmp_path_factory.mktemp("fault") / "kill"
-    # Inherited by the worker processes: the test-only fault hook of trade._fault_hook.
-    os.environ[trade._KILL_FILE_ENV] = str(kill)
+    # The fault hook lives in the tests, not the package: a worker plugin shipped by value.
+    cloudpickle.register_pickle_by_value(dask_faults)
     try:
         with (
             distributed.LocalCluster(
@@ -251,9 +255,10 @@ def cluster(tmp_path_factory):
             ) as lc,
             distributed.Client(lc) as client,
         ):
+            client.register_plugin(dask_faults.KillFilePlugin(kill))
             yield client, kill
     finally:
-        del os.environ[trade._KILL_FILE_ENV]
+        cloudpickle.unregister_pickle_by_value(dask_faults)
 
 
 def test_dask_gives_the_local_table(cluster, design, local, tmp_path):

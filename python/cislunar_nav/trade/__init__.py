@@ -46,7 +46,7 @@ from .grid import (
     synthesize_per_point,
 )
 from .study import errors_dataset, monte_carlo
-from .sweeps import _KILL_FILE_ENV, _fault_hook, _run_chunk, sweep  # noqa: F401
+from .sweeps import _run_chunk, sweep  # noqa: F401
 from .tables import read_parquet, summary, write_parquet
 
 __all__ = [

@@ -21,26 +21,6 @@ from .grid import SweepError, _resolve_designs, grid_points
 from .study import monte_carlo
 from .tables import write_parquet
 
-# Test-only fault injection (tests/test_sweep.py): when this variable names a file that
-# exists, a chunk run by a Dask worker reads it and kills its own worker process: "always" on
-# every chunk, "once" only in the one chunk that manages to delete the file. Never read in
-# local runs (it would kill the caller).
-_KILL_FILE_ENV = "CISLUNAR_NAV_TEST_KILL_FILE"
-
-
-def _fault_hook() -> None:
-    path = os.environ.get(_KILL_FILE_ENV)
-    if not path:
-        return
-    try:
-        with open(path, encoding="utf-8") as f:
-            mode = f.read().strip()
-        if mode == "once":
-            os.remove(path)
-    except FileNotFoundError:
-        return
-    os._exit(70)
-
 
 def _run_chunk(
     sc: Scenario,
@@ -67,11 +47,6 @@ def _run_chunk(
     )
     assert isinstance(out, pd.DataFrame)
     return out
-
-
-def _run_chunk_on_worker(*args: Any) -> pd.DataFrame:
-    _fault_hook()
-    return _run_chunk(*args)
 
 
 def _column(values: list[Any]) -> list[Any]:
@@ -144,7 +119,8 @@ def sweep(
         A tqdm bar over the chunks (on stderr). None: shown when stderr is a terminal and
         the sweep is long (at least 10⁶ filter steps).
     out : path, optional
-        Also write the table as Parquet (`write_parquet`), only once every chunk is in.
+        Also write the table as Parquet (`write_parquet`), only once every chunk is in: to a
+        temporary name beside it, renamed when complete (an interrupted sweep leaves nothing).
 
     Returns
     -------
@@ -264,9 +240,7 @@ def _gather(
 
     token = uuid.uuid4().hex[:12]
     futures = [
-        client.submit(
-            _run_chunk_on_worker, *args(*c), key=f"cislunar-sweep-{token}-{j}", pure=False
-        )
+        client.submit(_run_chunk, *args(*c), key=f"cislunar-sweep-{token}-{j}", pure=False)
         for j, c in enumerate(chunks)
     ]
     index = {f.key: j for j, f in enumerate(futures)}
