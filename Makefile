@@ -16,7 +16,7 @@ MATURIN := PATH=$(abspath $(VENV))/bin:$$PATH VIRTUAL_ENV=$(abspath $(VENV)) $(V
 # `make test-latest`: the newest versions pyproject.toml allows, in a separate environment.
 LATEST := .venv-latest
 
-.PHONY: run test test-latest bench lint setup wheel sdist lock system-deps venv clean
+.PHONY: run test test-latest fuzz bench lint setup wheel sdist lock system-deps venv clean
 
 run: setup
 	$(VENV)/bin/cislunar-nav reproduce --out out
@@ -26,6 +26,11 @@ run: setup
 test: setup wheel sdist
 	$(CARGO_TEST)
 	$(PY) -m pytest
+
+# The fuzz suite's long profile (tests/test_fuzz.py): random examples, 24 times as many as the
+# derandomized run inside `make test`, with shrinking of what fails.
+fuzz: setup
+	CISLUNAR_NAV_FUZZ_PROFILE=fuzz $(PY) -m pytest tests/test_fuzz.py -p no:cacheprovider
 
 bench: setup
 	$(PY) -m benchmarks

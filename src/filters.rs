@@ -33,7 +33,7 @@ use crate::sensing::noise::NoiseModel;
 // The channels of one sample: a body is used when flagged visible and its three measurement
 // components are finite (the one policy of every estimator).
 use crate::sensing::measured_bodies as channels;
-use crate::sensing::{measurement_jacobian, measurement_unchecked};
+use crate::sensing::{check_measurements, measurement_jacobian, measurement_unchecked};
 
 /// Number of Merwe sigma points for the 6-state (2n + 1).
 pub const N_SIGMA: usize = 13;
@@ -213,6 +213,7 @@ pub fn predict_with_stm(
 
 /// Checks the arrays of a run (the filterpy references call it too, `check_filter_inputs`).
 fn check_run(
+    sys: &Cr3bp,
     x0: &Vector6<f64>,
     p0: &Matrix6<f64>,
     t: &[f64],
@@ -231,6 +232,8 @@ fn check_run(
     ensure(x0.iter().all(|v| v.is_finite()), || {
         "x0 must be finite".to_string()
     })?;
+    // In the CR3BP's domain (not beyond 1e50, not at a primary's centre), as every state.
+    sys.check_state(x0)?;
     ensure(
         p0.iter().all(|v| v.is_finite()) && Cholesky::new(*p0).is_some(),
         || "P0 must be finite and positive definite".to_string(),
@@ -244,12 +247,33 @@ fn check_run(
             format!("times must increase, t[{k}] = {} after {}", t[k], t[k - 1])
         })?;
     }
-    Ok(())
+    check_measurements(ys, visible)
 }
 
 fn inverse<const M: usize>(s: &SMatrix<f64, M, M>) -> Result<SMatrix<f64, M, M>> {
+    check_innovation(s)?;
     s.try_inverse().ok_or_else(|| {
         CoreError::InvalidInput("the innovation covariance S is singular; check R".into())
+    })
+}
+
+/// Refuses an innovation covariance S that is not positive definite to working precision.
+pub fn check_innovation<const M: usize>(s: &SMatrix<f64, M, M>) -> Result<()> {
+    // S = H P Hᵀ + R is symmetric positive definite in exact arithmetic; when it is not so
+    // numerically, or its Cholesky pivots span more than 1/ε (a lower bound of its condition
+    // number), its inverse has no correct digit: an R of 1e-300 against H P Hᵀ ~ 1e-9 made
+    // scipy's inv (filterpy's) warn "ill-conditioned" and return noise. Refused instead; the
+    // inverse itself is unchanged (try_inverse, the golden numbers).
+    let pivots = Cholesky::new((s + s.transpose()) * 0.5).map(|c| {
+        let d = c.l_dirty().diagonal();
+        let d2 = d.component_mul(&d);
+        (d2.min(), d2.max())
+    });
+    let conditioned = matches!(pivots, Some((lo, hi)) if lo > hi * f64::EPSILON);
+    ensure(conditioned, || {
+        "the innovation covariance S is singular to working precision; R is too small \
+         against H P Hᵀ (or P0 or Q too large)"
+            .to_string()
     })
 }
 
@@ -304,7 +328,7 @@ pub fn check_filter_inputs(
     visible: &[(bool, bool)],
 ) -> Result<()> {
     model.check()?;
-    check_run(x0, p0, t, ys, visible)
+    check_run(&model.sys, x0, p0, t, ys, visible)
 }
 
 /// The extended Kalman filter.
@@ -328,7 +352,7 @@ impl Ekf {
     ) -> Result<FilterRun> {
         let m = &self.model;
         m.check()?;
-        check_run(x0, p0, t, ys, visible)?;
+        check_run(&m.sys, x0, p0, t, ys, visible)?;
         let n = t.len();
         let mut out = FilterRun::with_capacity(n);
         let (mut x, mut p) = (*x0, *p0);
@@ -370,10 +394,18 @@ impl MerwePoints {
             || "alpha, beta and kappa must be finite".to_string(),
         )?;
         let n = 6.0;
-        ensure(alpha > 0.0 && alpha * alpha * (n + kappa) > 0.0, || {
-            "alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0".to_string()
-        })?;
         let lambda = alpha * alpha * (n + kappa) - n;
+        // n + λ as the weights use it: α = 2e-40 gives λ = −6 exactly, n + λ = 0 and infinite
+        // weights; α = 1e200 overflows.
+        ensure(
+            alpha > 0.0 && (n + lambda).is_finite() && n + lambda > 0.0,
+            || {
+                format!(
+                "alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be finite and > 0 \
+                 in floating point, got alpha = {alpha:e}, kappa = {kappa:e}"
+            )
+            },
+        )?;
         let c = 0.5 / (n + lambda);
         let mut wm = [c; N_SIGMA];
         let mut wc = [c; N_SIGMA];
@@ -471,7 +503,7 @@ impl Ukf {
         let m = &self.model;
         let w = &self.points;
         m.check()?;
-        check_run(x0, p0, t, ys, visible)?;
+        check_run(&m.sys, x0, p0, t, ys, visible)?;
         let n = t.len();
         let mut out = FilterRun::with_capacity(n);
         let mut fb = 0usize;

@@ -25,8 +25,8 @@ use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
 use crate::expm::expm;
 use crate::model::{LpvModel, RangeBox};
-use crate::sensing::measured_bodies;
 use crate::sensing::range::{solve_sample, RangeSettings, RangeStatus};
+use crate::sensing::{check_measurements, measured_bodies};
 
 const XY: [usize; 4] = [0, 1, 3, 4];
 const Z: [usize; 2] = [2, 5];
@@ -125,6 +125,13 @@ impl HinfObserver {
             discretization: Discretization::Predictor,
             one_body: OneBody::Predict,
         })
+    }
+
+    /// Refuses an estimate given by the caller outside the CR3BP's domain (not finite, beyond
+    /// 1e50, at a primary's centre); the estimates of a run are not checked (a diverging run
+    /// is reported as such).
+    pub fn check_estimate(&self, x: &Vector6<f64>) -> Result<()> {
+        self.sys.check_state(x)
     }
 
     /// Whether the split exponential is used.
@@ -235,6 +242,14 @@ impl HinfObserver {
         if self.discretization == Discretization::Predictor {
             out += self.predict(x_hat, dt)?;
         }
+        // An estimate far outside the design's box (1e16 DU) can overflow the exponential's
+        // forcing: an error, not a NaN estimate.
+        if !out.iter().all(|v| v.is_finite()) {
+            return Err(CoreError::IntegrationFailed {
+                t: dt,
+                reason: "the observer step's estimate is not finite".into(),
+            });
+        }
         Ok(out)
     }
 
@@ -299,9 +314,8 @@ impl HinfObserver {
                 format!("need one rho per time, got {n} and {}", r.len())
             })?;
         }
-        ensure(x0_hat.iter().all(|v| v.is_finite()), || {
-            "initial estimate must be finite".to_string()
-        })?;
+        self.check_estimate(x0_hat)?;
+        check_measurements(ys, visible)?;
         for k in 1..n {
             ensure(t[k] > t[k - 1], || {
                 format!("times must increase, t[{k}] = {} after {}", t[k], t[k - 1])

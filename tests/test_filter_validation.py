@@ -127,3 +127,55 @@ def test_nonfinite_measurements_refuses_bad_shapes(truth):
     bad = dataclasses.replace(truth, measurements=truth.measurements[:, :4].copy())
     with pytest.raises(InputError, match=r"\(n, 6\)"):
         filters.nonfinite_measurements(bad)
+
+
+# -- found by the fuzz suite (tests/test_fuzz.py) --------------------------------------------
+@pytest.mark.parametrize("f, backend", KALMAN)
+def test_an_initial_estimate_outside_the_cr3bp_domain_is_refused(truth, f, backend):
+    # 1e200 DU: the filterpy references overflowed in matmul (a RuntimeWarning, NaN estimates).
+    with pytest.raises(InputError, match="state components must be at most 1e50"):
+        f(truth, backend=backend, x0=truth.scenario.x0_hat * 1e200)
+
+
+@pytest.mark.parametrize("f, backend", KALMAN)
+def test_an_innovation_covariance_singular_to_working_precision_is_refused(truth, f, backend):
+    # R = 1e-300 I against H P Hᵀ ~ 1e-9: S spans ~1e290; scipy's inv (the filterpy EKF) only
+    # warned "ill-conditioned" and the filters returned noise. Both backends refuse it at the
+    # first sample, naming it (filterpy) or the matrix (rust).
+    with pytest.raises(InputError, match="singular to working precision"):
+        f(truth, backend=backend, R=1e-300 * np.eye(6))
+
+
+@pytest.mark.parametrize("backend", ["filterpy", "rust"])
+@pytest.mark.parametrize("alpha", [2e-40, 1e200])
+def test_sigma_point_parameters_that_break_in_floating_point_are_refused(truth, backend, alpha):
+    # alpha = 2e-40: lambda = -6 exactly, n + lambda = 0 (ZeroDivisionError in filterpy, infinite
+    # weights in the native UKF); 1e200 overflows.
+    with pytest.raises(InputError, match="n \\+ lambda"):
+        filters.ukf(truth, backend=backend, alpha=alpha)
+
+
+def test_a_bool_is_not_a_sample_interval(design, truth):
+    obs = filters.HinfObserver(design)
+    with pytest.raises(TypeError, match="dt must be a real number"):
+        obs.step(truth.states[0], truth.measurements[0], True)
+    with pytest.raises(TypeError, match="visible\\[0\\] must be a bool"):
+        obs.step(truth.states[0], truth.measurements[0], 1e-3, visible=("no", True))
+
+
+def test_a_measurement_that_is_no_bearing_is_refused_by_every_estimator(truth, design):
+    # 1e300 on a visible body: the filterpy references overflowed in the innovation products.
+    # NaN marks a missing measurement; a finite component above 1e3 is corrupt data.
+    y = truth.measurements.copy()
+    y[1, 0] = 1e300
+    bad = dataclasses.replace(truth, measurements=y)
+    match = r"measurement 1 \(Earth\) has a component above 1e3"
+    for f in (filters.ekf, filters.ukf):
+        for backend in ("filterpy", "rust"):
+            with pytest.raises(InputError, match=match):
+                f(bad, backend=backend)
+    obs = filters.HinfObserver(design)
+    with pytest.raises(InputError, match=match):
+        obs.run(bad)
+    with pytest.raises(InputError, match=r"measurement 0 \(Earth\)"):
+        obs.step(truth.states[1], y[1], 1e-3)

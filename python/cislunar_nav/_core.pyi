@@ -387,8 +387,17 @@ class _FilterModel(TypedDict):
 def _ekf_run(system: Cr3bp, data: _FilterData, model: _FilterModel, stm: str) -> dict[str, Any]:
     """The native EKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks."""
 
-def _filter_check(system: Cr3bp, data: _FilterData, model: _FilterModel) -> None:
-    """The checks of `_ekf_run` and `_ukf_run` without the run (InputError when refused)."""
+def _filter_check(
+    system: Cr3bp,
+    data: _FilterData,
+    model: _FilterModel,
+    sigma_points: tuple[float, float, float] | None = None,
+) -> None:
+    """The checks of `_ekf_run` and `_ukf_run` without the run (InputError when refused);
+    `sigma_points` (alpha, beta, kappa) are checked as the UKF's."""
+
+def _innovation_check(s: npt.NDArray[np.float64]) -> None:
+    """The native filters' check of an innovation covariance S (3x3 or 6x6)."""
 
 def _ekf_predict(
     system: Cr3bp, x: npt.NDArray[np.float64], dt: float, *, stm: str, rtol: float, atol: float

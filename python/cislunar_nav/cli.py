@@ -57,8 +57,8 @@ def _propagate_cmd(args: argparse.Namespace) -> int:
     sol = propagate(system, x0, (0.0, t_end), rtol=args.rtol, atol=args.atol, events=crossing)
     elapsed = time.perf_counter() - start
     if not sol.success:
-        print(f"propagation failed: {sol.message}", file=sys.stderr)
-        return 1
+        print(f"error: propagation failed: {sol.message}", file=sys.stderr)
+        return 2
     t_cross = sol.t_events[0]
     y_cross = sol.y_events[0]
     table = pd.DataFrame(

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._arrays import as_real
 from ._core import Cr3bp, Event, InputError, _propagate, _propagate_batch
 
 __all__ = ["PropagationResult", "propagate", "propagate_batch"]
@@ -64,7 +65,7 @@ class PropagationResult:
 
 
 def _t_span(t_span: ArrayLike) -> tuple[float, float]:
-    ts = np.asarray(t_span, dtype=float)
+    ts = as_real(t_span, "t_span")
     if ts.shape != (2,):
         raise InputError(f"t_span must be a pair (t0, tf), got shape {ts.shape}")
     t0, tf = float(ts[0]), float(ts[1])
@@ -162,8 +163,8 @@ def propagate(
                 "events must be built-in descriptions from cislunar_nav.events, "
                 f"got {type(e).__name__}"
             )
-    te = None if t_eval is None else np.ascontiguousarray(t_eval, dtype=float).reshape(-1)
-    y0a = np.asarray(y0, dtype=float)
+    te = None if t_eval is None else np.ascontiguousarray(as_real(t_eval, "t_eval")).reshape(-1)
+    y0a = as_real(y0, "y0")
     if y0a.shape != (6,):
         raise InputError(f"y0 must have shape (6,), got {y0a.shape}")
     options = {
@@ -214,7 +215,7 @@ def propagate_batch(
     sys_ = _check_system(system)
     _check_tolerances(rtol, atol)
     _t_span((t0, t_final))
-    arr = np.asarray(y0s, dtype=float)
+    arr = as_real(y0s, "y0s")
     if arr.ndim != 2 or arr.shape[1] != 6:
         raise InputError(f"y0s must have shape (N, 6), got {arr.shape}")
     if n_threads is not None and (not isinstance(n_threads, int) or n_threads < 1):

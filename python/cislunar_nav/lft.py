@@ -61,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._arrays import as_real
 from ._core import InputError
 from .model import LpvMatrices, LpvModel
 from .orbits import PAPER_TABLE_I
@@ -95,10 +96,12 @@ def upper_lft(M: ArrayLike, Delta: ArrayLike) -> np.ndarray:
     InputError
         Shapes that do not partition, or I − M11 Δ singular (the LFT is not well posed).
     """
-    M = np.asarray(M, dtype=float)
-    Delta = np.asarray(Delta, dtype=float)
+    M = as_real(M, "M")
+    Delta = as_real(Delta, "Delta")
     if M.ndim != 2 or Delta.ndim != 2:
         raise InputError(f"M and Delta must be matrices, got shapes {M.shape}, {Delta.shape}")
+    if not (np.isfinite(M).all() and np.isfinite(Delta).all()):
+        raise InputError("M and Delta must be finite")
     n_p, n_q = Delta.shape
     if n_q > M.shape[0] or n_p > M.shape[1]:
         raise InputError(f"Delta of shape {Delta.shape} does not fit M of shape {M.shape}")
@@ -106,11 +109,15 @@ def upper_lft(M: ArrayLike, Delta: ArrayLike) -> np.ndarray:
     M21, M22 = M[n_q:, :n_p], M[n_q:, n_p:]
     # Solve (I − M11 Δ) X = M12 rather than forming the inverse: fewer roundings, and a
     # singular loop is reported instead of returning garbage.
-    try:
-        X = np.linalg.solve(np.eye(n_q) - M11 @ Delta, M12)
-    except np.linalg.LinAlgError:
-        raise InputError("I - M11 Delta is singular: the LFT is not well posed") from None
-    return M22 + M21 @ (Delta @ X)
+    with np.errstate(all="ignore"):  # overflow is reported below, not warned about
+        try:
+            X = np.linalg.solve(np.eye(n_q) - M11 @ Delta, M12)
+        except np.linalg.LinAlgError:
+            raise InputError("I - M11 Delta is singular: the LFT is not well posed") from None
+        out = M22 + M21 @ (Delta @ X)
+    if not np.isfinite(out).all():
+        raise InputError("the LFT overflows (I - M11 Delta is nearly singular or M is too large)")
+    return out
 
 
 def _check_delta(value: object, name: str) -> float:

@@ -15,6 +15,7 @@ mapped back exactly. See ``src/synthesis.rs`` for the derivation.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -383,6 +384,11 @@ def crosscheck(
 
     from .synthesis_crosscheck import cvxpy_synthesis, frozen_grid
 
+    if isinstance(solvers, str):
+        raise TypeError(f"solvers must be a sequence of names, not the string {solvers!r}")
+    # grid² frozen systems: 1000 (10⁶ systems, ~600 times the default) bounds time and memory.
+    if isinstance(grid, bool) or not isinstance(grid, numbers.Integral) or not 2 <= grid <= 1000:
+        raise InputError(f"grid must be an integer between 2 and 1000, got {grid!r}")
     if progress is None:
         progress = sys.stderr.isatty()
     results = {}

@@ -14,7 +14,8 @@ use super::dynamics::PyCr3bp;
 use super::errors::input_error;
 use super::scenario::{matrix6, FilterModelSpec};
 use crate::filters::{
-    check_filter_inputs, predict_with_stm, Ekf, FilterRun, MerwePoints, StmMethod, Ukf,
+    check_filter_inputs, check_innovation, predict_with_stm, Ekf, FilterRun, MerwePoints,
+    StmMethod, Ukf,
 };
 use crate::integration::Tolerances;
 use crate::options::Choice;
@@ -93,14 +94,32 @@ pub fn ekf_run_py<'py>(
 /// The checks of `_ekf_run` and `_ukf_run` without the run: the filterpy references call it so
 /// that both backends refuse the same input with the same message.
 #[pyfunction(name = "_filter_check")]
+#[pyo3(signature = (system, data, model, sigma_points=None))]
 pub fn filter_check_py<'py>(
     system: &PyCr3bp,
     data: FilterData<'py>,
     model: FilterModelSpec<'py>,
+    sigma_points: Option<(f64, f64, f64)>,
 ) -> PyResult<()> {
     let model = model.to_internal(system.inner)?;
     let (x0, p0, ts, ys, vs) = data.to_internal()?;
+    if let Some((alpha, beta, kappa)) = sigma_points {
+        MerwePoints::new(alpha, beta, kappa)?;
+    }
     Ok(check_filter_inputs(&model, &x0, &p0, &ts, &ys, &vs)?)
+}
+
+/// The native filters' check of an innovation covariance S (3×3 or 6×6), for the filterpy
+/// references' updates: an InputError when S is not positive definite to working precision.
+#[pyfunction(name = "_innovation_check")]
+pub fn innovation_check_py(s: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+    let a = s.as_array();
+    let v: Vec<f64> = a.iter().copied().collect();
+    match a.shape() {
+        [3, 3] => Ok(check_innovation(&nalgebra::Matrix3::from_row_slice(&v))?),
+        [6, 6] => Ok(check_innovation(&Matrix6::from_row_slice(&v))?),
+        other => Err(input_error(format!("S must be 3×3 or 6×6, got {other:?}"))),
+    }
 }
 
 /// A state and a 6×6 matrix, as NumPy arrays.

@@ -35,6 +35,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<simulation::PyHinfObserver>()?;
     m.add_function(wrap_pyfunction!(filters::ekf_run_py, m)?)?;
     m.add_function(wrap_pyfunction!(filters::filter_check_py, m)?)?;
+    m.add_function(wrap_pyfunction!(filters::innovation_check_py, m)?)?;
     m.add_function(wrap_pyfunction!(filters::ekf_predict_py, m)?)?;
     m.add_function(wrap_pyfunction!(filters::ukf_run_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::lpv_matrices_py, m)?)?;

@@ -222,6 +222,7 @@ impl PyHinfObserver {
     ) -> PyResult<Bound<'py, PyDict>> {
         let obs = &self.inner;
         let x = state6(&x_hat.as_array().into_dyn(), "x_hat")?;
+        obs.check_estimate(&x)?;
         let ya = y.as_array();
         if ya.len() != 6 {
             return Err(input_error(format!(
@@ -230,6 +231,7 @@ impl PyHinfObserver {
             )));
         }
         let yv = Vector6::from_iterator(ya.iter().copied());
+        crate::sensing::check_measurements(&[yv], &[visible])?;
         let s = obs.select_rho(&x, &yv, visible, rho);
         // A long Δt runs many predictor substeps: let Ctrl-C stop it.
         let next = interruptible_here(py, || obs.step(&x, &yv, visible, s.rho, dt))?;

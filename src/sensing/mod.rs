@@ -74,6 +74,35 @@ pub fn measured_bodies(y: &Vector6<f64>, visible: (bool, bool)) -> (bool, bool) 
     (visible.0 && fin(0), visible.1 && fin(3))
 }
 
+/// Largest magnitude of a measured component: 10³. A measurement is a unit vector plus bearing
+/// noise, so a component of 10³ (or the 1e300 a corrupted record can hold, which overflowed
+/// the filters' innovation products) carries no bearing; NaN marks a missing one instead
+/// ([`measured_bodies`]).
+pub const MAX_MEASUREMENT_COMPONENT: f64 = 1e3;
+
+/// Refuses a run whose measured bodies (visible, finite) have a component above
+/// [`MAX_MEASUREMENT_COMPONENT`] in magnitude, naming the first such sample.
+pub fn check_measurements(ys: &[Vector6<f64>], visible: &[(bool, bool)]) -> Result<()> {
+    for (k, (y, &vis)) in ys.iter().zip(visible).enumerate() {
+        let (e, m) = measured_bodies(y, vis);
+        for (used, range, body) in [(e, 0..3, "Earth"), (m, 3..6, "Moon")] {
+            let bad = used
+                && range
+                    .clone()
+                    .any(|i| y[i].abs() > MAX_MEASUREMENT_COMPONENT);
+            ensure(!bad, || {
+                format!(
+                    "measurement {k} ({body}) has a component above \
+                     {MAX_MEASUREMENT_COMPONENT:e} in magnitude: {:?}; a bearing is a unit \
+                     vector (mark a missing one NaN)",
+                    &y.as_slice()[range.clone()]
+                )
+            })?;
+        }
+    }
+    Ok(())
+}
+
 /// Checked measurement y_m of one state.
 pub fn measurement(sys: &Cr3bp, x: &Vector6<f64>) -> Result<Vector6<f64>> {
     sys.check_state(x)?;

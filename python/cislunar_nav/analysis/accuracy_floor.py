@@ -11,6 +11,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._arrays import as_real
 from .._core import Cr3bp, InputError
 from ..filters import default_P0
 from ..simulation import Scenario, Truth, simulate
@@ -247,7 +248,7 @@ def monte_carlo_rms(errors: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     position, velocity : (n_filters, n_samples)
         √(mean over runs of ‖e_pos‖²) and the same for velocity (NaN where a run failed).
     """
-    e = np.asarray(errors, dtype=float)
+    e = as_real(errors, "errors")
     if e.ndim != 4 or e.shape[-1] != 6:
         raise InputError(f"errors must have shape (n_runs, n_filters, n_samples, 6), got {e.shape}")
     sq = e**2

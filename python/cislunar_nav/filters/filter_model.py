@@ -120,6 +120,21 @@ def process_noise_matrix(A: ArrayLike, dt: float, sigma: float) -> np.ndarray:
     return Q
 
 
+def check_truth(truth: Any) -> None:
+    """A TypeError unless `truth` is a `simulation.Truth` (every estimator's first check).
+
+    Parameters
+    ----------
+    truth : Truth
+
+    Returns
+    -------
+    None
+    """
+    if not isinstance(truth, Truth):
+        raise TypeError(f"truth must be a simulation.Truth, got {type(truth).__name__}")
+
+
 def nonfinite_measurements(truth: Truth) -> np.ndarray:
     """Which bodies flagged visible have a non-finite measurement, per sample.
 
@@ -140,6 +155,7 @@ def nonfinite_measurements(truth: Truth) -> np.ndarray:
         True where the Earth (column 0) or the Moon (column 1) is flagged visible but one of
         its three components is NaN or infinite.
     """
+    check_truth(truth)
     y = np.asarray(truth.measurements, dtype=float)
     vis = np.asarray(truth.visible, dtype=bool)
     if y.ndim != 2 or y.shape[1] != 6 or vis.shape != (y.shape[0], 2):
@@ -205,8 +221,7 @@ def _setup(
     Q: ArrayLike | None,
     R: ArrayLike | None,
 ) -> _Setup:
-    if not isinstance(truth, Truth):
-        raise TypeError(f"truth must be a simulation.Truth, got {type(truth).__name__}")
+    check_truth(truth)
     sc = truth.scenario if scenario is None else scenario
     if len(truth) < 1:
         raise InputError("truth has no samples")

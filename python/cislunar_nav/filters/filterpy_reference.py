@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -11,6 +12,7 @@ from filterpy.kalman import (  # type: ignore[import-untyped]
     MerweScaledSigmaPoints,
     UnscentedKalmanFilter,
 )
+from scipy.linalg import LinAlgWarning
 
 from .. import _core
 from .._core import InputError
@@ -122,6 +124,27 @@ class _MerwePoints(MerweScaledSigmaPoints):  # type: ignore[misc]
         return sigmas
 
 
+def check_filterpy_input(
+    truth: Truth, setup: _Setup, sigma_points: tuple[float, float, float] | None = None
+) -> None:
+    """The native filters' checks (`_core._filter_check`: shapes, finite and strictly
+    increasing times, x0 in the CR3BP's domain, P0, Q, R, the UKF's sigma-point parameters), so
+    that both backends refuse the same input with the same message.
+
+    Parameters
+    ----------
+    truth : Truth
+    setup : _Setup
+    sigma_points : (alpha, beta, kappa), optional
+        The UKF's Merwe parameters.
+
+    Returns
+    -------
+    None
+    """
+    _core._filter_check(setup.system, *_filter_arrays(truth, setup), sigma_points)
+
+
 def _run(
     truth: Truth,
     setup: _Setup,
@@ -130,12 +153,12 @@ def _run(
     update: Any,
     get: Any,
 ) -> Estimate:
-    """Run a filterpy reference over a truth: the native filters' checks first
-    (`_core._filter_check`: shapes, finite and strictly increasing times, x0, P0, Q, R), so that
-    both backends refuse the same input; a non-finite measurement on a visible body is a missing
-    one (`nonfinite_measurements`); a singular matrix (numpy's LinAlgError) is an InputError
-    naming the sample, as the native filters report a singular S."""
-    _core._filter_check(setup.system, *_filter_arrays(truth, setup))
+    """Run a filterpy reference over a truth whose input passed `check_filterpy_input`.
+
+    A non-finite measurement on a visible body is a missing one (`nonfinite_measurements`).
+    `update` returns (NIS, S): S gets the native filters' check (`_core._innovation_check`,
+    not positive definite to working precision: an InputError naming the sample, where scipy's
+    inv would only warn); numpy's LinAlgError is an InputError naming the sample too."""
     nonfinite = nonfinite_measurements(truth)
     measured = np.asarray(truth.visible, dtype=bool) & ~nonfinite
     n = len(truth)
@@ -151,12 +174,18 @@ def _run(
                 predict(float(t[k] - t[k - 1]))
             idx = _channels(measured[k])
             if idx.size:
-                nis[k] = update(truth.measurements[k][idx], idx)
+                with warnings.catch_warnings():
+                    # scipy's inv warns on an ill-conditioned S; the core's check refuses it.
+                    warnings.simplefilter("ignore", LinAlgWarning)
+                    nis[k], S = update(truth.measurements[k][idx], idx)
+                _core._innovation_check(np.ascontiguousarray(S, dtype=float))
                 used[k] = measured[k]
+        except InputError as e:
+            raise InputError(f"sample {k} (t = {float(t[k])!r}): {e}") from None
         except np.linalg.LinAlgError as e:
             raise InputError(
-                f"sample {k} (t = {t[k]!r}): a singular matrix in the filter ({e}); check R, Q "
-                "and P0"
+                f"sample {k} (t = {float(t[k])!r}): a matrix of the filter is singular to working "
+                f"precision ({e}); R is too small against H P Hᵀ, or P0 or Q too large"
             ) from None
         xs[k], Ps[k] = get()
     wall = time.perf_counter() - start

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -10,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._arrays import as_number
 from .._core import InputError
 from ..sensing import measurement
 from ..simulation import Truth
@@ -25,7 +25,7 @@ from .filter_model import (
     measurement_jacobian,
     nonfinite_measurements,
 )
-from .filterpy_reference import _BatchUKF, _MerwePoints, _run, _StmEKF
+from .filterpy_reference import _BatchUKF, _MerwePoints, _run, _StmEKF, check_filterpy_input
 
 _BACKENDS = ("filterpy", "rust")
 
@@ -131,6 +131,7 @@ def ekf(
     s = _setup(truth, scenario, x0, P0, Q, R)
     if backend == "rust":
         return _native_run(truth, s, name, _core._ekf_run, stm)[0]
+    check_filterpy_input(truth, s)
     f = _StmEKF(s, stm)
     f.x = s.x0.copy()
     f.P = s.P0.copy()
@@ -140,13 +141,13 @@ def ekf(
         f.predict()
         f.P = _sym(f.P)
 
-    def update(z: np.ndarray, idx: np.ndarray) -> float:
+    def update(z: np.ndarray, idx: np.ndarray) -> tuple[float, np.ndarray]:
         Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
         H = measurement_jacobian(s.system, f.x)[idx]
         hx = measurement(s.system, f.x)[idx]
         f.update(z, lambda _x: H, lambda _x: hx, R=Rk)
         f.P = _sym(f.P)
-        return float(f.y @ f.SI @ f.y)
+        return float(f.y @ f.SI @ f.y), f.S
 
     def get() -> tuple[np.ndarray, np.ndarray]:
         return f.x, f.P
@@ -194,11 +195,10 @@ def ukf(
         As `ekf`.
     """
     s = _setup(truth, scenario, x0, P0, Q, R)
-    for nm, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa)):
-        if not math.isfinite(v):
-            raise InputError(f"{nm} must be finite, got {v!r}")
-    if alpha <= 0 or alpha**2 * (6 + kappa) <= 0:
-        raise InputError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
+    # Numbers, not bools; the core checks their values (`MerwePoints::new`) for both backends.
+    alpha, beta, kappa = (
+        as_number(v, nm) for nm, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa))
+    )
     _check_backend(backend)
     if backend == "rust":
         est, fallbacks = _native_run(
@@ -206,6 +206,7 @@ def ukf(
         )
         est.info["sqrt_fallbacks"] = fallbacks
         return est
+    check_filterpy_input(truth, s, (alpha, beta, kappa))
     sqrt = _PsdSqrt()
     points = _MerwePoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=sqrt)
     f = _BatchUKF(s, points)
@@ -220,11 +221,11 @@ def ukf(
         f.predict(dt=dt)
         f.P = _sym(f.P)
 
-    def update(z: np.ndarray, idx: np.ndarray) -> float:
+    def update(z: np.ndarray, idx: np.ndarray) -> tuple[float, np.ndarray]:
         Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
         f.update(z, R=Rk, hx=lambda x: _core._measurement(s.system, x.reshape(1, 6))[0, idx])
         f.P = _sym(f.P)
-        return float(f.y @ f.SI @ f.y)
+        return float(f.y @ f.SI @ f.y), f.S
 
     def get() -> tuple[np.ndarray, np.ndarray]:
         return f.x, f.P

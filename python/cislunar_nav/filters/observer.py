@@ -8,11 +8,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
-from .._arrays import as_real
+from .._arrays import as_flag, as_number, as_real
 from .._core import InputError
 from ..simulation import Truth
 from .estimate import Estimate
-from .filter_model import nonfinite_measurements
+from .filter_model import check_truth, nonfinite_measurements
 
 
 def _pair(v: Any, name: str, what: str) -> tuple[Any, Any]:
@@ -174,16 +174,19 @@ class HinfObserver:
         """
         x = np.ascontiguousarray(as_real(x_hat, "x_hat"))
         y = np.ascontiguousarray(as_real(y_m, "y_m"))
-        if y.shape != (6,):
-            raise InputError(f"y_m must have shape (6,), got {y.shape}")
+        for name, a in (("x_hat", x), ("y_m", y)):
+            if a.shape != (6,):
+                raise InputError(f"{name} must have shape (6,), got {a.shape}")
         visible = _pair(visible, "visible", "(earth, moon) flags")
         if rho is not None:
-            rho = _pair(rho, "rho", "(r1, r2)")
+            rho = as_real(rho, "rho")
+            if rho.shape != (2,):
+                raise InputError(f"rho must be a pair (r1, r2), got shape {rho.shape}")
         out = self._core.step(
             x,
             y,
-            float(dt),
-            visible=(bool(visible[0]), bool(visible[1])),
+            as_number(dt, "dt"),
+            visible=(as_flag(visible[0], "visible[0]"), as_flag(visible[1], "visible[1]")),
             rho=None if rho is None else (float(rho[0]), float(rho[1])),
         )
         return out["x"]
@@ -206,13 +209,16 @@ class HinfObserver:
             whether ρ was clamped, and ``nonfinite`` (n, 2): the visible bodies whose
             measurement was not finite and was treated as missing (`nonfinite_measurements`).
         """
+        check_truth(truth)
         if rho not in ("measured", "truth"):
             raise InputError(f'rho must be "measured" or "truth", got {rho!r}')
         x0a = truth.scenario.x0_hat if x0 is None else as_real(x0, "x0")
+        if x0a.shape != (6,):
+            raise InputError(f"x0 must have shape (6,), got {x0a.shape}")
         out = self._core.run(
-            np.ascontiguousarray(truth.t),
-            np.ascontiguousarray(truth.measurements),
-            np.ascontiguousarray(truth.visible),
+            np.ascontiguousarray(truth.t, dtype=float),
+            np.ascontiguousarray(truth.measurements, dtype=float),
+            np.ascontiguousarray(truth.visible, dtype=bool),
             np.ascontiguousarray(x0a, dtype=float),
             rho=np.ascontiguousarray(truth.true_ranges) if rho == "truth" else None,
         )

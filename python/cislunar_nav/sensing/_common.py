@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._arrays import as_real
 from .._core import Cr3bp, InputError
 
 _C = _core._sensing_constants()
@@ -47,7 +48,7 @@ def _check_system(system: object) -> Cr3bp:
 
 def _rows(a: ArrayLike, width: int, what: str) -> tuple[np.ndarray, bool]:
     """A C-contiguous float (N, width) array, and whether the input was a single row."""
-    arr = np.asarray(a, dtype=float)
+    arr = as_real(a, what)
     if arr.shape == (width,):
         return np.ascontiguousarray(arr.reshape(1, width)), True
     if arr.ndim != 2 or arr.shape[1] != width:

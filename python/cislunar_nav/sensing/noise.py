@@ -152,7 +152,10 @@ def correlation_time_from_cutoff(cutoff_hz: float, units: Units | None = None) -
     """
     fc = _positive(cutoff_hz, "cutoff_hz")
     u = units or Units()
-    return 1.0 / (2.0 * math.pi * fc) / u.time_s  # type: ignore[operator]
+    tau = 1.0 / (2.0 * math.pi * fc) / u.time_s  # type: ignore[operator]
+    if not math.isfinite(tau):
+        raise InputError(f"cutoff_hz = {cutoff_hz!r} is too small: the correlation time overflows")
+    return tau
 
 
 def add_noise(

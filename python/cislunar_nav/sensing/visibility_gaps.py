@@ -253,6 +253,10 @@ def visibility(
     return Visibility(t=ts, code=code, units=u)
 
 
+#: Most samples `paper_nrho_visibility` stores: 2 GiB of 6-state rows (the core's cap).
+_MAX_VISIBILITY_SAMPLES = (2 << 30) // 48
+
+
 def paper_nrho_visibility(
     *,
     n_periods: float = 4.0,
@@ -287,6 +291,14 @@ def paper_nrho_visibility(
     u = Units()
     dt = float(dt_minutes) * 60.0 / u.time_s
     tf = float(n_periods) * paper.REVOLUTION
+    # The states are stored at every sample (48 bytes each): refuse before building the time
+    # grid what the core's 2 GiB cap on stored output would refuse after it.
+    n = tf / dt + 1 if dt > 0 else math.inf  # 5e-324 minutes is 0 TU
+    if not n <= _MAX_VISIBILITY_SAMPLES:
+        raise InputError(
+            f"n_periods = {n_periods!r} at dt_minutes = {dt_minutes!r} gives {n:.3e} samples, "
+            f"above {_MAX_VISIBILITY_SAMPLES:.1e}; use fewer periods or a larger dt_minutes"
+        )
     t = np.arange(0.0, tf + 0.5 * dt, dt)
     t = t[t <= tf]
     system = Cr3bp()

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import paper
+from .._core import InputError
 from ..units import Units
 
 if sys.version_info >= (3, 11):
@@ -69,8 +70,20 @@ STRESS_CASES: dict[str, str] = {
 }
 
 
+#: Most Earth-occultation windows a stress scenario holds (one per NRHO revolution).
+_MAX_OCCULTATION_WINDOWS = 100_000
+
+
 def _occultation_windows(duration: float) -> tuple[tuple[float, float], ...]:
     half = 0.5 * float(Units().s_to_time(OCCULTATION_HOURS * 3600.0))
+    # One window per revolution: a duration of 1e38 TU looped ~1e38 times. A truth run of even
+    # 1e3 TU is refused by simulate (its output), so 1e5 windows are far beyond any use.
+    n = (duration + half - _PERILUNE_T0) / _NRHO_PERIOD
+    if n > _MAX_OCCULTATION_WINDOWS:
+        raise InputError(
+            f"duration = {duration!r} TU needs {n:.3e} occultation windows, above "
+            f"{_MAX_OCCULTATION_WINDOWS:.0e}; use a shorter duration"
+        )
     out = []
     k = 0
     while _PERILUNE_T0 + k * _NRHO_PERIOD - half < duration:

@@ -99,9 +99,17 @@ def _check_prior(scenario: Scenario, names: Sequence[str], initial_error: str) -
 def _count(value: Any, name: str, *, allow_none: bool = False, minimum: int = 1) -> None:
     if value is None and allow_none:
         return
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+    # Counts cross into the core as 64-bit unsigned integers: 2**64 and above would come back
+    # as a TypeError from the conversion.
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, numbers.Integral)
+        or not minimum <= value < 2**64
+    ):
         what = "a positive integer" if minimum == 1 else "a non-negative integer"
-        raise InputError(f"{name} must be {what}{' or None' if allow_none else ''}, got {value!r}")
+        raise InputError(
+            f"{name} must be {what} below 2**64{' or None' if allow_none else ''}, got {value!r}"
+        )
 
 
 def check_study(

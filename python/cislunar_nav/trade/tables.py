@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from .._arrays import as_number
 from .._core import InputError
-from .._outputs import write_all
+from .._outputs import output_file, write_all
 
 
 def write_parquet(df: pd.DataFrame, path: str | os.PathLike[str]) -> None:
@@ -33,7 +33,8 @@ def write_parquet(df: pd.DataFrame, path: str | os.PathLike[str]) -> None:
     -------
     None
     """
-    write_all({Path(path): lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False)})
+    target = output_file(path, "path")  # not empty, not a directory, in a writable folder
+    write_all({target: lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False)})
 
 
 def read_parquet(path: str | os.PathLike[str]) -> pd.DataFrame:
@@ -83,6 +84,9 @@ def summary(
     keys = list(df.columns[: list(df.columns).index("run")]) + ["filter"]
     pos = np.sqrt(df["rms_x"] ** 2 + df["rms_y"] ** 2 + df["rms_z"] ** 2) * u.length_km
     d = df[keys].assign(rms_pos_km=pos, diverged=df["diverged"].astype(float))
+    if isinstance(quantiles, str):
+        raise TypeError("quantiles must be a sequence of numbers, not a string")
+    quantiles = [as_number(q, "quantiles") for q in quantiles]
     names = [f"rms_pos_km_q{q * 100:02g}".replace(".", "_") for q in quantiles]
     if len(set(names)) != len(names) or not all(0 <= q <= 1 for q in quantiles):
         raise InputError(f"quantiles must be distinct values in [0, 1], got {list(quantiles)}")
