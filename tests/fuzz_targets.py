@@ -9,11 +9,13 @@ alarm turns a hang into a failure naming it too (and checks that the call polls 
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import dataclasses
 import io
 import math
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -207,6 +209,7 @@ def _cli(argv: list[str]) -> None:
 
 
 _TMP = tempfile.mkdtemp(prefix="cislunar-fuzz-")
+atexit.register(shutil.rmtree, _TMP, True)
 
 
 def _toml_value(v: Any) -> str:
