@@ -27,6 +27,7 @@ use crate::expm::expm;
 use crate::model::{LpvModel, RangeBox};
 use crate::sensing::check_samples;
 use crate::sensing::range::{solve_sample, RangeSettings, RangeStatus};
+use crate::sensing::{check_measurements, measured_bodies};
 
 const XY: [usize; 4] = [0, 1, 3, 4];
 const Z: [usize; 2] = [2, 5];
@@ -127,13 +128,20 @@ impl HinfObserver {
         })
     }
 
+    /// Refuses an estimate given by the caller outside the CR3BP's domain (not finite, beyond
+    /// 1e50, at a primary's centre); the estimates of a run are not checked (a diverging run
+    /// is reported as such).
+    pub fn check_estimate(&self, x: &Vector6<f64>) -> Result<()> {
+        self.sys.check_state(x)
+    }
+
     /// Whether the split exponential is used.
     pub fn is_structured(&self) -> bool {
         self.structured
     }
 
     /// ρ for one sample: the closed form on the bearings, or the estimate's ranges when the
-    /// sample is flagged; `given` overrides both (for runs with ρ from the truth).
+    /// sample is flagged (a non-finite measurement counts as a hidden body); `given` overrides both (for runs with ρ from the truth).
     pub fn select_rho(
         &self,
         x_hat: &Vector6<f64>,
@@ -141,6 +149,7 @@ impl HinfObserver {
         visible: (bool, bool),
         given: Option<(f64, f64)>,
     ) -> StepInfo {
+        let visible = measured_bodies(y, visible);
         let (mut rho, status) = match given {
             Some(r) => (r, RangeStatus::Ok),
             None => {
@@ -170,7 +179,8 @@ impl HinfObserver {
         }
     }
 
-    /// One sample interval Δt from x̂ with measurement y (hidden components may be NaN) and ρ.
+    /// One sample interval Δt from x̂ with measurement y and ρ. Hidden components may be NaN;
+    /// a body flagged visible whose measurement is not finite is treated as hidden.
     pub fn step(
         &self,
         x_hat: &Vector6<f64>,
@@ -188,6 +198,8 @@ impl HinfObserver {
             format!("dt must be positive and finite, got {dt}")
         })?;
         self.check_substeps(dt, "dt")?;
+        // A visible body with a non-finite measurement is a missing one (`measured_bodies`).
+        let visible = measured_bodies(y, visible);
         let th = self.model.theta(r1, r2);
         let mut l = self.l;
         let mut y0 = *y;
@@ -202,12 +214,6 @@ impl HinfObserver {
                 }
             }
         }
-        ensure(y0.iter().all(|v| v.is_finite()), || {
-            format!(
-                "a visible measurement must be finite, got {:?}",
-                y.as_slice()
-            )
-        })?;
         let c = self.model.c_y(&th);
         let f = self.model.a(&th) + l * c;
         let fail = || CoreError::IntegrationFailed {
@@ -236,6 +242,14 @@ impl HinfObserver {
         }
         if self.discretization == Discretization::Predictor {
             out += self.predict(x_hat, dt)?;
+        }
+        // An estimate far outside the design's box (1e16 DU) can overflow the exponential's
+        // forcing: an error, not a NaN estimate.
+        if !out.iter().all(|v| v.is_finite()) {
+            return Err(CoreError::IntegrationFailed {
+                t: dt,
+                reason: "the observer step's estimate is not finite".into(),
+            });
         }
         Ok(out)
     }
@@ -295,9 +309,8 @@ impl HinfObserver {
                 format!("need one rho per time, got {n} and {}", r.len())
             })?;
         }
-        ensure(x0_hat.iter().all(|v| v.is_finite()), || {
-            "initial estimate must be finite".to_string()
-        })?;
+        self.check_estimate(x0_hat)?;
+        check_measurements(ys, visible)?;
         if n > 1 {
             self.check_substeps(t[n - 1] - t[0], "the span of t (t[-1] - t[0])")?;
         }

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -10,11 +9,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import _core
+from .._arrays import as_number
 from .._core import InputError
 from ..sensing import measurement
 from ..simulation import Truth
 from .estimate import Estimate
 from .filter_model import (
+    _filter_arrays,
     _PsdSqrt,
     _Q_at,
     _R_at,
@@ -22,8 +23,9 @@ from .filter_model import (
     _setup,
     _sym,
     measurement_jacobian,
+    nonfinite_measurements,
 )
-from .filterpy_reference import _BatchUKF, _MerwePoints, _run, _StmEKF
+from .filterpy_reference import _BatchUKF, _MerwePoints, _run, _StmEKF, check_filterpy_input
 
 _BACKENDS = ("filterpy", "rust")
 
@@ -38,27 +40,11 @@ def _native_run(
 ) -> tuple[Estimate, int]:
     """Run a native filter (`src/filters.rs`) with the same setup as the filterpy one.
 
-    Everything the filterpy path takes from `_setup` is passed as is: x0, P0, the constant Q
-    or R when given, else the noise model's spec (for R at the prior ranges) and the process
-    σ (for the held-disturbance Q), and the scenario's integrator tolerances; `setting` is the
-    filter's own (the EKF's STM method, the UKF's Merwe (α, β, κ)). Returns the estimate and
-    the number of sigma-point square-root fallbacks (UKF).
+    Everything the filterpy path takes from `_setup` is passed as is (`_filter_arrays`);
+    `setting` is the filter's own (the EKF's STM method, the UKF's Merwe (α, β, κ)). Returns
+    the estimate and the number of sigma-point square-root fallbacks (UKF).
     """
-    data = {
-        "t": np.ascontiguousarray(truth.t, dtype=float),
-        "measurements": np.ascontiguousarray(truth.measurements, dtype=float),
-        "visible": np.ascontiguousarray(truth.visible, dtype=bool),
-        "x0": np.ascontiguousarray(setup.x0, dtype=float),
-        "P0": np.ascontiguousarray(setup.P0, dtype=float),
-    }
-    model = {
-        "noise": setup.noise._model,
-        "process_sigma": setup.sigma,
-        "Q": None if setup.Q is None else np.ascontiguousarray(setup.Q),
-        "R": None if setup.R is None else np.ascontiguousarray(setup.R),
-        "rtol": float(setup.scenario.rtol),
-        "atol": float(setup.scenario.atol),
-    }
+    data, model = _filter_arrays(truth, setup)
     start = time.perf_counter()
     out = run(setup.system, data, model, setting)
     wall = time.perf_counter() - start
@@ -68,6 +54,7 @@ def _native_run(
         "nis": out["nis"],
         "wall_time_s": wall,
         "seconds_per_step": wall / n,
+        "nonfinite": nonfinite_measurements(truth),
         "backend": "rust",
     }
     return Estimate(name, truth.t.copy(), out["x"], out["P"], info), int(out["sqrt_fallbacks"])
@@ -95,7 +82,8 @@ def ekf(
     of their cost; arcs too long for it fall back to them), or from the 42-state variational
     equations (``stm="variational"``).
     The update is filterpy's, in Joseph form, with the analytic H (`measurement_jacobian`) and
-    only the visible bodies' channels; P is symmetrized after each step. Q, R and P0 are
+    only the visible bodies' channels (a non-finite measurement on a visible body is a missing
+    one, `nonfinite_measurements`); P is symmetrized after each step. Q, R and P0 are
     described in the module notes and `default_P0`.
 
     Parameters
@@ -125,7 +113,17 @@ def ekf(
     Estimate
         Row k is the state after the update with sample k (the prediction alone when both bodies
         are hidden). ``info`` holds ``nis`` (normalized innovation squared per sample, NaN when
-        skipped), ``used`` (n, 2) and the wall time per step.
+        skipped), ``used`` (n, 2), ``nonfinite`` (n, 2: a body flagged visible whose
+        measurement was not finite, used as a missing measurement, `nonfinite_measurements`)
+        and the wall time per step.
+
+    Raises
+    ------
+    InputError
+        Both backends refuse the same input with the core's checks: times not finite or not
+        strictly increasing, arrays of the wrong shape, x0, P0, Q or R not finite, P0 or R not
+        positive definite, an entry of Q or P0 above 1e4 (a 1-σ of 100 DU, where the update
+        loses every digit), a singular innovation covariance.
     """
     _check_backend(backend)
     if stm not in ("magnus", "variational"):
@@ -133,6 +131,7 @@ def ekf(
     s = _setup(truth, scenario, x0, P0, Q, R)
     if backend == "rust":
         return _native_run(truth, s, name, _core._ekf_run, stm)[0]
+    check_filterpy_input(truth, s)
     f = _StmEKF(s, stm)
     f.x = s.x0.copy()
     f.P = s.P0.copy()
@@ -142,13 +141,13 @@ def ekf(
         f.predict()
         f.P = _sym(f.P)
 
-    def update(z: np.ndarray, idx: np.ndarray) -> float:
+    def update(z: np.ndarray, idx: np.ndarray) -> tuple[float, np.ndarray]:
         Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
         H = measurement_jacobian(s.system, f.x)[idx]
         hx = measurement(s.system, f.x)[idx]
         f.update(z, lambda _x: H, lambda _x: hx, R=Rk)
         f.P = _sym(f.P)
-        return float(f.y @ f.SI @ f.y)
+        return float(f.y @ f.SI @ f.y), f.S
 
     def get() -> tuple[np.ndarray, np.ndarray]:
         return f.x, f.P
@@ -196,11 +195,10 @@ def ukf(
         As `ekf`.
     """
     s = _setup(truth, scenario, x0, P0, Q, R)
-    for nm, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa)):
-        if not math.isfinite(v):
-            raise InputError(f"{nm} must be finite, got {v!r}")
-    if alpha <= 0 or alpha**2 * (6 + kappa) <= 0:
-        raise InputError("alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0")
+    # Numbers, not bools; the core checks their values (`MerwePoints::new`) for both backends.
+    alpha, beta, kappa = (
+        as_number(v, nm) for nm, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa))
+    )
     _check_backend(backend)
     if backend == "rust":
         est, fallbacks = _native_run(
@@ -208,6 +206,7 @@ def ukf(
         )
         est.info["sqrt_fallbacks"] = fallbacks
         return est
+    check_filterpy_input(truth, s, (alpha, beta, kappa))
     sqrt = _PsdSqrt()
     points = _MerwePoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=sqrt)
     f = _BatchUKF(s, points)
@@ -222,11 +221,11 @@ def ukf(
         f.predict(dt=dt)
         f.P = _sym(f.P)
 
-    def update(z: np.ndarray, idx: np.ndarray) -> float:
+    def update(z: np.ndarray, idx: np.ndarray) -> tuple[float, np.ndarray]:
         Rk = _R_at(s, f.x)[np.ix_(idx, idx)]
         f.update(z, R=Rk, hx=lambda x: _core._measurement(s.system, x.reshape(1, 6))[0, idx])
         f.P = _sym(f.P)
-        return float(f.y @ f.SI @ f.y)
+        return float(f.y @ f.SI @ f.y), f.S
 
     def get() -> tuple[np.ndarray, np.ndarray]:
         return f.x, f.P
