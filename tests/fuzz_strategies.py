@@ -154,6 +154,17 @@ def array(good: Any) -> st.SearchStrategy[Any]:
     )
 
 
+def tuple_of(*parts: st.SearchStrategy[Any]) -> st.SearchStrategy[Any]:
+    """A tuple of the parts' values, marked WrongType as a whole when one part is."""
+
+    def mark(t: tuple[Any, ...]) -> Any:
+        if any(isinstance(x, WrongType) for x in t):
+            return WrongType(tuple(x.value if isinstance(x, WrongType) else x for x in t))
+        return t
+
+    return st.tuples(*parts).map(mark)
+
+
 def box(good: Sequence[float]) -> st.SearchStrategy[Any]:
     """Degenerate and bad range boxes (r1_min, r1_max, r2_min, r2_max)."""
     a, b, c, d = good

@@ -58,6 +58,7 @@ from .fuzz_strategies import (
     option,
     outcome,
     real,
+    tuple_of,
 )
 
 # The two hypothesis profiles. "ci" runs in `make test`: derandomized (the same examples every
@@ -286,11 +287,13 @@ def core_targets() -> list[Target]:
             "Cr3bp.eom",
             lambda mu, x: _with_system(mu, "eom", x),
             {"mu": (paper.MU, real()), "x": (X0, array(X0))},
+            extra=[{"x": WrongType(X0.astype(complex) + 1j)}],
         ),
         Target(
             "Cr3bp.jacobian",
             lambda mu, x: _with_system(mu, "jacobian", x),
             {"mu": (paper.MU, real()), "x": (X0, array(X0))},
+            extra=[{"x": WrongType(X0.astype(complex) + 1j)}],
         ),
         Target(
             "Cr3bp.jacobi",
@@ -325,15 +328,19 @@ def core_targets() -> list[Target]:
                 "max_step": (math.inf, real()),
                 "n_threads": (None, count()),
             },
+            extra=[{"n_threads": 10**30}],
         ),
         Target(
             "Units",
-            lambda x, **k: cn.Units(**k).length_to_km(x),
+            lambda x, **k: (lambda u: (u.time_s, u.velocity_km_s, u.length_to_km(x)))(
+                cn.Units(**k)
+            ),
             {
                 "length_km": (384400.0, real()),
                 "gm_km3_s2": (403503.2418, real()),
-                "x": (1.0, real()),
+                "x": (1.0, st.sampled_from([1e300, -1e300, 5e-324, 0.0, -1.0])),
             },
+            extra=[{"x": 1e300}, {"length_km": np.float32(1e38)}],
         ),
         Target(
             "events",
@@ -461,6 +468,7 @@ def sensing_targets() -> list[Target]:
                 "outages": ((), st.sampled_from([((0.02, 0.01),), ((math.inf, 1.0),), (1, 2)])),
                 "earth_radius_km": (6378.1366, real()),
             },
+            extra=[{"t": np.array([np.inf, np.inf])}],
         ),
         Target(
             "process_noise_matrix",
@@ -515,7 +523,7 @@ def model_targets() -> list[Target]:
                 "gain_bound": (None, real()),
                 "epsilon": (1e-7, real()),
                 "polytope": ("box", option(["box", "segments"])),
-                "segments": ((1, 3), st.tuples(count(), count())),
+                "segments": ((1, 3), tuple_of(count(), count())),
                 "scale": (True, flag()),
                 "decouple": (True, flag()),
                 "max_iter": (200, count()),
@@ -523,11 +531,13 @@ def model_targets() -> list[Target]:
             },
             check=lambda d: None if d.verify() is None or True else None,
             weight=0.3,
+            extra=[{"max_iter": -1}, {"scale": WrongType("no")}, {"segments": (2**64, 1)}],
         ),
         Target(
             "nees_bounds",
             lambda dof, level: analysis.nees_bounds(dof, level),
             {"dof": (6, count()), "level": (0.95, real())},
+            extra=[{"dof": WrongType(math.nan)}],
         ),
         Target(
             "monte_carlo_rms",
@@ -687,7 +697,13 @@ def trade_targets() -> list[Target]:
             "monte_carlo",
             lambda **k: trade.monte_carlo(SHORT, **k),
             {
-                "filters": (["ekf"], st.sampled_from([[], ["bogus"], ["hinf:x"], "ekf", [1]])),
+                "filters": (
+                    ["ekf"],
+                    st.one_of(
+                        st.sampled_from([[], ["bogus"], ["hinf:x"]]),
+                        st.sampled_from(["ekf", [1]]).map(WrongType),
+                    ),
+                ),
                 "n_runs": (1, count()),
                 "designs": (None, st.sampled_from([{"d": None}, {"x": 1}, [1]])),
                 "seed": (None, count()),
@@ -753,7 +769,13 @@ def trade_targets() -> list[Target]:
             "stress_suite",
             lambda **k: robustness.stress_suite(**k),
             {
-                "cases": (["nominal"], st.sampled_from([[], ["bogus"], "nominal", [1]])),
+                "cases": (
+                    ["nominal"],
+                    st.one_of(
+                        st.sampled_from([[], ["bogus"]]),
+                        st.sampled_from(["nominal", [1]]).map(WrongType),
+                    ),
+                ),
                 "n_runs": (1, count()),
                 "duration": (0.003, real()),
                 "seed": (0, count()),
@@ -851,6 +873,7 @@ def orbits_targets() -> list[Target]:
             },
             check=_no_check,
             weight=0.4,
+            extra=[{"y0": WrongType(X0.astype(complex) + 1j)}],
         ),
         Target(
             "nrho",
@@ -874,6 +897,7 @@ def orbits_targets() -> list[Target]:
                 "duration": (None, real()),
             },
             check=_no_check,
+            extra=[{"orbit_or_trajectory": WrongType(np.ones((3, 6), dtype=complex))}],
         ),
         Target(
             "pcrlb",
@@ -918,7 +942,7 @@ def orbits_targets() -> list[Target]:
             },
             check=_no_check,
             weight=0.2,
-            extra=[{"grid": -1}, {"grid": 10**6}],
+            extra=[{"grid": -1}, {"grid": 10**6}, {"solvers": WrongType((1,))}],
         ),
         Target(
             "write_parquet",

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._arrays import as_real
+from ._arrays import as_count, as_real
 from ._core import Cr3bp, Event, InputError, _propagate, _propagate_batch
 
 __all__ = ["PropagationResult", "propagate", "propagate_batch"]
@@ -218,8 +218,7 @@ def propagate_batch(
     arr = as_real(y0s, "y0s")
     if arr.ndim != 2 or arr.shape[1] != 6:
         raise InputError(f"y0s must have shape (N, 6), got {arr.shape}")
-    if n_threads is not None and (not isinstance(n_threads, int) or n_threads < 1):
-        raise InputError(f"n_threads must be a positive int, got {n_threads!r}")
+    as_count(n_threads, "n_threads", allow_none=True)
     options = {
         "rtol": float(rtol),
         "atol": float(atol),

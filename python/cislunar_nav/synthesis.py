@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from . import _core
+from ._arrays import as_count, as_flag, as_number
 from ._core import InputError, SynthesisError
 from .model import LpvModel
 from .parameter_box import as_box
@@ -233,6 +234,20 @@ class ObserverDesign:
         return frozen_grid(self, n=n, norms=norms)
 
 
+def _checked_count(v: Any, name: str) -> int:
+    as_count(v, name)
+    return int(v)
+
+
+def _segments(segments: Any) -> tuple[int, int]:
+    """(m1, m2) as two counts (the core checks their product)."""
+    if isinstance(segments, (str, bytes)) or not hasattr(segments, "__len__"):
+        raise TypeError(f"segments must be a pair of integers, got {segments!r}")
+    if len(segments) != 2:
+        raise InputError(f"segments must be a pair (m1, m2), got {segments!r}")
+    return _checked_count(segments[0], "segments[0]"), _checked_count(segments[1], "segments[1]")
+
+
 def synthesize(
     model: LpvModel,
     box: object,
@@ -323,13 +338,13 @@ def synthesize(
         decay_rate=_opt(decay_rate, "decay_rate"),
         disk_radius=_opt(max_speed, "max_speed"),
         gain_bound=_opt(gain_bound, "gain_bound"),
-        epsilon=float(epsilon),
+        epsilon=as_number(epsilon, "epsilon"),
         polytope=str(polytope),
-        segments=(int(segments[0]), int(segments[1])),
-        scale=bool(scale),
-        decouple=bool(decouple),
-        max_iter=int(max_iter),
-        tol=float(tol),
+        segments=_segments(segments),
+        scale=as_flag(scale, "scale"),
+        decouple=as_flag(decouple, "decouple"),
+        max_iter=_checked_count(max_iter, "max_iter"),
+        tol=as_number(tol, "tol"),
     )
     out = _core._synthesize(m._spec(), bx, opts)
     return ObserverDesign(model=m, box=bx, options=opts, **out)
@@ -384,8 +399,8 @@ def crosscheck(
 
     from .synthesis_crosscheck import cvxpy_synthesis, frozen_grid
 
-    if isinstance(solvers, str):
-        raise TypeError(f"solvers must be a sequence of names, not the string {solvers!r}")
+    if isinstance(solvers, str) or not all(isinstance(x, str) for x in solvers):
+        raise TypeError(f"solvers must be a sequence of solver names, got {solvers!r}")
     # grid² frozen systems: 1000 (10⁶ systems, ~600 times the default) bounds time and memory.
     if isinstance(grid, bool) or not isinstance(grid, numbers.Integral) or not 2 <= grid <= 1000:
         raise InputError(f"grid must be an integer between 2 and 1000, got {grid!r}")

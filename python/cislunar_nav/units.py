@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._arrays import as_number, as_real
 from ._core import InputError
 
 SECONDS_PER_DAY = 86_400.0
@@ -45,9 +46,11 @@ class Units:
 
     def __post_init__(self) -> None:
         for name in ("length_km", "gm_km3_s2"):
-            v = getattr(self, name)
+            # Python floats: numpy scalars would overflow with a warning, not OverflowError.
+            v = as_number(getattr(self, name), name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be positive and finite, got {v!r}")
+            object.__setattr__(self, name, v)
         try:
             t = math.sqrt(self.length_km**3 / self.gm_km3_s2)
             scales = (t, self.length_km / t, 1e3 * self.length_km / t**2)
@@ -243,6 +246,10 @@ class Units:
 
 
 def _scale(x: ArrayLike, factor: float) -> np.ndarray | float:
-    arr = np.asarray(x, dtype=float)
-    out = arr * factor
+    arr = as_real(x, "x")
+    with np.errstate(over="ignore"):
+        out = arr * factor
+    # NaN stays NaN (a missing value); a finite value must not overflow to ±inf.
+    if np.any(np.isinf(out) & np.isfinite(arr)):
+        raise InputError(f"the conversion overflows: values up to {np.nanmax(np.abs(arr)):e}")
     return float(out) if out.ndim == 0 else out

@@ -127,3 +127,18 @@ pub fn range_box_py(r#box: (f64, f64, f64, f64)) -> PyResult<(f64, f64, f64, f64
     let r = crate::range_box::RangeBox::new(r#box.0, r#box.1, r#box.2, r#box.3)?;
     Ok((r.r1_min, r.r1_max, r.r2_min, r.r2_max))
 }
+
+/// Refuses a complex NumPy array before it is cast to f64: numpy's cast drops the imaginary
+/// part with only a ComplexWarning (the Python side's `_arrays.as_real` does the same).
+pub fn reject_complex(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<()> {
+    let kind = obj
+        .getattr("dtype")
+        .and_then(|d| d.getattr("kind"))
+        .and_then(|k| k.extract::<String>());
+    if matches!(kind.as_deref(), Ok("c")) {
+        return Err(input_error(format!(
+            "{what} must be real, got a complex array"
+        )));
+    }
+    Ok(())
+}

@@ -5,7 +5,7 @@ use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn};
 use pyo3::prelude::*;
 use pyo3::IntoPyObjectExt;
 
-use super::convert::{mat_out, mats6_out, rows6_out, states6, vec6_out};
+use super::convert::{mat_out, mats6_out, reject_complex, rows6_out, states6, vec6_out};
 use crate::dynamics::{Body, Cr3bp, MU_EARTH_MOON};
 
 /// Circular restricted three-body problem in the normalized rotating frame.
@@ -24,9 +24,11 @@ impl PyCr3bp {
     /// States checked for finiteness and for being away from the primaries' centres.
     fn checked_states(
         &self,
-        a: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        obj: &Bound<'_, PyAny>,
         what: &str,
     ) -> PyResult<(Vec<nalgebra::Vector6<f64>>, bool)> {
+        reject_complex(obj, what)?;
+        let a: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj.extract()?;
         let (xs, single) = states6(&a.as_array(), what)?;
         for x in &xs {
             self.inner.check_state(x)?;
@@ -52,12 +54,8 @@ impl PyCr3bp {
     }
 
     /// State derivative (paper eq. `normalized_dynamics`) of one state (6,) or many (N, 6).
-    fn eom<'py>(
-        &self,
-        py: Python<'py>,
-        state: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    ) -> PyResult<Py<PyAny>> {
-        let (xs, single) = self.checked_states(&state, "state")?;
+    fn eom<'py>(&self, py: Python<'py>, state: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let (xs, single) = self.checked_states(state, "state")?;
         let out: Vec<_> = xs.iter().map(|x| self.inner.eom(x)).collect();
         if single {
             vec6_out(py, &out[0]).into_py_any(py)
@@ -67,12 +65,8 @@ impl PyCr3bp {
     }
 
     /// Analytic Jacobian of the vector field: (6, 6) for one state, (N, 6, 6) for many.
-    fn jacobian<'py>(
-        &self,
-        py: Python<'py>,
-        state: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    ) -> PyResult<Py<PyAny>> {
-        let (xs, single) = self.checked_states(&state, "state")?;
+    fn jacobian<'py>(&self, py: Python<'py>, state: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let (xs, single) = self.checked_states(state, "state")?;
         let out: Vec<_> = xs.iter().map(|x| self.inner.jacobian(x)).collect();
         if single {
             mat_out(py, &out[0]).into_py_any(py)
@@ -82,12 +76,8 @@ impl PyCr3bp {
     }
 
     /// Jacobi constant C = 2U − |v|²: a float for one state, an (N,) array for many.
-    fn jacobi<'py>(
-        &self,
-        py: Python<'py>,
-        states: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
-    ) -> PyResult<Py<PyAny>> {
-        let (xs, single) = self.checked_states(&states, "states")?;
+    fn jacobi<'py>(&self, py: Python<'py>, states: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let (xs, single) = self.checked_states(states, "states")?;
         if single {
             self.inner.jacobi(&xs[0]).into_py_any(py)
         } else {

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import chi2
 
+from .._arrays import as_count, as_number
 from .._core import InputError
 from ..filters import Estimate
 from ..simulation import Truth
@@ -34,9 +35,8 @@ def nees_bounds(dof: int = 6, level: float = 0.95) -> tuple[float, float]:
     (float, float)
         The lower and upper χ²(dof) quantiles at (1 ∓ level)/2.
     """
-    if dof < 1:
-        raise InputError(f"dof must be >= 1, got {dof}")
-    if not 0 < level < 1:
+    as_count(dof, "dof")
+    if not 0 < as_number(level, "level") < 1:
         raise InputError(f"level must lie in (0, 1), got {level}")
     a = (1 - level) / 2
     lo, hi = chi2.ppf([a, 1 - a], dof)

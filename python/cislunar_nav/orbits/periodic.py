@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._arrays import as_real
 from .._core import Cr3bp, InputError, _correct_periodic
 from ..integration import PropagationResult, propagate
 from ..units import Units
@@ -223,7 +224,7 @@ def correct_periodic(
         A guess off the symmetric form, non-finite values, bad settings.
     """
     sys_ = _check_system(system)
-    x = np.asarray(y0, dtype=float)
+    x = as_real(y0, "y0")
     if x.shape != (6,):
         raise InputError(f"y0 must have shape (6,), got {x.shape}")
     if not (isinstance(max_iter, int) and max_iter >= 1):

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import events
+from .._arrays import as_real
 from .._core import Cr3bp, InputError
 from .._core import _range_extremes as _core_range_extremes
 from ..integration import PropagationResult, propagate
@@ -101,7 +102,7 @@ def parameter_box(
         x0 = np.ascontiguousarray(tr.y[:, 0] if span > 0 else tr.y[:, -1])
         span = abs(span)
     else:
-        x0 = np.asarray(orbit_or_trajectory, dtype=float)
+        x0 = as_real(orbit_or_trajectory, "orbit_or_trajectory")
         if x0.shape != (6,):
             raise InputError(f"a state must have shape (6,), got {x0.shape}")
         if duration is not None:

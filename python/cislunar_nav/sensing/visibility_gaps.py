@@ -14,6 +14,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from .. import _core, paper
+from .._arrays import as_real
 from .._core import Cr3bp, InputError
 from ..units import Units
 from ._common import (
@@ -228,7 +229,9 @@ def visibility(
     """
     sys_ = _check_system(system)
     u = units or Units()
-    ts = np.ascontiguousarray(np.asarray(t, dtype=float).reshape(-1))
+    ts = np.ascontiguousarray(as_real(t, "t").reshape(-1))
+    if not np.isfinite(ts).all():
+        raise InputError("t must be finite")
     xs, _ = _rows(states, 6, "states")
     if ts.shape[0] != xs.shape[0]:
         raise InputError(f"t has {ts.shape[0]} samples and states {xs.shape[0]}")

@@ -9,6 +9,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._arrays import as_count as _count
 from .._core import InputError
 from ..analysis import AXES
 from ..filters import HinfObserver, observer_core
@@ -93,22 +94,6 @@ def _check_prior(scenario: Scenario, names: Sequence[str], initial_error: str) -
         raise InputError(
             "scenario field 'x0_error': the EKF/UKF prior P0 = diag(x̃(0)²) (and drawn initial "
             f"errors) need every component nonzero, got {scenario.x0_error}"
-        )
-
-
-def _count(value: Any, name: str, *, allow_none: bool = False, minimum: int = 1) -> None:
-    if value is None and allow_none:
-        return
-    # Counts cross into the core as 64-bit unsigned integers: 2**64 and above would come back
-    # as a TypeError from the conversion.
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, numbers.Integral)
-        or not minimum <= value < 2**64
-    ):
-        what = "a positive integer" if minimum == 1 else "a non-negative integer"
-        raise InputError(
-            f"{name} must be {what} below 2**64{' or None' if allow_none else ''}, got {value!r}"
         )
 
 
