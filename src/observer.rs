@@ -447,7 +447,7 @@ mod tests {
     }
 
     #[test]
-    fn hidden_channel_is_not_used_and_bad_input_is_an_error() {
+    fn hidden_channel_is_not_used_nan_is_missing_and_bad_input_is_an_error() {
         let obs = HinfObserver::new(
             LpvModel::paper(),
             slow_gain(true),
@@ -461,7 +461,9 @@ mod tests {
         y[4] = f64::NAN;
         let b = obs.step(&x, &y, (true, false), (1.0, 0.1), 0.01).unwrap();
         assert_eq!(a, b);
-        assert!(obs.step(&x, &y, (true, true), (1.0, 0.1), 0.01).is_err());
+        // A NaN on a body flagged visible is a missing measurement: as if it were hidden.
+        let c = obs.step(&x, &y, (true, true), (1.0, 0.1), 0.01).unwrap();
+        assert_eq!(a, c);
         assert!(obs.step(&x, &y, (true, false), (-1.0, 0.1), 0.01).is_err());
         assert!(obs.step(&x, &y, (true, false), (1.0, 0.1), 0.0).is_err());
     }
