@@ -16,6 +16,7 @@ pub mod dynamics;
 pub mod error;
 pub mod expm;
 pub mod filters;
+pub mod guaranteed_cost;
 pub mod integration;
 pub mod limits;
 pub mod lmi;

@@ -444,6 +444,20 @@ impl LmiProblem {
         Ok(())
     }
 
+    /// Adds c · tr(X) to the objective (for a symmetric variable X).
+    pub fn minimize_trace(&mut self, var: Var, c: f64) -> Result<()> {
+        let VarKind::Symmetric(n) = var.kind else {
+            return Err(CoreError::InvalidInput(
+                "minimize_trace() needs a symmetric variable".into(),
+            ));
+        };
+        // Diagonal scalar j sits at j(j+1)/2 + j in the upper-triangle column order.
+        for j in 0..n {
+            self.objective.push((var.offset + j * (j + 1) / 2 + j, c));
+        }
+        Ok(())
+    }
+
     /// The constraints, for verification by the caller.
     pub fn lmis(&self) -> &[Lmi] {
         &self.lmis
@@ -597,6 +611,27 @@ mod tests {
         let sol = pb.solve(&SolveSettings::default()).unwrap();
         assert!(sol.solved);
         assert!((sol.x[0] - 1.0).abs() < 1e-7, "{}", sol.x[0]);
+    }
+
+    /// min tr X s.t. X ≽ M: the optimum is tr M (X = M), which checks the diagonal indices.
+    #[test]
+    fn trace_objective() {
+        let m = DMatrix::from_row_slice(3, 3, &[2.0, 0.5, 0.1, 0.5, 1.0, 0.2, 0.1, 0.2, 3.0]);
+        let mut pb = LmiProblem::new();
+        let _ = pb.scalar();
+        let x = pb.symmetric(3);
+        let mut e = BlockExpr::new(&[3]);
+        e.symmetric_var(0, x, 1.0)
+            .unwrap()
+            .constant(0, 0, &(-&m))
+            .unwrap();
+        pb.constrain("X >= M", e, Sense::PositiveDefinite, 0.0)
+            .unwrap();
+        pb.minimize_trace(x, 1.0).unwrap();
+        let sol = pb.solve(&SolveSettings::default()).unwrap();
+        assert!(sol.solved);
+        assert!((sol.objective - 6.0).abs() < 1e-7, "{}", sol.objective);
+        assert!((x.value(&sol.x) - m).amax() < 1e-6);
     }
 
     #[test]

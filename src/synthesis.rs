@@ -44,6 +44,15 @@ pub enum Polytope {
         /// Segments of [r2_min, r2_max] (geometric spacing).
         r2: usize,
     },
+    /// The polytope hugging the surface s = (1−μ)u₁³ + μu₂³ over the box (u = 1/r): per range,
+    /// the chord of c u³ above and tangents at geometrically spaced points below (see
+    /// [`vertices`]); (r1 + 2)(r2 + 2) vertices (times the weights' extremes).
+    Surface {
+        /// Tangent intervals on [1/r1_max, 1/r1_min].
+        r1: usize,
+        /// Tangent intervals on [1/r2_max, 1/r2_min].
+        r2: usize,
+    },
 }
 
 /// The polytope by name, its segment counts apart ([`Polytope::new`]).
@@ -53,12 +62,15 @@ pub enum PolytopeKind {
     Box,
     /// [`Polytope::Segments`].
     Segments,
+    /// [`Polytope::Surface`].
+    Surface,
 }
 
 impl crate::options::Choice for PolytopeKind {
     const CHOICES: &'static [(&'static str, Self)] = &[
         ("box", PolytopeKind::Box),
         ("segments", PolytopeKind::Segments),
+        ("surface", PolytopeKind::Surface),
     ];
 }
 
@@ -68,6 +80,10 @@ impl Polytope {
         match kind {
             PolytopeKind::Box => Polytope::Box,
             PolytopeKind::Segments => Polytope::Segments {
+                r1: segments.0,
+                r2: segments.1,
+            },
+            PolytopeKind::Surface => Polytope::Surface {
                 r1: segments.0,
                 r2: segments.1,
             },
@@ -232,7 +248,7 @@ pub fn vertices(model: &LpvModel, bx: &RangeBox, polytope: Polytope) -> Result<V
     let mu = model.mu;
     let (n1, n2, geo) = match polytope {
         Polytope::Box => (1, 1, false),
-        Polytope::Segments { r1, r2 } => {
+        Polytope::Segments { r1, r2 } | Polytope::Surface { r1, r2 } => {
             // checked_mul: a product that overflows usize is as much "too many" as 65.
             let fits = r1.checked_mul(r2).is_some_and(|n| n <= 64);
             ensure(r1 >= 1 && r2 >= 1 && fits, || {
@@ -241,6 +257,9 @@ pub fn vertices(model: &LpvModel, bx: &RangeBox, polytope: Polytope) -> Result<V
             (r1, r2, true)
         }
     };
+    if let Polytope::Surface { .. } = polytope {
+        return Ok(surface_vertices(model, bx, n1, n2));
+    }
     let w1 = |r: f64| model.noise.weight(true, r);
     let w2 = |r: f64| model.noise.weight(false, r);
     let c1 = segment_corners(bx.r1_min, bx.r1_max, n1, false, 1.0 - mu, w1);
@@ -289,6 +308,67 @@ pub fn vertices(model: &LpvModel, bx: &RangeBox, polytope: Polytope) -> Result<V
         }
     }
     Ok(out)
+}
+
+/// Vertices of a convex polygon in (u, c u³) that contains the curve over [lo, hi]: c u³ is
+/// convex, so it lies below its chord and above each tangent; the polygon bounded by the chord
+/// and the tangents at m + 1 geometrically spaced points is (lo, f(lo)), the m intersections of
+/// consecutive tangents, (hi, f(hi)).
+pub(crate) fn cubic_polygon(lo: f64, hi: f64, c: f64, m: usize) -> Vec<[f64; 2]> {
+    let f = |u: f64| c * u * u * u;
+    let df = |u: f64| 3.0 * c * u * u;
+    let mut t: Vec<f64> = (0..=m)
+        .map(|i| lo * (hi / lo).powf(i as f64 / m as f64))
+        .collect();
+    t[0] = lo;
+    t[m] = hi;
+    let mut out = vec![[lo, f(lo)]];
+    for w in t.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        // f(a) + f'(a)(u − a) = f(b) + f'(b)(u − b).
+        let u = (f(b) - f(a) - b * df(b) + a * df(a)) / (df(a) - df(b));
+        out.push([u, f(a) + df(a) * (u - a)]);
+    }
+    out.push([hi, f(hi)]);
+    out
+}
+
+/// [`Polytope::Surface`]: θ = (s₁(u₁) + s₂(u₂), u₁, u₂, W₁, W₂) with s_k = c_k u_k³ is the
+/// image of the product of the curves (u_k, s_k), each inside its [`cubic_polygon`], and of the
+/// weights' ranges (W_k is monotone in r_k); the linear map (u₁, s₁, u₂, s₂) ↦ (s₁ + s₂, u₁, u₂)
+/// takes the product of polygons into the hull of its vertex pairs.
+fn surface_vertices(model: &LpvModel, bx: &RangeBox, m1: usize, m2: usize) -> Vec<Theta> {
+    let mu = model.mu;
+    let p1 = cubic_polygon(1.0 / bx.r1_max, 1.0 / bx.r1_min, 1.0 - mu, m1);
+    let p2 = cubic_polygon(1.0 / bx.r2_max, 1.0 / bx.r2_min, mu, m2);
+    let w1 = [
+        model.noise.weight(true, bx.r1_min),
+        model.noise.weight(true, bx.r1_max),
+    ];
+    let w2 = [
+        model.noise.weight(false, bx.r2_min),
+        model.noise.weight(false, bx.r2_max),
+    ];
+    let mut out = Vec::with_capacity(p1.len() * p2.len() * 4);
+    for a in &p1 {
+        for b in &p2 {
+            for &wa in &w1 {
+                for &wb in &w2 {
+                    let th = Theta {
+                        s: a[1] + b[1],
+                        u1: a[0],
+                        u2: b[0],
+                        w1: wa,
+                        w2: wb,
+                    };
+                    if !out.contains(&th) {
+                        out.push(th);
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 fn dm<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> DMatrix<f64> {
@@ -423,14 +503,14 @@ pub const AXIS_BLOCKS: [BlockIndex; 2] = [
 ];
 
 /// The full index sets, for the undecoupled problem.
-const FULL_BLOCK: BlockIndex = (
+pub(crate) const FULL_BLOCK: BlockIndex = (
     &[0, 1, 2, 3, 4, 5],
     &[0, 1, 2, 3, 4, 5],
     &[0, 1, 2, 3, 4, 5, 6, 7, 8],
     &[0, 1, 2],
 );
 
-fn sub(m: &DMatrix<f64>, rows: &[usize], cols: &[usize]) -> DMatrix<f64> {
+pub(crate) fn sub(m: &DMatrix<f64>, rows: &[usize], cols: &[usize]) -> DMatrix<f64> {
     DMatrix::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
 }
 
@@ -442,6 +522,37 @@ fn block_diagonal(m: &DMatrix<f64>, rows: [&[usize]; 2], cols: [&[usize]; 2]) ->
             same || m[(i, j)] == 0.0
         })
     })
+}
+
+/// The pole-region LMIs (decay rate, disk) of one vertex on P and Y = P L, with the vertex's
+/// scaled (A, C) restricted to a block; `what` names the block and vertex in messages.
+pub(crate) fn add_pole_regions(
+    pb: &mut LmiProblem,
+    sp: &ScaledProblem,
+    (a, c): (&DMatrix<f64>, &DMatrix<f64>),
+    (p, y): (crate::lmi::Var, crate::lmi::Var),
+    what: &str,
+) -> Result<()> {
+    let n = a.nrows();
+    let eye = DMatrix::<f64>::identity(n, n);
+    let eps = sp.epsilon;
+    if let Some(alpha) = sp.decay_rate {
+        let mut e = BlockExpr::new(&[n]);
+        e.product(0, 0, &eye, p, a)?;
+        e.product(0, 0, &eye, y, c)?;
+        e.symmetric_var(0, p, 2.0 * alpha)?;
+        pb.constrain(&format!("decay{what}"), e, Sense::NegativeDefinite, eps)?;
+    }
+    if let Some(r) = sp.disk_radius {
+        let mut e = BlockExpr::new(&[n, n]);
+        e.symmetric_var(0, p, -r)?;
+        e.symmetric_var(1, p, -r)?;
+        // Block (1, 0) = P A_cl = P A + Y C; block (0, 1) its transpose.
+        e.product(1, 0, &eye, p, a)?;
+        e.product(1, 0, &eye, y, c)?;
+        pb.constrain(&format!("disk{what}"), e, Sense::NegativeDefinite, eps)?;
+    }
+    Ok(())
 }
 
 /// Adds the LMIs of one block (states, measurements, inputs, outputs) with its own P and Y.
@@ -489,33 +600,7 @@ fn add_block(
             Sense::NegativeDefinite,
             eps,
         )?;
-
-        if let Some(alpha) = sp.decay_rate {
-            let mut e = BlockExpr::new(&[n]);
-            e.product(0, 0, &eye, p, &a)?;
-            e.product(0, 0, &eye, y, &c)?;
-            e.symmetric_var(0, p, 2.0 * alpha)?;
-            pb.constrain(
-                &format!("decay{tag} vertex {k}"),
-                e,
-                Sense::NegativeDefinite,
-                eps,
-            )?;
-        }
-        if let Some(r) = sp.disk_radius {
-            let mut e = BlockExpr::new(&[n, n]);
-            e.symmetric_var(0, p, -r)?;
-            e.symmetric_var(1, p, -r)?;
-            // Block (1, 0) = P A_cl = P A + Y C; block (0, 1) its transpose.
-            e.product(1, 0, &eye, p, &a)?;
-            e.product(1, 0, &eye, y, &c)?;
-            pb.constrain(
-                &format!("disk{tag} vertex {k}"),
-                e,
-                Sense::NegativeDefinite,
-                eps,
-            )?;
-        }
+        add_pole_regions(pb, sp, (&a, &c), (p, y), &format!("{tag} vertex {k}"))?;
     }
     if let (Some(kappa), Some(b)) = (sp.gain_bound, beta) {
         // ‖Y‖ ≤ κ̄β and P ≽ βI give ‖L̄‖ = ‖P⁻¹Y‖ ≤ ‖Y‖/λ_min(P) ≤ κ̄. β is free, so P keeps
@@ -541,7 +626,7 @@ fn add_block(
 /// (its largest eigenvalue, `LmiProblem::margins` without the margin ε) and must be strictly
 /// negative definite, or the design is refused. A loose tolerance (or a solver stopping at its
 /// starting point) otherwise returns "Solved" with a gain that is not even stable.
-fn recheck(pb: &LmiProblem, sol: &crate::lmi::LmiSolution) -> Result<()> {
+pub(crate) fn recheck(pb: &LmiProblem, sol: &crate::lmi::LmiSolution) -> Result<()> {
     for (lmi, m) in pb.lmis().iter().zip(pb.margins(&sol.x)) {
         let eig = m - lmi.margin;
         if eig.is_nan() || eig >= 0.0 {
@@ -555,6 +640,22 @@ fn recheck(pb: &LmiProblem, sol: &crate::lmi::LmiSolution) -> Result<()> {
     Ok(())
 }
 
+/// Solves `pb` and refuses a solution Clarabel did not solve or that fails [`recheck`].
+pub(crate) fn solve_certified(
+    pb: &LmiProblem,
+    settings: &SolveSettings,
+) -> Result<crate::lmi::LmiSolution> {
+    let sol = pb.solve(settings)?;
+    if !sol.solved {
+        return Err(CoreError::Synthesis(format!(
+            "Clarabel finished with status {} after {} iterations",
+            sol.status, sol.iterations
+        )));
+    }
+    recheck(pb, &sol)?;
+    Ok(sol)
+}
+
 /// Solves the LMIs of the module notes and returns the design.
 pub fn synthesize(
     model: &LpvModel,
@@ -562,8 +663,47 @@ pub fn synthesize(
     opts: &SynthesisOptions,
 ) -> Result<ObserverDesign> {
     let sp = ScaledProblem::new(model, bx, opts)?;
+    let structured = decoupled(&sp, opts.decouple);
+    let blocks = problem_blocks(structured);
+
+    let mut pb = LmiProblem::new();
+    let gamma = pb.scalar();
+    let mut vars = Vec::new();
+    for (i, idx) in blocks.iter().enumerate() {
+        let tag = if structured { ["(xy)", "(z)"][i] } else { "" };
+        vars.push(add_block(&mut pb, &sp, *idx, gamma, tag)?);
+    }
+    pb.minimize(gamma, 1.0)?;
+
+    let sol = solve_certified(&pb, &opts.settings)?;
+    let (p_bar, l_bar) = assemble(&blocks, &vars, &sol.x)?;
+    let (l, p_orig, gamma_val) = sp.unscale(&p_bar, &l_bar, gamma.value(&sol.x)[(0, 0)]);
+    Ok(ObserverDesign {
+        l,
+        p: p_orig,
+        gamma: gamma_val,
+        vertices: sp.vertices,
+        status: sol.status,
+        iterations: sol.iterations,
+        solve_time: sol.solve_time,
+        scaling: sp.scaling,
+    })
+}
+
+/// The blocks the LMIs are posed on: the in-plane and out-of-plane parts, or all states.
+pub(crate) fn problem_blocks(structured: bool) -> Vec<BlockIndex> {
+    if structured {
+        AXIS_BLOCKS.to_vec()
+    } else {
+        vec![FULL_BLOCK]
+    }
+}
+
+/// Whether the scaled data have the axis structure of [`AXIS_BLOCKS`] (and decoupling is
+/// asked for).
+pub(crate) fn decoupled(sp: &ScaledProblem, decouple: bool) -> bool {
     let [xy, z] = AXIS_BLOCKS;
-    let structured = opts.decouple
+    decouple
         && sp
             .a
             .iter()
@@ -577,36 +717,20 @@ pub fn synthesize(
             .iter()
             .all(|m| block_diagonal(m, [xy.1, z.1], [xy.2, z.2]))
         && block_diagonal(&sp.b_w, [xy.0, z.0], [xy.2, z.2])
-        && block_diagonal(&sp.c_z, [xy.3, z.3], [xy.0, z.0]);
-    let blocks: Vec<_> = if structured {
-        vec![xy, z]
-    } else {
-        vec![FULL_BLOCK]
-    };
+        && block_diagonal(&sp.c_z, [xy.3, z.3], [xy.0, z.0])
+}
 
-    let mut pb = LmiProblem::new();
-    let gamma = pb.scalar();
-    let mut vars = Vec::new();
-    for (i, idx) in blocks.iter().enumerate() {
-        let tag = if structured { ["(xy)", "(z)"][i] } else { "" };
-        vars.push(add_block(&mut pb, &sp, *idx, gamma, tag)?);
-    }
-    pb.minimize(gamma, 1.0)?;
-
-    let sol = pb.solve(&opts.settings)?;
-    if !sol.solved {
-        return Err(CoreError::Synthesis(format!(
-            "Clarabel finished with status {} after {} iterations",
-            sol.status, sol.iterations
-        )));
-    }
-    recheck(&pb, &sol)?;
-    // Assemble P̄ and L̄ = P̄⁻¹Ȳ block by block, so that a decoupled design has exact zeros
-    // off its blocks (the observer then uses the split exponential).
+/// P̄ and L̄ = P̄⁻¹Ȳ assembled block by block from a solution, so that a decoupled design has
+/// exact zeros off its blocks (the observer then uses the split exponential).
+pub(crate) fn assemble(
+    blocks: &[BlockIndex],
+    vars: &[(crate::lmi::Var, crate::lmi::Var)],
+    x: &[f64],
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     let mut p_bar = DMatrix::<f64>::zeros(6, 6);
     let mut l_bar = DMatrix::<f64>::zeros(6, 6);
-    for (idx, (p, y)) in blocks.iter().zip(&vars) {
-        let (pv, yv) = (p.value(&sol.x), y.value(&sol.x));
+    for (idx, (p, y)) in blocks.iter().zip(vars) {
+        let (pv, yv) = (p.value(x), y.value(x));
         let lv = pv
             .clone()
             .lu()
@@ -621,17 +745,7 @@ pub fn synthesize(
             }
         }
     }
-    let (l, p_orig, gamma_val) = sp.unscale(&p_bar, &l_bar, gamma.value(&sol.x)[(0, 0)]);
-    Ok(ObserverDesign {
-        l,
-        p: p_orig,
-        gamma: gamma_val,
-        vertices: sp.vertices,
-        status: sol.status,
-        iterations: sol.iterations,
-        solve_time: sol.solve_time,
-        scaling: sp.scaling,
-    })
+    Ok((p_bar, l_bar))
 }
 
 #[cfg(test)]

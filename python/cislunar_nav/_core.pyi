@@ -265,6 +265,15 @@ def _synthesis_problem(
     """The balanced LMI data the synthesis solves (for the cvxpy cross-check; always the full,
     not decoupled, problem)."""
 
+def _synthesize_h2(
+    model: _ModelSpec,
+    box_: tuple[float, float, float, float],
+    options: _SynthesisOptions,
+    gamma_bound: float | None,
+) -> dict[str, Any]:
+    """H2 (guaranteed-cost) or mixed H2/H∞ synthesis: L, P, Z, bound, gamma_bound, vertices,
+    status, iterations, solve_time, scaling (with h2_scale)."""
+
 # --- end model and synthesis ---
 
 # --- simulation and observer ---

@@ -125,20 +125,7 @@ class ObserverDesign:
 
     # -- independent checks --------------------------------------------------------------
     def _vertex_matrices(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A(θ), C_y(θ), D_w(θ) written out again in NumPy from the paper's formulas."""
-        s, u1, u2, w1, w2 = theta
-        A = np.zeros((6, 6))
-        A[:3, 3:] = np.eye(3)
-        A[3, 0] = A[4, 1] = 1 - s
-        A[5, 2] = -s
-        A[3, 4], A[4, 3] = 2.0, -2.0
-        C = np.zeros((6, 6))
-        C[:3, :3] = -u1 * np.eye(3)
-        C[3:, :3] = -u2 * np.eye(3)
-        D = np.zeros((6, 9))
-        D[:3, 3:6] = w1 * np.eye(3)
-        D[3:, 6:] = w2 * np.eye(3)
-        return A, C, D
+        return vertex_matrices(theta)
 
     def _congruence(self) -> tuple[np.ndarray, float]:
         """T and ω of the balanced units, to evaluate the LMIs where they are well scaled."""
@@ -303,21 +290,8 @@ def synthesize(
     ValueError
         A bad box, weight or option.
     """
-    if not isinstance(model, LpvModel):
-        raise TypeError(f"model must be a cislunar_nav.model.LpvModel, got {type(model).__name__}")
     bx = as_box(box)
-    if weights == "paper":
-        m = LpvModel.paper(bx, mu=model.mu)
-    elif weights == "model":
-        m = model
-    elif weights == "noise":
-        if not isinstance(noise, NoiseSpec):
-            raise InputError(
-                'weights="noise" needs noise=NoiseSpec(process_sigma, measurement, dt)'
-            )
-        m = noise.model(model.mu)
-    else:
-        raise InputError(f'weights must be "paper", "model" or "noise", got {weights!r}')
+    m = weighted_model(model, bx, weights, noise)
     opts = dict(
         decay_rate=_opt(decay_rate, "decay_rate"),
         disk_radius=_opt(max_speed, "max_speed"),
@@ -332,6 +306,69 @@ def synthesize(
     )
     out = _core._synthesize(m._spec(), bx, opts)
     return ObserverDesign(model=m, box=bx, options=opts, **out)
+
+
+def weighted_model(
+    model: LpvModel, box: tuple[float, float, float, float], weights: str, noise: NoiseSpec | None
+) -> LpvModel:
+    """The model a synthesis is posed on, by weight preset (see `synthesize`).
+
+    Parameters
+    ----------
+    model : LpvModel
+        Its μ is used, and its weights when ``weights="model"``.
+    box : (r1_min, r1_max, r2_min, r2_max)
+        The range box (the "paper" weights rise across it).
+    weights : {"paper", "model", "noise"}
+    noise : NoiseSpec or None
+        The intensities for ``weights="noise"``.
+
+    Returns
+    -------
+    LpvModel
+    """
+    if not isinstance(model, LpvModel):
+        raise TypeError(f"model must be a cislunar_nav.model.LpvModel, got {type(model).__name__}")
+    if weights == "paper":
+        return LpvModel.paper(box, mu=model.mu)
+    if weights == "model":
+        return model
+    if weights == "noise":
+        if not isinstance(noise, NoiseSpec):
+            raise InputError(
+                'weights="noise" needs noise=NoiseSpec(process_sigma, measurement, dt)'
+            )
+        return noise.model(model.mu)
+    raise InputError(f'weights must be "paper", "model" or "noise", got {weights!r}')
+
+
+def vertex_matrices(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A(θ), C_y(θ), D_w(θ) written out again in NumPy from the paper's formulas (eqs.
+    ``lft_dynamics``, ``sensor``), independently of the core.
+
+    Parameters
+    ----------
+    theta : array_like (5,)
+        θ = (s, 1/r1, 1/r2, W1, W2).
+
+    Returns
+    -------
+    (ndarray (6, 6), ndarray (6, 6), ndarray (6, 9))
+        A, C_y, D_w.
+    """
+    s, u1, u2, w1, w2 = theta
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    A[3, 0] = A[4, 1] = 1 - s
+    A[5, 2] = -s
+    A[3, 4], A[4, 3] = 2.0, -2.0
+    C = np.zeros((6, 6))
+    C[:3, :3] = -u1 * np.eye(3)
+    C[3:, :3] = -u2 * np.eye(3)
+    D = np.zeros((6, 9))
+    D[:3, 3:6] = w1 * np.eye(3)
+    D[3:, 6:] = w2 * np.eye(3)
+    return A, C, D
 
 
 def _opt(v: float | None, name: str) -> float | None:

@@ -199,3 +199,75 @@ def frozen_grid(design: Any, n: int = 41, *, norms: bool = True) -> pd.DataFrame
             }
         )
     return pd.DataFrame(rows)
+
+
+def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[str, Any]:
+    """Solve an H2 (or mixed) design's LMIs again with cvxpy and `solver`.
+
+    The LMIs of ``src/guaranteed_cost.rs`` on the full 6-state problem (the core solves the
+    decoupled one): per vertex [He(P Ā + Y C̄) + m C̄_zᵀC̄_z, (√ω/h)(P B̄_w + Y D̄_w); ·, −I] ≺ 0,
+    [Z, C̄_z; C̄_zᵀ, P] ≻ 0, minimize tr Z, on the core's balanced data (`_synthesis_problem`)
+    and the design's H2 scale h; the bound is p² h² tr Z.
+
+    Parameters
+    ----------
+    design : guaranteed_cost.H2Design
+        The design to check.
+    solver : str
+        A cvxpy solver name.
+    **solver_opts
+        Settings that override `SOLVER_SETTINGS[solver]`.
+
+    Returns
+    -------
+    dict
+        bound (DU², NaN when the solver failed), status, solver, version, settings, time (s,
+        problem build plus solve), L.
+    """
+    import cvxpy as cp
+
+    start = time.perf_counter()
+    data = _problem_data(design)
+    eps = data["epsilon"]
+    sc = data["scaling"]
+    h = float(design.scaling["h2_scale"])
+    root = np.sqrt(sc["omega"]) / h
+    P = cp.Variable((6, 6), symmetric=True)
+    Y = cp.Variable((6, 6))
+    Z = cp.Variable((3, 3), symmetric=True)
+    Bw, Cz = data["B_w"], data["C_z"]
+    mixed = np.zeros((6, 6))
+    if design.gamma_bound is not None:
+        g = design.gamma_bound / sc["p"]
+        mixed = Cz.T @ Cz * (h * h / (sc["omega"] * g * g))
+    cost = cp.bmat([[Z, Cz], [Cz.T, P]])
+    cons = [P >> eps * np.eye(6), 0.5 * (cost + cost.T) >> eps * np.eye(9)]
+    for A, C, D in zip(data["A"], data["C"], data["D_w"], strict=True):
+        X = P @ A + Y @ C
+        B = root * (P @ Bw + Y @ D)
+        M = cp.bmat([[X + X.T + mixed, B], [B.T, -np.eye(9)]])
+        cons.append(0.5 * (M + M.T) << -eps * np.eye(15))
+    prob = cp.Problem(cp.Minimize(cp.trace(Z)), cons)
+    settings = {**SOLVER_SETTINGS.get(solver.upper(), {}), **solver_opts}
+    out: dict[str, Any] = {
+        "bound": np.nan,
+        "solver": solver,
+        "version": solver_version(solver),
+        "settings": settings,
+        "L": None,
+    }
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            prob.solve(solver=solver, **settings)
+            out["status"] = prob.status
+        except cp.error.SolverError as e:
+            out["status"] = f"solver_error: {e}"
+    out["warnings"] = [str(w.message) for w in caught]
+    out["time"] = time.perf_counter() - start
+    if P.value is None or Y.value is None or Z.value is None:
+        return out
+    T = np.asarray(sc["T"])
+    out["L"] = np.diag(T) @ np.linalg.solve(P.value, Y.value) * (sc["omega"] / sc["eta"])
+    out["bound"] = float(np.trace(Z.value)) * sc["p"] ** 2 * h * h
+    return out

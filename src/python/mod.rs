@@ -39,6 +39,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(synthesis::lpv_matrices_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesize_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesis_problem_py, m)?)?;
+    m.add_function(wrap_pyfunction!(synthesis::synthesize_h2_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::monte_carlo_py, m)?)?;
     m.add_function(wrap_pyfunction!(pcrlb::pcrlb_py, m)?)?;
     m.add_function(wrap_pyfunction!(pcrlb::pcrlb_linear_py, m)?)?;

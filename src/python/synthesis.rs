@@ -225,3 +225,33 @@ pub fn synthesis_problem_py<'py>(
     d.set_item("scaling", scaling_dict(py, &sp.scaling)?)?;
     Ok(d)
 }
+
+/// H2 (guaranteed-cost) and mixed H2/H∞ synthesis; see
+/// `cislunar_nav.guaranteed_cost.synthesize_h2`.
+#[pyfunction(name = "_synthesize_h2")]
+pub fn synthesize_h2_py<'py>(
+    py: Python<'py>,
+    model: ModelSpec,
+    box_: (f64, f64, f64, f64),
+    options: SynthesisSpec<'py>,
+    gamma_bound: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (m, bx, opts) = problem(&model, box_, &options)?;
+    let design = interruptible(py, || {
+        crate::guaranteed_cost::synthesize_h2(&m, &bx, &opts, gamma_bound)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("L", mat_out(py, &design.l))?;
+    d.set_item("P", mat_out(py, &design.p))?;
+    d.set_item("Z", mat_out(py, &design.z))?;
+    d.set_item("bound", design.bound)?;
+    d.set_item("gamma_bound", design.gamma_bound)?;
+    d.set_item("vertices", thetas_out(py, &design.vertices))?;
+    d.set_item("status", design.status)?;
+    d.set_item("iterations", design.iterations)?;
+    d.set_item("solve_time", design.solve_time)?;
+    let sc = scaling_dict(py, &design.scaling)?;
+    sc.set_item("h2_scale", design.h2_scale)?;
+    d.set_item("scaling", sc)?;
+    Ok(d)
+}

@@ -1,0 +1,410 @@
+"""H2 (guaranteed-cost) and mixed H2/H∞ observer synthesis, solved in Rust with Clarabel.
+
+The H∞ design minimizes the worst-case L2 gain and ends at the bandwidth limit: it filters
+nothing. This one minimizes a *certified bound on the steady-state mean square position error*
+for white process and bearing noise of the intensities a scenario draws: one P ≻ 0 with, at
+every vertex of the θ polytope, [He(P A + Y C_y), P B_w + Y D_w; ·, −I] ≺ 0 and
+[Z, C_z; C_zᵀ, P] ≻ 0 bounds the error covariance by P⁻¹ and the position's by Z for any
+parameter trajectory in the polytope; tr Z is minimized (Petersen & McFarlane 1994; Scherer,
+Gahinet & Chilali 1997). Mixed H2/H∞ adds C_zᵀC_z/γ² to the first block, which certifies the
+L2 gain γ as well (the bounded real lemma with Q = γP). See ``src/guaranteed_cost.rs``.
+
+A bound of the loop *as it runs* needs the noise the loop sees: the observer evaluates
+C_y(ρ) x + d(ρ) at the ranges solved from the noisy bearings, whose errors dominate the
+innovation (`sensing.range_noise`); `loop_noise` gives the scenario's noise with that bound
+in place of the bearing σ.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import _core
+from .model import LpvModel
+from .parameter_box import as_box
+from .sensing.range_noise import effective_noise
+from .synthesis import NoiseSpec, synthesize, vertex_matrices, weighted_model
+
+__all__ = [
+    "H2Design",
+    "loop_noise",
+    "plot_trade_curve",
+    "pooled_rms_km",
+    "synthesize_h2",
+    "synthesize_mixed",
+    "trade_curve",
+]
+
+DU_KM = 384_400.0
+
+
+@dataclass(frozen=True)
+class H2Design:
+    """A constant observer gain with a certified bound on the mean square position error.
+
+    Attributes
+    ----------
+    L : ndarray (6, 6)
+        Gain of eq. ``obs`` (run it with `filters.HinfObserver`).
+    P : ndarray (6, 6)
+        P⁻¹ bounds the steady-state error covariance (original units).
+    Z : ndarray (3, 3)
+        Bound on the position error covariance (DU²).
+    bound : float
+        tr Z (DU²): the certified bound on the steady mean square position error.
+    gamma_bound : float or None
+        The L2 gain certified as well (mixed designs), w → position error.
+    gamma_star : float or None
+        The H∞ optimum the mixed design's γ was set against.
+    vertices : ndarray (V, 5)
+        θ = (s, 1/r1, 1/r2, W1, W2) at the polytope's vertices.
+    status, iterations, solve_time
+        Clarabel's report.
+    scaling : dict
+        The balanced units (ω, T, p, η and the H2 scale h).
+    model, box, options
+        What was synthesized.
+    """
+
+    L: np.ndarray
+    P: np.ndarray
+    Z: np.ndarray
+    bound: float
+    gamma_bound: float | None
+    vertices: np.ndarray
+    status: str
+    iterations: int
+    solve_time: float
+    scaling: dict[str, Any]
+    model: LpvModel
+    box: tuple[float, float, float, float]
+    options: dict[str, Any] = field(default_factory=dict)
+    gamma_star: float | None = None
+
+    @property
+    def rms_bound_km(self) -> float:
+        """√(tr Z) in km: the certified bound on the RMS position error."""
+        return math.sqrt(self.bound) * DU_KM
+
+    def verify(self) -> pd.DataFrame:
+        """Every LMI of the design recomputed with NumPy from the model's formulas.
+
+        At each vertex, [He(P̃ Ā_cl) + m C̄_zᵀC̄_z, P̃ B̃_cl; ·, −I] in the balanced units the
+        core solved in (P̃ = h² T P T, Ā_cl = T⁻¹(A + L C_y)T/ω, B̃_cl = T⁻¹(B_w + L D_w)/(h√ω),
+        m the mixed term), which must be negative definite; then C_z P⁻¹ C_zᵀ − Z (must be
+        negative semidefinite, relative to tr Z) and −P.
+
+        Returns
+        -------
+        DataFrame
+            One row per LMI (``lmi``, ``max_eig``): negative everywhere for a valid certificate.
+        """
+        T = np.asarray(self.scaling["T"], dtype=float)
+        omega, p_len = float(self.scaling["omega"]), float(self.scaling["p"])
+        h = float(self.scaling["h2_scale"])
+        Tm, Ti = np.diag(T), np.diag(1 / T)
+        Pt = h * h * Tm @ self.P @ Tm
+        Bw = np.zeros((6, 9))
+        Bw[3:, :3] = self.model.process_weight * np.eye(3)
+        Cz = np.hstack([np.eye(3), np.zeros((3, 3))])
+        Czb = Cz @ Tm / p_len
+        mixed = np.zeros((6, 6))
+        if self.gamma_bound is not None:
+            g = self.gamma_bound / p_len
+            mixed = Czb.T @ Czb * (h * h / (omega * g * g))
+        rows = []
+        for k, th in enumerate(self.vertices):
+            A, C, D = vertex_matrices(th)
+            Acl = Ti @ (A + self.L @ C) @ Tm / omega
+            Bcl = Ti @ (Bw + self.L @ D) / (h * math.sqrt(omega))
+            M = np.block([[Pt @ Acl + Acl.T @ Pt + mixed, Pt @ Bcl], [Bcl.T @ Pt, -np.eye(9)]])
+            rows.append({"lmi": f"H2 vertex {k}", "max_eig": float(np.linalg.eigvalsh(M).max())})
+        cost = Cz @ np.linalg.inv(self.P) @ Cz.T - self.Z
+        rows.append(
+            {
+                "lmi": "C_z P^-1 C_z' - Z",
+                "max_eig": float(np.linalg.eigvalsh(cost).max()) / self.bound,
+            }
+        )
+        rows.append({"lmi": "-P", "max_eig": float(-np.linalg.eigvalsh(Pt).min())})
+        return pd.DataFrame(rows)
+
+    def frozen_grid(self, n: int = 21) -> pd.DataFrame:
+        """Steady-state covariances of the frozen error systems on an n × n grid of the box.
+
+        At each (r1, r2) the Lyapunov equation A_cl X + X A_clᵀ + B_cl B_clᵀ = 0 (scipy) with the
+        design model's intensities: X must lie below the certificate's P⁻¹ and its position
+        trace below `bound`.
+
+        Parameters
+        ----------
+        n : int
+            Points per range.
+
+        Returns
+        -------
+        DataFrame
+            r1, r2, hurwitz, trace (DU², position), excess (largest eigenvalue of X − P⁻¹
+            relative to ‖P⁻¹‖; ≤ 0 when the certificate holds there).
+        """
+        from scipy.linalg import solve_continuous_lyapunov
+
+        b = self.box
+        rho = np.array(
+            [(a, c) for a in np.linspace(b[0], b[1], n) for c in np.linspace(b[2], b[3], n)]
+        )
+        m = self.model.matrices(rho)
+        X_bound = np.linalg.inv(self.P)
+        scale = np.linalg.norm(X_bound, 2)
+        rows = []
+        for k, (r1, r2) in enumerate(rho):
+            Acl = m.A[k] + self.L @ m.C_y[k]
+            Bcl = m.B_w + self.L @ m.D_w[k]
+            stable = bool(np.linalg.eigvals(Acl).real.max() < 0)
+            X = solve_continuous_lyapunov(Acl, -Bcl @ Bcl.T) if stable else np.full((6, 6), np.nan)
+            rows.append(
+                {
+                    "r1": r1,
+                    "r2": r2,
+                    "hurwitz": stable,
+                    "trace": float(np.trace(X[:3, :3])),
+                    "excess": float(np.linalg.eigvalsh(X - X_bound).max() / scale),
+                }
+            )
+        return pd.DataFrame(rows)
+
+
+def _h2_options(
+    polytope: str, segments: tuple[int, int], epsilon: float, **kw: Any
+) -> dict[str, Any]:
+    return dict(
+        decay_rate=None,
+        disk_radius=None,
+        gain_bound=None,
+        epsilon=float(epsilon),
+        polytope=str(polytope),
+        segments=(int(segments[0]), int(segments[1])),
+        scale=True,
+        decouple=bool(kw.get("decouple", True)),
+        max_iter=int(kw.get("max_iter", 200)),
+        tol=float(kw.get("tol", 1e-9)),
+    )
+
+
+def synthesize_h2(
+    model: LpvModel,
+    box: object,
+    *,
+    weights: str = "noise",
+    noise: NoiseSpec | None = None,
+    gamma_bound: float | None = None,
+    polytope: str = "surface",
+    segments: tuple[int, int] = (4, 6),
+    epsilon: float = 1e-7,
+    decouple: bool = True,
+    max_iter: int = 200,
+    tol: float = 1e-9,
+) -> H2Design:
+    """Synthesize the constant gain that minimizes the certified bound on the steady mean
+    square position error over the polytope (module notes).
+
+    Parameters
+    ----------
+    model : LpvModel
+        Its μ, and its weights when ``weights="model"``.
+    box : ParameterBox or (r1_min, r1_max, r2_min, r2_max)
+        The range box the certificate covers.
+    weights : {"noise", "model", "paper"}
+        As in `synthesis.synthesize`; "noise" (with `noise`, e.g. `loop_noise(scenario)`) makes
+        B_w, D_w the intensities σ√Δt, so tr Z is a mean square error in DU².
+    noise : NoiseSpec, optional
+        The intensities for ``weights="noise"``.
+    gamma_bound : float, optional
+        Also certify the L2 gain w → position error ≤ γ (mixed H2/H∞).
+    polytope : {"surface", "segments", "box"}
+        "surface": the polytope hugging s = (1−μ)/r1³ + μ/r2³ over the box, chords above and
+        `segments` = (m1, m2) tangent intervals below ((m1 + 2)(m2 + 2) vertices, 48 by
+        default); the others as in `synthesis.synthesize`.
+    segments : (int, int)
+        Intervals per range of the polytope.
+    epsilon : float
+        Margin of the strict LMIs (balanced units).
+    decouple : bool
+        Solve the in-plane and out-of-plane parts as two LMI blocks (exact, faster).
+    max_iter, tol : int, float
+        Clarabel's iteration limit and tolerance.
+
+    Returns
+    -------
+    H2Design
+
+    Raises
+    ------
+    SynthesisError
+        Infeasible or failed solve, or a solution that fails its own LMI re-check.
+    """
+    bx = as_box(box)
+    m = weighted_model(model, bx, weights, noise)
+    opts = _h2_options(polytope, segments, epsilon, decouple=decouple, max_iter=max_iter, tol=tol)
+    g = None if gamma_bound is None else float(gamma_bound)
+    out = _core._synthesize_h2(m._spec(), bx, opts, g)
+    out["L"] = np.asarray(out["L"])
+    return H2Design(model=m, box=bx, options=opts, **out)
+
+
+def synthesize_mixed(model: LpvModel, box: object, k: float, **kwargs: Any) -> H2Design:
+    """The H2 bound minimized subject to γ ≤ k γ*, γ* the H∞ optimum on the same model and
+    polytope (`synthesis.synthesize`, no pole region).
+
+    Parameters
+    ----------
+    model : LpvModel
+    box : ParameterBox or (r1_min, r1_max, r2_min, r2_max)
+    k : float
+        Allowed factor over γ* (> 1).
+    **kwargs
+        `synthesize_h2`'s keywords (weights, noise, polytope, segments, ...).
+
+    Returns
+    -------
+    H2Design
+        With ``gamma_bound = k γ*`` and ``gamma_star``.
+    """
+    from ._core import InputError
+
+    if not (math.isfinite(k) and k > 1.0):
+        raise InputError(f"k must be finite and > 1, got {k!r}")
+    keys = ("weights", "noise", "polytope", "segments")
+    star = synthesize(model, box, **{key: kwargs[key] for key in keys if key in kwargs})
+    d = synthesize_h2(model, box, gamma_bound=k * star.gamma, **kwargs)
+    return H2Design(**{**d.__dict__, "gamma_star": star.gamma})
+
+
+def loop_noise(scenario: Any, *, stride: int = 50) -> NoiseSpec:
+    """The scenario's noise intensities with the innovation noise the loop really sees.
+
+    The bearing σ is replaced by the per-channel bound of `sensing.range_noise.effective_noise`
+    (first-order range-solver errors included) over the true ranges of the scenario's orbit
+    (every `stride`-th sample of `simulation.simulate(scenario)`): the orbit's own envelope, as
+    the box's collinear corners would make the range error unbounded.
+
+    Parameters
+    ----------
+    scenario : simulation.Scenario
+    stride : int
+        Sample stride along the orbit.
+
+    Returns
+    -------
+    NoiseSpec
+        process σ, a `ConstantNoise` with the bound, Δt.
+    """
+    from .simulation import simulate
+
+    rho = simulate(scenario).true_ranges[:: max(int(stride), 1)]
+    eff = effective_noise(scenario.noise_model, scenario.box, mu=scenario.mu, rho=rho)
+    return NoiseSpec(scenario.process_sigma, eff.noise_model(), scenario.dt)
+
+
+def trade_curve(
+    scenario: Any, ks: tuple[float, ...] = (1.2, 1.5, 2.0, 5.0), *, n_runs: int = 3, **kwargs: Any
+) -> pd.DataFrame:
+    """RMS position error against γ: mixed designs at γ = k γ* and the pure H2 design, each run
+    on the scenario (`trade.monte_carlo`, `n_runs` runs, seed of the scenario).
+
+    Parameters
+    ----------
+    scenario : simulation.Scenario
+    ks : tuple of float
+        Factors over γ*.
+    n_runs : int
+        Monte Carlo runs per design.
+    **kwargs
+        `synthesize_h2`'s keywords; default noise `loop_noise(scenario)`.
+
+    Returns
+    -------
+    DataFrame
+        k (inf for pure H2), gamma_bound, bound_km, rms_km, solve_time.
+    """
+    from . import trade
+    from .filters import HinfObserver
+
+    kwargs.setdefault("noise", loop_noise(scenario))
+    lpv = LpvModel(mu=scenario.mu)
+    designs = {f"k{k}": synthesize_mixed(lpv, scenario.box, k, **kwargs) for k in ks}
+    designs["h2"] = synthesize_h2(lpv, scenario.box, **kwargs)
+    df = trade.monte_carlo(
+        scenario,
+        [f"hinf:{name}" for name in designs],
+        n_runs,
+        designs={name: HinfObserver(d) for name, d in designs.items()},
+    )
+    rows = []
+    for (name, d), k in zip(designs.items(), [*ks, math.inf], strict=True):
+        rms = pooled_rms_km(df, f"hinf:{name}")
+        rows.append(
+            {
+                "k": k,
+                "gamma_bound": d.gamma_bound,
+                "bound_km": d.rms_bound_km,
+                "rms_km": rms,
+                "solve_time": d.solve_time,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def pooled_rms_km(df: pd.DataFrame, name: str) -> float:
+    """The RMS position error over all runs and samples of one filter of a Monte Carlo table.
+
+    Parameters
+    ----------
+    df : DataFrame
+        From `trade.monte_carlo` (columns filter, rms_x, rms_y, rms_z in DU).
+    name : str
+        The filter's name.
+
+    Returns
+    -------
+    float
+        √(mean over runs of rms_x² + rms_y² + rms_z²), km.
+    """
+    sub = df[df["filter"] == name]
+    ms = sub["rms_x"] ** 2 + sub["rms_y"] ** 2 + sub["rms_z"] ** 2
+    return math.sqrt(float(np.mean(ms))) * DU_KM
+
+
+def plot_trade_curve(curve: pd.DataFrame) -> Any:
+    """The trade curve as a figure: RMS position error and its certified bound against γ.
+
+    Parameters
+    ----------
+    curve : DataFrame
+        From `trade_curve`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    c = curve[np.isfinite(curve["k"])]
+    ax.plot(c["gamma_bound"], c["rms_km"], "o-", label="RMS (simulation)")
+    ax.plot(c["gamma_bound"], c["bound_km"], "s--", label="certified H2 bound")
+    h2 = curve[~np.isfinite(curve["k"])]
+    for _, row in h2.iterrows():
+        ax.axhline(row["rms_km"], color="C0", lw=0.8, ls=":", label="pure H2 RMS")
+        ax.axhline(row["bound_km"], color="C1", lw=0.8, ls=":", label="pure H2 bound")
+    ax.set_xscale("log")
+    ax.set_xlabel("certified γ (w → position error)")
+    ax.set_ylabel("position error [km]")
+    ax.legend()
+    fig.tight_layout()
+    return fig

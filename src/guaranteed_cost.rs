@@ -1,0 +1,345 @@
+//! H2 (guaranteed-cost) and mixed H2/H∞ observer synthesis over the parameter polytope.
+//!
+//! The error system e' = A_cl(θ) e + B_cl(θ) w, A_cl = A + L C_y, B_cl = B_w + L D_w, driven by
+//! white w of unit intensity (B_w and D_w carry the noise intensities), has a steady-state
+//! covariance bounded by X = P⁻¹ for every parameter trajectory in the polytope Θ if one
+//! P ≻ 0 satisfies, at every vertex (with Y = P L),
+//!
+//! ```text
+//! ⎡ He(P A + Y C_y)   P B_w + Y D_w ⎤
+//! ⎣       *               −I        ⎦ ≺ 0     ⇔   A_cl X + X A_clᵀ + B_cl B_clᵀ ≺ 0,
+//! ```
+//!
+//! because then Σ(t) − X, Σ the covariance of e(t), obeys d(Σ − X)/dt ≼ A_cl(Σ − X) +
+//! (Σ − X)A_clᵀ and decays (quadratic stability), however fast θ(t) varies. With
+//! [Z, C_z; C_zᵀ, P] ≻ 0 the position covariance C_z Σ C_zᵀ is bounded by Z in the limit, and
+//! tr Z is minimized: a certified bound on the mean square position error (the guaranteed
+//! cost; Petersen & McFarlane 1994, and Scherer, Gahinet & Chilali 1997 for the LMI form).
+//! The LMI is affine in θ (the noise enters through D_w, i.e. D_w D_wᵀ enters the Riccati form
+//! linearly), so the vertices suffice.
+//!
+//! MIXED H2/H∞ (Scherer, Gahinet & Chilali 1997, one Lyapunov matrix): the bounded real lemma
+//! He(Q A_cl) + Q B_cl B_clᵀ Q/γ + C_zᵀC_z/γ ≺ 0 with Q = γ P reads He(P A_cl) +
+//! P B_cl B_clᵀ P + C_zᵀC_z/γ² ≺ 0, which is the H2 inequality with C_zᵀC_z/γ² added to its
+//! (1, 1) block. Imposing that one instead of the H2 LMI certifies both: the L2 gain from w
+//! to the position error is at most γ, and tr Z still bounds the mean square position error.
+//!
+//! Posed in the balanced units of [`crate::synthesis::ScaledProblem`]. Time scaling τ = ω t
+//! leaves the steady covariance unchanged when the white input is rescaled: white noise of
+//! unit intensity in t has intensity ω in τ, so the scaled input matrix is √ω (B̄_w + L̄ D̄_w)
+//! and X̄ = T⁻¹ X T⁻ᵀ; the position covariance is p² C̄_z X̄ C̄_zᵀ.
+//!
+//! H2_SCALE. The balanced units of the H∞ problem leave X̄ far from O(1) (about 100 on the
+//! paper scenario's position against P̄ ≈ 0.01), and Clarabel then stops with a cost LMI
+//! violated by 1e-6. The noise inputs are therefore divided by a further scale h (X̃ = X̄/h²,
+//! P̃ = h² P̄, Z̃ = Z̄/h²), chosen from a first, loose solve so that tr Z̃ = 3. In these units
+//! (congruence by T, times h²/ω) the mixed term is C̄_zᵀC̄_z h²/(ω γ̄²), γ̄ = γ/p.
+
+use nalgebra::{DMatrix, Matrix3, Matrix6};
+
+use crate::error::{ensure, Result};
+use crate::lmi::{BlockExpr, LmiProblem, LmiSolution, Sense, SolveSettings, Var};
+use crate::model::{LpvModel, RangeBox, Theta};
+use crate::synthesis::{
+    add_pole_regions, assemble, decoupled, problem_blocks, solve_certified, sub, BlockIndex,
+    ScaledProblem, Scaling, SynthesisOptions,
+};
+
+/// An H2 (guaranteed-cost) observer design.
+#[derive(Debug, Clone)]
+pub struct H2Design {
+    /// Observer gain of eq. `obs`.
+    pub l: Matrix6<f64>,
+    /// Lyapunov matrix: P⁻¹ bounds the steady-state error covariance (original units).
+    pub p: Matrix6<f64>,
+    /// Z ≽ C_z P⁻¹ C_zᵀ: bound on the position error covariance (DU²).
+    pub z: Matrix3<f64>,
+    /// tr Z, the certified bound on the mean square position error (DU²).
+    pub bound: f64,
+    /// The γ imposed by the mixed design (None for pure H2).
+    pub gamma_bound: Option<f64>,
+    /// The H2 scale h of the solve (module notes): noise inputs divided by h.
+    pub h2_scale: f64,
+    /// The θ vertices.
+    pub vertices: Vec<Theta>,
+    /// Clarabel's status.
+    pub status: String,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Setup plus solve time, seconds.
+    pub solve_time: f64,
+    /// The balanced units.
+    pub scaling: Scaling,
+}
+
+/// Adds the H2 LMIs of one block (and the fixed-γ bounded real lemma when `gamma_bar`):
+/// returns (P, Y, Z).
+fn add_h2_block(
+    pb: &mut LmiProblem,
+    sp: &ScaledProblem,
+    idx: BlockIndex,
+    (h, gamma_bar): (f64, Option<f64>),
+    tag: &str,
+) -> Result<(Var, Var, Var)> {
+    let (st, me, wi, zo) = idx;
+    let (n, nm, nw, nz) = (st.len(), me.len(), wi.len(), zo.len());
+    let p = pb.symmetric(n);
+    let y = pb.full(n, nm);
+    let z = pb.symmetric(nz);
+    let eye = DMatrix::<f64>::identity(n, n);
+    let eps = sp.epsilon;
+    let root_omega = sp.scaling.omega.sqrt() / h;
+    let h2_sq = h * h;
+    let bw = sub(&sp.b_w, st, wi);
+    let cz = sub(&sp.c_z, zo, st);
+
+    let mut pos = BlockExpr::new(&[n]);
+    pos.symmetric_var(0, p, 1.0)?;
+    pb.constrain(&format!("P{tag} > 0"), pos, Sense::PositiveDefinite, eps)?;
+    // [Z, C_z; C_zᵀ, P] ≻ 0 ⇔ Z ≻ C_z P⁻¹ C_zᵀ.
+    let mut cost = BlockExpr::new(&[nz, n]);
+    cost.symmetric_var(0, z, 1.0)?;
+    cost.constant(0, 1, &cz)?;
+    cost.symmetric_var(1, p, 1.0)?;
+    pb.constrain(&format!("cost{tag}"), cost, Sense::PositiveDefinite, eps)?;
+    pb.minimize_trace(z, 1.0)?;
+
+    for k in 0..sp.vertices.len() {
+        let a = sub(&sp.a[k], st, st);
+        let c = sub(&sp.c[k], me, st);
+        let dw = sub(&sp.d_w[k], me, wi);
+        let mut h2 = BlockExpr::new(&[n, nw]);
+        h2.product(0, 0, &eye, p, &a)?;
+        h2.product(0, 0, &eye, y, &c)?;
+        h2.product(0, 1, &eye, p, &(&bw * root_omega))?;
+        h2.product(0, 1, &eye, y, &(&dw * root_omega))?;
+        h2.constant(1, 1, &(-DMatrix::<f64>::identity(nw, nw)))?;
+        if let Some(g) = gamma_bar {
+            // MIXED: + C̄_zᵀC̄_z h²/(ω γ̄²) (module notes).
+            let w = h2_sq / (sp.scaling.omega * g * g);
+            h2.constant(0, 0, &(cz.transpose() * &cz * w))?;
+        }
+        pb.constrain(
+            &format!("H2{tag} vertex {k}"),
+            h2,
+            Sense::NegativeDefinite,
+            eps,
+        )?;
+        add_pole_regions(pb, sp, (&a, &c), (p, y), &format!("{tag} vertex {k}"))?;
+    }
+    Ok((p, y, z))
+}
+
+/// Minimizes the certified bound tr Z on the steady-state position error covariance (module
+/// notes); with `gamma_bound` the L2 gain from w to the position error is also certified to be
+/// at most that γ (mixed H2/H∞ on one Lyapunov matrix). `opts.gain_bound` is not used.
+pub fn synthesize_h2(
+    model: &LpvModel,
+    bx: &RangeBox,
+    opts: &SynthesisOptions,
+    gamma_bound: Option<f64>,
+) -> Result<H2Design> {
+    if let Some(g) = gamma_bound {
+        ensure(g.is_finite() && g > 0.0, || {
+            format!("gamma_bound must be positive and finite, got {g}")
+        })?;
+    }
+    ensure(opts.gain_bound.is_none(), || {
+        "gain_bound is not available for the H2 design".to_string()
+    })?;
+    let sp = ScaledProblem::new(model, bx, opts)?;
+    let structured = decoupled(&sp, opts.decouple);
+    let blocks = problem_blocks(structured);
+    let gamma_bar = gamma_bound.map(|g| g / sp.scaling.p);
+    // H2_SCALE: a first solve at a loose tolerance with the a-priori h, then h² = tr Z̃ / 3 so
+    // that Z̃ and P̃ are O(1) in the solve that counts.
+    let mut h = prior_h2_scale(&sp);
+    let loose = SolveSettings {
+        tol: 1e-5_f64.max(opts.settings.tol),
+        ..opts.settings
+    };
+    // The pure H2 problem sets the scale also for a mixed design (whose first, loose solve
+    // at the a-priori h stalls on the paper scenario).
+    let first = solve_h2(&sp, &blocks, (h, None), &loose, false);
+    if let Ok((sol, _, _, z, _)) = first {
+        let tr = z.trace();
+        if sol.solved && tr.is_finite() && tr > 0.0 {
+            h *= (tr / 3.0).sqrt();
+        }
+    }
+    let (sol, p_bar, l_bar, z_tilde, _) =
+        solve_h2(&sp, &blocks, (h, gamma_bar), &opts.settings, true)?;
+    let sc = sp.scaling;
+    let z = z_tilde * (sc.p * sc.p * h * h);
+    // L as for the H∞ design; P = T⁻ᵀ P̃ T⁻¹ / h² (X = P⁻¹ = h² T X̃ Tᵀ).
+    let (l, _, _) = sp.unscale(&p_bar, &l_bar, 1.0);
+    let t_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+        6,
+        sc.t.iter().map(|v| 1.0 / v),
+    ));
+    let p = &t_inv * &p_bar * &t_inv / (h * h);
+    Ok(H2Design {
+        l,
+        p: Matrix6::from_iterator(p.iter().copied()),
+        bound: z.trace(),
+        z,
+        gamma_bound,
+        h2_scale: h,
+        vertices: sp.vertices,
+        status: sol.status,
+        iterations: sol.iterations,
+        solve_time: sol.solve_time,
+        scaling: sc,
+    })
+}
+
+/// An a-priori H2 scale: √ of the steady position variance of a Kalman filter on a double
+/// integrator x'' = w (intensity q̄), y = x + v (intensity r̄) in the balanced units,
+/// √2 q̄^¼ r̄^¾, with q̄ = ω max|B̄_w|² and r̄ = ω (max|D̄_w| / mean|C̄|)².
+fn prior_h2_scale(sp: &ScaledProblem) -> f64 {
+    let omega = sp.scaling.omega;
+    let bmax = sp.b_w.amax();
+    let dmax = sp.d_w.iter().map(|m| m.amax()).fold(0.0, f64::max);
+    let cmean = sp.c.iter().map(|m| m.amax()).sum::<f64>() / sp.c.len().max(1) as f64;
+    let q = omega * bmax * bmax;
+    let r = omega * (dmax / cmean).powi(2);
+    let var = std::f64::consts::SQRT_2 * q.powf(0.25) * r.powf(0.75);
+    if var.is_finite() && var > 0.0 {
+        var.sqrt()
+    } else {
+        1.0
+    }
+}
+
+/// One solve of the H2 LMIs at scale h: (solution, P̃, L̄, Z̃ assembled as 3×3, iterations).
+/// `certify`: refuse a solution that is not solved or fails the re-check (else any solution
+/// Clarabel returns, for the scale only).
+fn solve_h2(
+    sp: &ScaledProblem,
+    blocks: &[BlockIndex],
+    (h, gamma_bar): (f64, Option<f64>),
+    settings: &SolveSettings,
+    certify: bool,
+) -> Result<(LmiSolution, DMatrix<f64>, DMatrix<f64>, Matrix3<f64>, u32)> {
+    let structured = blocks.len() > 1;
+    let mut pb = LmiProblem::new();
+    let mut vars = Vec::new();
+    let mut zs = Vec::new();
+    for (i, idx) in blocks.iter().enumerate() {
+        let tag = if structured { ["(xy)", "(z)"][i] } else { "" };
+        let (p, y, z) = add_h2_block(&mut pb, sp, *idx, (h, gamma_bar), tag)?;
+        vars.push((p, y));
+        zs.push(z);
+    }
+    let sol = if certify {
+        solve_certified(&pb, settings)?
+    } else {
+        pb.solve(settings)?
+    };
+    let (p_bar, l_bar) = assemble(blocks, &vars, &sol.x)?;
+    let mut z = Matrix3::zeros();
+    for (idx, zv) in blocks.iter().zip(&zs) {
+        let zval = zv.value(&sol.x);
+        for (i, &oi) in idx.3.iter().enumerate() {
+            for (j, &oj) in idx.3.iter().enumerate() {
+                z[(oi, oj)] = zval[(i, j)];
+            }
+        }
+    }
+    let it = sol.iterations;
+    Ok((sol, p_bar, l_bar, z, it))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sensing::noise::{NoiseModel, ARCSEC};
+    use crate::synthesis::{synthesize, Polytope};
+
+    /// A model with the scenario's noise intensities (σ√Δt, Δt = 10 s ≈ 2.665e-5 TU).
+    fn noise_model() -> LpvModel {
+        let k = 2.665e-5_f64.sqrt();
+        LpvModel::new(
+            crate::dynamics::MU_EARTH_MOON,
+            0.01 / 3f64.sqrt() * k,
+            NoiseModel::constant(300.0 * ARCSEC * k, 2500.0 * ARCSEC * k).unwrap(),
+        )
+        .unwrap()
+    }
+
+    /// The decoupled problem and the full one have the same optimum (the symmetry argument of
+    /// `synthesis::AXIS_BLOCKS`), and the bound is the trace of Z.
+    #[test]
+    fn decoupled_equals_full() {
+        let m = noise_model();
+        let mut opts = SynthesisOptions {
+            polytope: Polytope::Surface { r1: 2, r2: 4 },
+            ..Default::default()
+        };
+        let a = synthesize_h2(&m, &RangeBox::PAPER, &opts, None).unwrap();
+        opts.decouple = false;
+        let b = synthesize_h2(&m, &RangeBox::PAPER, &opts, None).unwrap();
+        assert!(
+            (a.bound / b.bound - 1.0).abs() < 1e-5,
+            "{} {}",
+            a.bound,
+            b.bound
+        );
+        assert!((a.z.trace() - a.bound).abs() <= 1e-15 * a.bound);
+        // Z bounds C_z P⁻¹ C_zᵀ.
+        let x = a.p.try_inverse().unwrap();
+        let pos = x.fixed_view::<3, 3>(0, 0).into_owned();
+        assert!((a.z - pos).symmetric_eigenvalues().min() > -1e-9 * a.bound);
+    }
+
+    /// The mixed design at 10 γ* is close to the H2 design (its extra term is 1 % of the
+    /// H∞-optimal one's); at 1.2 γ* it is certified with a larger H2 bound, and the bound
+    /// grows as γ is pressed.
+    #[test]
+    fn mixed_design_trades_bound_for_gamma() {
+        let m = noise_model();
+        let opts = SynthesisOptions {
+            polytope: Polytope::Surface { r1: 2, r2: 4 },
+            ..Default::default()
+        };
+        let h2 = synthesize_h2(&m, &RangeBox::PAPER, &opts, None).unwrap();
+        let hinf = synthesize(&m, &RangeBox::PAPER, &opts).unwrap();
+        let loose = synthesize_h2(&m, &RangeBox::PAPER, &opts, Some(10.0 * hinf.gamma)).unwrap();
+        let tight = synthesize_h2(&m, &RangeBox::PAPER, &opts, Some(1.2 * hinf.gamma)).unwrap();
+        assert!(
+            loose.bound >= h2.bound * (1.0 - 1e-6),
+            "{} {}",
+            loose.bound,
+            h2.bound
+        );
+        assert!(
+            loose.bound < h2.bound * 1.05,
+            "{} {}",
+            loose.bound,
+            h2.bound
+        );
+        assert!(tight.bound > loose.bound * (1.0 + 1e-4));
+    }
+
+    /// Every point of a dense grid of the box lies in the surface polytope: in each range's
+    /// polygon (u, c u³), checked against the polygon's edges.
+    #[test]
+    fn surface_polygon_contains_curve() {
+        for (lo, hi, c, m) in [(0.9, 1.05, 0.98785, 4), (4.97, 90.1, 0.01215, 6)] {
+            let poly = crate::synthesis::cubic_polygon(lo, hi, c, m);
+            assert_eq!(poly.len(), m + 2);
+            for i in 0..=2000 {
+                let u = lo + (hi - lo) * i as f64 / 2000.0;
+                let s = c * u * u * u;
+                // Counter-clockwise polygon (lower chain left to right, chord back): every edge
+                // has the point on its left.
+                let n = poly.len();
+                for e in 0..n {
+                    let (a, b) = (poly[e], poly[(e + 1) % n]);
+                    let cross = (b[0] - a[0]) * (s - a[1]) - (b[1] - a[1]) * (u - a[0]);
+                    assert!(cross >= -1e-9 * s.max(1.0), "u {u} edge {e}: {cross}");
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,160 @@
+"""H2 / mixed H2/H∞ synthesis (`cislunar_nav.guaranteed_cost`) and the range-solver noise
+(`cislunar_nav.sensing.range_noise`), each against an independent reference."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cislunar_nav import guaranteed_cost as gc
+from cislunar_nav import sensing, trade
+from cislunar_nav.filters import HinfObserver
+from cislunar_nav.model import LpvModel
+from cislunar_nav.sensing import range_noise as rn
+from cislunar_nav.simulation import Scenario
+from cislunar_nav.synthesis_crosscheck import cvxpy_h2
+
+ARCSEC = math.pi / 648_000
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    return Scenario.paper(duration=0.5)
+
+
+@pytest.fixture(scope="module")
+def noise(scenario):
+    return gc.loop_noise(scenario)
+
+
+@pytest.fixture(scope="module")
+def design(scenario, noise):
+    return gc.synthesize_h2(LpvModel(mu=scenario.mu), scenario.box, noise=noise)
+
+
+def test_range_jacobian_matches_finite_difference_of_the_solver():
+    # Central differences of the Rust solver (h = 1e-7: truncation ~h² · 1e2, rounding
+    # ~1e-16/h · 10 ≈ 1e-8), against the analytic first order, at orbit-like geometries.
+    for r1, r2 in [(1.0, 0.1), (1.005, 0.02), (0.999, 0.19), (1.05, 0.06)]:
+        e1, e2 = rn._geometry(r1, r2, 0.01215)
+        y = np.concatenate([e1, e2])
+        fd = np.zeros((2, 6))
+        h = 1e-7
+        for i in range(6):
+            yp, ym = y.copy(), y.copy()
+            yp[i] += h
+            ym[i] -= h
+            a, b = sensing.solve_ranges(yp), sensing.solve_ranges(ym)
+            fd[:, i] = [(a.r1 - b.r1) / (2 * h), (a.r2 - b.r2) / (2 * h)]
+        j = rn.range_jacobian(e1, e2)
+        assert np.abs(j - fd).max() < 1e-6 * max(1.0, np.abs(j).max())
+
+
+def test_innovation_covariance_matches_monte_carlo_of_the_solver():
+    # 40 000 noisy bearings through the Rust range solver; v = y_m − ê_k r_k / r_k,m exactly.
+    # The sample variance of a Gaussian has relative standard error √(2/N) = 0.7 %; 4 % on
+    # each channel's largest eigenvalue and on the trace leaves room for the second order.
+    rng = np.random.default_rng(7)
+    noise = sensing.RangeLinearNoise()
+    for r1, r2 in [(1.0, 0.1), (1.03, 0.04)]:
+        w1, w2 = noise.weights([r1, r2])
+        e1, e2 = rn._geometry(r1, r2, 0.01215)
+        n = 40_000
+        y = np.hstack(
+            [e1 + w1 * rng.standard_normal((n, 3)), e2 + w2 * rng.standard_normal((n, 3))]
+        )
+        sol = sensing.solve_ranges(y)
+        v = y - np.hstack([np.outer(r1 / sol.r1, e1), np.outer(r2 / sol.r2, e2)])
+        mc = np.cov(v.T)
+        s = rn.innovation_covariance(r1, r2, w1, w2)
+        for blk in (slice(0, 3), slice(3, 6)):
+            lam_mc = np.linalg.eigvalsh(mc[blk, blk]).max()
+            lam = np.linalg.eigvalsh(s[blk, blk]).max()
+            assert abs(lam_mc / lam - 1) < 0.04, (r1, r2, lam_mc, lam)
+        assert abs(np.trace(mc) / np.trace(s) - 1) < 0.04
+
+
+def test_effective_noise_bounds_every_point(scenario, noise):
+    from cislunar_nav.simulation import simulate
+
+    rho = simulate(scenario).true_ranges[::7]
+    s1, s2 = noise.measurement.sigma, noise.measurement.sigma2
+    bound = np.diag([s1**2] * 3 + [s2**2] * 3)
+    worst = -np.inf
+    for r1, r2 in rho:
+        w = scenario.noise_model.weights([r1, r2])
+        s = rn.innovation_covariance(r1, r2, *w, mu=scenario.mu)
+        worst = max(worst, np.linalg.eigvalsh(s - bound).max() / np.linalg.norm(s, 2))
+    # Points in between the stride of 50 the bound was taken on: it holds to 1 %.
+    assert worst < 1e-2
+    # The Moon channel is dominated by the range error (over 0.5 TU, before the first perilune,
+    # six times its largest bearing σ; 8 times over the 3 TU orbit).
+    assert s2 > 5 * scenario.noise_model.weights(rho).max()
+
+
+def test_surface_polytope_contains_the_box_and_is_tighter(design):
+    from scipy.spatial import ConvexHull, Delaunay
+
+    mu = design.model.mu
+    v = design.vertices[:, :3]  # (s, 1/r1, 1/r2)
+    scale = v.max(axis=0)
+    hull = Delaunay(v / scale)
+    b = design.box
+    r1, r2 = np.meshgrid(np.linspace(b[0], b[1], 120), np.geomspace(b[2], b[3], 300))
+    pts = np.column_stack(
+        [((1 - mu) / r1**3 + mu / r2**3).ravel(), (1 / r1).ravel(), (1 / r2).ravel()]
+    )
+    # Delaunay's own tolerance (1e-12 on barycentric coordinates) decides "inside".
+    assert (hull.find_simplex(pts / scale, tol=1e-10) >= 0).all()
+    box = np.array(
+        [
+            [s, a, c]
+            for s in (v[:, 0].min(), v[:, 0].max())
+            for a in (1 / b[1], 1 / b[0])
+            for c in (1 / b[3], 1 / b[2])
+        ]
+    )
+    assert ConvexHull(v / scale).volume < 0.5 * ConvexHull(box / scale).volume
+    assert len(v) == 48
+
+
+def test_h2_design_matches_cvxpy(design):
+    # The same LMIs (full 6-state, not decoupled) with cvxpy + Clarabel: the optimum to 1e-3.
+    ref = cvxpy_h2(design)
+    # cvxpy reports "optimal_inaccurate" (Clarabel's AlmostSolved) on these LMIs at 1e-8.
+    assert ref["status"] in ("optimal", "optimal_inaccurate"), ref["status"]
+    assert abs(ref["bound"] / design.bound - 1) < 1e-3, (ref["bound"], design.bound)
+
+
+def test_mixed_design_matches_cvxpy_and_certifies_gamma(scenario, noise):
+    import control
+
+    lpv = LpvModel(mu=scenario.mu)
+    d = gc.synthesize_mixed(lpv, scenario.box, 1.5, noise=noise)
+    ref = cvxpy_h2(d)
+    assert abs(ref["bound"] / d.bound - 1) < 1e-3, (ref["bound"], d.bound)
+    assert d.gamma_bound == pytest.approx(1.5 * d.gamma_star, rel=1e-12)
+    # Frozen H∞ norms (slycot) on a grid stay below the certified γ.
+    for r1 in np.linspace(d.box[0], d.box[1], 4):
+        for r2 in np.linspace(d.box[2], d.box[3], 4):
+            sys = d.model.error_system(d.L, r1, r2)
+            assert control.norm(sys, p="inf", method="slycot") <= d.gamma_bound * (1 + 1e-6)
+
+
+def test_verify_and_frozen_grid(design):
+    v = design.verify()
+    assert (v["max_eig"] < 0).all(), v[v["max_eig"] >= 0]
+    g = design.frozen_grid(9)
+    assert g["hurwitz"].all()
+    # Frozen covariances below P⁻¹ (to Lyapunov-solver rounding) and the trace below tr Z.
+    assert g["excess"].max() < 1e-9
+    assert g["trace"].max() <= design.bound
+
+
+def test_rms_in_simulation_is_below_the_certified_bound(scenario, design):
+    # 0.5 TU, 3 runs; the 3 TU, 20-run figure is in the README.
+    df = trade.monte_carlo(scenario, ["hinf:h2"], 3, designs={"h2": HinfObserver(design)})
+    rms = gc.pooled_rms_km(df, "hinf:h2")
+    assert rms < design.rms_bound_km, (rms, design.rms_bound_km)
