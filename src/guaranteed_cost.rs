@@ -161,14 +161,18 @@ pub fn synthesize_h2(
     // The pure H2 problem sets the scale also for a mixed design (whose first, loose solve
     // at the a-priori h stalls on the paper scenario).
     let first = solve_h2(&sp, &blocks, (h, None), &loose, false);
-    if let Ok((sol, _, _, z, _)) = first {
+    if let Ok(H2Solve { sol, z, .. }) = first {
         let tr = z.trace();
         if sol.solved && tr.is_finite() && tr > 0.0 {
             h *= (tr / 3.0).sqrt();
         }
     }
-    let (sol, p_bar, l_bar, z_tilde, _) =
-        solve_h2(&sp, &blocks, (h, gamma_bar), &opts.settings, true)?;
+    let H2Solve {
+        sol,
+        p_bar,
+        l_bar,
+        z: z_tilde,
+    } = solve_h2(&sp, &blocks, (h, gamma_bar), &opts.settings, true)?;
     let sc = sp.scaling;
     let z = z_tilde * (sc.p * sc.p * h * h);
     // L as for the H∞ design; P = T⁻ᵀ P̃ T⁻¹ / h² (X = P⁻¹ = h² T X̃ Tᵀ).
@@ -211,7 +215,15 @@ fn prior_h2_scale(sp: &ScaledProblem) -> f64 {
     }
 }
 
-/// One solve of the H2 LMIs at scale h: (solution, P̃, L̄, Z̃ assembled as 3×3, iterations).
+/// One solve of the H2 LMIs: the solution, P̃, L̄ and Z̃ assembled as 3×3.
+struct H2Solve {
+    sol: LmiSolution,
+    p_bar: DMatrix<f64>,
+    l_bar: DMatrix<f64>,
+    z: Matrix3<f64>,
+}
+
+/// One solve of the H2 LMIs at scale h.
 /// `certify`: refuse a solution that is not solved or fails the re-check (else any solution
 /// Clarabel returns, for the scale only).
 fn solve_h2(
@@ -220,7 +232,7 @@ fn solve_h2(
     (h, gamma_bar): (f64, Option<f64>),
     settings: &SolveSettings,
     certify: bool,
-) -> Result<(LmiSolution, DMatrix<f64>, DMatrix<f64>, Matrix3<f64>, u32)> {
+) -> Result<H2Solve> {
     let structured = blocks.len() > 1;
     let mut pb = LmiProblem::new();
     let mut vars = Vec::new();
@@ -246,8 +258,12 @@ fn solve_h2(
             }
         }
     }
-    let it = sol.iterations;
-    Ok((sol, p_bar, l_bar, z, it))
+    Ok(H2Solve {
+        sol,
+        p_bar,
+        l_bar,
+        z,
+    })
 }
 
 #[cfg(test)]

@@ -19,6 +19,12 @@ def test_table_is_bit_identical_to_the_golden_file(name):
     golden = pd.read_csv(golden_path)
     table = record.TABLES[name]()
     now = pd.read_csv(io.StringIO(table.to_csv(index=False, float_format="%.17g")))
+    if name == "reproduce_metrics":
+        # The "H2 certified" row and its bound_km column came after the recording: the
+        # recorded rows and columns must still be bit-identical.
+        assert "H2 certified" in set(now["filter"])
+        now = now[now["filter"].isin(golden["filter"])].reset_index(drop=True)
+        now = now[[c for c in now.columns if c != "bound_km"]]
     assert list(now.columns) == list(golden.columns)
     assert len(now) == len(golden)
     pd.testing.assert_frame_equal(now, golden, check_exact=True)

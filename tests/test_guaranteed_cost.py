@@ -14,6 +14,7 @@ from cislunar_nav.filters import HinfObserver
 from cislunar_nav.model import LpvModel
 from cislunar_nav.sensing import range_noise as rn
 from cislunar_nav.simulation import Scenario
+from cislunar_nav.synthesis import synthesize
 from cislunar_nav.synthesis_crosscheck import cvxpy_h2
 
 ARCSEC = math.pi / 648_000
@@ -136,6 +137,11 @@ def test_mixed_design_matches_cvxpy_and_certifies_gamma(scenario, noise):
     ref = cvxpy_h2(d)
     assert abs(ref["bound"] / d.bound - 1) < 1e-3, (ref["bound"], d.bound)
     assert d.gamma_bound == pytest.approx(1.5 * d.gamma_star, rel=1e-12)
+    # γ* is the H∞ optimum on the same weights and polytope.
+    star = synthesize(
+        lpv, scenario.box, weights="noise", noise=noise, polytope="surface", segments=(4, 6)
+    )
+    assert d.gamma_star == star.gamma
     # Frozen H∞ norms (slycot) on a grid stay below the certified γ.
     for r1 in np.linspace(d.box[0], d.box[1], 4):
         for r2 in np.linspace(d.box[2], d.box[3], 4):
@@ -158,3 +164,14 @@ def test_rms_in_simulation_is_below_the_certified_bound(scenario, design):
     df = trade.monte_carlo(scenario, ["hinf:h2"], 3, designs={"h2": HinfObserver(design)})
     rms = gc.pooled_rms_km(df, "hinf:h2")
     assert rms < design.rms_bound_km, (rms, design.rms_bound_km)
+
+
+def test_trade_curve_and_figure():
+    sc = Scenario.paper(duration=0.1)
+    curve = gc.trade_curve(sc, (2.0,), n_runs=1)
+    assert list(curve["k"]) == [2.0, math.inf]
+    # Pressing γ can only cost H2 bound: the mixed design's set is a subset of the H2 one's.
+    assert curve["bound_km"][0] >= curve["bound_km"][1] * (1 - 1e-6)
+    assert curve["gamma_bound"][1] is None or np.isnan(curve["gamma_bound"][1])
+    fig = gc.plot_trade_curve(curve)
+    assert len(fig.axes[0].lines) == 4

@@ -279,8 +279,14 @@ def synthesize_mixed(model: LpvModel, box: object, k: float, **kwargs: Any) -> H
 
     if not (math.isfinite(k) and k > 1.0):
         raise InputError(f"k must be finite and > 1, got {k!r}")
-    keys = ("weights", "noise", "polytope", "segments")
-    star = synthesize(model, box, **{key: kwargs[key] for key in keys if key in kwargs})
+    star = synthesize(
+        model,
+        box,
+        weights=kwargs.get("weights", "noise"),
+        noise=kwargs.get("noise"),
+        polytope=kwargs.get("polytope", "surface"),
+        segments=kwargs.get("segments", (4, 6)),
+    )
     d = synthesize_h2(model, box, gamma_bound=k * star.gamma, **kwargs)
     return H2Design(**{**d.__dict__, "gamma_star": star.gamma})
 

@@ -43,6 +43,8 @@ class ReproduceResult:
         Wall time of each step (s).
     l2_ratios : dict of str to float
         ‖z̃‖₂/‖w‖₂ of each H∞ observer (`empirical_l2_ratio`).
+    certified : guaranteed_cost.H2Design or None
+        The "H2 certified" design (the loop's noise, surface polytope), when run.
     """
 
     scenario: Scenario
@@ -52,6 +54,7 @@ class ReproduceResult:
     metrics: pd.DataFrame
     timings: dict[str, float] = field(default_factory=dict)
     l2_ratios: dict[str, float] = field(default_factory=dict)
+    certified: Any = None
 
 
 def empirical_l2_ratio(truth: Truth, estimate: filters.Estimate, design: Any) -> float:
@@ -142,7 +145,7 @@ def reproduce(
     scenario: Scenario | None = None,
     *,
     seed: int | None = None,
-    filters_to_run: tuple[str, ...] = ("H∞ paper", "H∞ noise", "EKF", "UKF"),
+    filters_to_run: tuple[str, ...] = ("H∞ paper", "H∞ noise", "EKF", "UKF", "H2 certified"),
     out: str | Path | None = None,
     progress: bool = True,
 ) -> ReproduceResult:
@@ -155,7 +158,9 @@ def reproduce(
     seed : int, optional
         Overrides the scenario's seed.
     filters_to_run : names
-        Any of "H∞ paper", "H∞ noise", "EKF", "UKF".
+        Any of "H∞ paper", "H∞ noise", "EKF", "UKF", "H2 certified" (the H2 design of
+        `guaranteed_cost.synthesize_h2` on `guaranteed_cost.loop_noise`, whose certified RMS
+        bound is the ``bound_km`` column).
     out : path, optional
         Directory for errors.png, metrics.csv and scenario.toml.
     progress : bool
@@ -173,10 +178,12 @@ def reproduce(
     sc = scenario or Scenario.paper()
     if seed is not None:
         sc = sc.replace(seed=int(seed))
-    unknown = set(filters_to_run) - {"H∞ paper", "H∞ noise", "EKF", "UKF"}
+    unknown = set(filters_to_run) - {"H∞ paper", "H∞ noise", "EKF", "UKF", "H2 certified"}
     if unknown:
         raise InputError(f"unknown filter(s): {sorted(unknown)}")
-    steps = ["synthesis", "truth", *filters_to_run, "metrics"]
+    with_h2 = "H2 certified" in filters_to_run
+    steps = ["synthesis", *(["H2 synthesis"] if with_h2 else []), "truth", *filters_to_run]
+    steps.append("metrics")
     bar = tqdm(total=len(steps), disable=not progress, desc="reproduce", unit="step")
     timings: dict[str, float] = {}
 
@@ -199,6 +206,7 @@ def reproduce(
         }
 
     designs = timed("synthesis", both_designs)
+    certified = timed("H2 synthesis", _certified_design, sc) if with_h2 else None
     truth = timed("truth", simulate, sc)
     estimates: dict[str, filters.Estimate] = {}
 
@@ -215,6 +223,12 @@ def reproduce(
         "H∞ noise": lambda: observer("noise"),
         "EKF": lambda: filters.ekf(truth),
         "UKF": lambda: filters.ukf(truth),
+        "H2 certified": lambda: filters.HinfObserver(
+            certified,
+            range_threshold=sc.range_threshold,
+            clamp_to_box=sc.clamp_to_box,
+            name="H2 certified",
+        ).run(truth),
     }
     for name in filters_to_run:
         estimates[name] = timed(name, runners[name])
@@ -230,10 +244,22 @@ def reproduce(
         designs[n.split()[-1]].gamma if n.startswith("H∞") else np.nan for n in metrics.index
     ]
     metrics["l2_ratio"] = [ratios.get(n, np.nan) for n in metrics.index]
-    result = ReproduceResult(sc, truth, designs, estimates, metrics, timings, ratios)
+    if with_h2:
+        metrics["bound_km"] = [
+            certified.rms_bound_km if n == "H2 certified" else np.nan for n in metrics.index
+        ]
+    result = ReproduceResult(sc, truth, designs, estimates, metrics, timings, ratios, certified)
     if out is not None:
         write_outputs(result, out)
     return result
+
+
+def _certified_design(sc: Scenario) -> Any:
+    """The H2 design on the loop's noise over the surface polytope (`guaranteed_cost`)."""
+    from . import guaranteed_cost
+
+    lpv = model.LpvModel(mu=sc.mu)
+    return guaranteed_cost.synthesize_h2(lpv, sc.box, noise=guaranteed_cost.loop_noise(sc))
 
 
 def write_outputs(result: ReproduceResult, out: str | Path) -> dict[str, Path]:
