@@ -240,12 +240,14 @@ def _checked_count(v: Any, name: str) -> int:
 
 
 def _segments(segments: Any) -> tuple[int, int]:
-    """(m1, m2) as two counts (the core checks their product)."""
+    """(m1, m2) as two integers; the core checks their range and product."""
     if isinstance(segments, (str, bytes)) or not hasattr(segments, "__len__"):
         raise TypeError(f"segments must be a pair of integers, got {segments!r}")
     if len(segments) != 2:
         raise InputError(f"segments must be a pair (m1, m2), got {segments!r}")
-    return _checked_count(segments[0], "segments[0]"), _checked_count(segments[1], "segments[1]")
+    if any(isinstance(v, bool) or not isinstance(v, numbers.Integral) for v in segments):
+        raise TypeError(f"segments must be a pair of integers, got {segments!r}")
+    return int(segments[0]), int(segments[1])
 
 
 def synthesize(
