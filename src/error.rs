@@ -42,6 +42,16 @@ pub enum CoreError {
         /// Why it stopped: the iteration limit, an integration failure, a missing crossing.
         reason: String,
     },
+    /// The H∞ filter's existence condition P⁻⁻¹ + Hᵀ R⁻¹ H − γ⁻² S > 0 failed.
+    #[error("the H-infinity filter's existence condition fails at step {step} (t = {t}) for gamma = {gamma:e}; use a larger gamma or on_infeasible='ekf'")]
+    HinfInfeasible {
+        /// Index of the sample where it failed.
+        step: usize,
+        /// Its time.
+        t: f64,
+        /// The γ of the run.
+        gamma: f64,
+    },
     /// The call was cancelled (Ctrl-C) through [`crate::cancel`]; nothing was returned.
     #[error("interrupted")]
     Interrupted,

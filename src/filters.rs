@@ -68,7 +68,7 @@ pub struct FilterRun {
 
 impl FilterRun {
     /// An empty run with room for `n` samples.
-    fn with_capacity(n: usize) -> Self {
+    pub(crate) fn with_capacity(n: usize) -> Self {
         Self {
             x: Vec::with_capacity(n),
             p: Vec::with_capacity(n),
@@ -84,14 +84,14 @@ fn sym(p: &Matrix6<f64>) -> Matrix6<f64> {
 }
 
 impl FilterModel {
-    fn q_at(&self, x: &Vector6<f64>, dt: f64) -> Matrix6<f64> {
+    pub(crate) fn q_at(&self, x: &Vector6<f64>, dt: f64) -> Matrix6<f64> {
         match self.q {
             Some(q) => q,
             None => process_noise_matrix(&self.sys.jacobian(x), dt, self.process_sigma),
         }
     }
 
-    fn r_at(&self, x: &Vector6<f64>) -> Result<Matrix6<f64>> {
+    pub(crate) fn r_at(&self, x: &Vector6<f64>) -> Result<Matrix6<f64>> {
         if let Some(r) = self.r {
             return Ok(r);
         }
@@ -107,7 +107,7 @@ impl FilterModel {
         )))
     }
 
-    fn check(&self) -> Result<()> {
+    pub(crate) fn check(&self) -> Result<()> {
         self.tol.validate()?;
         check_process_sigma(self.process_sigma)?;
         for (m, what) in [(self.q, "Q"), (self.r, "R")] {
@@ -143,7 +143,7 @@ fn flow_of(sys: &Cr3bp, tol: &Tolerances, x: &Vector6<f64>, dt: f64) -> Result<V
 }
 
 /// The state and Φ over `dt`.
-fn flow_stm(
+pub(crate) fn flow_stm(
     sys: &Cr3bp,
     tol: &Tolerances,
     x: &Vector6<f64>,
@@ -205,7 +205,7 @@ pub fn predict_with_stm(
 }
 
 /// Checks the arrays of a run and returns, per sample, the channels to use.
-fn check_run(
+pub(crate) fn check_run(
     x0: &Vector6<f64>,
     p0: &Matrix6<f64>,
     t: &[f64],
@@ -241,7 +241,7 @@ fn check_run(
 
 /// The channels of one sample: a body is used when flagged visible and its three measurement
 /// components are finite.
-fn channels(y: &Vector6<f64>, vis: (bool, bool)) -> (bool, bool) {
+pub(crate) fn channels(y: &Vector6<f64>, vis: (bool, bool)) -> (bool, bool) {
     let fin = |a: usize| (a..a + 3).all(|i| y[i].is_finite());
     (vis.0 && fin(0), vis.1 && fin(3))
 }

@@ -24,6 +24,7 @@ use rayon::prelude::*;
 
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
+use crate::estimator::Estimator;
 use crate::filters::{Ekf, Ukf};
 use crate::observer::HinfObserver;
 use crate::random::Rng;
@@ -41,6 +42,8 @@ pub enum TradeFilter {
     Ekf(Ekf),
     /// The native UKF.
     Ukf(Ukf),
+    /// A configurable estimator (compensation, robust updates, extended H∞).
+    Estimator(Estimator),
 }
 
 /// A study's filter by name ([`TradeFilter`] without its settings).
@@ -52,6 +55,8 @@ pub enum FilterKind {
     Ekf,
     /// [`TradeFilter::Ukf`].
     Ukf,
+    /// [`TradeFilter::Estimator`].
+    Estimator,
 }
 
 impl crate::options::Choice for FilterKind {
@@ -59,6 +64,7 @@ impl crate::options::Choice for FilterKind {
         ("hinf", FilterKind::Hinf),
         ("ekf", FilterKind::Ekf),
         ("ukf", FilterKind::Ukf),
+        ("estimator", FilterKind::Estimator),
     ];
 }
 
@@ -187,9 +193,13 @@ pub fn metrics(
     }
 }
 
-/// A filter's failure that a study records as divergence rather than an error.
+/// A filter's failure that a study records as divergence rather than an error (an
+/// integration failure, or an H∞ estimator stopped by its existence condition).
 fn is_divergence(e: &CoreError) -> bool {
-    matches!(e, CoreError::IntegrationFailed { .. })
+    matches!(
+        e,
+        CoreError::IntegrationFailed { .. } | CoreError::HinfInfeasible { .. }
+    )
 }
 
 /// The initial estimate of run `run` (module notes).
@@ -229,6 +239,9 @@ fn run_filter(
         TradeFilter::Ukf(k) => k
             .run(x0_hat, &s.p0, &tr.t, &tr.measurements, visible)
             .map(|r| (r.x, Some(r.p))),
+        TradeFilter::Estimator(k) => k
+            .run(x0_hat, &s.p0, &tr.t, &tr.measurements, visible)
+            .map(|r| (r.run.x, Some(r.run.p))),
     };
     match out {
         Ok((x, p)) => {

@@ -22,6 +22,7 @@ from . import (
 from ._core import (
     ConvergenceError,
     Cr3bp,
+    HinfInfeasibleError,
     InputError,
     IntegrationError,
     SolverError,
@@ -34,6 +35,7 @@ from .units import Units
 __all__ = [
     "ConvergenceError",
     "Cr3bp",
+    "HinfInfeasibleError",
     "InputError",
     "IntegrationError",
     "PropagationResult",

@@ -110,6 +110,14 @@ class ConvergenceError(RuntimeError):
     iterations: int
     residual: float
 
+class HinfInfeasibleError(RuntimeError):
+    """The H-infinity filter's existence condition failed. Attributes: `step` (the sample
+    index), `t` (its time) and `gamma`."""
+
+    step: int
+    t: float
+    gamma: float
+
 def _correct_periodic(
     system: Cr3bp, y0: ArrayLike, *, fix: str, tol: float, max_iter: int
 ) -> dict[str, Any]:
@@ -400,6 +408,28 @@ def _ukf_run(
 ) -> dict[str, Any]:
     """The native UKF over a truth's arrays: x (n, 6), P (n, 6, 6), nis, used, sqrt_fallbacks.
     `sigma_points` are Merwe's (alpha, beta, kappa)."""
+
+def _estimator_run(
+    system: Cr3bp, data: _FilterData, model: _FilterModel, settings: dict[str, Any]
+) -> dict[str, Any]:
+    """The configurable estimator (src/estimator.rs): as `_ekf_run`, plus accel (n, 3),
+    gated (n, 2) and infeasible (the fallback steps)."""
+
+def _smallest_feasible_gamma(
+    system: Cr3bp,
+    data: _FilterData,
+    model: _FilterModel,
+    settings: dict[str, Any],
+    search: tuple[float, float, float],
+) -> float:
+    """The smallest feasible gamma of an H-infinity estimator over a run, by bisection in
+    (gamma_min, gamma_max, relative tolerance)."""
+
+def _hinf_linear_run(
+    spec: dict[str, Any],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The linear H-infinity recursion of src/hinf_filter.rs: a posteriori x (n, 6) and P
+    (n, 6, 6)."""
 
 # --- end native filters ---
 

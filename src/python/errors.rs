@@ -39,6 +39,14 @@ create_exception!(
 meeting its tolerance. Attributes: `iterations` (updates applied) and `residual` (the last one)."
 );
 
+create_exception!(
+    cislunar_nav,
+    HinfInfeasibleError,
+    PyRuntimeError,
+    "The H-infinity filter's existence condition failed. Attributes: `step` (the sample index), \
+`t` (its time) and `gamma`."
+);
+
 impl From<CoreError> for PyErr {
     fn from(e: CoreError) -> Self {
         match e {
@@ -49,6 +57,16 @@ impl From<CoreError> for PyErr {
             CoreError::Interrupted => pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string()),
             CoreError::Solver(_) => SolverError::new_err(e.to_string()),
             CoreError::Synthesis(_) => SynthesisError::new_err(e.to_string()),
+            CoreError::HinfInfeasible { step, t, gamma } => {
+                let err = HinfInfeasibleError::new_err(e.to_string());
+                Python::attach(|py| {
+                    let v = err.value(py);
+                    let _ = v.setattr("step", step);
+                    let _ = v.setattr("t", t);
+                    let _ = v.setattr("gamma", gamma);
+                });
+                err
+            }
             CoreError::Convergence {
                 iterations,
                 residual,
@@ -76,6 +94,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SolverError", py.get_type::<SolverError>())?;
     m.add("SynthesisError", py.get_type::<SynthesisError>())?;
     m.add("ConvergenceError", py.get_type::<ConvergenceError>())?;
+    m.add("HinfInfeasibleError", py.get_type::<HinfInfeasibleError>())?;
     Ok(())
 }
 

@@ -16,7 +16,7 @@ use crate::filters::{predict_with_stm, Ekf, FilterRun, MerwePoints, StmMethod, U
 use crate::integration::Tolerances;
 use crate::options::Choice;
 
-fn run_out<'py>(py: Python<'py>, r: &FilterRun) -> PyResult<Bound<'py, PyDict>> {
+pub(super) fn run_out<'py>(py: Python<'py>, r: &FilterRun) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("x", rows6_out(py, &r.x))?;
     d.set_item("P", mats6_out(py, &r.p))?;

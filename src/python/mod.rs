@@ -4,6 +4,7 @@
 mod convert;
 mod dynamics;
 mod errors;
+mod estimator;
 mod filters;
 mod integration;
 mod interrupt;
@@ -36,6 +37,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(filters::ekf_run_py, m)?)?;
     m.add_function(wrap_pyfunction!(filters::ekf_predict_py, m)?)?;
     m.add_function(wrap_pyfunction!(filters::ukf_run_py, m)?)?;
+    m.add_function(wrap_pyfunction!(estimator::estimator_run_py, m)?)?;
+    m.add_function(wrap_pyfunction!(estimator::smallest_feasible_gamma_py, m)?)?;
+    m.add_function(wrap_pyfunction!(estimator::hinf_linear_run_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::lpv_matrices_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesize_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesis_problem_py, m)?)?;

@@ -134,9 +134,11 @@ pub struct StudySpec<'py> {
     pub seed: u64,
     pub first_run: u64,
     pub n_runs: u64,
-    /// "hinf", "ekf" or "ukf", each "hinf" taking the next of `observers`.
+    /// "hinf", "ekf", "ukf" or "estimator", each "hinf" taking the next of `observers` and
+    /// each "estimator" the next of `estimators`.
     pub filters: Vec<String>,
     pub observers: Vec<PyRef<'py, PyHinfObserver>>,
+    pub estimators: Vec<super::estimator::EstimatorSpec<'py>>,
     pub x0_hat: PyReadonlyArray1<'py, f64>,
     pub initial_error: String,
     pub P0: PyReadonlyArray2<'py, f64>,

@@ -10,6 +10,7 @@ use pyo3::types::PyDict;
 use super::dynamics::PyCr3bp;
 use super::errors::input_error;
 use super::scenario::{StudySpec, TruthSpec};
+use crate::estimator::Estimator;
 use crate::filters::{Ekf, FilterModel, MerwePoints, StmMethod, Ukf};
 use crate::trade::{self, FilterKind, TradeFilter};
 
@@ -32,6 +33,7 @@ pub fn monte_carlo_py<'py>(
         tol: truth.tolerances(),
     };
     let mut obs = study.observers.iter();
+    let mut ests = study.estimators.iter();
     let mut fs = Vec::with_capacity(study.filters.len());
     for kind in study.filter_kinds()? {
         fs.push(match kind {
@@ -52,7 +54,18 @@ pub fn monte_carlo_py<'py>(
                     points: MerwePoints::new(alpha, beta, kappa)?,
                 })
             }
+            FilterKind::Estimator => {
+                let e = ests.next().ok_or_else(|| {
+                    input_error("filters: more 'estimator' entries than estimators".to_string())
+                })?;
+                TradeFilter::Estimator(Estimator::new(model, e.to_internal()?)?)
+            }
         });
+    }
+    if ests.next().is_some() {
+        return Err(input_error(
+            "estimators: more estimators than 'estimator' filters".to_string(),
+        ));
     }
     if obs.next().is_some() {
         return Err(input_error(

@@ -7,6 +7,7 @@ All return an `Estimate` (t, x̂ and P where the filter has one).
 from __future__ import annotations
 
 from .estimate import Estimate
+from .estimator import Dmc, EstimatorSettings, estimator, smallest_feasible_gamma
 from .filter_model import (  # noqa: F401
     _Q_at,
     _R_at,
@@ -19,12 +20,16 @@ from .kalman import ekf, ukf
 from .observer import HinfObserver, observer_core
 
 __all__ = [
+    "Dmc",
     "Estimate",
+    "EstimatorSettings",
     "HinfObserver",
     "default_P0",
     "ekf",
+    "estimator",
     "measurement_jacobian",
     "observer_core",
     "process_noise_matrix",
+    "smallest_feasible_gamma",
     "ukf",
 ]

@@ -12,6 +12,7 @@ import numpy as np
 from .._core import InputError
 from ..analysis import AXES
 from ..filters import HinfObserver, observer_core
+from ..filters.estimator import PRESETS, EstimatorSettings
 from ..simulation import Scenario
 from ..synthesis import ObserverDesign
 
@@ -63,32 +64,56 @@ def _observer_args(name: str, designs: Mapping[str, Any] | None) -> Any:
     return _ObserverSpec.of(d, key).core()
 
 
+def _estimator_spec(name: str, estimators: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The core's spec of ``"est:<key>"``: ``estimators[key]``, else the preset of that name."""
+    key = name.split(":", 1)[1]
+    if estimators is not None and key in estimators:
+        e = estimators[key]
+    elif key in PRESETS:
+        e = PRESETS[key]
+    else:
+        known = sorted(set(estimators or ()) | set(PRESETS))
+        raise InputError(f"filters: {name!r} names no estimator (known: {known})")
+    if not isinstance(e, EstimatorSettings):
+        raise InputError(f"estimators[{key!r}] must be an EstimatorSettings, got {e!r}")
+    return e._spec()
+
+
 def _filter_kinds(
-    names: list[str], designs: Mapping[str, Any] | None
-) -> tuple[list[str], list[Any]]:
-    """The core's filter kinds and observers for filter `names` (checked)."""
+    names: list[str],
+    designs: Mapping[str, Any] | None,
+    estimators: Mapping[str, Any] | None = None,
+) -> tuple[list[str], list[Any], list[dict[str, Any]]]:
+    """The core's filter kinds, observers and estimator specs for filter `names` (checked)."""
     if not names:
         raise InputError("filters is empty")
     if len(set(names)) != len(names):
         raise InputError(f"filters must be unique, got {names}")
     kinds: list[str] = []
     observers: list[Any] = []
+    specs: list[dict[str, Any]] = []
     for name in names:
         if name in ("ekf", "ukf"):
             kinds.append(name)
         elif name.startswith("hinf:"):
             kinds.append("hinf")
             observers.append(_observer_args(name, designs))
+        elif name.startswith("est:"):
+            kinds.append("estimator")
+            specs.append(_estimator_spec(name, estimators))
         else:
             raise InputError(
-                f"filters: unknown filter {name!r} (expected 'ekf', 'ukf' or 'hinf:<design>')"
+                f"filters: unknown filter {name!r} (expected 'ekf', 'ukf', 'hinf:<design>' or "
+                "'est:<estimator>')"
             )
-    return kinds, observers
+    return kinds, observers, specs
 
 
 def _check_prior(scenario: Scenario, names: Sequence[str], initial_error: str) -> None:
     """The EKF/UKF's P0 = diag(x̃(0)²), and drawn initial errors, need every x̃(0) nonzero."""
-    needs = initial_error == "drawn" or any(n in ("ekf", "ukf") for n in names)
+    needs = initial_error == "drawn" or any(
+        n in ("ekf", "ukf") or n.startswith("est:") for n in names
+    )
     if needs and not all(e != 0 for e in scenario.x0_error):
         raise InputError(
             "scenario field 'x0_error': the EKF/UKF prior P0 = diag(x̃(0)²) (and drawn initial "

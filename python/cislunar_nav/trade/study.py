@@ -25,6 +25,7 @@ def monte_carlo(
     n_runs: int,
     *,
     designs: Mapping[str, Any] | None = None,
+    estimators: Mapping[str, Any] | None = None,
     seed: int | None = None,
     first_run: int = 0,
     n_threads: int | None = None,
@@ -40,7 +41,9 @@ def monte_carlo(
     ----------
     scenario : Scenario
     filters : sequence of str
-        ``"ekf"``, ``"ukf"`` or ``"hinf:<name>"`` (``designs[<name>]``), each at most once.
+        ``"ekf"``, ``"ukf"``, ``"hinf:<name>"`` (``designs[<name>]``) or ``"est:<name>"``
+        (``estimators[<name>]``, else ``filters.estimator.PRESETS[<name>]``: model
+        compensation, robust updates, the extended H∞ filter), each at most once.
     n_runs : int
         Runs first_run … first_run + n_runs − 1 (generator streams (seed, k)). One call
         does at most 1e10 filter steps (n_runs × n_samples × n_filters) and stores at most
@@ -49,6 +52,8 @@ def monte_carlo(
         KeyboardInterrupt.
     designs : mapping of str to ObserverDesign or HinfObserver, optional
         The H∞ observers that ``"hinf:<name>"`` refers to.
+    estimators : mapping of str to filters.EstimatorSettings, optional
+        The estimators that ``"est:<name>"`` refers to (beside the presets).
     seed : int, optional
         Default ``scenario.seed``, as in `simulation.simulate`.
     first_run : int
@@ -105,7 +110,7 @@ def monte_carlo(
     _count(first_run, "first_run", minimum=0)
     if as_xarray and not keep_errors:
         raise InputError("as_xarray=True needs keep_errors=True")
-    kinds, observers = _filter_kinds(names, designs)
+    kinds, observers, specs = _filter_kinds(names, designs, estimators)
     _check_prior(scenario, names, initial_error)
     if progress is None:
         steps = n_runs * scenario.n_samples * len(names)
@@ -123,6 +128,7 @@ def monte_carlo(
                         names,
                         n,
                         designs=designs,
+                        estimators=estimators,
                         seed=seed,
                         first_run=k0,
                         n_threads=n_threads,
@@ -146,6 +152,7 @@ def monte_carlo(
         "n_runs": n_runs,
         "filters": kinds,
         "observers": observers,
+        "estimators": specs,
         "x0_hat": np.ascontiguousarray(scenario.x0_hat, dtype=float),
         "initial_error": initial_error,
         "P0": np.ascontiguousarray(default_P0(scenario)),

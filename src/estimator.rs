@@ -1,0 +1,538 @@
+//! The configurable estimator: the native EKF or UKF of [`crate::filters`] (same model, same
+//! prediction and update forms) with any of
+//!
+//! - dynamic model compensation ([`crate::dmc`]): three Gauss–Markov acceleration states, the
+//!   state becoming 9-dimensional, P0 = blkdiag(P0, σ_a² I₃), â(0) = 0;
+//! - a robust measurement update ([`crate::robust_update`]: Huber, Student-t) and χ² gating
+//!   per body;
+//! - the extended H∞ correction ([`crate::hinf_filter`], EKF only).
+//!
+//! With none of them it is the plain filter, operation for operation. With σ_a = 0 the
+//! compensation is dropped (the accelerations would stay exactly zero). The augmented UKF keeps
+//! the spread of the 6-state one: its Merwe points use κ − 3 for the three extra states, so
+//! n + κ (and √(n + λ) σ) is unchanged, and with σ_a → 0 its six extra points sit on the mean and
+//! it reduces to the 6-state UKF.
+//!
+//! Each sample: predict (k > 0); gate each visible body (if a gate is set); the rule's
+//! effective R; the Kalman update with it (Joseph form for the EKF, P − K S Kᵀ for the UKF);
+//! then the H∞ correction, at every sample (also when no body is used: the −γ⁻² S term is part
+//! of each step of the recursion).
+
+use nalgebra::{Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
+
+use crate::dmc::{Compensated, GaussMarkovAccel};
+use crate::dynamics::{magnus_stm, Cr3bp};
+use crate::error::{ensure, CoreError, Result};
+use crate::filters::{
+    channels, check_run, flow_stm, predict_with_stm, FilterModel, FilterRun, StmMethod,
+};
+use crate::hinf_filter::{correct, HinfSettings, OnInfeasible};
+use crate::integration::{solve_dop853, Status};
+use crate::robust_update::{effective_r, gate_passes, UpdateRule};
+use crate::sensing::{measurement_jacobian, measurement_unchecked};
+
+/// The filter an estimator is built on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Base {
+    /// The EKF with its STM method.
+    Ekf(StmMethod),
+    /// The UKF with Merwe's (α, β, κ) of the 6-state.
+    Ukf {
+        /// α > 0.
+        alpha: f64,
+        /// β.
+        beta: f64,
+        /// κ.
+        kappa: f64,
+    },
+}
+
+/// Everything an estimator adds to its base filter (module notes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorSettings {
+    /// The base filter.
+    pub base: Base,
+    /// Dynamic model compensation.
+    pub dmc: Option<GaussMarkovAccel>,
+    /// The measurement update rule.
+    pub update: UpdateRule,
+    /// χ²₃ gate per body (None: no gating).
+    pub gate: Option<f64>,
+    /// The extended H∞ correction (EKF only).
+    pub hinf: Option<HinfSettings>,
+}
+
+/// An estimator: a filter model and its settings.
+#[derive(Debug, Clone, Copy)]
+pub struct Estimator {
+    /// The filter model.
+    pub model: FilterModel,
+    /// The settings.
+    pub settings: EstimatorSettings,
+}
+
+/// An estimator's output over a run.
+#[derive(Debug, Clone, Default)]
+pub struct EstimatorRun {
+    /// The position–velocity estimate and its covariance block, as the plain filters give.
+    pub run: FilterRun,
+    /// The estimated accelerations per sample (empty without compensation).
+    pub accel: Vec<Vector3<f64>>,
+    /// Per sample, which visible bodies the gate rejected.
+    pub gated: Vec<(bool, bool)>,
+    /// Samples where the H∞ condition failed and the Kalman update was kept.
+    pub infeasible: Vec<usize>,
+}
+
+/// Merwe's weights for N states.
+struct Points {
+    scale: f64,
+    wm: Vec<f64>,
+    wc: Vec<f64>,
+}
+
+impl Points {
+    fn new<const N: usize>(alpha: f64, beta: f64, kappa6: f64) -> Result<Self> {
+        ensure(
+            alpha.is_finite() && beta.is_finite() && kappa6.is_finite(),
+            || "alpha, beta and kappa must be finite".to_string(),
+        )?;
+        let kappa = kappa6 - (N as f64 - 6.0);
+        let n = N as f64;
+        ensure(alpha > 0.0 && alpha * alpha * (n + kappa) > 0.0, || {
+            "alpha must be > 0 and n + lambda = alpha^2 (n + kappa) must be > 0".to_string()
+        })?;
+        let lambda = alpha * alpha * (n + kappa) - n;
+        let c = 0.5 / (n + lambda);
+        let mut wm = vec![c; 2 * N + 1];
+        let mut wc = vec![c; 2 * N + 1];
+        wc[0] = lambda / (n + lambda) + (1.0 - alpha * alpha + beta);
+        wm[0] = lambda / (n + lambda);
+        Ok(Self {
+            scale: lambda + n,
+            wm,
+            wc,
+        })
+    }
+
+    /// The 2N + 1 points into `out` (as `filters::MerwePoints::sigma_points`).
+    fn draw<const N: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        p: &SMatrix<f64, N, N>,
+        fallbacks: &mut usize,
+        out: &mut [SVector<f64, N>],
+    ) {
+        let scaled = p * self.scale;
+        let cols: SMatrix<f64, N, N> = match nalgebra::Cholesky::new(scaled) {
+            Some(c) => c.l(),
+            None => {
+                *fallbacks += 1;
+                // The rare path: a dynamic matrix (its generic-size eigen-decomposition needs
+                // bounds a const N does not carry).
+                let e = SymmetricEigen::new(nalgebra::DMatrix::from_fn(N, N, |i, j| {
+                    0.5 * (scaled[(i, j)] + scaled[(j, i)])
+                }));
+                SMatrix::<f64, N, N>::from_fn(|i, k| {
+                    e.eigenvectors[(i, k)] * e.eigenvalues[k].max(0.0).sqrt()
+                })
+            }
+        };
+        out[0] = *x;
+        for k in 0..N {
+            let c = cols.column(k);
+            out[k + 1] = x + c;
+            out[k + 1 + N] = x - c;
+        }
+    }
+}
+
+fn sym<const N: usize>(p: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+    (p + p.transpose()) * 0.5
+}
+
+fn head<const N: usize>(x: &SVector<f64, N>) -> Vector6<f64> {
+    Vector6::from_fn(|i, _| x[i])
+}
+
+/// The linearized measurement of channels `idx`: ẑ, P_zz, P_xz and (EKF) H.
+struct Linearized<const N: usize, const M: usize> {
+    zp: SVector<f64, M>,
+    pzz: SMatrix<f64, M, M>,
+    pxz: SMatrix<f64, N, M>,
+    h: Option<SMatrix<f64, M, N>>,
+}
+
+impl Estimator {
+    /// A checked estimator.
+    pub fn new(model: FilterModel, settings: EstimatorSettings) -> Result<Self> {
+        if settings.hinf.is_some() {
+            ensure(matches!(settings.base, Base::Ekf(_)), || {
+                "the extended H-infinity filter is built on the EKF: use base 'ekf'".to_string()
+            })?;
+        }
+        if let Some(g) = settings.gate {
+            ensure(g > 0.0 && !g.is_nan(), || {
+                format!("gate must be a positive chi-square threshold, got {g}")
+            })?;
+        }
+        if let Some(d) = settings.dmc {
+            GaussMarkovAccel::new(d.tau, d.sigma)?;
+        }
+        Ok(Self { model, settings })
+    }
+
+    /// Runs over a truth's arrays from (x0, P0) of the position–velocity state.
+    pub fn run(
+        &self,
+        x0: &Vector6<f64>,
+        p0: &Matrix6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+    ) -> Result<EstimatorRun> {
+        self.model.check()?;
+        check_run(x0, p0, t, ys, visible)?;
+        match self.settings.dmc {
+            Some(d) if d.sigma > 0.0 => self.run_n::<9>(x0, p0, t, ys, visible),
+            _ => self.run_n::<6>(x0, p0, t, ys, visible),
+        }
+    }
+
+    fn run_n<const N: usize>(
+        &self,
+        x0: &Vector6<f64>,
+        p0: &Matrix6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+    ) -> Result<EstimatorRun> {
+        let n = t.len();
+        let sigma_a = self.settings.dmc.map_or(0.0, |d| d.sigma);
+        let mut x = SVector::<f64, N>::from_fn(|i, _| if i < 6 { x0[i] } else { 0.0 });
+        let mut p = SMatrix::<f64, N, N>::from_fn(|i, j| {
+            if i < 6 && j < 6 {
+                p0[(i, j)]
+            } else if i == j {
+                sigma_a * sigma_a
+            } else {
+                0.0
+            }
+        });
+        let points = match self.settings.base {
+            Base::Ukf { alpha, beta, kappa } => Some(Points::new::<N>(alpha, beta, kappa)?),
+            Base::Ekf(_) => None,
+        };
+        let mut out = EstimatorRun {
+            run: FilterRun::with_capacity(n),
+            ..Default::default()
+        };
+        let mut fb = 0usize;
+        let mut sigmas = vec![SVector::<f64, N>::zeros(); 2 * N + 1];
+        if let Some(w) = &points {
+            w.draw(&x, &p, &mut fb, &mut sigmas);
+        }
+        for k in 0..n {
+            crate::cancel::check()?;
+            if k > 0 {
+                let dt = t[k] - t[k - 1];
+                match &points {
+                    None => self.predict_ekf(&mut x, &mut p, dt)?,
+                    Some(w) => self.predict_ukf(w, &mut x, &mut p, dt, &mut sigmas, &mut fb)?,
+                }
+            }
+            let avail = channels(&ys[k], visible[k]);
+            let sig = points.as_ref().map(|w| (w, sigmas.as_slice()));
+            let used = self.gate(&x, &p, sig, &ys[k], avail)?;
+            out.gated.push((avail.0 && !used.0, avail.1 && !used.1));
+            let (dx, p_kf, nis) = match used {
+                (true, true) => self.update::<N, 6>(&x, &p, sig, &ys[k], &[0, 1, 2, 3, 4, 5])?,
+                (true, false) => self.update::<N, 3>(&x, &p, sig, &ys[k], &[0, 1, 2])?,
+                (false, true) => self.update::<N, 3>(&x, &p, sig, &ys[k], &[3, 4, 5])?,
+                (false, false) => (SVector::zeros(), p, f64::NAN),
+            };
+            match self.settings.hinf {
+                None => {
+                    x += dx;
+                    p = p_kf;
+                }
+                Some(h) => match correct(&p_kf, &dx, &h.weight, h.gamma) {
+                    Some((d, pp)) => {
+                        x += d;
+                        p = pp;
+                    }
+                    None if h.on_infeasible == OnInfeasible::Ekf => {
+                        out.infeasible.push(k);
+                        x += dx;
+                        p = p_kf;
+                    }
+                    None => {
+                        return Err(CoreError::HinfInfeasible {
+                            step: k,
+                            t: t[k],
+                            gamma: h.gamma,
+                        })
+                    }
+                },
+            }
+            out.run.nis.push(nis);
+            out.run.used.push(used);
+            out.run.x.push(head(&x));
+            out.run.p.push(Matrix6::from_fn(|i, j| p[(i, j)]));
+            if N > 6 {
+                out.accel.push(Vector3::new(x[6], x[7], x[8]));
+            }
+        }
+        out.run.sqrt_fallbacks = fb;
+        Ok(out)
+    }
+
+    /// The state flow over `dt` with the compensation acceleration `a` (zero: the CR3BP).
+    fn flow(&self, x: &Vector6<f64>, a: &Vector3<f64>, dt: f64) -> Result<Vector6<f64>> {
+        let sys: &Cr3bp = &self.model.sys;
+        let c = self.settings.dmc.map_or(0.0, |d| 1.0 / d.tau);
+        let ode = Compensated { sys, a0: *a, c };
+        let s = solve_dop853(&ode, 0.0, *x, dt, &self.model.tol, Some(&[dt]), &[], sys)?;
+        match s.status {
+            Status::Finished => Ok(s.y[s.y.len() - 1]),
+            other => Err(CoreError::IntegrationFailed {
+                t: s.t.last().copied().unwrap_or(0.0),
+                reason: other.message(),
+            }),
+        }
+    }
+
+    /// Q of the N-state: the held-disturbance Q (6-state) plus the Gauss–Markov part.
+    fn q_n<const N: usize>(
+        &self,
+        x6: &Vector6<f64>,
+        dt: f64,
+    ) -> (SMatrix<f64, N, N>, Option<crate::dmc::Discrete>) {
+        let q6 = self.model.q_at(x6, dt);
+        let mut q =
+            SMatrix::<f64, N, N>::from_fn(|i, j| if i < 6 && j < 6 { q6[(i, j)] } else { 0.0 });
+        if N > 6 {
+            let d = self
+                .settings
+                .dmc
+                .unwrap_or_default()
+                .discretize(&self.model.sys.jacobian(x6), dt);
+            q += SMatrix::<f64, N, N>::from_fn(|i, j| d.q[(i, j)]);
+            return (q, Some(d));
+        }
+        (q, None)
+    }
+
+    fn predict_ekf<const N: usize>(
+        &self,
+        x: &mut SVector<f64, N>,
+        p: &mut SMatrix<f64, N, N>,
+        dt: f64,
+    ) -> Result<()> {
+        let Base::Ekf(stm) = self.settings.base else {
+            unreachable!("predict_ekf on a UKF")
+        };
+        let m = &self.model;
+        let x6 = head(x);
+        let (q, disc) = self.q_n::<N>(&x6, dt);
+        let (x1, phi, disc) = match disc {
+            None => {
+                let (x1, phi) = predict_with_stm(&m.sys, &m.tol, &x6, dt, stm)?;
+                (x1, phi, None)
+            }
+            Some(d) => {
+                let a = Vector3::new(x[6], x[7], x[8]);
+                let x1 = self.flow(&x6, &a, dt)?;
+                // Φ of the CR3BP on the arc: the compensation acceleration does not change the
+                // Jacobian (it moves the arc by ~a Δt², 3e-12 DU at σ_a and 10 s).
+                let phi = match stm {
+                    StmMethod::Magnus => magnus_stm(&m.sys, &x6, &x1, dt),
+                    StmMethod::Variational => None,
+                };
+                let phi = match phi {
+                    Some(f) => f,
+                    None => flow_stm(&m.sys, &m.tol, &x6, dt)?.1,
+                };
+                (x1, phi, Some(d))
+            }
+        };
+        let mut f =
+            SMatrix::<f64, N, N>::from_fn(|i, j| if i < 6 && j < 6 { phi[(i, j)] } else { 0.0 });
+        for i in 0..6 {
+            x[i] = x1[i];
+        }
+        if let Some(d) = disc {
+            for i in 0..6 {
+                for j in 0..3 {
+                    f[(i, 6 + j)] = d.psi[(i, j)];
+                }
+            }
+            for j in 6..N {
+                f[(j, j)] = d.decay;
+                x[j] *= d.decay;
+            }
+        }
+        *p = sym(&(f * *p * f.transpose() + q));
+        Ok(())
+    }
+
+    fn predict_ukf<const N: usize>(
+        &self,
+        w: &Points,
+        x: &mut SVector<f64, N>,
+        p: &mut SMatrix<f64, N, N>,
+        dt: f64,
+        sigmas: &mut [SVector<f64, N>],
+        fb: &mut usize,
+    ) -> Result<()> {
+        let (q, disc) = self.q_n::<N>(&head(x), dt);
+        w.draw(x, p, fb, sigmas);
+        for s in sigmas.iter_mut() {
+            let a = if N > 6 {
+                Vector3::new(s[6], s[7], s[8])
+            } else {
+                Vector3::zeros()
+            };
+            let x1 = self.flow(&head(s), &a, dt)?;
+            for i in 0..6 {
+                s[i] = x1[i];
+            }
+            if let Some(d) = &disc {
+                for i in 6..N {
+                    s[i] *= d.decay;
+                }
+            }
+        }
+        let mut xm = SVector::<f64, N>::zeros();
+        for (i, s) in sigmas.iter().enumerate() {
+            xm += s * w.wm[i];
+        }
+        let mut pm = SMatrix::<f64, N, N>::zeros();
+        for (i, s) in sigmas.iter().enumerate() {
+            let d = s - xm;
+            pm += d * d.transpose() * w.wc[i];
+        }
+        pm += q;
+        *x = xm;
+        // filterpy 2.0 redraws the points from the prior before it is symmetrized.
+        w.draw(x, &pm, fb, sigmas);
+        *p = sym(&pm);
+        Ok(())
+    }
+
+    fn linearize<const N: usize, const M: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        p: &SMatrix<f64, N, N>,
+        sig: Option<(&Points, &[SVector<f64, N>])>,
+        idx: &[usize; M],
+    ) -> Linearized<N, M> {
+        let sys = &self.model.sys;
+        let pick = |v: &Vector6<f64>| SVector::<f64, M>::from_fn(|i, _| v[idx[i]]);
+        match sig {
+            None => {
+                let x6 = head(x);
+                let h6 = measurement_jacobian(sys, &x6);
+                let h =
+                    SMatrix::<f64, M, N>::from_fn(|i, j| if j < 6 { h6[(idx[i], j)] } else { 0.0 });
+                let pxz = p * h.transpose();
+                Linearized {
+                    zp: pick(&measurement_unchecked(sys, &x6)),
+                    pzz: h * pxz,
+                    pxz,
+                    h: Some(h),
+                }
+            }
+            Some((w, sigmas)) => {
+                // At most 2 · 9 + 1 points; no allocation in the loop.
+                let mut zs = [SVector::<f64, M>::zeros(); 2 * crate::dmc::N_AUG + 1];
+                for (zi, s) in zs.iter_mut().zip(sigmas) {
+                    *zi = pick(&measurement_unchecked(sys, &head(s)));
+                }
+                let mut zp = SVector::<f64, M>::zeros();
+                for (zi, wm) in zs.iter().zip(&w.wm) {
+                    zp += zi * *wm;
+                }
+                let mut pzz = SMatrix::<f64, M, M>::zeros();
+                let mut pxz = SMatrix::<f64, N, M>::zeros();
+                for i in 0..sigmas.len() {
+                    let dz = zs[i] - zp;
+                    pzz += dz * dz.transpose() * w.wc[i];
+                    pxz += (sigmas[i] - x) * dz.transpose() * w.wc[i];
+                }
+                Linearized {
+                    zp,
+                    pzz,
+                    pxz,
+                    h: None,
+                }
+            }
+        }
+    }
+
+    fn r_sub<const M: usize>(
+        &self,
+        x: &Vector6<f64>,
+        idx: &[usize; M],
+    ) -> Result<SMatrix<f64, M, M>> {
+        let r6 = self.model.r_at(x)?;
+        Ok(SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])]))
+    }
+
+    /// The bodies that pass the gate among the available ones.
+    fn gate<const N: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        p: &SMatrix<f64, N, N>,
+        sig: Option<(&Points, &[SVector<f64, N>])>,
+        z: &Vector6<f64>,
+        avail: (bool, bool),
+    ) -> Result<(bool, bool)> {
+        let Some(g) = self.settings.gate else {
+            return Ok(avail);
+        };
+        let mut keep = [avail.0, avail.1];
+        for (b, k) in keep.iter_mut().enumerate() {
+            if !*k {
+                continue;
+            }
+            let idx = [3 * b, 3 * b + 1, 3 * b + 2];
+            let lin = self.linearize::<N, 3>(x, p, sig, &idx);
+            let r = self.r_sub(&head(x), &idx)?;
+            let nu = Vector3::new(z[idx[0]], z[idx[1]], z[idx[2]]) - lin.zp;
+            *k = gate_passes(&nu, &(lin.pzz + r), g)?;
+        }
+        Ok((keep[0], keep[1]))
+    }
+
+    /// The Kalman update with the rule's effective R on channels `idx`: (Δx, P⁺, NIS).
+    #[allow(clippy::type_complexity)]
+    fn update<const N: usize, const M: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        p: &SMatrix<f64, N, N>,
+        sig: Option<(&Points, &[SVector<f64, N>])>,
+        z: &Vector6<f64>,
+        idx: &[usize; M],
+    ) -> Result<(SVector<f64, N>, SMatrix<f64, N, N>, f64)> {
+        let lin = self.linearize::<N, M>(x, p, sig, idx);
+        let r = self.r_sub(&head(x), idx)?;
+        let nu = SVector::<f64, M>::from_fn(|i, _| z[idx[i]]) - lin.zp;
+        let blocks: &[usize] = if M == 6 { &[0, 3] } else { &[0] };
+        let r_eff = effective_r(self.settings.update, &nu, &lin.pzz, &r, blocks)?;
+        let s = lin.pzz + r_eff;
+        let si = s.try_inverse().ok_or_else(|| {
+            CoreError::InvalidInput("the innovation covariance S is singular; check R".into())
+        })?;
+        let k = lin.pxz * si;
+        let dx = k * nu;
+        let p_new = match lin.h {
+            Some(h) => {
+                let ikh = SMatrix::<f64, N, N>::identity() - k * h;
+                ikh * p * ikh.transpose() + k * r_eff * k.transpose()
+            }
+            None => p - k * s * k.transpose(),
+        };
+        Ok((dx, sym(&p_new), (nu.transpose() * si * nu)[(0, 0)]))
+    }
+}
