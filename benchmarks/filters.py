@@ -28,7 +28,7 @@ from cislunar_nav.simulation import Scenario, Truth, simulate
 from .propagation import _scipy_rhs
 from .timing import best_time
 
-__all__ = ["run"]
+__all__ = ["estimators", "run"]
 
 
 def _plain_filterpy(truth: Truth, kind: str) -> float:
@@ -129,7 +129,43 @@ def run(
     return rows
 
 
+def estimators(duration: float = 0.3, repeats: int = 3) -> list[dict[str, object]]:
+    """Cost per sample of every estimator of the bake-off (`robustness.bakeoff`'s cost table:
+    the paper-weighted H∞ observer, the native EKF and UKF, the configurable estimators of
+    `filters.estimator.PRESETS` and the defaults of `robustness.ESTIMATORS`) on the paper's
+    scenario cut to `duration` TU, one thread, best of `repeats`, against the native EKF of
+    the same measurement."""
+    from cislunar_nav import model, synthesis
+    from cislunar_nav.filters import HinfObserver, estimator
+    from cislunar_nav.filters.estimator import PRESETS
+    from cislunar_nav.robustness import label
+
+    sc = Scenario.paper(duration=duration)
+    truth = simulate(sc)
+    d = synthesis.synthesize(model.LpvModel.paper(), sc.box, max_speed=sc.max_speed)
+    obs = HinfObserver(d)
+    calls: dict[str, Any] = {
+        "hinf:paper": lambda: obs.run(truth),
+        "ekf": lambda: ekf(truth, backend="rust"),
+        "ukf": lambda: ukf(truth, backend="rust"),
+    }
+    for name, s in PRESETS.items():
+        calls[f"est:{name}"] = lambda s=s: estimator(truth, s)
+    n = len(truth)
+    per = {k: best_time(c, repeats) / n for k, c in calls.items()}
+    return [
+        {
+            "estimator": label(k),
+            "samples": n,
+            "per sample [us]": v * 1e6,
+            "vs EKF": v / per["ekf"],
+        }
+        for k, v in per.items()
+    ]
+
+
 if __name__ == "__main__":  # pragma: no cover
     import pandas as pd
 
     print(pd.DataFrame(run()).to_string(index=False))
+    print(pd.DataFrame(estimators()).to_string(index=False))

@@ -259,6 +259,10 @@ def _sections() -> list[tuple[str, pd.DataFrame]]:
     for mod in ("sensing", "orbits", "synthesis", "filters", "trade"):
         m = importlib.import_module(f"benchmarks.{mod}")
         out.append((mod, pd.DataFrame(m.run())))
+        if mod == "filters":
+            out.append(
+                ("estimators (cost per sample against the EKF)", pd.DataFrame(m.estimators()))
+            )
     return out
 
 

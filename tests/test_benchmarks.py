@@ -1,7 +1,7 @@
 """The benchmarks of `make bench` (benchmarks/, outside the package) still run: a short run of
 each cheap section reports the rows the README quotes. Times are never asserted."""
 
-from benchmarks import orbits, sensing
+from benchmarks import filters, orbits, sensing
 
 
 def test_orbit_benchmark_reports_its_rows():
@@ -13,3 +13,10 @@ def test_sensing_benchmark_reports_its_rows():
     rows = sensing.run(n=2000, repeat=1)
     assert {r["name"] for r in rows} >= {"sensing.measurement + solve_ranges"}
     assert all({"seconds", "ns_per_sample"} <= set(r) for r in rows)
+
+
+def test_estimator_benchmark_reports_every_estimator_against_the_ekf():
+    rows = filters.estimators(duration=0.002, repeats=1)
+    ekf = [r for r in rows if r["estimator"] == "EKF"]
+    assert len(ekf) == 1 and ekf[0]["vs EKF"] == 1.0
+    assert {"EKF+DMC", "ext. H∞", "EKF+huber", "UKF+DMC"} <= {r["estimator"] for r in rows}

@@ -6,7 +6,9 @@ prints its y = 0 crossings, the Jacobi constant drift and the time taken.
 ``cislunar-nav sweep CONFIG --out FILE [--scheduler ADDRESS] [--runs N]`` runs the parameter
 sweep of a TOML file (`cislunar_nav.trade.sweep`, see `load_sweep_config`) and writes it as
 Parquet. ``cislunar-nav stress --runs N --out DIR`` runs the stress suite
-(`cislunar_nav.robustness.stress_suite`) and writes its table and figure.
+(`cislunar_nav.robustness.stress_suite`) and writes its table and figure;
+``cislunar-nav bakeoff --runs N --out DIR`` runs every estimator in every case
+(`cislunar_nav.robustness.bakeoff`).
 """
 
 from __future__ import annotations
@@ -266,6 +268,56 @@ def _stress_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bakeoff_cmd(args: argparse.Namespace) -> int:
+    from .robustness import bakeoff, write_bakeoff
+
+    def _names(v: str | None) -> list[str] | None:
+        return None if v is None else [c.strip() for c in v.split(",") if c.strip()]
+
+    if args.runs < 1:
+        raise InputError(f"--runs must be at least 1, got {args.runs}")
+    output_dir(args.out)  # before the bake-off runs, not after it
+    start = time.perf_counter()
+    result = bakeoff(
+        _names(args.estimators),
+        _names(args.cases),
+        args.runs,
+        duration=args.duration,
+        seed=args.seed,
+        n_threads=args.threads,
+        initial_error=args.initial_error,
+        progress=not args.quiet,
+    )
+    elapsed = time.perf_counter() - start
+    paths = write_bakeoff(result, args.out)
+    pd.set_option("display.width", 200)
+    cols = ["case", "filter", "rms_pos_km", "max_pos_km", "diverged", "pcrlb_pos_km", "ratio_pos"]
+    print(result.table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(result.cost.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(
+        f"\n{len(result.table)} rows ({args.runs} runs of {result.duration:g} TU per case, seed "
+        f"{args.seed}) in {elapsed:.1f} s; wrote {', '.join(str(p) for p in paths.values())}"
+    )
+    return 0
+
+
+def _suite_args(st: argparse.ArgumentParser, out: str) -> None:
+    """The arguments `stress` and `bakeoff` share."""
+    st.add_argument("--runs", type=int, default=20, help="runs per case (default 20)")
+    st.add_argument("--out", default=out, help=f"output directory (default: {out})")
+    st.add_argument("--duration", type=float, default=None, help="TU per run (default 3)")
+    st.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
+    st.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    st.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
+    st.add_argument(
+        "--initial-error",
+        choices=("drawn", "fixed"),
+        default="drawn",
+        help="initial estimates drawn from N(x(0), P0) per run (default) or the fixed x~(0)",
+    )
+    st.add_argument("--quiet", action="store_true", help="no per-case progress lines")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cislunar-nav", description="Robust bearing-only cislunar navigation."
@@ -301,20 +353,20 @@ def build_parser() -> argparse.ArgumentParser:
         "stress",
         help="every filter in every stress case against the PCRLB: table (CSV, Markdown), figure",
     )
-    st.add_argument("--runs", type=int, default=20, help="runs per case (default 20)")
-    st.add_argument("--out", default="out/stress", help="output directory (default: out/stress)")
-    st.add_argument("--duration", type=float, default=None, help="TU per run (default 3)")
-    st.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
-    st.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    st.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
-    st.add_argument(
-        "--initial-error",
-        choices=("drawn", "fixed"),
-        default="drawn",
-        help="initial estimates drawn from N(x(0), P0) per run (default) or the fixed x~(0)",
-    )
-    st.add_argument("--quiet", action="store_true", help="no per-case progress lines")
+    _suite_args(st, "out/stress")
     st.set_defaults(func=_stress_cmd)
+    b = sub.add_parser(
+        "bakeoff",
+        help="every estimator (H-infinity designs, EKF/UKF, DMC, extended H-infinity, robust "
+        "updates) in every case against the PCRLB, with its cost: tables, figure",
+    )
+    _suite_args(b, "out/bakeoff")
+    b.add_argument(
+        "--estimators",
+        default=None,
+        help="comma-separated estimator names as trade.monte_carlo takes them (default: all)",
+    )
+    b.set_defaults(func=_bakeoff_cmd)
     return parser
 
 

@@ -106,7 +106,11 @@ class EstimatorSettings:
             param = {"huber": HUBER_K, "student_t": STUDENT_T_DOF}.get(self.update, math.inf)
         if self.dmc is not None and not isinstance(self.dmc, Dmc):
             raise InputError(f"dmc must be a Dmc or None, got {self.dmc!r}")
-        w = np.diag([1.0, 1.0, 1.0, 0.0, 0.0, 0.0]) if self.hinf_weight is None else self.hinf_weight
+        w = (
+            np.diag([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+            if self.hinf_weight is None
+            else self.hinf_weight
+        )
         return {
             "base": str(self.base),
             "stm": str(self.stm),
@@ -244,6 +248,12 @@ def smallest_feasible_gamma(
 
 
 #: Named estimators of the bake-off and of ``trade.monte_carlo``'s ``"est:<name>"`` filters.
+#: The extended H∞ filters use S on the position and γ about 1.5 times the smallest feasible γ
+#: over 1 TU of the paper's scenario (`smallest_feasible_gamma`: 1.36e-3 alone, 1.80e-3 with
+#: compensation, set by the prior P0 at the first samples): 2e-3 and 3e-3. Closer to the limit
+#: the condition fails later in a run too (γ = 2e-3 with compensation on the bicircular truth:
+#: 410 steps from t ≈ 1.5 TU) and the inflated gain diverges; they fall back to the EKF update
+#: where a run violates the condition.
 PRESETS: dict[str, EstimatorSettings] = {
     "ekf+dmc": EstimatorSettings(dmc=Dmc()),
     "ukf+dmc": EstimatorSettings(base="ukf", dmc=Dmc()),
@@ -251,7 +261,7 @@ PRESETS: dict[str, EstimatorSettings] = {
     "ekf+student_t": EstimatorSettings(update="student_t"),
     "ekf+gate": EstimatorSettings(gate=GATE_CHI2_3),
     "ukf+huber": EstimatorSettings(base="ukf", update="huber"),
-    "ehinf": EstimatorSettings(gamma=1e-2, on_infeasible="ekf"),
-    "ehinf+dmc": EstimatorSettings(gamma=1e-2, dmc=Dmc(), on_infeasible="ekf"),
+    "ehinf": EstimatorSettings(gamma=2e-3, on_infeasible="ekf"),
+    "ehinf+dmc": EstimatorSettings(gamma=3e-3, dmc=Dmc(), on_infeasible="ekf"),
     "ekf+dmc+student_t": EstimatorSettings(dmc=Dmc(), update="student_t"),
 }

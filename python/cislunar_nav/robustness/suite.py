@@ -48,20 +48,45 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._core import InputError
-from ._outputs import output_dir, write_all
-from .analysis import pcrlb
-from .model import LpvModel
-from .simulation import Scenario
-from .synthesis import synthesize
-from .trade import monte_carlo
+from .._core import InputError
+from .._outputs import output_dir, write_all
+from ..analysis import pcrlb
+from ..model import LpvModel
+from ..simulation import Scenario
+from ..synthesis import synthesize
+from ..trade import monte_carlo
 
-__all__ = ["StressResult", "plot_stress", "stress_suite", "write_stress"]
+__all__ = ["StressResult", "label", "plot_stress", "stress_suite", "write_stress"]
 
 #: The filters of the suite, as `trade.monte_carlo` names them.
 FILTERS = ("hinf:paper", "ekf", "ukf")
 #: Their labels in tables and figures.
 LABELS = {"hinf:paper": "H∞ (paper)", "ekf": "EKF", "ukf": "UKF"}
+
+
+def label(name: str) -> str:
+    """The label of a `trade.monte_carlo` filter name in tables and figures.
+
+    Parameters
+    ----------
+    name : str
+        ``"ekf"``, ``"ukf"``, ``"hinf:<design>"`` or ``"est:<estimator>"``.
+
+    Returns
+    -------
+    str
+        `LABELS` where it has the name; ``"H∞ (<design>)"``; the estimator's name with its base
+        filter in capitals (``"est:ekf+dmc"`` → ``"EKF+DMC"``, ``"est:ehinf"`` → ``"ext. H∞"``).
+    """
+    if name in LABELS:
+        return LABELS[name]
+    if name.startswith("hinf:"):
+        return f"H∞ ({name[5:]})"
+    if name.startswith("est:"):
+        parts = name[4:].split("+")
+        words = {"ehinf": "ext. H∞", "dmc": "DMC", "ekf": "EKF", "ukf": "UKF"}
+        return "+".join(words.get(p, p) for p in parts)
+    return name
 
 
 @dataclass(frozen=True)
@@ -105,7 +130,7 @@ def _summary(case: str, df: pd.DataFrame, bound: Any, sc: Scenario) -> list[dict
         rows.append(
             {
                 "case": case,
-                "filter": LABELS.get(name, name),
+                "filter": label(name),
                 "runs": len(d),
                 "rms_pos": rms_pos,
                 "rms_pos_km": float(u.length_to_km(rms_pos)),
@@ -119,6 +144,47 @@ def _summary(case: str, df: pd.DataFrame, bound: Any, sc: Scenario) -> list[dict
             }
         )
     return rows
+
+
+def _check_suite_args(
+    cases: Sequence[str] | None,
+    n_runs: Any,
+    seed: Any,
+    initial_error: Any,
+    divergence_threshold: Any,
+    n_threads: Any,
+    duration: float | None,
+) -> tuple[list[str], dict[str, Scenario]]:
+    """The checks of a suite's arguments (`stress_suite`, `bakeoff`); the case names and their
+    scenarios."""
+    names = list(Scenario.stress_names() if cases is None else cases)
+    if not names:
+        raise InputError("cases is empty")
+    known = Scenario.stress_names()
+    for c in names:
+        if c not in known:
+            raise InputError(f"unknown stress case {c!r}; the names are: {', '.join(known)}")
+    if len(set(names)) != len(names):
+        raise InputError(f"cases must be unique, got {names}")
+    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
+        raise InputError(f"n_runs must be a positive integer, got {n_runs!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+    if initial_error not in ("fixed", "drawn"):
+        raise InputError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
+    if not (math.isfinite(divergence_threshold) and divergence_threshold > 0):
+        raise InputError(
+            f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
+        )
+    if n_threads is not None and (
+        isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
+    ):
+        raise InputError(f"n_threads must be a positive integer or None, got {n_threads!r}")
+    changes: dict[str, Any] = {"seed": seed}
+    if duration is not None:
+        changes["duration"] = float(duration)
+    scenarios = {c: Scenario.stress(c, **changes) for c in names}
+    return names, scenarios
 
 
 def stress_suite(
@@ -166,33 +232,9 @@ def stress_suite(
     StressResult
         The summary table, the per-run rows, each case's bound and the settings.
     """
-    names = list(Scenario.stress_names() if cases is None else cases)
-    if not names:
-        raise InputError("cases is empty")
-    known = Scenario.stress_names()
-    for c in names:
-        if c not in known:
-            raise InputError(f"unknown stress case {c!r}; the names are: {', '.join(known)}")
-    if len(set(names)) != len(names):
-        raise InputError(f"cases must be unique, got {names}")
-    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
-        raise InputError(f"n_runs must be a positive integer, got {n_runs!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
-    if initial_error not in ("fixed", "drawn"):
-        raise InputError(f"initial_error must be 'fixed' or 'drawn', got {initial_error!r}")
-    if not (math.isfinite(divergence_threshold) and divergence_threshold > 0):
-        raise InputError(
-            f"divergence_threshold must be positive and finite, got {divergence_threshold!r}"
-        )
-    if n_threads is not None and (
-        isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
-    ):
-        raise InputError(f"n_threads must be a positive integer or None, got {n_threads!r}")
-    changes: dict[str, Any] = {"seed": seed}
-    if duration is not None:
-        changes["duration"] = float(duration)
-    scenarios = {c: Scenario.stress(c, **changes) for c in names}
+    names, scenarios = _check_suite_args(
+        cases, n_runs, seed, initial_error, divergence_threshold, n_threads, duration
+    )
     first = scenarios[names[0]]
     # One design for all cases: the cases keep the paper's box, sample interval and noise.
     design = synthesize(LpvModel.paper(), first.box, max_speed=first.max_speed)

@@ -1,0 +1,25 @@
+"""Robustness: the stress suite (`stress_suite`: the H∞ observer, EKF and UKF under every named
+departure from their model, against the floor) and the bake-off (`bakeoff`: every estimator of
+the package, model compensation, the extended H∞ filter and the robust updates included, on
+every case, with its cost).
+"""
+
+from __future__ import annotations
+
+from .bakeoff import ESTIMATORS, BakeoffResult, bakeoff, plot_bakeoff, write_bakeoff
+from .suite import FILTERS, LABELS, StressResult, label, plot_stress, stress_suite, write_stress
+
+__all__ = [
+    "ESTIMATORS",
+    "FILTERS",
+    "LABELS",
+    "BakeoffResult",
+    "StressResult",
+    "bakeoff",
+    "label",
+    "plot_bakeoff",
+    "plot_stress",
+    "stress_suite",
+    "write_bakeoff",
+    "write_stress",
+]
