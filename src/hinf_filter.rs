@@ -99,6 +99,9 @@ pub fn correct<const N: usize>(
     Some((dx, p))
 }
 
+/// The a posteriori states and covariances of a run.
+pub type Posteriors = (Vec<Vector6<f64>>, Vec<Matrix6<f64>>);
+
 /// A linear time-invariant H∞ filter over measurements `ys` (6 channels): x_{k+1} = F x_k + w,
 /// y_k = H x_k + v, with the correction at every sample and the prediction between them (the
 /// same recursion as the extended filter, for checking it on a linear-Gaussian toy). Returns
@@ -114,7 +117,7 @@ pub fn linear_run(
     x0: &Vector6<f64>,
     p0: &Matrix6<f64>,
     ys: &[Vector6<f64>],
-) -> Result<(Vec<Vector6<f64>>, Vec<Matrix6<f64>>)> {
+) -> Result<Posteriors> {
     let (mut x, mut p) = (*x0, *p0);
     let mut xs = Vec::with_capacity(ys.len());
     let mut ps = Vec::with_capacity(ys.len());

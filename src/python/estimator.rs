@@ -187,13 +187,16 @@ pub struct LinearHinfSpec<'py> {
     pub measurements: PyReadonlyArray2<'py, f64>,
 }
 
+/// States (n, 6) and covariances (n, 6, 6), as NumPy arrays.
+type Histories<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>);
+
 /// The linear H∞ recursion of `src/hinf_filter.rs` (`linear_run`): a posteriori states and
 /// covariances.
 #[pyfunction(name = "_hinf_linear_run")]
 pub fn hinf_linear_run_py<'py>(
     py: Python<'py>,
     spec: LinearHinfSpec<'py>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>)> {
+) -> PyResult<Histories<'py>> {
     let settings = HinfSettings::new(
         spec.gamma,
         matrix6(&spec.S, "S")?,
