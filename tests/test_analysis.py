@@ -315,3 +315,43 @@ def test_no_filter_beats_the_bound_with_drawn_initial_errors(design, bound) -> N
         SHORT, names, N_RUNS, designs={"paper": design}, keep_errors=True, initial_error="drawn"
     )
     _assert_not_below(bound, drawn, names)
+
+
+def test_student_t_bearing_information_is_the_t_location_information():
+    """The bound's Student-t factor c_t = (ν + d)ν/((ν + d + 2)(ν − 2)) against a Monte Carlo
+    of the score of the truth's own noise (W · √((ν − 2)/V) · g, V ~ χ²_ν, one V for the three
+    axes): E[s sᵀ] with s = (ν + d)/(ν + δ²) Σ⁻¹ e the score of the location of a t_ν with
+    scatter Σ = W²(ν − 2)/ν I. 400 000 draws: the relative standard error of the diagonal
+    mean is about 0.3 %, so 2 % is a 6σ band. Then the bound with ``heavy_tails`` equals the
+    Gaussian bound of bearings with W/√c_t (the same information) to rounding."""
+    from cislunar_nav.analysis import pcrlb
+
+    nu, d, w = 3.0, 3, 1.0
+    rng = np.random.default_rng(11)
+    n = 400_000
+    g = rng.standard_normal((n, d))
+    v = rng.chisquare(nu, size=n)
+    e = w * np.sqrt((nu - 2) / v)[:, None] * g
+    sigma2 = w**2 * (nu - 2) / nu
+    delta2 = (e**2).sum(axis=1) / sigma2
+    s = ((nu + d) / (nu + delta2))[:, None] * e / sigma2
+    info = s.T @ s / n
+    c_t = (nu + d) * nu / ((nu + d + 2) * (nu - 2))
+    assert c_t == 2.25
+    assert np.allclose(np.diag(info), c_t / w**2, rtol=0.02), np.diag(info)
+    assert np.abs(info - np.diag(np.diag(info))).max() < 0.02 * c_t
+    sc = Scenario.stress("student_t", duration=0.05)
+    t = pcrlb(sc, heavy_tails=True, noise_information=False)
+    k = np.sqrt(c_t)
+    gauss = sc.replace(
+        student_t_dof=None,
+        eta_min_arcsec=sc.eta_min_arcsec / k,
+        eta_max_arcsec=sc.eta_max_arcsec / k,
+    )
+    ref = pcrlb(gauss, noise_information=False)
+    np.testing.assert_allclose(t.position, ref.position, rtol=1e-10)
+    np.testing.assert_allclose(t.velocity, ref.velocity, rtol=1e-10)
+    assert t.student_t_dof == 3.0
+    # The Gaussian-equivalent bound (the default) is above it.
+    plain = pcrlb(sc, noise_information=False)
+    assert plain.student_t_dof is None and (plain.position[-1] > 1.1 * t.position[-1])

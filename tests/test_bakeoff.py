@@ -34,12 +34,16 @@ def test_rows_are_the_stress_suites_and_reproduce_on_one_thread(result, design):
     t = result.table
     assert list(t["case"]) == [c for c in CASES for _ in NAMES]
     assert list(t["filter"]) == [robustness.label(n) for n in NAMES] * len(CASES)
-    # The filters the stress suite also runs give its rows exactly (same runs, same bound).
+    # The filters the stress suite also runs give its rows exactly (same runs; the same bound
+    # but for Student-t bearings, whose own floor is lower than the suite's Gaussian one).
     st = robustness.stress_suite(CASES, 3, duration=DURATION, seed=2).table
     for f in ("H∞ (paper)", "EKF"):
-        a = t[t["filter"] == f][KEY].reset_index(drop=True)
-        b = st[st["filter"] == f][KEY].reset_index(drop=True)
-        pd.testing.assert_frame_equal(a, b)
+        a = t[t["filter"] == f].reset_index(drop=True)
+        b = st[st["filter"] == f].reset_index(drop=True)
+        pd.testing.assert_frame_equal(a[KEY][:1], b[KEY][:1])
+        same = ["case", "filter", "runs", "rms_pos_km", "max_pos_km", "diverged"]
+        pd.testing.assert_frame_equal(a[same], b[same])
+        assert a["pcrlb_pos_km"][1] < b["pcrlb_pos_km"][1]
     np.testing.assert_allclose(t["ratio_pos"], t["rms_pos_km"] / t["pcrlb_pos_km"], rtol=1e-12)
     again = robustness.bakeoff(
         NAMES,

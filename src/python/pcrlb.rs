@@ -77,6 +77,7 @@ pub struct BoundSpec {
     pub mode: String,
     pub process_sigma: f64,
     pub noise_information: bool,
+    pub student_t_dof: Option<f64>,
     pub rtol: f64,
     pub atol: f64,
 }
@@ -147,6 +148,7 @@ pub fn pcrlb_py<'py>(
         mode: NoiseMode::parse("noise_mode", &model.mode)?,
         process_sigma: model.process_sigma,
         noise_information: model.noise_information,
+        student_t_dof: model.student_t_dof,
         tol: Tolerances {
             rtol: model.rtol,
             atol: model.atol,

@@ -46,6 +46,8 @@ class Pcrlb:
         state with its disturbance reproduces the next true state. Integrator tolerance for a
         CR3BP truth; large when the truth follows other dynamics.
     units : Units
+    student_t_dof : float or None
+        ν of the Student-t bearing information (``heavy_tails=True``), None for Gaussian.
     """
 
     t: np.ndarray
@@ -59,6 +61,7 @@ class Pcrlb:
     noise_information: bool
     mismatch: float
     units: Units
+    student_t_dof: float | None = None
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per sample: t, position and velocity bounds (normalized, km, m/s), per axis.
@@ -102,6 +105,7 @@ def pcrlb(
     runs: int | Sequence[int] | None = None,
     P0: ArrayLike | None = None,
     noise_information: bool = True,
+    heavy_tails: bool = False,
     full: bool = False,
 ) -> Pcrlb:
     """The posterior Cramér–Rao lower bound (PCRLB) of a scenario, in Rust (``src/pcrlb.rs``).
@@ -158,6 +162,12 @@ def pcrlb(
         Include the information of the range-dependent noise level (default; the exact Fisher
         information of the simulated measurement). False gives the bound of the bearings'
         geometry only, which the filters' covariance approximates.
+    heavy_tails : bool
+        For a scenario with Student-t bearings (``student_t_dof`` ν), use their Fisher
+        information: c_t H_bᵀH_b/W_b², c_t = (ν + d)ν/((ν + d + 2)(ν − 2)) (the location
+        information of a d-variate t_ν with the variance W² per axis; 2.25 for ν = 3, d = 3),
+        so the bound is the floor of an estimator that knows the tails. False (default): the
+        Gaussian-equivalent bound of the same variance, which is above it.
     full : bool
         Keep the (n, 6, 6) covariances in the result.
 
@@ -208,11 +218,15 @@ def pcrlb(
         "visible": np.ascontiguousarray(np.stack([tr.visible for tr in truths]), dtype=bool),
         "P0": np.ascontiguousarray(P0a),
     }
+    dof = (
+        None if not heavy_tails or scenario.student_t_dof is None else float(scenario.student_t_dof)
+    )
     model = {
         "noise": scenario.noise_model._spec(),
         "mode": scenario.noise_mode,
         "process_sigma": float(scenario.process_sigma),
         "noise_information": bool(noise_information),
+        "student_t_dof": dof,
         "rtol": scenario.rtol,
         "atol": scenario.atol,
     }
@@ -231,6 +245,7 @@ def pcrlb(
         noise_information=bool(noise_information),
         mismatch=float(out["mismatch"]),
         units=scenario.units,
+        student_t_dof=dof,
     )
 
 

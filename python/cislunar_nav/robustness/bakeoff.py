@@ -6,7 +6,8 @@ against each case's floor, with its cost.
 estimates drawn from N(x(0), P0) by default) and the case's PCRLB along run 0's truth, and
 reduces each to the stress suite's row (`stress_suite`'s module notes: RMS and max of the
 position error over the runs that did not diverge, the divergence rate, the ratio to the
-floor). The estimators are
+floor; for Student-t bearings the floor is their own, ``analysis.pcrlb(heavy_tails=True)``,
+below the stress suite's Gaussian-equivalent one). The estimators are
 
 - the H∞ observer designs by name (``designs``: the paper-weighted design of the paper's box by
   default; pass any other certified design, e.g. ``{"paper": d1, "h2": d2}``),
@@ -203,7 +204,9 @@ def bakeoff(
         )
         assert isinstance(df, pd.DataFrame)
         df["filter"] = [label(f) for f in df["filter"]]
-        bound = pcrlb(sc, seed=seed, run=0)
+        # Student-t bearings are compared with their own floor (their Fisher information),
+        # not the Gaussian-equivalent one of the stress suite.
+        bound = pcrlb(sc, seed=seed, run=0, heavy_tails=True)
         bounds[c] = bound
         rows += _summary(c, df, bound, sc)
         df.insert(0, "case", c)
