@@ -216,8 +216,9 @@ impl BoundModel {
 
     /// c_t of [`BoundModel::student_t_dof`] for d noise dimensions (1 for Gaussian bearings).
     pub fn student_t_factor(&self, dims: f64) -> f64 {
-        self.student_t_dof
-            .map_or(1.0, |nu| (nu + dims) * nu / ((nu + dims + 2.0) * (nu - 2.0)))
+        self.student_t_dof.map_or(1.0, |nu| {
+            (nu + dims) * nu / ((nu + dims + 2.0) * (nu - 2.0))
+        })
     }
 
     /// The whitened information rows H̃ at a true state (H̃ᵀ H̃ is the Fisher information of the

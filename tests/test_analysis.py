@@ -220,6 +220,7 @@ def test_bad_input_is_a_value_error(truth) -> None:
                 "mode": "additive",
                 "process_sigma": 0.0,
                 "noise_information": True,
+                "student_t_dof": None,
                 "rtol": 1e-12,
                 "atol": 1e-12,
             },

@@ -327,7 +327,8 @@ def test_stress_writes_all_or_nothing(tmp_path, monkeypatch):
     def fail(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(robustness, "plot_stress", fail)  # the figure comes last
+    # The figure comes last (the suite lives in robustness/suite.py).
+    monkeypatch.setattr(robustness.suite, "plot_stress", fail)
     with pytest.raises(OSError, match="disk full"):
         robustness.write_stress(result, out)
     assert list(out.iterdir()) == []

@@ -258,7 +258,9 @@ def plot_bakeoff(result: BakeoffResult):  # type: ignore[no-untyped-def]
     vals = ratio.to_numpy(dtype=float)
     finite = vals[np.isfinite(vals) & (vals > 0)]
     lo, hi = (finite.min(), finite.max()) if finite.size else (0.5, 2.0)
-    im = ax.imshow(vals, norm=LogNorm(vmin=min(lo, 0.5), vmax=max(hi, 2.0)), cmap="viridis")
+    im = ax.imshow(
+        vals, norm=LogNorm(vmin=min(lo, 0.5), vmax=max(hi, 2.0)), cmap="viridis", aspect="auto"
+    )
     for i in range(len(names)):
         for j in range(len(cases)):
             v, d = vals[i, j], div.to_numpy()[i, j]
