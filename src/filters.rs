@@ -32,7 +32,7 @@ use crate::limits::ensure_covariance;
 use crate::sensing::noise::NoiseModel;
 // The channels of one sample: a body is used when flagged visible and its three measurement
 // components are finite (the one policy of every estimator).
-use crate::sensing::measured_bodies as channels;
+pub(crate) use crate::sensing::measured_bodies as channels;
 use crate::sensing::{
     check_measurements, check_samples, measurement_jacobian, measurement_unchecked,
 };
@@ -74,7 +74,7 @@ pub struct FilterRun {
 
 impl FilterRun {
     /// An empty run with room for `n` samples.
-    fn with_capacity(n: usize) -> Self {
+    pub(crate) fn with_capacity(n: usize) -> Self {
         Self {
             x: Vec::with_capacity(n),
             p: Vec::with_capacity(n),
@@ -90,14 +90,14 @@ fn sym(p: &Matrix6<f64>) -> Matrix6<f64> {
 }
 
 impl FilterModel {
-    fn q_at(&self, x: &Vector6<f64>, dt: f64) -> Matrix6<f64> {
+    pub(crate) fn q_at(&self, x: &Vector6<f64>, dt: f64) -> Matrix6<f64> {
         match self.q {
             Some(q) => q,
             None => process_noise_matrix(&self.sys.jacobian(x), dt, self.process_sigma),
         }
     }
 
-    fn r_at(&self, x: &Vector6<f64>) -> Result<Matrix6<f64>> {
+    pub(crate) fn r_at(&self, x: &Vector6<f64>) -> Result<Matrix6<f64>> {
         if let Some(r) = self.r {
             return Ok(r);
         }
@@ -113,7 +113,7 @@ impl FilterModel {
         )))
     }
 
-    fn check(&self) -> Result<()> {
+    pub(crate) fn check(&self) -> Result<()> {
         self.tol.validate()?;
         check_process_sigma(self.process_sigma)?;
         for (m, what) in [(self.q, "Q"), (self.r, "R")] {
@@ -145,7 +145,7 @@ fn flow_of(sys: &Cr3bp, tol: &Tolerances, x: &Vector6<f64>, dt: f64) -> Result<V
 }
 
 /// The state and Φ over `dt`.
-fn flow_stm(
+pub(crate) fn flow_stm(
     sys: &Cr3bp,
     tol: &Tolerances,
     x: &Vector6<f64>,
@@ -201,7 +201,7 @@ pub fn predict_with_stm(
 }
 
 /// Checks the arrays of a run (the filterpy references call it too, `check_filter_inputs`).
-fn check_run(
+pub(crate) fn check_run(
     sys: &Cr3bp,
     x0: &Vector6<f64>,
     p0: &Matrix6<f64>,

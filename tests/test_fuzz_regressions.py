@@ -164,9 +164,7 @@ def test_scenario_toml_string_boolean_is_refused(tmp_path):
 def test_scenario_accepts_numpy_scalars_unchanged():
     from cislunar_nav.simulation import Scenario
 
-    s = Scenario(
-        clamp_to_box=np.bool_(False), seed=np.int64(3), rtol=np.float64(1e-11), duration=1
-    )
+    s = Scenario(clamp_to_box=np.bool_(False), seed=np.int64(3), rtol=np.float64(1e-11), duration=1)
     assert s.clamp_to_box is False and s.seed == 3 and type(s.seed) is int
     assert s == Scenario(clamp_to_box=False, seed=3, rtol=1e-11, duration=1)
 
@@ -340,7 +338,8 @@ def test_stress_writes_all_or_nothing(tmp_path, monkeypatch):
     def fail(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(robustness, "plot_stress", fail)  # the figure comes last
+    # The figure comes last (the suite lives in robustness/suite.py).
+    monkeypatch.setattr(robustness.suite, "plot_stress", fail)
     with pytest.raises(OSError, match="disk full"):
         robustness.write_stress(result, out)
     assert list(out.iterdir()) == []

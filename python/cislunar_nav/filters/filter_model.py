@@ -265,9 +265,9 @@ def _setup(
 
 def _filter_arrays(truth: Truth, setup: _Setup) -> tuple[dict[str, Any], dict[str, Any]]:
     """The run's arrays and the filter model as the core takes them (`_core._FilterData`,
-    `_core._FilterModel`): x0, P0, the constant Q or R when given, else the noise model (the core's object)
-    (for R at the prior ranges) and the process σ (for the held-disturbance Q), and the
-    scenario's integrator tolerances."""
+    `_core._FilterModel`): x0, P0, the constant Q or R when given, else the noise model (the
+    core's object, for R at the prior ranges) and the process σ (for the held-disturbance Q),
+    and the scenario's integrator tolerances."""
     data = {
         "t": np.ascontiguousarray(truth.t, dtype=float),
         "measurements": np.ascontiguousarray(truth.measurements, dtype=float),
