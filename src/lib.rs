@@ -13,6 +13,7 @@ extern crate openblas_src;
 pub mod cancel;
 pub mod disturbance;
 pub mod dynamics;
+pub mod ephemeris;
 pub mod error;
 pub mod expm;
 pub mod filters;

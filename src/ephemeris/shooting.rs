@@ -1,0 +1,305 @@
+//! A CR3BP periodic orbit carried into the ephemeris model by multiple shooting.
+//!
+//! The CR3BP orbit (state x₀ in the synodic frame, period T) is sampled at m patch points per
+//! revolution over N revolutions, t_i = i T/m; each sample, read as a state of the pulsating
+//! rotating frame at epoch + t_i ([`super::frames`]), becomes an inertial patch point X_i. With
+//! the times fixed, Newton's method drives the continuity defects F_i = φ(X_i; t_i → t_{i+1}) −
+//! X_{i+1} (i = 0 … Nm − 1) to zero; the system has 6 more unknowns than equations and each
+//! update is the minimum-norm one, δX = −DFᵀ (DF DFᵀ)⁻¹ F, with DF made of the arcs' state
+//! transition matrices Φ_i and −I (Pavlak 2013, "Trajectory design and orbit maintenance
+//! strategies in multi-body dynamical regimes", PhD thesis, Purdue, §3.3; Zimovan, Howell &
+//! Davis 2017 converge the 9:2 NRHO in an ephemeris model this way). The result is a
+//! quasi-periodic orbit of the ephemeris model near the CR3BP orbit; its states anywhere come
+//! from its patch points by propagation ([`ShootingResult::states_at`]).
+
+use nalgebra::{DMatrix, DVector, Matrix6, SVector, Vector6};
+
+use super::dynamics::{EphemerisModel, EphemerisVariational};
+use super::frames::{Origin, RotatingFrame};
+use crate::dynamics::{Cr3bp, STM_DIM};
+use crate::error::{ensure, CoreError, Result};
+use crate::integration::{solve_dop853, Status, Tolerances};
+
+/// Settings of the multiple shooting.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShootingSettings {
+    /// Revolutions N.
+    pub revolutions: usize,
+    /// Patch points per revolution m.
+    pub per_revolution: usize,
+    /// Stop when every position defect is below this (DU) …
+    pub position_tol: f64,
+    /// … and every velocity defect below this (DU/TU).
+    pub velocity_tol: f64,
+    /// Newton updates allowed.
+    pub max_iterations: usize,
+    /// Integration tolerances of the arcs.
+    pub tol: Tolerances,
+}
+
+impl Default for ShootingSettings {
+    /// 10 revolutions, 4 patch points each, defects below 0.1 mm and 0.1 mm/s, 1e-13 tolerances.
+    fn default() -> Self {
+        Self {
+            revolutions: 10,
+            per_revolution: 4,
+            position_tol: 1e-4 / (super::KM_PER_DU * 1e3),
+            velocity_tol: 1e-4 / (super::KM_PER_DU * 1e3) * super::seconds_per_tu(),
+            max_iterations: 20,
+            tol: Tolerances {
+                rtol: 1e-13,
+                atol: 1e-13,
+                ..Default::default()
+            },
+        }
+    }
+}
+
+impl ShootingSettings {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<()> {
+        ensure(
+            (1..=200).contains(&self.revolutions) && (1..=64).contains(&self.per_revolution),
+            || {
+                format!(
+                    "revolutions must lie in [1, 200] and per_revolution in [1, 64], got {} and {}",
+                    self.revolutions, self.per_revolution
+                )
+            },
+        )?;
+        ensure(
+            self.position_tol > 0.0 && self.velocity_tol > 0.0 && self.max_iterations >= 1,
+            || "position_tol and velocity_tol must be > 0 and max_iterations >= 1".to_string(),
+        )?;
+        self.tol.validate()
+    }
+}
+
+/// The converged patch points and their defects.
+#[derive(Debug, Clone)]
+pub struct ShootingResult {
+    /// Patch-point times t_i (TU from the model's epoch).
+    pub times: Vec<f64>,
+    /// Inertial patch points X_i (DU, DU/TU, about the barycentre).
+    pub states: Vec<Vector6<f64>>,
+    /// Position defect |Δr| at each interior patch point (DU), after the last update.
+    pub position_defects: Vec<f64>,
+    /// Velocity defect |Δv| at each interior patch point (DU/TU).
+    pub velocity_defects: Vec<f64>,
+    /// Newton updates applied.
+    pub iterations: usize,
+}
+
+fn propagate_arc(
+    model: &EphemerisModel<'_>,
+    t0: f64,
+    x0: &Vector6<f64>,
+    t1: f64,
+    tol: &Tolerances,
+    geometry: &Cr3bp,
+) -> Result<(Vector6<f64>, Matrix6<f64>)> {
+    let mut y = SVector::<f64, STM_DIM>::zeros();
+    y.fixed_rows_mut::<6>(0).copy_from(x0);
+    for i in 0..6 {
+        y[6 + 7 * i] = 1.0;
+    }
+    let var = EphemerisVariational(*model);
+    let s = solve_dop853(&var, t0, y, t1, tol, Some(&[t1]), &[], geometry)?;
+    if s.status != Status::Finished {
+        return Err(CoreError::IntegrationFailed {
+            t: t0,
+            reason: s.status.message(),
+        });
+    }
+    let yf = s.y[0];
+    let x = yf.fixed_rows::<6>(0).into_owned();
+    let phi = Matrix6::from_column_slice(&yf.as_slice()[6..]);
+    Ok((x, phi))
+}
+
+/// The CR3BP orbit's patch points in the ephemeris's inertial frame (module notes).
+pub fn seed_patch_points(
+    model: &EphemerisModel<'_>,
+    orbit: &Cr3bp,
+    x0: &Vector6<f64>,
+    period: f64,
+    settings: &ShootingSettings,
+) -> Result<(Vec<f64>, Vec<Vector6<f64>>)> {
+    settings.validate()?;
+    orbit.check_state(x0)?;
+    ensure(period.is_finite() && period > 0.0, || {
+        format!("period must be positive and finite, got {period}")
+    })?;
+    let n = settings.revolutions * settings.per_revolution;
+    let times: Vec<f64> = (0..=n)
+        .map(|i| i as f64 * period / settings.per_revolution as f64)
+        .collect();
+    model.check_span(0.0, times[n])?;
+    // One revolution of the CR3BP orbit gives every revolution's samples (it is periodic).
+    let one: Vec<f64> = times[..=settings.per_revolution].to_vec();
+    let sol = solve_dop853(orbit, 0.0, *x0, period, &settings.tol, Some(&one), &[], orbit)?;
+    ensure(sol.status == Status::Finished, || {
+        format!("the CR3BP orbit could not be propagated: {}", sol.status.message())
+    })?;
+    let mut states = Vec::with_capacity(n + 1);
+    for (i, &t) in times.iter().enumerate() {
+        let xr = sol.y[i % settings.per_revolution];
+        let frame = RotatingFrame::new(&model.source.states(model.et(t))?, &model.gm)?;
+        states.push(frame.to_inertial(&xr, Origin::Barycentre));
+    }
+    Ok((times, states))
+}
+
+/// Multiple shooting from the patch points `states` at `times` (module notes).
+pub fn multiple_shooting(
+    model: &EphemerisModel<'_>,
+    times: &[f64],
+    states: &[Vector6<f64>],
+    settings: &ShootingSettings,
+) -> Result<ShootingResult> {
+    settings.validate()?;
+    let n = times.len();
+    ensure(n >= 2 && states.len() == n, || {
+        format!("need at least two patch points and one state per time, got {n} times and {} states", states.len())
+    })?;
+    model.check_span(times[0], times[n - 1])?;
+    let geometry = Cr3bp::new(model.gm.mu().clamp(crate::dynamics::MIN_MU, 0.5))?;
+    let mut x: Vec<Vector6<f64>> = states.to_vec();
+    let arcs = n - 1;
+    let mut iterations = 0;
+    loop {
+        crate::cancel::check()?;
+        // Arcs in parallel: each one is an independent integration.
+        use rayon::prelude::*;
+        let props: Vec<(Vector6<f64>, Matrix6<f64>)> = (0..arcs)
+            .into_par_iter()
+            .map(|i| propagate_arc(model, times[i], &x[i], times[i + 1], &settings.tol, &geometry))
+            .collect::<Result<_>>()?;
+        let mut f = DVector::<f64>::zeros(6 * arcs);
+        let mut pos = Vec::with_capacity(arcs);
+        let mut vel = Vec::with_capacity(arcs);
+        for i in 0..arcs {
+            let d = props[i].0 - x[i + 1];
+            f.rows_mut(6 * i, 6).copy_from(&d);
+            pos.push(d.fixed_rows::<3>(0).norm());
+            vel.push(d.fixed_rows::<3>(3).norm());
+        }
+        let worst_p = pos.iter().cloned().fold(0.0, f64::max);
+        let worst_v = vel.iter().cloned().fold(0.0, f64::max);
+        if worst_p < settings.position_tol && worst_v < settings.velocity_tol {
+            return Ok(ShootingResult {
+                times: times.to_vec(),
+                states: x,
+                position_defects: pos,
+                velocity_defects: vel,
+                iterations,
+            });
+        }
+        if iterations >= settings.max_iterations || !worst_p.is_finite() || !worst_v.is_finite() {
+            return Err(CoreError::Convergence {
+                iterations,
+                residual: worst_p.max(worst_v),
+                reason: format!(
+                    "multiple shooting: largest defects {worst_p:e} DU and {worst_v:e} DU/TU"
+                ),
+            });
+        }
+        // DF DFᵀ is block tridiagonal: (i, i) = Φ_i Φ_iᵀ + I, (i, i+1) = −Φ_{i+1}ᵀ.
+        let m = 6 * arcs;
+        let mut a = DMatrix::<f64>::zeros(m, m);
+        for i in 0..arcs {
+            let phi = &props[i].1;
+            let d = phi * phi.transpose() + Matrix6::identity();
+            a.view_mut((6 * i, 6 * i), (6, 6)).copy_from(&d);
+            if i + 1 < arcs {
+                let off = -props[i + 1].1.transpose();
+                a.view_mut((6 * i, 6 * (i + 1)), (6, 6)).copy_from(&off);
+                a.view_mut((6 * (i + 1), 6 * i), (6, 6))
+                    .copy_from(&off.transpose());
+            }
+        }
+        let lambda = a
+            .cholesky()
+            .ok_or_else(|| CoreError::Convergence {
+                iterations,
+                residual: worst_p.max(worst_v),
+                reason: "multiple shooting: DF DFᵀ is not positive definite".to_string(),
+            })?
+            .solve(&f);
+        // δX = −DFᵀ λ: patch point j gets Φ_jᵀ λ_j (j < arcs) minus λ_{j−1} (j > 0).
+        for j in 0..n {
+            let mut dx = Vector6::zeros();
+            if j < arcs {
+                dx += props[j].1.transpose() * lambda.fixed_rows::<6>(6 * j);
+            }
+            if j > 0 {
+                dx -= lambda.fixed_rows::<6>(6 * (j - 1));
+            }
+            x[j] -= dx;
+        }
+        iterations += 1;
+    }
+}
+
+impl ShootingResult {
+    /// Inertial states at model times `ts` (TU, inside the patch span, any order), each
+    /// propagated from the patch point at or before it.
+    pub fn states_at(&self, model: &EphemerisModel<'_>, ts: &[f64], tol: &Tolerances) -> Result<Vec<Vector6<f64>>> {
+        let n = self.times.len();
+        let (a, b) = (self.times[0], self.times[n - 1]);
+        let geometry = Cr3bp::new(model.gm.mu().clamp(crate::dynamics::MIN_MU, 0.5))?;
+        use rayon::prelude::*;
+        ts.par_iter()
+            .map(|&t| {
+                ensure(t.is_finite() && t >= a && t <= b, || {
+                    format!("time {t} lies outside the trajectory's span [{a}, {b}]")
+                })?;
+                let i = match self.times.partition_point(|&ti| ti <= t) {
+                    0 => 0,
+                    k => (k - 1).min(n - 2),
+                };
+                if t == self.times[i] {
+                    return Ok(self.states[i]);
+                }
+                let s = solve_dop853(model, self.times[i], self.states[i], t, tol, Some(&[t]), &[], &geometry)?;
+                ensure(s.status == Status::Finished, || s.status.message())?;
+                Ok(s.y[0])
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ephemeris::{CircularMoon, Gm};
+
+    #[test]
+    fn a_periodic_cr3bp_orbit_is_already_converged_under_the_circular_moon() {
+        // Under the circular ephemeris the CR3BP orbit is a solution: the seed's defects are
+        // the CR3BP orbit's own (corrected to 1e-11), and Newton has (almost) nothing to do.
+        let mu = 0.01215;
+        let src = CircularMoon { mu, et_ref: 0.0 };
+        let model = EphemerisModel::new(&src, Gm::cr3bp(mu), 0.0).unwrap();
+        let sys = Cr3bp::new(mu).unwrap();
+        let orbit = crate::orbits::correct_periodic(
+            &sys,
+            &Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0),
+            crate::orbits::Fix::X,
+            &crate::orbits::OrbitSettings::default(),
+        )
+        .unwrap();
+        let settings = ShootingSettings {
+            revolutions: 2,
+            ..Default::default()
+        };
+        let (t, x) = seed_patch_points(&model, &sys, &orbit.state0, orbit.period, &settings).unwrap();
+        let r = multiple_shooting(&model, &t, &x, &settings).unwrap();
+        assert!(r.iterations <= 2, "{}", r.iterations);
+        // The converged points stay where the CR3BP put them (the minimum-norm update moves
+        // them by about the seed's defects, < 1e-9).
+        for (a, b) in r.states.iter().zip(&x) {
+            assert!((a - b).amax() < 1e-8);
+        }
+    }
+}
