@@ -28,8 +28,9 @@ use crate::sensing::measurement_unchecked;
 use crate::sensing::noise::{next_driving, noisy_row, GaussMarkov, NoiseMode, NoiseModel};
 use crate::sensing::range::{solve_sample, RangeSample, RangeSettings};
 use crate::sensing::visibility::{
-    visibility_code, VisibilitySettings, DROPPED, EARTH_HIDDEN, MOON_HIDDEN,
+    visibility_code, visibility_code_in, VisibilitySettings, DROPPED, EARTH_HIDDEN, MOON_HIDDEN,
 };
+use crate::ephemeris::truth::{EphemerisTruth, ForcedEphemeris};
 use crate::truth::{TruthDynamics, TruthModel};
 
 /// The distribution of the process disturbance, per component, held over each interval.
@@ -171,6 +172,9 @@ pub struct SimulationConfig {
     pub truth: TruthModel,
     /// Measurement faults (default: none).
     pub faults: MeasurementFaults,
+    /// Fly the ephemeris instead of the CR3BP (default: `None`; module notes of
+    /// [`crate::ephemeris::truth`]). Excludes a bicircular Sun and unmodeled accelerations.
+    pub ephemeris: Option<EphemerisTruth>,
 }
 
 impl SimulationConfig {
@@ -217,6 +221,14 @@ impl SimulationConfig {
         self.process.validate()?;
         self.visibility.validate()?;
         self.truth.validate()?;
+        if let Some(e) = &self.ephemeris {
+            ensure(self.truth.is_cr3bp(), || {
+                "the ephemeris truth carries its own Sun: no bicircular Sun or unmodeled \
+                 acceleration on top of it"
+                    .to_string()
+            })?;
+            e.validate(self.duration)?;
+        }
         self.faults.validate()?;
         self.tol.validate()
     }
@@ -270,10 +282,33 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
     };
     let mut g = Vector6::<f64>::zeros();
     let mut x = cfg.x0;
+    // The ephemeris truth flies the inertial state `xi` and is seen in its rotating frame,
+    // whose geometry is a CR3BP with the ephemeris's μ.
+    let eph_geometry = cfg.ephemeris.as_ref().map(|e| e.geometry()).transpose()?;
+    let geometry = eph_geometry.as_ref().unwrap_or(sys);
+    let mut xi = match &cfg.ephemeris {
+        Some(e) => e.to_inertial(0.0, &x)?,
+        None => Vector6::zeros(),
+    };
     for k in 0..n {
         crate::cancel::check()?;
         let t = k as f64 * cfg.dt;
-        let (r1, r2) = sys.ranges(&x);
+        let sample = match &cfg.ephemeris {
+            Some(e) => {
+                let s = e.sample(geometry, &cfg.visibility, t, &xi)?;
+                x = s.state;
+                Some(s)
+            }
+            None => None,
+        };
+        let (r1, r2) = match &sample {
+            // Physical ranges in DU: the rotating frame's unit is the real distance l.
+            Some(s) => {
+                let (a, b) = geometry.ranges(&x);
+                (a * s.frame.l, b * s.frame.l)
+            }
+            None => sys.ranges(&x),
+        };
         ensure(
             r1 > cfg.visibility.earth_radius && r2 > cfg.visibility.moon_radius,
             || format!("the trajectory hits a primary before t = {t} (r1 = {r1}, r2 = {r2})"),
@@ -286,7 +321,7 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
         } else {
             nominal_draw
         };
-        let mut y = measurement_unchecked(sys, &x);
+        let mut y = measurement_unchecked(geometry, &x);
         cfg.faults.apply_bias(&mut y);
         noisy_row(
             y.as_mut_slice(),
@@ -295,7 +330,10 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
             &g,
             cfg.mode,
         );
-        let mut code = visibility_code(sys, &cfg.visibility, t, &x);
+        let mut code = match &sample {
+            Some(s) => visibility_code_in(&s.geometry, &cfg.visibility, t, &x),
+            None => visibility_code(sys, &cfg.visibility, t, &x),
+        };
         if fault.dropped {
             code |= DROPPED;
         }
@@ -316,6 +354,24 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
         if k + 1 < n {
             let d = cfg.process.draw(&mut rng);
             let t1 = (k + 1) as f64 * cfg.dt;
+            if let (Some(e), Some(s)) = (&cfg.ephemeris, &sample) {
+                let forced = ForcedEphemeris {
+                    model: e.model(),
+                    // d is an acceleration of the rotating frame, whose unit of length is l.
+                    accel: s.frame.c * d * s.frame.l,
+                };
+                let sol =
+                    integration::solve_dop853(&forced, t, xi, t1, &cfg.tol, Some(&[t1]), &[], sys)?;
+                if sol.status != Status::Finished {
+                    return Err(CoreError::IntegrationFailed {
+                        t,
+                        reason: sol.status.message(),
+                    });
+                }
+                xi = sol.y[0];
+                out.process.push(d);
+                continue;
+            }
             let sol = if cfg.truth.is_cr3bp() {
                 let forced = Forced { sys, accel: d };
                 integration::solve_dop853(&forced, t, x, t1, &cfg.tol, Some(&[t1]), &[], sys)?
@@ -362,6 +418,7 @@ mod tests {
             tol: Tolerances::default(),
             truth: TruthModel::default(),
             faults: MeasurementFaults::default(),
+            ephemeris: None,
         }
     }
 

@@ -375,6 +375,7 @@ mod tests {
             tol: Tolerances::default(),
             truth: Default::default(),
             faults: Default::default(),
+            ephemeris: None,
         };
         let model = FilterModel {
             sys,

@@ -156,12 +156,16 @@ pub enum TruthKind {
     Cr3bp,
     /// The bicircular four-body model ([`Bicircular::default`]).
     Bicircular,
+    /// The ephemeris ([`crate::ephemeris::truth`]): set up by the scenario, with its epoch and
+    /// kernel; as a [`TruthModel`] it adds nothing to the CR3BP.
+    Ephemeris,
 }
 
 impl crate::options::Choice for TruthKind {
     const CHOICES: &'static [(&'static str, Self)] = &[
         ("cr3bp", TruthKind::Cr3bp),
         ("bicircular", TruthKind::Bicircular),
+        ("ephemeris", TruthKind::Ephemeris),
     ];
 }
 
@@ -192,7 +196,7 @@ impl TruthModel {
         direction: Vector3<f64>,
     ) -> Result<Self> {
         let sun = match kind {
-            TruthKind::Cr3bp => None,
+            TruthKind::Cr3bp | TruthKind::Ephemeris => None,
             TruthKind::Bicircular => Some(Bicircular::default()),
         };
         ensure(level.is_finite() && level >= 0.0, || {

@@ -13,3 +13,11 @@ def test_sensing_benchmark_reports_its_rows():
     rows = sensing.run(n=2000, repeat=1)
     assert {r["name"] for r in rows} >= {"sensing.measurement + solve_ranges"}
     assert all({"seconds", "ns_per_sample"} <= set(r) for r in rows)
+
+
+def test_ephemeris_benchmark_reports_its_rows():
+    from benchmarks import ephemeris
+
+    rows = ephemeris.run(duration=0.01, repeat=1)
+    assert {r["name"] for r in rows} >= {"truth.cr3bp", "truth.ephemeris"}
+    assert all({"seconds", "us_per_sample"} <= set(r) for r in rows)

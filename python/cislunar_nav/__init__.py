@@ -7,6 +7,7 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 
 from . import (
     analysis,
+    ephemeris,
     events,
     filters,
     lft,
@@ -41,6 +42,7 @@ __all__ = [
     "SynthesisError",
     "Units",
     "analysis",
+    "ephemeris",
     "events",
     "filters",
     "lft",

@@ -99,6 +99,86 @@ def _propagate_batch(
 ) -> NDArray[np.float64]:
     """Final states of many initial states propagated in parallel."""
 
+# --- ephemeris ---
+# The DE421 model (src/python/ephemeris.rs); the public API is cislunar_nav.ephemeris.
+
+class _EphemerisSpec(TypedDict):
+    """Which ephemeris ("spk" with ``path``, or "circular" with ``mu``), whether the Sun
+    attracts, and the epoch of t = 0 (TDB seconds past J2000)."""
+
+    source: str
+    path: str | None
+    mu: float
+    sun: bool
+    epoch: float
+
+class _ConvertOptions(TypedDict):
+    """Frame conversion: the rotating view's origin and the direction."""
+
+    origin: str
+    to_rotating: bool
+
+class _EphemerisPropagateOptions(TypedDict):
+    """Step control (and the STM) of an ephemeris propagation."""
+
+    rtol: float
+    atol: float
+    stm: bool
+    max_step: float
+
+class _ShootOptions(TypedDict):
+    """The CR3BP orbit to start from and the multiple-shooting settings (DU, DU/TU)."""
+
+    x0: NDArray[np.float64]
+    period: float
+    mu: float
+    revolutions: int
+    per_revolution: int
+    position_tol: float
+    velocity_tol: float
+    max_iterations: int
+    rtol: float
+    atol: float
+
+def _ephemeris_states(spec: _EphemerisSpec, ets: ArrayLike) -> NDArray[np.float64]:
+    """(n, 3, 6) states of the Earth, the Moon and the Sun about the barycentre."""
+
+def _ephemeris_convert(
+    spec: _EphemerisSpec, ets: ArrayLike, states: ArrayLike, options: _ConvertOptions
+) -> NDArray[np.float64]:
+    """(n, 6) states converted between the inertial and the rotating frame."""
+
+def _ephemeris_directions(
+    spec: _EphemerisSpec, ets: ArrayLike, dirs: ArrayLike, to_rotating: bool
+) -> NDArray[np.float64]:
+    """(n, 3) unit vectors converted between inertial and rotating axes."""
+
+def _ephemeris_propagate(
+    spec: _EphemerisSpec,
+    y0: ArrayLike,
+    t_span: tuple[float, float],
+    t_eval: ArrayLike | None,
+    options: _EphemerisPropagateOptions,
+) -> dict[str, Any]:
+    """One propagation in the ephemeris model (the dict of `_propagate`)."""
+
+def _ephemeris_propagate_batch(
+    spec: _EphemerisSpec, y0s: ArrayLike, t_span: tuple[float, float], options: _BatchOptions
+) -> NDArray[np.float64]:
+    """Final states of many inertial states propagated in parallel."""
+
+def _ephemeris_shoot(spec: _EphemerisSpec, options: _ShootOptions) -> dict[str, Any]:
+    """Multiple shooting: times, states, position_defects, velocity_defects, iterations."""
+
+def _ephemeris_sample(
+    spec: _EphemerisSpec,
+    patch_times: ArrayLike,
+    patch_states: ArrayLike,
+    ts: ArrayLike,
+    options: _EphemerisPropagateOptions,
+) -> NDArray[np.float64]:
+    """States at `ts` propagated from the patch point before each."""
+
 # --- orbits ---
 # Periodic orbits (src/python/orbits.rs); the public API is cislunar_nav.orbits.
 
@@ -275,7 +355,8 @@ class _TruthSpec(TypedDict):
     """The truth of a scenario as the core reads it (src/python/scenario.rs), built by
     `cislunar_nav.simulation._truth_spec`: DU, TU, rad, DU/TU²; options by name.
 
-    The truth model (``truth_model``: "cr3bp" or "bicircular"; ``unmodeled_kind``
+    The truth model (``truth_model``: "cr3bp", "bicircular" or "ephemeris", the last from
+    ``epoch`` in TDB seconds past J2000 with the SPK kernel ``ephemeris_path``; ``unmodeled_kind``
     "constant" or "srp" with ``unmodeled_level`` in DU/TU² and, for "constant",
     ``unmodeled_direction``) and the measurement faults (``los_bias`` in rad on
     ``los_bias_body``, ``student_t_dof``, ``dropout_probability``, ``earth_outages``) act in
@@ -308,6 +389,8 @@ class _TruthSpec(TypedDict):
     range_threshold: float
     rtol: float
     atol: float
+    epoch: float
+    ephemeris_path: str | None
 
 def _range_box(
     box: tuple[float, float, float, float],

@@ -4,19 +4,23 @@
 //! With r = r_M − r_E and v = v_M − v_E the Moon's state relative to the Earth at an epoch,
 //! l = |r|, h = r × v: x̂ = r/l, ẑ = h/|h|, ŷ = ẑ × x̂, C = [x̂ ŷ ẑ] (rotating → inertial).
 //! The frame is *pulsating*: its length unit is the real distance l(t), so the Earth sits at
-//! (−μ, 0, 0) and the Moon at (1 − μ, 0, 0) at every epoch, as in the CR3BP; its time unit is the
-//! core's fixed TU. Its angular velocity, in rotating components, is ω = (ω_x, 0, ω_z) with
+//! (−μ, 0, 0) and the Moon at (1 − μ, 0, 0) at every epoch, as in the CR3BP, and its time unit
+//! is 1/n(t), n = √(G(M_E + M_M)/l³) the instantaneous Kepler mean motion, so that a CR3BP
+//! state (whose unit of time is the inverse mean motion at unit distance) reads as a state of
+//! this frame with the right speeds at every Earth–Moon distance (reading CR3BP velocities in a
+//! fixed TU at l = 1.05 would make them 7.6 % too fast at perilune). Its angular velocity, in
+//! rotating components and per TU, is ω = (ω_x, 0, ω_z) with
 //! ω_z = |h|/l² and ω_x = l (a · ẑ)/|h| (a the Moon's acceleration relative to the Earth; only
 //! the Sun's tide has a component along ẑ, taken from the point-mass model's masses). A state
-//! (R, V) about B maps to (ρ, ρ') by
+//! (R, V) about B (DU, DU/TU) maps to (ρ, ρ') by
 //!
 //! ```text
 //! ρ  = Cᵀ (R − b) / l,
-//! ρ' = Cᵀ (V − b') / l − (l'/l) ρ − ω × ρ,      l' = r · v / l,
+//! ρ' = [Cᵀ (V − b') / l − (l'/l) ρ − ω × ρ] / n,      l' = r · v / l,
 //! ```
 //!
 //! b the barycentre of the Earth and the Moon with the model's masses (zero up to DE421's own
-//! rounding) and the inverse R = b + l C ρ, V = b' + C (l (ρ' + ω × ρ) + l' ρ) (Gómez et al.
+//! rounding) and the inverse R = b + l C ρ, V = b' + C (l (n ρ' + ω × ρ) + l' ρ) (Gómez et al.
 //! 2002; Dei Tos & Topputo 2017, "On the advantages of exploiting the hierarchical structure of
 //! astrodynamical models", Acta Astronautica 136, §2.2). Unit vectors (bearings) map by C
 //! alone. Under the [`super::CircularMoon`] ephemeris C is the rotation by the CR3BP's angle,
@@ -62,6 +66,8 @@ pub struct RotatingFrame {
     pub l: f64,
     /// Its rate l' (DU/TU).
     pub l_dot: f64,
+    /// The Kepler mean motion n = √((GM_E + GM_M)/l³) (1/TU): the frame's time runs at n.
+    pub n: f64,
     /// Angular velocity in rotating components (rad/TU).
     pub omega: Vector3<f64>,
     /// The barycentre's inertial state b, b' (DU, DU/TU).
@@ -102,6 +108,7 @@ impl RotatingFrame {
             c: Matrix3::from_columns(&[x, y, z]),
             l,
             l_dot: r.dot(&v) / l,
+            n: ((gm.earth + gm.moon) / (l * l * l)).sqrt(),
             omega: Vector3::new(l * a_z / hn, 0.0, hn / (l * l)),
             origin,
             mu,
@@ -123,7 +130,8 @@ impl RotatingFrame {
         let vb = Vector3::new(x[3], x[4], x[5]) - self.origin.fixed_rows::<3>(3);
         let ct = self.c.transpose();
         let rho = ct * rb / self.l;
-        let rho_dot = ct * vb / self.l - rho * (self.l_dot / self.l) - self.omega.cross(&rho);
+        let rho_dot =
+            (ct * vb / self.l - rho * (self.l_dot / self.l) - self.omega.cross(&rho)) / self.n;
         let p = rho - self.shift(origin);
         Vector6::new(p[0], p[1], p[2], rho_dot[0], rho_dot[1], rho_dot[2])
     }
@@ -133,8 +141,21 @@ impl RotatingFrame {
         let rho = Vector3::new(x[0], x[1], x[2]) + self.shift(origin);
         let rho_dot = Vector3::new(x[3], x[4], x[5]);
         let r = self.c * rho * self.l;
-        let v = self.c * ((rho_dot + self.omega.cross(&rho)) * self.l + rho * self.l_dot);
+        let v = self.c * ((rho_dot * self.n + self.omega.cross(&rho)) * self.l + rho * self.l_dot);
         Vector6::new(r[0], r[1], r[2], v[0], v[1], v[2]) + self.origin
+    }
+
+    /// The inertial state of a CR3BP state `x` (mass ratio `mu`) placed about the real Moon
+    /// without pulsation: R = r_M + C (ρ − ρ_M), V = v_M + C (ρ' + ω × (ρ − ρ_M)), ρ_M =
+    /// (1 − μ, 0, 0), in the fixed DU and TU. Near the Moon this keeps the orbit's size and
+    /// period (the Moon's pull does not depend on the Earth–Moon distance), which is how a
+    /// CR3BP NRHO seeds an ephemeris model (Zimovan-Spreen, Howell & Davis 2020; Pavlak 2013).
+    pub fn moon_fixed_to_inertial(&self, x: &Vector6<f64>, moon: &Vector6<f64>, mu: f64) -> Vector6<f64> {
+        let d = Vector3::new(x[0] - (1.0 - mu), x[1], x[2]);
+        let w = Vector3::new(self.omega[0], self.omega[1], self.omega[2]);
+        let r = self.c * d;
+        let v = self.c * (Vector3::new(x[3], x[4], x[5]) + w.cross(&d));
+        Vector6::new(r[0], r[1], r[2], v[0], v[1], v[2]) + moon
     }
 
     /// A rotating direction (unit vector) in inertial axes.
@@ -244,6 +265,7 @@ mod tests {
             let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
             assert!((f.c - rot).amax() < 1e-15);
             assert!((f.l - 1.0).abs() < 1e-15 && f.l_dot.abs() < 1e-15);
+            assert!((f.n - 1.0).abs() < 1e-15);
             assert!((f.omega - Vector3::z()).amax() < 1e-15);
             let xi = f.to_inertial(&x, Origin::Barycentre);
             let r = rot * Vector3::new(x[0], x[1], x[2]);

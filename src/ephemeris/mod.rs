@@ -27,6 +27,7 @@ pub mod dynamics;
 pub mod frames;
 pub mod shooting;
 pub mod spk;
+pub mod truth;
 
 use nalgebra::{Vector3, Vector6};
 
@@ -183,5 +184,70 @@ impl EphemerisSource for CircularMoon {
 
     fn coverage(&self) -> (f64, f64) {
         (f64::MIN, f64::MAX)
+    }
+}
+
+/// Which ephemeris a model flies in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SourceKind {
+    /// A JPL SPK kernel ([`spk::SpkEphemeris`]).
+    Spk,
+    /// The analytic [`CircularMoon`] (a test ephemeris: the CR3BP).
+    Circular,
+}
+
+impl crate::options::Choice for SourceKind {
+    const CHOICES: &'static [(&'static str, Self)] =
+        &[("spk", SourceKind::Spk), ("circular", SourceKind::Circular)];
+    const IGNORE_CASE: bool = true;
+}
+
+/// An opened ephemeris: a shared SPK kernel or the circular test ephemeris.
+#[derive(Debug, Clone, Copy)]
+pub enum Source {
+    /// A kernel, loaded once per process.
+    Spk(&'static spk::SpkEphemeris),
+    /// The circular Moon.
+    Circular(CircularMoon),
+}
+
+impl Source {
+    /// Opens `kind`: the kernel at `path` (required for an SPK), or the circular Moon of mass
+    /// ratio `mu` (on +x at J2000).
+    pub fn open(kind: SourceKind, path: Option<&str>, mu: f64) -> Result<Self> {
+        match kind {
+            SourceKind::Spk => {
+                let p = path.ok_or_else(|| {
+                    crate::error::CoreError::InvalidInput(
+                        "ephemeris_path is required for an SPK ephemeris".to_string(),
+                    )
+                })?;
+                Ok(Source::Spk(spk::SpkEphemeris::load(p)?))
+            }
+            SourceKind::Circular => {
+                crate::dynamics::Cr3bp::new(mu)?;
+                Ok(Source::Circular(CircularMoon { mu, et_ref: 0.0 }))
+            }
+        }
+    }
+
+    /// The source as a trait object.
+    pub fn as_dyn(&self) -> &dyn EphemerisSource {
+        match self {
+            Source::Spk(s) => *s,
+            Source::Circular(c) => c,
+        }
+    }
+
+    /// The masses that go with it: DE421's for a kernel (the Sun's only if `sun`), the CR3BP's
+    /// for the circular Moon.
+    pub fn gm(&self, sun: bool) -> Gm {
+        match self {
+            Source::Spk(_) => Gm {
+                sun: if sun { Gm::de421().sun } else { 0.0 },
+                ..Gm::de421()
+            },
+            Source::Circular(c) => Gm::cr3bp(c.mu),
+        }
     }
 }

@@ -1,8 +1,11 @@
 //! A CR3BP periodic orbit carried into the ephemeris model by multiple shooting.
 //!
 //! The CR3BP orbit (state x₀ in the synodic frame, period T) is sampled at m patch points per
-//! revolution over N revolutions, t_i = i T/m; each sample, read as a state of the pulsating
-//! rotating frame at epoch + t_i ([`super::frames`]), becomes an inertial patch point X_i. With
+//! revolution over N revolutions, t_i = i T/m; each sample is placed about the real Moon at
+//! epoch + t_i in the instantaneous Earth–Moon axes without pulsation
+//! ([`super::frames::RotatingFrame::moon_fixed_to_inertial`]: the orbit keeps its size and
+//! period; the seed's arcs then miss by about 100 km, 60 m/s on the perilune arc) and becomes an
+//! inertial patch point X_i. With
 //! the times fixed, Newton's method drives the continuity defects F_i = φ(X_i; t_i → t_{i+1}) −
 //! X_{i+1} (i = 0 … Nm − 1) to zero; the system has 6 more unknowns than equations and each
 //! update is the minimum-norm one, δX = −DFᵀ (DF DFᵀ)⁻¹ F, with DF made of the arcs' state
@@ -15,7 +18,7 @@
 use nalgebra::{DMatrix, DVector, Matrix6, SVector, Vector6};
 
 use super::dynamics::{EphemerisModel, EphemerisVariational};
-use super::frames::{Origin, RotatingFrame};
+use super::frames::RotatingFrame;
 use crate::dynamics::{Cr3bp, STM_DIM};
 use crate::error::{ensure, CoreError, Result};
 use crate::integration::{solve_dop853, Status, Tolerances};
@@ -38,17 +41,19 @@ pub struct ShootingSettings {
 }
 
 impl Default for ShootingSettings {
-    /// 10 revolutions, 4 patch points each, defects below 0.1 mm and 0.1 mm/s, 1e-13 tolerances.
+    /// 10 revolutions, 8 patch points each, defects below 0.5 mm and 0.5 mm/s; arcs with
+    /// rtol 3e-14 and atol 1e-15 (with 1e-13 the defects stall near 1 mm: the arcs'
+    /// integration error is the floor of the Newton iteration).
     fn default() -> Self {
         Self {
             revolutions: 10,
-            per_revolution: 4,
-            position_tol: 1e-4 / (super::KM_PER_DU * 1e3),
-            velocity_tol: 1e-4 / (super::KM_PER_DU * 1e3) * super::seconds_per_tu(),
+            per_revolution: 8,
+            position_tol: 5e-4 / (super::KM_PER_DU * 1e3),
+            velocity_tol: 5e-4 / (super::KM_PER_DU * 1e3) * super::seconds_per_tu(),
             max_iterations: 20,
             tol: Tolerances {
-                rtol: 1e-13,
-                atol: 1e-13,
+                rtol: 3e-14,
+                atol: 1e-15,
                 ..Default::default()
             },
         }
@@ -144,8 +149,9 @@ pub fn seed_patch_points(
     let mut states = Vec::with_capacity(n + 1);
     for (i, &t) in times.iter().enumerate() {
         let xr = sol.y[i % settings.per_revolution];
-        let frame = RotatingFrame::new(&model.source.states(model.et(t))?, &model.gm)?;
-        states.push(frame.to_inertial(&xr, Origin::Barycentre));
+        let bodies = model.source.states(model.et(t))?;
+        let frame = RotatingFrame::new(&bodies, &model.gm)?;
+        states.push(frame.moon_fixed_to_inertial(&xr, &bodies.moon, orbit.mu()));
     }
     Ok((times, states))
 }

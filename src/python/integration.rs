@@ -108,14 +108,14 @@ impl PyEvent {
     }
 }
 
-fn times(t_eval: &Option<PyArrayLike1<'_, f64, AllowTypeChange>>) -> Option<Vec<f64>> {
+pub(super) fn times(t_eval: &Option<PyArrayLike1<'_, f64, AllowTypeChange>>) -> Option<Vec<f64>> {
     t_eval
         .as_ref()
         .map(|a| a.as_array().iter().copied().collect())
 }
 
 /// Puts a solution into the dict that `cislunar_nav.propagate` turns into its result.
-fn solution_dict<'py, const N: usize>(
+pub(super) fn solution_dict<'py, const N: usize>(
     py: Python<'py>,
     sol: &Solution<N>,
     with_stm: bool,

@@ -3,6 +3,7 @@
 
 mod convert;
 mod dynamics;
+mod ephemeris;
 mod errors;
 mod filters;
 mod integration;
@@ -28,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(orbits::correct_periodic_py, m)?)?;
     m.add_function(wrap_pyfunction!(orbits::range_extremes_py, m)?)?;
     sensing::register(m)?;
+    ephemeris::register(m)?;
     m.add_function(wrap_pyfunction!(convert::range_box_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::simulate_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::truth_constants_py, m)?)?;

@@ -13,6 +13,8 @@ use super::errors::input_error;
 use super::sensing::rows2;
 use super::simulation::PyHinfObserver;
 use crate::dynamics::{Body, Cr3bp};
+use crate::ephemeris::truth::EphemerisTruth;
+use crate::ephemeris::{Source, SourceKind};
 use crate::filters::FilterModel;
 use crate::integration::Tolerances;
 use crate::options::Choice;
@@ -68,6 +70,9 @@ pub struct TruthSpec<'py> {
     pub range_threshold: f64,
     pub rtol: f64,
     pub atol: f64,
+    /// The ephemeris truth's epoch (TDB seconds past J2000) and kernel.
+    pub epoch: f64,
+    pub ephemeris_path: Option<String>,
 }
 
 impl TruthSpec<'_> {
@@ -83,8 +88,20 @@ impl TruthSpec<'_> {
     /// The core's configuration of a truth run.
     pub fn to_internal(&self) -> PyResult<SimulationConfig> {
         let (a, b, c) = self.unmodeled_direction;
+        let kind = TruthKind::parse("truth_model", &self.truth_model)?;
+        let ephemeris = match kind {
+            TruthKind::Ephemeris => {
+                let source = Source::open(SourceKind::Spk, self.ephemeris_path.as_deref(), 0.0)?;
+                Some(EphemerisTruth {
+                    source,
+                    gm: source.gm(true),
+                    epoch: self.epoch,
+                })
+            }
+            _ => None,
+        };
         let truth = TruthModel::new(
-            TruthKind::parse("truth_model", &self.truth_model)?,
+            kind,
             UnmodeledKind::parse("unmodeled_kind", &self.unmodeled_kind)?,
             self.unmodeled_level,
             Vector3::new(a, b, c),
@@ -122,6 +139,7 @@ impl TruthSpec<'_> {
                 student_t_dof: self.student_t_dof,
                 dropout_probability: self.dropout_probability,
             },
+            ephemeris,
         })
     }
 }

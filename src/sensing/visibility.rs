@@ -169,18 +169,53 @@ fn occults(s: &Vector3<f64>, target: &Vector3<f64>, c: &Vector3<f64>, radius: f6
 /// The visibility code (bits above) of one state at time t. Unchecked.
 #[inline]
 pub fn visibility_code(sys: &Cr3bp, settings: &VisibilitySettings, t: f64, x: &Vector6<f64>) -> u8 {
+    let geometry = Geometry {
+        earth: sys.primary(Body::Earth),
+        moon: sys.primary(Body::Moon),
+        earth_radius: settings.earth_radius,
+        moon_radius: settings.moon_radius,
+        sun: None,
+    };
+    visibility_code_in(&geometry, settings, t, x)
+}
+
+/// Where the bodies are, how large, and (if not the scenario's own) the Sun's direction: the
+/// CR3BP's for [`visibility_code`]; the ephemeris truth passes the real ones (in its pulsating
+/// frame the radii shrink by the Earth–Moon distance, and the Sun comes from the ephemeris).
+#[derive(Debug, Clone, Copy)]
+pub struct Geometry {
+    /// The Earth's centre.
+    pub earth: Vector3<f64>,
+    /// The Moon's centre.
+    pub moon: Vector3<f64>,
+    /// The Earth's radius (same unit).
+    pub earth_radius: f64,
+    /// The Moon's radius.
+    pub moon_radius: f64,
+    /// The Sun's unit direction, or `None` for [`VisibilitySettings::sun_direction`].
+    pub sun: Option<Vector3<f64>>,
+}
+
+/// The visibility code of one state with the bodies of `geometry`. Unchecked.
+#[inline]
+pub fn visibility_code_in(
+    geometry: &Geometry,
+    settings: &VisibilitySettings,
+    t: f64,
+    x: &Vector6<f64>,
+) -> u8 {
     let s = Vector3::new(x[0], x[1], x[2]);
-    let earth = sys.primary(Body::Earth);
-    let moon = sys.primary(Body::Moon);
+    let earth = geometry.earth;
+    let moon = geometry.moon;
     let mut code = 0u8;
-    if occults(&s, &earth, &moon, settings.moon_radius) {
+    if occults(&s, &earth, &moon, geometry.moon_radius) {
         code |= EARTH_OCCULTED;
     }
-    if occults(&s, &moon, &earth, settings.earth_radius) {
+    if occults(&s, &moon, &earth, geometry.earth_radius) {
         code |= MOON_OCCULTED;
     }
     if let Some(psi) = settings.sun_exclusion {
-        let sun = settings.sun_direction(t);
+        let sun = geometry.sun.unwrap_or_else(|| settings.sun_direction(t));
         let cos_psi = psi.cos();
         if (earth - s).normalize().dot(&sun) > cos_psi {
             code |= EARTH_SUN;

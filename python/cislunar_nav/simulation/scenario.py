@@ -95,8 +95,13 @@ class Scenario:
         Optional Sun-exclusion cone and the Sun's angle at t = 0.
     outages : list of (start, end)
         Windows in TU with no measurement at all.
-    truth_model : {"cr3bp", "bicircular"}
+    truth_model : {"cr3bp", "bicircular", "ephemeris"}
         The truth's dynamics (module notes); the filters always use the CR3BP.
+        ``"ephemeris"``: point-mass Earth, Moon and Sun from JPL's DE421 (`cislunar_nav.ephemeris`)
+        from `epoch`; x0 is read in the pulsating Earth–Moon rotating frame there, and the
+        true states are reported in that frame (the real Earth–Moon distance as length unit).
+    epoch : str
+        Epoch of t = 0 for the ephemeris truth, ISO 8601 read as TDB.
     unmodeled_accel_mps2 : float
         Level (m/s², ≥ 0) of an acceleration the filters do not model; 0: none.
     unmodeled_kind : {"constant", "srp"}
@@ -142,6 +147,7 @@ class Scenario:
     sun_phase: float = 0.0
     outages: tuple[tuple[float, float], ...] = ()
     truth_model: str = "cr3bp"
+    epoch: str = "2027-01-01T00:00:00"
     unmodeled_accel_mps2: float = 0.0
     unmodeled_kind: str = "constant"
     unmodeled_direction: tuple[float, ...] = (1.0, 0.0, 0.0)
@@ -247,7 +253,15 @@ class Scenario:
             if not ok(v):
                 raise InputError(f"scenario field {name!r} must be {what}, got {v!r}")
 
-        choice("truth_model", ("cr3bp", "bicircular"))
+        choice("truth_model", ("cr3bp", "bicircular", "ephemeris"))
+        from ..ephemeris import tdb_seconds
+
+        tdb_seconds(self.epoch)
+        if self.truth_model == "ephemeris" and self.unmodeled_accel_mps2 != 0:
+            raise InputError(
+                "scenario field 'unmodeled_accel_mps2' must be 0 with truth_model='ephemeris' "
+                "(the ephemeris carries its own Sun)"
+            )
         choice("unmodeled_kind", ("constant", "srp"))
         choice("los_bias_body", ("earth", "moon"))
         number("unmodeled_accel_mps2", lambda v: v >= 0, ">= 0")

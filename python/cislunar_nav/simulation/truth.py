@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import _core
 from .._core import Cr3bp
+from ..ephemeris import de421_path, tdb_seconds
 from ..sensing import ARCSEC, EARTH_RADIUS_KM, MOON_RADIUS_KM, SUN_RATE
 
 if sys.version_info >= (3, 11):
@@ -109,6 +110,8 @@ def _truth_spec(scenario: Scenario) -> dict[str, Any]:
         "range_threshold": scenario.range_threshold,
         "rtol": scenario.rtol,
         "atol": scenario.atol,
+        "epoch": tdb_seconds(scenario.epoch),
+        "ephemeris_path": de421_path() if scenario.truth_model == "ephemeris" else None,
     }
 
 

@@ -1,0 +1,240 @@
+"""The ephemeris model (`cislunar_nav.ephemeris`) against independent references.
+
+- Body states: jplephem's SPK reader on the same DE421 file (skyfield-data), 1 m and 1 mm/s
+  over 2020–2040.
+- Frames: a rotating frame written here by hand from jplephem's states (NumPy), and the round
+  trip inertial → rotating → inertial.
+- The model under the circular test ephemeris: the package's CR3BP propagation.
+- Multiple shooting: continuity at every patch point (1 mm, 1 mm/s) and the published 9:2 NRHO
+  figures (perilune 3 200–3 400 km; Zimovan-Spreen, Howell & Davis 2020; Lee 2019).
+- The ephemeris truth of a scenario: its bearings against directions computed here from
+  jplephem's bodies.
+- OEM files: a written file read back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from jplephem.spk import SPK
+
+import cislunar_nav as cn
+from cislunar_nav import Cr3bp
+from cislunar_nav.ephemeris import (
+    Ephemeris,
+    de421_path,
+    ephemeris_orbit,
+    read_oem,
+    tdb_seconds,
+    write_oem,
+)
+from cislunar_nav.orbits import nrho
+from cislunar_nav.simulation import Scenario, simulate
+from cislunar_nav.units import Units
+
+U = Units()
+KM = U.length_km
+KMS = U.velocity_km_s
+# DE421's masses as published (Folkner, Williams & Boggs 2008), typed here independently.
+GM_E, GM_M, GM_S = 398_600.436233, 4_902.800076, 132_712_440_040.944
+
+
+@pytest.fixture(scope="module")
+def kernel():
+    k = SPK.open(de421_path())
+    yield k
+    k.close()
+
+
+def jpl_states(kernel, et: np.ndarray) -> dict[str, np.ndarray]:
+    """Earth, Moon and Sun about the Earth–Moon barycentre (km, km/s) from jplephem, with the
+    two-part Julian date for full time resolution."""
+    jd1 = np.full_like(et, 2451545.0)
+    jd2 = et / 86400.0
+
+    def seg(c, t):
+        p, v = kernel[c, t].compute_and_differentiate(jd1, jd2)
+        return np.vstack([p, v / 86400.0]).T
+
+    return {
+        "earth": seg(3, 399),
+        "moon": seg(3, 301),
+        "sun": seg(0, 10) - seg(0, 3),
+    }
+
+
+def test_bodies_match_jplephem_2020_2040(kernel):
+    eph = Ephemeris(epoch="2020-01-01T00:00:00")
+    rng = np.random.default_rng(4)
+    span_tu = 20 * 365.25 * 86400.0 / U.time_s
+    t = np.sort(rng.uniform(0.0, span_tu, 400))
+    ours = eph.body_states(t)
+    ref = jpl_states(kernel, eph.et(t))
+    for body in ("earth", "moon", "sun"):
+        dr = np.abs(ours[body][:, :3] * KM - ref[body][:, :3]).max()
+        dv = np.abs(ours[body][:, 3:] * KMS - ref[body][:, 3:]).max()
+        # Same Chebyshev coefficients, so only rounding differs: the Sun's 1.5e8 km times
+        # 1e-16 is 1e-8 km. 1 m and 1 mm/s are the issue's bounds.
+        assert dr < 1e-3, (body, dr)
+        assert dv < 1e-6, (body, dv)
+    # The Earth–Moon distance pulsates by about ±5.5 % (e ≈ 0.055).
+    d = np.linalg.norm(ours["moon"][:, :3] - ours["earth"][:, :3], axis=1) * KM
+    assert 356_000 < d.min() < 360_000 and 404_000 < d.max() < 407_000
+
+
+def hand_frame(states: dict[str, np.ndarray], k: int):
+    """The rotating frame at row k, from the module notes, with NumPy."""
+    e, m, s = states["earth"][k], states["moon"][k], states["sun"][k]
+    r, v = m[:3] - e[:3], m[3:] - e[3:]
+    ln = np.linalg.norm(r)
+    h = np.cross(r, v)
+    x, z = r / ln, h / np.linalg.norm(h)
+    c = np.column_stack([x, np.cross(z, x), z])
+    mu = GM_M / (GM_E + GM_M)
+    b = (1 - mu) * e + mu * m
+
+    def pull(p):
+        d = p - s[:3]
+        return -GM_S * d / np.linalg.norm(d) ** 3
+
+    a_z = (pull(m[:3]) - pull(e[:3])) @ z
+    omega = np.array([ln * a_z / np.linalg.norm(h), 0.0, np.linalg.norm(h) / ln**2])
+    n = np.sqrt((GM_E + GM_M) / ln**3)
+    return c, ln, r @ v / ln, omega, n, b
+
+
+def test_rotating_frame_matches_a_hand_written_one_and_round_trips(kernel):
+    eph = Ephemeris(epoch="2027-01-01T00:00:00")
+    t = np.array([0.0, 1.3, 4.7, 6.1])
+    ref = jpl_states(kernel, eph.et(t))
+    rng = np.random.default_rng(1)
+    # Inertial NRHO-like states about the barycentre, km and km/s.
+    x_km = np.column_stack([rng.normal(0, 2e5, (4, 3)), rng.normal(0, 1.0, (4, 3))])
+    x = np.column_stack([x_km[:, :3] / KM, x_km[:, 3:] / KMS])
+    rot = eph.to_rotating(t, x)
+    for k in range(t.size):
+        c, ln, ldot, omega, n, b = hand_frame(ref, k)
+        # Positions in units of l, velocities in l per 1/n (n the Kepler mean motion at l).
+        rho = c.T @ (x_km[k, :3] - b[:3]) / ln
+        rho_dot = (c.T @ (x_km[k, 3:] - b[3:]) / ln - ldot / ln * rho - np.cross(omega, rho)) / n
+        # Rounding of the hand computation (km values ~1e5, relative 1e-16) and the core's
+        # DU scaling: 1e-13 on O(1) numbers.
+        assert np.abs(rot[k, :3] - rho).max() < 1e-13
+        assert np.abs(rot[k, 3:] - rho_dot).max() < 1e-12
+        u = eph.directions_to_rotating(t[k : k + 1], x[k : k + 1, :3] / np.linalg.norm(x[k, :3]))
+        assert np.abs(u[0] - c.T @ (x_km[k, :3] / np.linalg.norm(x_km[k, :3]))).max() < 1e-15
+    # Round trips, every origin: a few roundings of O(1) numbers each way.
+    for origin in ("barycentre", "earth", "moon"):
+        back = eph.to_inertial(t, eph.to_rotating(t, x, origin), origin)
+        assert np.abs(back - x).max() < 1e-14, origin
+    u = x[:, :3] / np.linalg.norm(x[:, :3], axis=1, keepdims=True)
+    back = eph.directions_to_inertial(t, eph.directions_to_rotating(t, u))
+    assert np.abs(back - u).max() < 1e-15
+    # In the rotating frame the bodies sit on the x axis at −μ and 1 − μ (DE421's μ).
+    mu = GM_M / (GM_E + GM_M)
+    bodies = eph.body_states(t)
+    e_rot = eph.to_rotating(t, bodies["earth"])
+    m_rot = eph.to_rotating(t, bodies["moon"])
+    assert np.abs(e_rot[:, :3] - [-mu, 0, 0]).max() < 1e-15
+    assert np.abs(m_rot[:, :3] - [1 - mu, 0, 0]).max() < 1e-15
+    # … and at rest there (the frame's rates are the bodies' own).
+    assert np.abs(e_rot[:, 3:]).max() < 1e-14 and np.abs(m_rot[:, 3:]).max() < 1e-14
+
+
+def test_circular_ephemeris_is_the_cr3bp():
+    mu = 0.01215
+    eph = Ephemeris(epoch=0.0, source="circular", mu=mu)
+    x0 = cn.paper.X0
+    tf = 1.6099457
+    xi = eph.to_inertial([0.0], x0[None, :])[0]
+    a = eph.propagate(xi, (0.0, tf), t_eval=[tf], rtol=1e-13, atol=1e-13)
+    b = cn.propagate(Cr3bp(mu), x0, (0.0, tf), t_eval=[tf], rtol=1e-13, atol=1e-13)
+    xr = eph.to_rotating([tf], a.y[:, -1][None, :])[0]
+    # Two integrations of the same motion in different coordinates, 1e-13 tolerances over a
+    # revolution with a perilune passage: they agree to ~1e-11.
+    assert np.abs(xr - b.y[:, -1]).max() < 1e-9
+    # The STM: the variational equations against central differences of the flow.
+    s = eph.propagate(xi, (0.0, 0.3), t_eval=[0.3], stm=True, rtol=1e-13, atol=1e-13)
+    h = 1e-6
+    ys = np.array([xi + h * e for e in np.eye(6)] + [xi - h * e for e in np.eye(6)])
+    f = eph.propagate_batch(ys, 0.3, rtol=1e-13, atol=1e-13)
+    fd = ((f[:6] - f[6:]) / (2 * h)).T
+    # Truncation h²·|x'''| ~ 1e-12, integration noise 1e-13/h = 1e-7.
+    assert np.abs(s.stm[-1] - fd).max() < 1e-6
+
+
+@pytest.fixture(scope="module")
+def nrho92():
+    return nrho(Cr3bp(), preset="9:2")
+
+
+def test_nrho_carried_into_de421(nrho92):
+    eph = Ephemeris(epoch="2027-01-01T00:00:00")
+    orbit = ephemeris_orbit(eph, nrho92.state0, nrho92.period, revolutions=2)
+    # The issue's continuity bounds, 1 mm and 1 mm/s, at every patch point (2 revolutions
+    # here for time; the README reports 10).
+    assert orbit.position_defects_km.max() < 1e-6
+    assert orbit.velocity_defects_mps.max() < 1e-3
+    ap = orbit.apsides()
+    peri = ap[ap.kind == "perilune"]
+    apo = ap[ap.kind == "apolune"]
+    assert len(peri) >= 2
+    # Within a few hundred km of the CR3BP orbit's perilune, inside the published band.
+    assert np.abs(peri.radius_km - nrho92.perilune_km).max() < 400
+    assert (peri.radius_km.between(3_000, 3_600)).all()
+    assert (apo.radius_km.between(65_000, 76_000)).all()
+    # Perilune to perilune about 6.5 days (the 9:2 resonance: 6.56 d).
+    period = np.diff(peri.t_days.to_numpy())
+    assert np.abs(period - 6.56).max() < 0.15
+    # Dense output reproduces the patch points it starts from.
+    x = orbit.states_at(orbit.times[2:4])
+    assert np.abs(x - orbit.states[2:4]).max() == 0.0
+
+
+def test_ephemeris_truth_bearings_point_at_the_real_bodies(kernel):
+    sc = Scenario(truth_model="ephemeris", epoch="2027-03-01T00:00:00", duration=0.01,
+                  process_noise="none", eta_min_arcsec=0.0, eta_max_arcsec=0.0)
+    tr = simulate(sc, seed=0)
+    eph = Ephemeris(epoch=sc.epoch)
+    ref = jpl_states(kernel, eph.et(tr.t))
+    xi = eph.to_inertial(tr.t, tr.states)
+    for k in (0, len(tr) // 2, len(tr) - 1):
+        sc_km = xi[k, :3] * KM
+        for body, cols in (("earth", slice(0, 3)), ("moon", slice(3, 6))):
+            d = ref[body][k, :3] - sc_km
+            u = eph.directions_to_inertial(tr.t[k : k + 1], tr.measurements[k : k + 1, cols])
+            # Noise-free bearings: the direction to the body's centre, to the rounding of the
+            # frame conversions (1e-15) and the km ↔ DU scaling.
+            assert np.abs(u[0] - d / np.linalg.norm(d)).max() < 1e-12
+    # The truth starts at x0 in the rotating frame, its velocity on the samples' clock (per
+    # TU): n times x0's, n the Kepler mean motion at the real distance (module notes).
+    _, _, _, _, n, _ = hand_frame(ref, 0)
+    x0 = np.asarray(sc.x0)
+    assert np.abs(tr.states[0, :3] - x0[:3]).max() < 1e-14
+    assert np.abs(tr.states[0, 3:] - n * U.time_s * x0[3:]).max() < 1e-12
+    # It is not the CR3BP truth.
+    cr = simulate(sc.replace(truth_model="cr3bp"), seed=0)
+    assert np.abs(tr.states[-1] - cr.states[-1]).max() > 1e-7
+    with pytest.raises(cn.InputError, match="unmodeled"):
+        Scenario(truth_model="ephemeris", unmodeled_accel_mps2=1e-6)
+
+
+def test_oem_round_trip(tmp_path):
+    eph = Ephemeris(epoch="2027-01-01T00:00:00")
+    t = np.linspace(0.0, 1.0, 7)
+    x = eph.body_states(t)["moon"]
+    km = np.column_stack([x[:, :3] * KM, x[:, 3:] * KMS])
+    p = write_oem(tmp_path / "moon.oem", eph.et(t), km, object_name="MOON", comments=("test",))
+    (seg,) = read_oem(p)
+    assert (seg.ref_frame, seg.center_name, seg.time_system) == (
+        "ICRF",
+        "EARTH-MOON BARYCENTER",
+        "TDB",
+    )
+    assert seg.object_name == "MOON" and seg.comments == ["test"]
+    # 17 significant digits keep float64 states exactly; epochs are written to 1 ns.
+    assert np.array_equal(seg.states_km, km)
+    assert np.abs(seg.epochs_tdb - eph.et(t)).max() < 1e-6
+    assert tdb_seconds("2000-01-01T12:00:00") == 0.0
+    text = p.read_text()
+    assert "START_TIME = 2027-01-01T00:00:00.000000000" in text
