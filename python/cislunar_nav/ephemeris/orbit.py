@@ -68,7 +68,13 @@ class EphemerisOrbit:
         ndarray, shape (k, 6)
             Inertial states (DU, DU/TU).
         """
-        ts = np.ascontiguousarray(t, dtype=float).reshape(-1)
+        ts = np.array(t, dtype=float).reshape(-1)
+        # A time within rounding of a patch point is that patch point (an integration over
+        # 1e-16 TU has no step to take).
+        k = np.clip(np.searchsorted(self.times, ts), 0, self.times.size - 1)
+        for j in (k, np.maximum(k - 1, 0)):
+            near = np.abs(ts - self.times[j]) <= 1e-12 * np.maximum(1.0, np.abs(ts))
+            ts[near] = self.times[j][near]
         options = {"rtol": float(rtol), "atol": float(atol), "stm": False, "max_step": math.inf}
         return _ephemeris_sample(
             self.ephemeris._spec(), self.times, np.ascontiguousarray(self.states), ts, options
