@@ -20,6 +20,7 @@
 use nalgebra::{Vector3, Vector6};
 
 use crate::dynamics::Cr3bp;
+use crate::ephemeris::truth::{EphemerisTruth, ForcedEphemeris};
 use crate::error::{ensure, CoreError, Result};
 use crate::integration::{self, OdeSystem, Status, Tolerances};
 use crate::random::Rng;
@@ -30,7 +31,6 @@ use crate::sensing::range::{solve_sample, RangeSample, RangeSettings};
 use crate::sensing::visibility::{
     visibility_code, visibility_code_in, VisibilitySettings, DROPPED, EARTH_HIDDEN, MOON_HIDDEN,
 };
-use crate::ephemeris::truth::{EphemerisTruth, ForcedEphemeris};
 use crate::truth::{TruthDynamics, TruthModel};
 
 /// The distribution of the process disturbance, per component, held over each interval.

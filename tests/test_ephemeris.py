@@ -192,8 +192,14 @@ def test_nrho_carried_into_de421(nrho92):
 
 
 def test_ephemeris_truth_bearings_point_at_the_real_bodies(kernel):
-    sc = Scenario(truth_model="ephemeris", epoch="2027-03-01T00:00:00", duration=0.01,
-                  process_noise="none", eta_min_arcsec=0.0, eta_max_arcsec=0.0)
+    sc = Scenario(
+        truth_model="ephemeris",
+        epoch="2027-03-01T00:00:00",
+        duration=0.01,
+        process_noise="none",
+        eta_min_arcsec=0.0,
+        eta_max_arcsec=0.0,
+    )
     tr = simulate(sc, seed=0)
     eph = Ephemeris(epoch=sc.epoch)
     ref = jpl_states(kernel, eph.et(tr.t))

@@ -56,13 +56,11 @@ impl<'a> EphemerisModel<'a> {
     /// integrators then stop with a non-finite state; spans are checked beforehand).
     #[inline]
     pub fn bodies(&self, t: f64) -> BodyPositions {
-        self.source
-            .positions(self.et(t))
-            .unwrap_or(BodyPositions {
-                earth: Vector3::repeat(f64::NAN),
-                moon: Vector3::repeat(f64::NAN),
-                sun: Vector3::repeat(f64::NAN),
-            })
+        self.source.positions(self.et(t)).unwrap_or(BodyPositions {
+            earth: Vector3::repeat(f64::NAN),
+            moon: Vector3::repeat(f64::NAN),
+            sun: Vector3::repeat(f64::NAN),
+        })
     }
 
     /// The barycentre's acceleration a_B (module notes).
@@ -214,7 +212,12 @@ mod tests {
             // Central differences: truncation ~ h² · (third derivative ≲ 3·GM_M/r2⁴ ≈ 1e3 here)
             // ≈ 1e-9; roundoff ~ 1e-16 · |f| / h ≈ 1e-10.
             for r in 0..6 {
-                assert!((fd[r] - j[(r, c)]).abs() < 1e-7, "{r},{c}: {} vs {}", fd[r], j[(r, c)]);
+                assert!(
+                    (fd[r] - j[(r, c)]).abs() < 1e-7,
+                    "{r},{c}: {} vs {}",
+                    fd[r],
+                    j[(r, c)]
+                );
             }
         }
     }

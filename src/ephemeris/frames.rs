@@ -150,7 +150,12 @@ impl RotatingFrame {
     /// (1 − μ, 0, 0), in the fixed DU and TU. Near the Moon this keeps the orbit's size and
     /// period (the Moon's pull does not depend on the Earth–Moon distance), which is how a
     /// CR3BP NRHO seeds an ephemeris model (Zimovan-Spreen, Howell & Davis 2020; Pavlak 2013).
-    pub fn moon_fixed_to_inertial(&self, x: &Vector6<f64>, moon: &Vector6<f64>, mu: f64) -> Vector6<f64> {
+    pub fn moon_fixed_to_inertial(
+        &self,
+        x: &Vector6<f64>,
+        moon: &Vector6<f64>,
+        mu: f64,
+    ) -> Vector6<f64> {
         let d = Vector3::new(x[0] - (1.0 - mu), x[1], x[2]);
         let w = Vector3::new(self.omega[0], self.omega[1], self.omega[2]);
         let r = self.c * d;
@@ -180,7 +185,12 @@ pub enum Direction {
 
 /// The inertial state about B of a state about `origin` (or the reverse with `to_origin`):
 /// a shift by that body's state.
-pub fn shift_inertial(x: &Vector6<f64>, bodies: &BodyStates, origin: Origin, to_origin: bool) -> Vector6<f64> {
+pub fn shift_inertial(
+    x: &Vector6<f64>,
+    bodies: &BodyStates,
+    origin: Origin,
+    to_origin: bool,
+) -> Vector6<f64> {
     let o = match origin {
         Origin::Barycentre => return *x,
         Origin::Earth => bodies.earth,
@@ -269,7 +279,9 @@ mod tests {
             assert!((f.omega - Vector3::z()).amax() < 1e-15);
             let xi = f.to_inertial(&x, Origin::Barycentre);
             let r = rot * Vector3::new(x[0], x[1], x[2]);
-            let v = rot * (Vector3::new(x[3], x[4], x[5]) + Vector3::z().cross(&Vector3::new(x[0], x[1], x[2])));
+            let v = rot
+                * (Vector3::new(x[3], x[4], x[5])
+                    + Vector3::z().cross(&Vector3::new(x[0], x[1], x[2])));
             assert!((xi - Vector6::new(r[0], r[1], r[2], v[0], v[1], v[2])).amax() < 1e-15);
             for o in [Origin::Barycentre, Origin::Earth, Origin::Moon] {
                 let back = f.to_rotating(&f.to_inertial(&x, o), o);

@@ -93,7 +93,9 @@ impl Gm {
                 && self.earth > 0.0
                 && self.moon > 0.0
                 && self.sun >= 0.0,
-            || format!("gravitational parameters must be finite, Earth and Moon > 0, Sun >= 0, got {self:?}"),
+            || {
+                format!("gravitational parameters must be finite, Earth and Moon > 0, Sun >= 0, got {self:?}")
+            },
         )
     }
 }
@@ -149,12 +151,15 @@ pub trait EphemerisSource: Sync + Send + std::fmt::Debug {
     fn check_span(&self, et0: f64, et1: f64) -> Result<()> {
         let (a, b) = self.coverage();
         let (lo, hi) = (et0.min(et1), et0.max(et1));
-        ensure(lo.is_finite() && hi.is_finite() && lo >= a && hi <= b, || {
-            format!(
-                "epochs [{lo}, {hi}] s TDB past J2000 lie outside the ephemeris, which covers \
+        ensure(
+            lo.is_finite() && hi.is_finite() && lo >= a && hi <= b,
+            || {
+                format!(
+                    "epochs [{lo}, {hi}] s TDB past J2000 lie outside the ephemeris, which covers \
                  [{a}, {b}]"
-            )
-        })
+                )
+            },
+        )
     }
 }
 

@@ -142,9 +142,21 @@ pub fn seed_patch_points(
     model.check_span(0.0, times[n])?;
     // One revolution of the CR3BP orbit gives every revolution's samples (it is periodic).
     let one: Vec<f64> = times[..=settings.per_revolution].to_vec();
-    let sol = solve_dop853(orbit, 0.0, *x0, period, &settings.tol, Some(&one), &[], orbit)?;
+    let sol = solve_dop853(
+        orbit,
+        0.0,
+        *x0,
+        period,
+        &settings.tol,
+        Some(&one),
+        &[],
+        orbit,
+    )?;
     ensure(sol.status == Status::Finished, || {
-        format!("the CR3BP orbit could not be propagated: {}", sol.status.message())
+        format!(
+            "the CR3BP orbit could not be propagated: {}",
+            sol.status.message()
+        )
     })?;
     let mut states = Vec::with_capacity(n + 1);
     for (i, &t) in times.iter().enumerate() {
@@ -166,7 +178,10 @@ pub fn multiple_shooting(
     settings.validate()?;
     let n = times.len();
     ensure(n >= 2 && states.len() == n, || {
-        format!("need at least two patch points and one state per time, got {n} times and {} states", states.len())
+        format!(
+            "need at least two patch points and one state per time, got {n} times and {} states",
+            states.len()
+        )
     })?;
     model.check_span(times[0], times[n - 1])?;
     let geometry = Cr3bp::new(model.gm.mu().clamp(crate::dynamics::MIN_MU, 0.5))?;
@@ -179,7 +194,16 @@ pub fn multiple_shooting(
         use rayon::prelude::*;
         let props: Vec<(Vector6<f64>, Matrix6<f64>)> = (0..arcs)
             .into_par_iter()
-            .map(|i| propagate_arc(model, times[i], &x[i], times[i + 1], &settings.tol, &geometry))
+            .map(|i| {
+                propagate_arc(
+                    model,
+                    times[i],
+                    &x[i],
+                    times[i + 1],
+                    &settings.tol,
+                    &geometry,
+                )
+            })
             .collect::<Result<_>>()?;
         let mut f = DVector::<f64>::zeros(6 * arcs);
         let mut pos = Vec::with_capacity(arcs);
@@ -250,7 +274,12 @@ pub fn multiple_shooting(
 impl ShootingResult {
     /// Inertial states at model times `ts` (TU, inside the patch span, any order), each
     /// propagated from the patch point at or before it.
-    pub fn states_at(&self, model: &EphemerisModel<'_>, ts: &[f64], tol: &Tolerances) -> Result<Vec<Vector6<f64>>> {
+    pub fn states_at(
+        &self,
+        model: &EphemerisModel<'_>,
+        ts: &[f64],
+        tol: &Tolerances,
+    ) -> Result<Vec<Vector6<f64>>> {
         let n = self.times.len();
         let (a, b) = (self.times[0], self.times[n - 1]);
         let geometry = Cr3bp::new(model.gm.mu().clamp(crate::dynamics::MIN_MU, 0.5))?;
@@ -264,10 +293,24 @@ impl ShootingResult {
                     0 => 0,
                     k => (k - 1).min(n - 2),
                 };
-                if t == self.times[i] {
+                // Within rounding of a patch point: that point (no step to take).
+                let near = |a: f64| (t - a).abs() <= 1e-12 * t.abs().max(1.0);
+                if near(self.times[i]) {
                     return Ok(self.states[i]);
                 }
-                let s = solve_dop853(model, self.times[i], self.states[i], t, tol, Some(&[t]), &[], &geometry)?;
+                if near(self.times[i + 1]) {
+                    return Ok(self.states[i + 1]);
+                }
+                let s = solve_dop853(
+                    model,
+                    self.times[i],
+                    self.states[i],
+                    t,
+                    tol,
+                    Some(&[t]),
+                    &[],
+                    &geometry,
+                )?;
                 ensure(s.status == Status::Finished, || s.status.message())?;
                 Ok(s.y[0])
             })
@@ -299,7 +342,8 @@ mod tests {
             revolutions: 2,
             ..Default::default()
         };
-        let (t, x) = seed_patch_points(&model, &sys, &orbit.state0, orbit.period, &settings).unwrap();
+        let (t, x) =
+            seed_patch_points(&model, &sys, &orbit.state0, orbit.period, &settings).unwrap();
         let r = multiple_shooting(&model, &t, &x, &settings).unwrap();
         assert!(r.iterations <= 2, "{}", r.iterations);
         // The converged points stay where the CR3BP put them (the minimum-norm update moves

@@ -110,7 +110,9 @@ impl SpkEphemeris {
             return Ok(e);
         }
         let spk = SPK::load(path).map_err(|e| {
-            CoreError::InvalidInput(format!("ephemeris_path {path:?} is not a readable SPK kernel: {e}"))
+            CoreError::InvalidInput(format!(
+                "ephemeris_path {path:?} is not a readable SPK kernel: {e}"
+            ))
         })?;
         // Kept for the process's life (module notes): the segments borrow from it.
         let spk: &'static SPK = Box::leak(Box::new(spk));

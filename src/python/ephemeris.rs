@@ -15,7 +15,9 @@ use super::interrupt::{interruptible, interruptible_here};
 use crate::dynamics::{augment_with_identity, Cr3bp};
 use crate::ephemeris::dynamics::{EphemerisModel, EphemerisVariational};
 use crate::ephemeris::frames::{convert_directions, convert_states, Direction, Origin};
-use crate::ephemeris::shooting::{multiple_shooting, seed_patch_points, ShootingResult, ShootingSettings};
+use crate::ephemeris::shooting::{
+    multiple_shooting, seed_patch_points, ShootingResult, ShootingSettings,
+};
 use crate::ephemeris::{Source, SourceKind};
 use crate::integration::{self, Tolerances};
 use crate::options::Choice;
@@ -43,10 +45,16 @@ impl EphemerisSpec {
     }
 }
 
-fn rows<const N: usize>(a: &PyArrayLike2<'_, f64, AllowTypeChange>, what: &str) -> PyResult<Vec<nalgebra::SVector<f64, N>>> {
+fn rows<const N: usize>(
+    a: &PyArrayLike2<'_, f64, AllowTypeChange>,
+    what: &str,
+) -> PyResult<Vec<nalgebra::SVector<f64, N>>> {
     let v = a.as_array();
     if v.ncols() != N {
-        return Err(input_error(format!("{what} must have shape (n, {N}), got {:?}", v.shape())));
+        return Err(input_error(format!(
+            "{what} must have shape (n, {N}), got {:?}",
+            v.shape()
+        )));
     }
     v.outer_iter()
         .enumerate()
@@ -55,7 +63,10 @@ fn rows<const N: usize>(a: &PyArrayLike2<'_, f64, AllowTypeChange>, what: &str) 
             if x.iter().all(|c| c.is_finite()) {
                 Ok(x)
             } else {
-                Err(input_error(format!("{what}[{i}] must be finite, got {:?}", x.as_slice())))
+                Err(input_error(format!(
+                    "{what}[{i}] must be finite, got {:?}",
+                    x.as_slice()
+                )))
             }
         })
         .collect()
@@ -121,12 +132,21 @@ pub fn ephemeris_convert_py<'py>(
     let ets = epochs(&ets);
     let xs: Vec<Vector6<f64>> = rows(&states, "states")?;
     let gm = src.gm(spec.sun);
-    let (a, b) = ets.iter().fold((f64::MAX, f64::MIN), |(a, b), &e| (a.min(e), b.max(e)));
+    let (a, b) = ets
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &e| (a.min(e), b.max(e)));
     if !ets.is_empty() {
         src.as_dyn().check_span(a, b)?;
     }
     let out = interruptible(py, || {
-        convert_states(src.as_dyn(), &gm, &ets, &xs, origin, direction(options.to_rotating))
+        convert_states(
+            src.as_dyn(),
+            &gm,
+            &ets,
+            &xs,
+            origin,
+            direction(options.to_rotating),
+        )
     })?;
     Ok(Array2::from_shape_fn((out.len(), 6), |(i, j)| out[i][j]).into_pyarray(py))
 }
@@ -144,7 +164,9 @@ pub fn ephemeris_directions_py<'py>(
     let ets = epochs(&ets);
     let us: Vec<Vector3<f64>> = rows(&dirs, "directions")?;
     let gm = src.gm(spec.sun);
-    let (a, b) = ets.iter().fold((f64::MAX, f64::MIN), |(a, b), &e| (a.min(e), b.max(e)));
+    let (a, b) = ets
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &e| (a.min(e), b.max(e)));
     if !ets.is_empty() {
         src.as_dyn().check_span(a, b)?;
     }
@@ -248,10 +270,12 @@ pub struct ShootSpec<'py> {
     pub atol: f64,
 }
 
-
 fn shooting_dict<'py>(py: Python<'py>, r: &ShootingResult) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("times", numpy::ndarray::Array1::from_vec(r.times.clone()).into_pyarray(py))?;
+    d.set_item(
+        "times",
+        numpy::ndarray::Array1::from_vec(r.times.clone()).into_pyarray(py),
+    )?;
     d.set_item(
         "states",
         Array2::from_shape_fn((r.states.len(), 6), |(i, j)| r.states[i][j]).into_pyarray(py),
@@ -313,7 +337,12 @@ pub fn ephemeris_sample_py<'py>(
     let model = EphemerisModel::new(src.as_dyn(), src.gm(spec.sun), spec.epoch)?;
     let times = epochs(&patch_times);
     let states: Vec<Vector6<f64>> = rows(&patch_states, "patch_states")?;
-    if times.len() < 2 || times.len() != states.len() || times.windows(2).any(|w| !(w[1] > w[0])) {
+    if times.len() < 2
+        || times.len() != states.len()
+        || times
+            .windows(2)
+            .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+    {
         return Err(input_error(format!(
             "patch_times must be increasing, at least two, one per state; got {} times and {} states",
             times.len(),

@@ -151,7 +151,9 @@ class Ephemeris:
         s = _ephemeris_states(self._spec(), ets)
         return {"earth": s[:, 0], "moon": s[:, 1], "sun": s[:, 2]}
 
-    def to_rotating(self, t: ArrayLike, states: ArrayLike, origin: str = "barycentre") -> np.ndarray:
+    def to_rotating(
+        self, t: ArrayLike, states: ArrayLike, origin: str = "barycentre"
+    ) -> np.ndarray:
         """Inertial states about the barycentre → states of the pulsating rotating frame.
 
         Parameters
@@ -171,7 +173,9 @@ class Ephemeris:
         """
         return self._convert(t, states, origin, True)
 
-    def to_inertial(self, t: ArrayLike, states: ArrayLike, origin: str = "barycentre") -> np.ndarray:
+    def to_inertial(
+        self, t: ArrayLike, states: ArrayLike, origin: str = "barycentre"
+    ) -> np.ndarray:
         """States of the pulsating rotating frame → inertial states about the barycentre.
 
         Parameters

@@ -5,8 +5,8 @@
 elsewhere: ``REF_FRAME`` (``ICRF`` for the inertial frame of the ephemeris model), ``CENTER_NAME``
 (``EARTH-MOON BARYCENTER``, ``EARTH`` or ``MOON``), ``TIME_SYSTEM`` (``TDB``), the span and the
 states ``EPOCH X Y Z X_DOT Y_DOT Z_DOT``. `read_oem` reads such a file back (one or more
-segments, comments skipped). States are written with 17 significant digits and epochs to the nanosecond, which keeps
-float64 states exactly (the round-trip test checks it bit for bit) and epochs to 1 ns.
+segments, comments skipped). States are written with 17 significant digits, which keeps float64
+states exactly (the round-trip test checks it bit for bit), and epochs to the nanosecond.
 """
 
 from __future__ import annotations
@@ -120,7 +120,7 @@ def write_oem(
         "",
     ]
     lines += [f"COMMENT {c}" for c in comments]
-    for t, row in zip(et, x):
+    for t, row in zip(et, x, strict=True):
         lines.append(_iso(t) + " " + " ".join(f"{v:.16e}" for v in row))
     p = Path(path)
     p.write_text("\n".join(lines) + "\n", encoding="ascii")
