@@ -168,7 +168,33 @@ pub fn seed_patch_points(
     Ok((times, states))
 }
 
-/// Multiple shooting from the patch points `states` at `times` (module notes).
+/// The arcs from `x` (state and STM at each arc's end) and the defects F.
+type Arcs = (Vec<(Vector6<f64>, Matrix6<f64>)>, DVector<f64>);
+
+fn arcs(
+    model: &EphemerisModel<'_>,
+    times: &[f64],
+    x: &[Vector6<f64>],
+    tol: &Tolerances,
+    geometry: &Cr3bp,
+) -> Result<Arcs> {
+    use rayon::prelude::*;
+    let n = times.len() - 1;
+    // Arcs in parallel: each one is an independent integration.
+    let props: Vec<(Vector6<f64>, Matrix6<f64>)> = (0..n)
+        .into_par_iter()
+        .map(|i| propagate_arc(model, times[i], &x[i], times[i + 1], tol, geometry))
+        .collect::<Result<_>>()?;
+    let mut f = DVector::<f64>::zeros(6 * n);
+    for i in 0..n {
+        f.rows_mut(6 * i, 6).copy_from(&(props[i].0 - x[i + 1]));
+    }
+    Ok((props, f))
+}
+
+/// Multiple shooting from the patch points `states` at `times` (module notes). Each Newton
+/// update is damped by halving (down to 1/64) until the defects' norm decreases and every arc
+/// integrates: far from the solution a full step can send a perilune arc into the Moon.
 pub fn multiple_shooting(
     model: &EphemerisModel<'_>,
     times: &[f64],
@@ -185,35 +211,23 @@ pub fn multiple_shooting(
     })?;
     model.check_span(times[0], times[n - 1])?;
     let geometry = Cr3bp::new(model.gm.mu().clamp(crate::dynamics::MIN_MU, 0.5))?;
+    // A failing trial arc should fail fast: a revolution takes a few thousand steps.
+    let tol = Tolerances {
+        max_steps: settings.tol.max_steps.min(200_000),
+        ..settings.tol
+    };
     let mut x: Vec<Vector6<f64>> = states.to_vec();
-    let arcs = n - 1;
+    let segments = n - 1;
     let mut iterations = 0;
+    let (mut props, mut f) = arcs(model, times, &x, &tol, &geometry)?;
     loop {
         crate::cancel::check()?;
-        // Arcs in parallel: each one is an independent integration.
-        use rayon::prelude::*;
-        let props: Vec<(Vector6<f64>, Matrix6<f64>)> = (0..arcs)
-            .into_par_iter()
-            .map(|i| {
-                propagate_arc(
-                    model,
-                    times[i],
-                    &x[i],
-                    times[i + 1],
-                    &settings.tol,
-                    &geometry,
-                )
-            })
-            .collect::<Result<_>>()?;
-        let mut f = DVector::<f64>::zeros(6 * arcs);
-        let mut pos = Vec::with_capacity(arcs);
-        let mut vel = Vec::with_capacity(arcs);
-        for i in 0..arcs {
-            let d = props[i].0 - x[i + 1];
-            f.rows_mut(6 * i, 6).copy_from(&d);
-            pos.push(d.fixed_rows::<3>(0).norm());
-            vel.push(d.fixed_rows::<3>(3).norm());
-        }
+        let pos: Vec<f64> = (0..segments)
+            .map(|i| f.fixed_rows::<3>(6 * i).norm())
+            .collect();
+        let vel: Vec<f64> = (0..segments)
+            .map(|i| f.fixed_rows::<3>(6 * i + 3).norm())
+            .collect();
         let worst_p = pos.iter().cloned().fold(0.0, f64::max);
         let worst_v = vel.iter().cloned().fold(0.0, f64::max);
         if worst_p < settings.position_tol && worst_v < settings.velocity_tol {
@@ -225,23 +239,24 @@ pub fn multiple_shooting(
                 iterations,
             });
         }
+        let stop = |reason: String| CoreError::Convergence {
+            iterations,
+            residual: worst_p.max(worst_v),
+            reason: format!(
+                "multiple shooting: {reason}; largest defects {worst_p:e} DU and {worst_v:e} DU/TU"
+            ),
+        };
         if iterations >= settings.max_iterations || !worst_p.is_finite() || !worst_v.is_finite() {
-            return Err(CoreError::Convergence {
-                iterations,
-                residual: worst_p.max(worst_v),
-                reason: format!(
-                    "multiple shooting: largest defects {worst_p:e} DU and {worst_v:e} DU/TU"
-                ),
-            });
+            return Err(stop("iteration limit".to_string()));
         }
         // DF DFᵀ is block tridiagonal: (i, i) = Φ_i Φ_iᵀ + I, (i, i+1) = −Φ_{i+1}ᵀ.
-        let m = 6 * arcs;
+        let m = 6 * segments;
         let mut a = DMatrix::<f64>::zeros(m, m);
-        for i in 0..arcs {
+        for i in 0..segments {
             let phi = &props[i].1;
             let d = phi * phi.transpose() + Matrix6::identity();
             a.view_mut((6 * i, 6 * i), (6, 6)).copy_from(&d);
-            if i + 1 < arcs {
+            if i + 1 < segments {
                 let off = -props[i + 1].1.transpose();
                 a.view_mut((6 * i, 6 * (i + 1)), (6, 6)).copy_from(&off);
                 a.view_mut((6 * (i + 1), 6 * i), (6, 6))
@@ -250,22 +265,36 @@ pub fn multiple_shooting(
         }
         let lambda = a
             .cholesky()
-            .ok_or_else(|| CoreError::Convergence {
-                iterations,
-                residual: worst_p.max(worst_v),
-                reason: "multiple shooting: DF DFᵀ is not positive definite".to_string(),
-            })?
+            .ok_or_else(|| stop("DF DFᵀ is not positive definite".to_string()))?
             .solve(&f);
-        // δX = −DFᵀ λ: patch point j gets Φ_jᵀ λ_j (j < arcs) minus λ_{j−1} (j > 0).
-        for j in 0..n {
-            let mut dx = Vector6::zeros();
-            if j < arcs {
-                dx += props[j].1.transpose() * lambda.fixed_rows::<6>(6 * j);
+        // δX = −DFᵀ λ: patch point j gets Φ_jᵀ λ_j (j < segments) minus λ_{j−1} (j > 0).
+        let dx: Vec<Vector6<f64>> = (0..n)
+            .map(|j| {
+                let mut d = Vector6::zeros();
+                if j < segments {
+                    d += props[j].1.transpose() * lambda.fixed_rows::<6>(6 * j);
+                }
+                if j > 0 {
+                    d -= lambda.fixed_rows::<6>(6 * (j - 1));
+                }
+                d
+            })
+            .collect();
+        let f_norm = f.norm();
+        let mut alpha = 1.0;
+        loop {
+            let trial: Vec<Vector6<f64>> = x.iter().zip(&dx).map(|(a, d)| a - d * alpha).collect();
+            match arcs(model, times, &trial, &tol, &geometry) {
+                Ok((p, g)) if g.norm() < f_norm || alpha <= 1.0 / 64.0 => {
+                    x = trial;
+                    props = p;
+                    f = g;
+                    break;
+                }
+                Err(CoreError::Interrupted) => return Err(CoreError::Interrupted),
+                _ if alpha > 1.0 / 64.0 => alpha *= 0.5,
+                _ => return Err(stop("no damped step integrates".to_string())),
             }
-            if j > 0 {
-                dx -= lambda.fixed_rows::<6>(6 * (j - 1));
-            }
-            x[j] -= dx;
         }
         iterations += 1;
     }
