@@ -171,8 +171,8 @@ def nrho92():
 def test_nrho_carried_into_de421(nrho92):
     eph = Ephemeris(epoch="2027-01-01T00:00:00")
     orbit = ephemeris_orbit(eph, nrho92.state0, nrho92.period, revolutions=2)
-    # The continuity bounds, 1 mm and 1 mm/s, at every patch point (2 revolutions
-    # here for time; the README reports 10).
+    # The continuity bounds, 1 mm and 1 mm/s, at every patch point (2 revolutions;
+    # 10 do not converge yet, see the README).
     assert orbit.position_defects_km.max() < 1e-6
     assert orbit.velocity_defects_mps.max() < 1e-3
     ap = orbit.apsides()

@@ -146,7 +146,7 @@ def ephemeris_orbit(
     period: float,
     *,
     mu: float = 0.01215,
-    revolutions: int = 10,
+    revolutions: int = 2,
     per_revolution: int = 8,
     position_tol_km: float = 5e-7,
     velocity_tol_mps: float = 5e-4,
@@ -167,7 +167,9 @@ def ephemeris_orbit(
     mu : float
         The CR3BP's mass ratio (for sampling the orbit).
     revolutions, per_revolution : int
-        N revolutions, m patch points each, evenly spaced in time from x0.
+        N revolutions, m patch points each, evenly spaced in time from x0. Two revolutions of
+        the 9:2 NRHO from 2027-01-01 converge in 4 updates; ten do not (the defects stall
+        near 1 000 km after 20 damped updates: a longer orbit needs continuation in N).
     position_tol_km, velocity_tol_mps : float
         Convergence: every position defect below this (km) and every velocity defect below
         this (m/s); the defaults are 0.5 mm and 0.5 mm/s.
