@@ -14,6 +14,7 @@ pub mod cancel;
 pub mod disturbance;
 pub mod dmc;
 pub mod dynamics;
+pub mod ephemeris;
 pub mod error;
 pub mod estimator;
 pub mod expm;

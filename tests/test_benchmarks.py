@@ -20,3 +20,11 @@ def test_estimator_benchmark_reports_every_estimator_against_the_ekf():
     ekf = [r for r in rows if r["estimator"] == "EKF"]
     assert len(ekf) == 1 and ekf[0]["vs EKF"] == 1.0
     assert {"EKF+DMC", "ext. H∞", "EKF+huber", "UKF+DMC"} <= {r["estimator"] for r in rows}
+
+
+def test_ephemeris_benchmark_reports_its_rows():
+    from benchmarks import ephemeris
+
+    rows = ephemeris.run(duration=0.01, repeat=1)
+    assert {r["name"] for r in rows} >= {"truth.cr3bp", "truth.ephemeris"}
+    assert all({"seconds", "us_per_sample"} <= set(r) for r in rows)
