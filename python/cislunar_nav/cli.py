@@ -239,10 +239,28 @@ def _sweep_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def _names(v: str | None) -> list[str] | None:
+    """A comma-separated list of names from the command line (None: all)."""
+    return None if v is None else [c.strip() for c in v.split(",") if c.strip()]
+
+
+def _print_suite(result: Any, args: argparse.Namespace, elapsed: float, paths: dict) -> None:
+    """The table of a stress suite or bake-off (and its costs), and what was written."""
+    pd.set_option("display.width", 200)
+    cols = ["case", "filter", "rms_pos_km", "max_pos_km", "diverged", "pcrlb_pos_km", "ratio_pos"]
+    print(result.table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    if hasattr(result, "cost"):
+        print(result.cost.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(
+        f"\n{len(result.table)} rows ({args.runs} runs of {result.duration:g} TU per case, seed "
+        f"{args.seed}) in {elapsed:.1f} s; wrote {', '.join(str(p) for p in paths.values())}"
+    )
+
+
 def _stress_cmd(args: argparse.Namespace) -> int:
     from .robustness import stress_suite, write_stress
 
-    cases = None if args.cases is None else [c.strip() for c in args.cases.split(",") if c.strip()]
+    cases = _names(args.cases)
     if args.runs < 1:
         raise InputError(f"--runs must be at least 1, got {args.runs}")
     output_dir(args.out)  # before the suite runs, not after it
@@ -257,22 +275,12 @@ def _stress_cmd(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     elapsed = time.perf_counter() - start
-    paths = write_stress(result, args.out)
-    pd.set_option("display.width", 200)
-    cols = ["case", "filter", "rms_pos_km", "max_pos_km", "diverged", "pcrlb_pos_km", "ratio_pos"]
-    print(result.table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    print(
-        f"\n{len(result.table)} rows ({args.runs} runs of {result.duration:g} TU per case, seed "
-        f"{args.seed}) in {elapsed:.1f} s; wrote {', '.join(str(p) for p in paths.values())}"
-    )
+    _print_suite(result, args, elapsed, write_stress(result, args.out))
     return 0
 
 
 def _bakeoff_cmd(args: argparse.Namespace) -> int:
     from .robustness import bakeoff, write_bakeoff
-
-    def _names(v: str | None) -> list[str] | None:
-        return None if v is None else [c.strip() for c in v.split(",") if c.strip()]
 
     if args.runs < 1:
         raise InputError(f"--runs must be at least 1, got {args.runs}")
@@ -289,15 +297,7 @@ def _bakeoff_cmd(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     elapsed = time.perf_counter() - start
-    paths = write_bakeoff(result, args.out)
-    pd.set_option("display.width", 200)
-    cols = ["case", "filter", "rms_pos_km", "max_pos_km", "diverged", "pcrlb_pos_km", "ratio_pos"]
-    print(result.table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    print(result.cost.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    print(
-        f"\n{len(result.table)} rows ({args.runs} runs of {result.duration:g} TU per case, seed "
-        f"{args.seed}) in {elapsed:.1f} s; wrote {', '.join(str(p) for p in paths.values())}"
-    )
+    _print_suite(result, args, elapsed, write_bakeoff(result, args.out))
     return 0
 
 

@@ -53,6 +53,23 @@ SOLVER_SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 
+def _solve(prob: Any, solver: str, settings: dict[str, Any], start: float, out: dict) -> None:
+    """Solve `prob` with `solver`, recording into `out` the status (a solver failure is a
+    status, not an exception: the test reports it with the solver's settings), the
+    warnings the solver raised and the time since `start`."""
+    import cvxpy as cp
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            prob.solve(solver=solver, **settings)
+            out["status"] = prob.status
+        except cp.error.SolverError as e:
+            out["status"] = f"solver_error: {e}"
+    out["warnings"] = [str(w.message) for w in caught]
+    out["time"] = time.perf_counter() - start
+
+
 def solver_version(solver: str) -> str:
     """The installed version of a cvxpy solver's Python package ("?" when unknown)."""
     from importlib import metadata
@@ -130,15 +147,7 @@ def cvxpy_synthesis(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -
         "iterations": None,
         "L": None,
     }
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            prob.solve(solver=solver, **settings)
-            out["status"] = prob.status
-        except cp.error.SolverError as e:
-            out["status"] = f"solver_error: {e}"
-    out["warnings"] = [str(w.message) for w in caught]
-    out["time"] = time.perf_counter() - start
+    _solve(prob, solver, settings, start, out)
     stats = prob.solver_stats
     if stats is not None:
         out["iterations"] = stats.num_iters
@@ -256,15 +265,7 @@ def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[
         "settings": settings,
         "L": None,
     }
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            prob.solve(solver=solver, **settings)
-            out["status"] = prob.status
-        except cp.error.SolverError as e:
-            out["status"] = f"solver_error: {e}"
-    out["warnings"] = [str(w.message) for w in caught]
-    out["time"] = time.perf_counter() - start
+    _solve(prob, solver, settings, start, out)
     if P.value is None or Y.value is None or Z.value is None:
         return out
     T = np.asarray(sc["T"])

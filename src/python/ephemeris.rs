@@ -76,6 +76,17 @@ fn epochs(ets: &PyArrayLike1<'_, f64, AllowTypeChange>) -> Vec<f64> {
     ets.as_array().iter().copied().collect()
 }
 
+/// Refuses epochs outside the span the ephemeris covers (from their extremes).
+fn check_epochs(src: &dyn crate::ephemeris::EphemerisSource, ets: &[f64]) -> PyResult<()> {
+    if let (Some(a), Some(b)) = (
+        ets.iter().copied().reduce(f64::min),
+        ets.iter().copied().reduce(f64::max),
+    ) {
+        src.check_span(a, b)?;
+    }
+    Ok(())
+}
+
 /// States (n, 3, 6) of the Earth, the Moon and the Sun about the Earth–Moon barycentre at TDB
 /// epochs `ets` (DU, DU/TU, ICRF axes).
 #[pyfunction(name = "_ephemeris_states")]
@@ -132,12 +143,7 @@ pub fn ephemeris_convert_py<'py>(
     let ets = epochs(&ets);
     let xs: Vec<Vector6<f64>> = rows(&states, "states")?;
     let gm = src.gm(spec.sun);
-    let (a, b) = ets
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), &e| (a.min(e), b.max(e)));
-    if !ets.is_empty() {
-        src.as_dyn().check_span(a, b)?;
-    }
+    check_epochs(src.as_dyn(), &ets)?;
     let out = interruptible(py, || {
         convert_states(
             src.as_dyn(),
@@ -164,12 +170,7 @@ pub fn ephemeris_directions_py<'py>(
     let ets = epochs(&ets);
     let us: Vec<Vector3<f64>> = rows(&dirs, "directions")?;
     let gm = src.gm(spec.sun);
-    let (a, b) = ets
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), &e| (a.min(e), b.max(e)));
-    if !ets.is_empty() {
-        src.as_dyn().check_span(a, b)?;
-    }
+    check_epochs(src.as_dyn(), &ets)?;
     let out = interruptible(py, || {
         convert_directions(src.as_dyn(), &gm, &ets, &us, direction(to_rotating))
     })?;
