@@ -168,26 +168,27 @@ def _run(
     used = np.zeros((n, 2), dtype=bool)
     t = truth.t
     start = time.perf_counter()
-    for k in range(n):
-        try:
-            if k > 0:
-                predict(float(t[k] - t[k - 1]))
-            idx = _channels(measured[k])
-            if idx.size:
-                with warnings.catch_warnings():
-                    # scipy's inv warns on an ill-conditioned S; the core's check refuses it.
-                    warnings.simplefilter("ignore", LinAlgWarning)
+    # scipy's inv warns on an ill-conditioned S; the core's check below refuses it. One
+    # filter context for the whole run: entering it per sample cost a fifth of a step.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinAlgWarning)
+        for k in range(n):
+            try:
+                if k > 0:
+                    predict(float(t[k] - t[k - 1]))
+                idx = _channels(measured[k])
+                if idx.size:
                     nis[k], S = update(truth.measurements[k][idx], idx)
-                _core._innovation_check(np.ascontiguousarray(S, dtype=float))
-                used[k] = measured[k]
-        except InputError as e:
-            raise InputError(f"sample {k} (t = {float(t[k])!r}): {e}") from None
-        except np.linalg.LinAlgError as e:
-            raise InputError(
-                f"sample {k} (t = {float(t[k])!r}): a matrix of the filter is singular to working "
-                f"precision ({e}); R is too small against H P Hᵀ, or P0 or Q too large"
-            ) from None
-        xs[k], Ps[k] = get()
+                    _core._innovation_check(np.ascontiguousarray(S, dtype=float))
+                    used[k] = measured[k]
+            except InputError as e:
+                raise InputError(f"sample {k} (t = {float(t[k])!r}): {e}") from None
+            except np.linalg.LinAlgError as e:
+                raise InputError(
+                    f"sample {k} (t = {float(t[k])!r}): a matrix of the filter is singular to "
+                    f"working precision ({e}); R is too small against H P Hᵀ, or P0 or Q too large"
+                ) from None
+            xs[k], Ps[k] = get()
     wall = time.perf_counter() - start
     info = {
         "used": used,
