@@ -32,7 +32,7 @@
 //! makes ~0.3 % at 500″; an outlier tens of per cent). Both keep ρ in the box, where the vertex
 //! certificate holds.
 
-use nalgebra::{Matrix6, Vector6};
+use nalgebra::{SMatrix, Vector6};
 
 use crate::error::{ensure, Result};
 use crate::model::{RangeBox, Theta};
@@ -136,7 +136,7 @@ impl Robustness {
 }
 
 /// Scales each body's three columns of `l` by its factor.
-pub fn scale_columns(l: &mut Matrix6<f64>, (c1, c2): (f64, f64)) {
+pub fn scale_columns<const R: usize>(l: &mut SMatrix<f64, R, 6>, (c1, c2): (f64, f64)) {
     for j in 0..3 {
         l.column_mut(j).scale_mut(c1);
         l.column_mut(j + 3).scale_mut(c2);
@@ -159,7 +159,7 @@ mod tests {
         // Earth: ‖ν₁‖ = 5e-3 > 2 · 1e-3, scaled to 2e-3; Moon: 1e-3 < 4e-3, unchanged.
         let (c1, c2) = r.factors(&nu, &th);
         assert!((c1 - 0.4).abs() < 1e-15 && c2 == 1.0, "{c1} {c2}");
-        let mut l = Matrix6::from_element(1.0);
+        let mut l = nalgebra::Matrix6::from_element(1.0);
         scale_columns(&mut l, (c1, c2));
         assert!((l[(5, 2)] - 0.4).abs() < 1e-15 && l[(0, 3)] == 1.0);
         assert!(Robustness::new(Some(0.0), RangePolicy::Clamp, 0.05).is_err());

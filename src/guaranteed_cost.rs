@@ -165,21 +165,31 @@ pub fn synthesize_h2(
     let sp = ScaledProblem::new(model, bx, opts)?;
     let structured = decoupled(&sp, opts.decouple);
     let blocks = problem_blocks(structured);
+    let (solved, h) = solve_scaled_h2(&sp, &blocks, &opts.settings, gamma_bound)?;
+    Ok(into_design(sp, solved, h, gamma_bound))
+}
+
+/// The certified H2 solve of a scaled problem on its blocks (H2_SCALE of the module notes):
+/// the solve and its scale h. Shared by the plain design and the compensated one
+/// (`dmc_design`), whose problem has three more states.
+pub(crate) fn solve_scaled_h2(
+    sp: &ScaledProblem,
+    blocks: &[BlockIndex],
+    settings: &SolveSettings,
+    gamma_bound: Option<f64>,
+) -> Result<(H2Solve, f64)> {
     let gamma_bar = gamma_bound.map(|g| g / sp.scaling.p);
     // H2_SCALE: a first solve at a loose tolerance with the a-priori h, then h² = tr Z̃ / 3 so
     // that Z̃ and P̃ are O(1) in the solve that counts.
-    let mut h = prior_h2_scale(&sp);
+    let mut h = prior_h2_scale(sp);
     let loose = SolveSettings {
-        tol: 1e-5_f64.max(opts.settings.tol),
-        ..opts.settings
+        tol: 1e-5_f64.max(settings.tol),
+        ..*settings
     };
     // The pure H2 problem sets the scale also for a mixed design (whose first, loose solve
     // at the a-priori h stalls on the paper scenario).
-    h = rescaled(h, solve_h2(&sp, &blocks, (h, None), &loose, false));
-    let (solved, h) = over_scales(h, |h| {
-        solve_h2(&sp, &blocks, (h, gamma_bar), &opts.settings, true)
-    })?;
-    Ok(into_design(sp, solved, h, gamma_bound))
+    h = rescaled(h, solve_h2(sp, blocks, (h, None), &loose, false));
+    over_scales(h, |h| solve_h2(sp, blocks, (h, gamma_bar), settings, true))
 }
 
 /// The certified solve at scale h, else at 3h, else at h/3: the optimum does not depend on h,

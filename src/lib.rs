@@ -15,6 +15,8 @@ pub mod cancel;
 pub mod discrete_synthesis;
 pub mod disturbance;
 pub mod dmc;
+pub mod dmc_design;
+pub mod dmc_observer;
 pub mod dynamics;
 pub mod ephemeris;
 pub mod error;

@@ -19,13 +19,14 @@
 //! visible body's columns. ρ can be clamped to the design's box, where the
 //! certificate holds.
 
-use nalgebra::{Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::bounded_injection::{scale_columns, Robustness};
 use crate::dynamics::{Body, Cr3bp};
 use crate::error::{ensure, CoreError, Result};
 use crate::expm::expm;
-use crate::model::{LpvModel, RangeBox};
+use crate::model::{LpvModel, RangeBox, Theta};
+use crate::ode::OdeSystem;
 use crate::scheduled_gain::ScheduledGain;
 use crate::sensing::check_samples;
 use crate::sensing::range::{solve_sample, RangeSettings, RangeStatus};
@@ -92,12 +93,12 @@ impl crate::options::Choice for Discretization {
 /// A constant-gain observer for the paper's LPV model.
 #[derive(Debug, Clone)]
 pub struct HinfObserver {
-    model: LpvModel,
-    sys: Cr3bp,
+    pub(crate) model: LpvModel,
+    pub(crate) sys: Cr3bp,
     l: Matrix6<f64>,
     range: RangeSettings,
     clamp: Option<RangeBox>,
-    structured: bool,
+    pub(crate) structured: bool,
     /// The discretization (default [`Discretization::Predictor`]).
     pub discretization: Discretization,
     /// Samples with one body visible (default [`OneBody::Predict`]).
@@ -105,7 +106,36 @@ pub struct HinfObserver {
     /// Saturated injection and range policy (`bounded_injection`; default: neither).
     pub robust: Robustness,
     /// A gain scheduled on the lines of sight (`scheduled_gain`), replacing `l`.
-    schedule: Option<ScheduledGain>,
+    pub(crate) schedule: Option<ScheduledGain>,
+    /// Acceleration states and their gain (`dmc_observer`; default none).
+    pub(crate) dmc: Option<crate::dmc_observer::DmcGain>,
+}
+
+/// What one sample injects ([`HinfObserver::injection`]).
+pub(crate) struct Injection {
+    /// θ at the sample's ρ.
+    pub(crate) th: Theta,
+    /// The gain with the unused channels' columns zeroed and the saturation applied.
+    pub(crate) l: Matrix6<f64>,
+    /// The measurement with the unused channels zeroed.
+    pub(crate) y0: Vector6<f64>,
+    /// The innovation y0 − C_y x̂ − d at ρ.
+    pub(crate) nu: Vector6<f64>,
+    /// Whether each body's columns are used.
+    pub(crate) keep: [bool; 2],
+    /// The saturation factors of the bodies' columns.
+    pub(crate) factors: (f64, f64),
+}
+
+/// Zeroes the columns of the bodies not used (`keep`: Earth, Moon).
+pub(crate) fn drop_columns<const R: usize>(l: &mut SMatrix<f64, R, 6>, keep: [bool; 2]) {
+    for (k, cols) in [(keep[0], 0..3), (keep[1], 3..6)] {
+        if !k {
+            for j in cols {
+                l.column_mut(j).fill(0.0);
+            }
+        }
+    }
 }
 
 /// Largest RK4 substep of the predictor (TU): 1e-4 TU ≈ 37.5 s keeps the local error below
@@ -140,6 +170,7 @@ impl HinfObserver {
             one_body: OneBody::Predict,
             robust: Robustness::default(),
             schedule: None,
+            dmc: None,
         })
     }
 
@@ -263,35 +294,8 @@ impl HinfObserver {
         dt: f64,
     ) -> Result<Vector6<f64>> {
         let (r1, r2) = rho;
-        ensure(
-            r1.is_finite() && r2.is_finite() && r1 > 0.0 && r2 > 0.0,
-            || format!("rho must be positive and finite, got ({r1}, {r2})"),
-        )?;
-        ensure(dt.is_finite() && dt > 0.0, || {
-            format!("dt must be positive and finite, got {dt}")
-        })?;
-        self.check_substeps(dt, "dt")?;
-        // A visible body with a non-finite measurement is a missing one (`measured_bodies`).
-        let visible = measured_bodies(y, visible);
-        let th = self.model.theta(r1, r2);
-        let mut l = self.gain_at(x_hat, y, visible, los);
-        let mut y0 = *y;
-        // With one body hidden and `Predict`, both channels are dropped.
-        let both = visible.0 && visible.1;
-        let drop_all = !both && self.one_body == OneBody::Predict;
-        for (seen, cols) in [(visible.0, 0..3), (visible.1, 3..6)] {
-            if !seen || drop_all {
-                for j in cols {
-                    l.column_mut(j).fill(0.0);
-                    y0[j] = 0.0;
-                }
-            }
-        }
+        let Injection { th, l, y0, nu, .. } = self.injection(x_hat, y, visible, (rho, los), dt)?;
         let c = self.model.c_y(&th);
-        // The innovation at ρ; a saturated injection scales each body's columns of L by its
-        // factor, frozen over the interval like ρ (`bounded_injection`).
-        let nu = y0 - c * x_hat - self.model.d(r1, r2);
-        scale_columns(&mut l, self.robust.factors(&nu, &th));
         let f = self.model.a(&th) + l * c;
         let fail = || CoreError::IntegrationFailed {
             t: 0.0,
@@ -311,11 +315,11 @@ impl HinfObserver {
         };
         let mut out = Vector6::zeros();
         if self.structured {
-            zoh_block::<4, 5>(&f, &g, &start, &XY, dt, &mut out).ok_or_else(fail)?;
-            zoh_block::<2, 3>(&f, &g, &start, &Z, dt, &mut out).ok_or_else(fail)?;
+            zoh_block::<6, 4, 5>(&f, &g, &start, &XY, dt, &mut out).ok_or_else(fail)?;
+            zoh_block::<6, 2, 3>(&f, &g, &start, &Z, dt, &mut out).ok_or_else(fail)?;
         } else {
             let all = [0, 1, 2, 3, 4, 5];
-            zoh_block::<6, 7>(&f, &g, &start, &all, dt, &mut out).ok_or_else(fail)?;
+            zoh_block::<6, 6, 7>(&f, &g, &start, &all, dt, &mut out).ok_or_else(fail)?;
         }
         if self.discretization == Discretization::Predictor {
             out += self.predict(x_hat, dt)?;
@@ -323,9 +327,61 @@ impl HinfObserver {
         self.finite_estimate(out, dt)
     }
 
+    /// The checks of a step and what its sample injects: the gain at the sample with the
+    /// columns of the unused bodies zeroed (hidden, non-finite, or both with one hidden and
+    /// [`OneBody::Predict`]), the innovation at ρ, and each body's columns scaled by its
+    /// saturation factor, frozen over the interval like ρ (`bounded_injection`).
+    pub(crate) fn injection(
+        &self,
+        x_hat: &Vector6<f64>,
+        y: &Vector6<f64>,
+        visible: (bool, bool),
+        (rho, los): ((f64, f64), Option<&Vector6<f64>>),
+        dt: f64,
+    ) -> Result<Injection> {
+        let (r1, r2) = rho;
+        ensure(
+            r1.is_finite() && r2.is_finite() && r1 > 0.0 && r2 > 0.0,
+            || format!("rho must be positive and finite, got ({r1}, {r2})"),
+        )?;
+        ensure(dt.is_finite() && dt > 0.0, || {
+            format!("dt must be positive and finite, got {dt}")
+        })?;
+        self.check_substeps(dt, "dt")?;
+        // A visible body with a non-finite measurement is a missing one (`measured_bodies`).
+        let visible = measured_bodies(y, visible);
+        let th = self.model.theta(r1, r2);
+        let mut l = self.gain_at(x_hat, y, visible, los);
+        // With one body hidden and `Predict`, both channels are dropped.
+        let drop_all = !(visible.0 && visible.1) && self.one_body == OneBody::Predict;
+        let keep = [visible.0 && !drop_all, visible.1 && !drop_all];
+        drop_columns(&mut l, keep);
+        let mut y0 = *y;
+        for j in 0..6 {
+            if !keep[j / 3] {
+                y0[j] = 0.0;
+            }
+        }
+        let nu = y0 - self.model.c_y(&th) * x_hat - self.model.d(r1, r2);
+        let factors = self.robust.factors(&nu, &th);
+        scale_columns(&mut l, factors);
+        Ok(Injection {
+            th,
+            l,
+            y0,
+            nu,
+            keep,
+            factors,
+        })
+    }
+
     /// An estimate far outside the design's box (1e16 DU) can overflow the exponential's
     /// forcing: an error, not a NaN estimate.
-    fn finite_estimate(&self, out: Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
+    pub(crate) fn finite_estimate<const D: usize>(
+        &self,
+        out: SVector<f64, D>,
+        dt: f64,
+    ) -> Result<SVector<f64, D>> {
         if !out.iter().all(|v| v.is_finite()) {
             return Err(CoreError::IntegrationFailed {
                 t: dt,
@@ -338,7 +394,16 @@ impl HinfObserver {
     /// The CR3BP flow of the estimate over Δt (RK4 in equal substeps of at most
     /// [`PREDICTOR_MAX_STEP`]).
     fn predict(&self, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
-        let sys = &self.sys;
+        self.predict_with(&self.sys, x, dt)
+    }
+
+    /// [`Self::predict`] with the vector field `sys` (t from the interval's start).
+    pub(crate) fn predict_with<S: OdeSystem<6>>(
+        &self,
+        sys: &S,
+        x: &Vector6<f64>,
+        dt: f64,
+    ) -> Result<Vector6<f64>> {
         let n = (dt / PREDICTOR_MAX_STEP).ceil().max(1.0) as usize;
         let h = dt / n as f64;
         let mut y = *x;
@@ -346,10 +411,11 @@ impl HinfObserver {
             if i % 4096 == 4095 {
                 crate::cancel::check()?;
             }
-            let k1 = sys.eom(&y);
-            let k2 = sys.eom(&(y + k1 * (0.5 * h)));
-            let k3 = sys.eom(&(y + k2 * (0.5 * h)));
-            let k4 = sys.eom(&(y + k3 * h));
+            let t = i as f64 * h;
+            let k1 = sys.rhs(t, &y);
+            let k2 = sys.rhs(t + 0.5 * h, &(y + k1 * (0.5 * h)));
+            let k3 = sys.rhs(t + 0.5 * h, &(y + k2 * (0.5 * h)));
+            let k4 = sys.rhs(t + h, &(y + k3 * h));
             y += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
         }
         Ok(y)
@@ -397,6 +463,21 @@ impl HinfObserver {
         rho_given: Option<&[(f64, f64)]>,
         los_given: Option<&[Vector6<f64>]>,
     ) -> Result<(Vec<Vector6<f64>>, Vec<StepInfo>)> {
+        let (xs, _, info) = self.run_full(x0_hat, t, ys, visible, (rho_given, los_given))?;
+        Ok((xs, info))
+    }
+
+    /// [`Self::run_los`] that also returns the acceleration estimates of a compensated
+    /// observer (`dmc_observer`; zero without), one per sample. They start at zero, the mean
+    /// of the Gauss–Markov process.
+    pub fn run_full(
+        &self,
+        x0_hat: &Vector6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+        (rho_given, los_given): (Option<&[(f64, f64)]>, Option<&[Vector6<f64>]>),
+    ) -> Result<RunOutput> {
         check_samples(t, ys, visible)?;
         let n = t.len();
         if let Some(r) = rho_given {
@@ -421,16 +502,24 @@ impl HinfObserver {
             self.check_substeps(t[n - 1] - t[0], "the span of t (t[-1] - t[0])")?;
         }
         let mut xs = Vec::with_capacity(n);
+        let mut accels = Vec::with_capacity(n);
         let mut info = Vec::with_capacity(n);
         let mut x = *x0_hat;
+        let mut a = Vector3::zeros();
         for k in 0..n {
             crate::cancel::check()?;
             xs.push(x);
+            accels.push(a);
             let s = self.select_rho(&x, &ys[k], visible[k], rho_given.map(|r| r[k]));
             info.push(s);
             if k + 1 < n {
                 let los = los_given.map(|u| &u[k]);
-                x = self.step_los(&x, &ys[k], visible[k], (s.rho, los), t[k + 1] - t[k])?;
+                let dt = t[k + 1] - t[k];
+                if self.dmc.is_some() {
+                    (x, a) = self.step_dmc(&x, &a, &ys[k], visible[k], (s.rho, los), dt)?;
+                } else {
+                    x = self.step_los(&x, &ys[k], visible[k], (s.rho, los), dt)?;
+                }
                 if !x.iter().all(|v| v.is_finite()) {
                     return Err(CoreError::IntegrationFailed {
                         t: t[k + 1],
@@ -439,19 +528,22 @@ impl HinfObserver {
                 }
             }
         }
-        Ok((xs, info))
+        Ok((xs, accels, info))
     }
 }
 
-/// The exact ZOH step of the sub-system on `idx` (N states, M = N + 1 augmented).
+/// The estimates, the acceleration estimates and what each sample did.
+pub type RunOutput = (Vec<Vector6<f64>>, Vec<Vector3<f64>>, Vec<StepInfo>);
+
+/// The exact ZOH step of the sub-system on `idx` (N of the D states, M = N + 1 augmented).
 #[inline]
-fn zoh_block<const N: usize, const M: usize>(
-    f: &Matrix6<f64>,
-    g: &Vector6<f64>,
-    x: &Vector6<f64>,
+pub(crate) fn zoh_block<const D: usize, const N: usize, const M: usize>(
+    f: &SMatrix<f64, D, D>,
+    g: &SVector<f64, D>,
+    x: &SVector<f64, D>,
     idx: &[usize],
     dt: f64,
-    out: &mut Vector6<f64>,
+    out: &mut SVector<f64, D>,
 ) -> Option<()> {
     let mut aug = SMatrix::<f64, M, M>::zeros();
     for (i, &si) in idx.iter().enumerate() {

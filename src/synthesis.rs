@@ -720,7 +720,12 @@ pub(crate) fn problem_blocks(structured: bool) -> Vec<BlockIndex> {
 /// Whether the scaled data have the axis structure of [`AXIS_BLOCKS`] (and decoupling is
 /// asked for).
 pub(crate) fn decoupled(sp: &ScaledProblem, decouple: bool) -> bool {
-    let [xy, z] = AXIS_BLOCKS;
+    decoupled_on(sp, decouple, AXIS_BLOCKS)
+}
+
+/// Whether the scaled data have the axis structure of the two blocks `[xy, z]` (and
+/// decoupling is asked for); [`decoupled`] with the 6-state blocks.
+pub(crate) fn decoupled_on(sp: &ScaledProblem, decouple: bool, [xy, z]: [BlockIndex; 2]) -> bool {
     decouple
         && sp
             .a
@@ -745,8 +750,17 @@ pub(crate) fn assemble(
     vars: &[(crate::lmi::Var, crate::lmi::Var)],
     x: &[f64],
 ) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
-    let mut p_bar = DMatrix::<f64>::zeros(6, 6);
-    let mut l_bar = DMatrix::<f64>::zeros(6, 6);
+    // The state and measurement dimensions are those the blocks cover (6 and 6, or 9 and 6
+    // with the acceleration states of `dmc_design`).
+    let dim = |k: usize| {
+        blocks
+            .iter()
+            .flat_map(|b| if k == 0 { b.0 } else { b.1 }.iter())
+            .max()
+            .map_or(0, |&i| i + 1)
+    };
+    let mut p_bar = DMatrix::<f64>::zeros(dim(0), dim(0));
+    let mut l_bar = DMatrix::<f64>::zeros(dim(0), dim(1));
     for (idx, (p, y)) in blocks.iter().zip(vars) {
         let (pv, yv) = (p.value(x), y.value(x));
         let lv = pv

@@ -52,6 +52,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(synthesis::synthesize_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesis_problem_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesis::synthesize_h2_py, m)?)?;
+    m.add_function(wrap_pyfunction!(synthesis::synthesize_h2_dmc_py, m)?)?;
     design_extensions::register(m)?;
     m.add_function(wrap_pyfunction!(injection::sector_certificate_py, m)?)?;
     m.add_function(wrap_pyfunction!(injection::smallest_certified_alpha_py, m)?)?;

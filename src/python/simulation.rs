@@ -16,6 +16,7 @@ use super::scenario::{matrix6, TruthSpec};
 use super::sensing::rows2;
 use super::synthesis::ModelSpec;
 use crate::bounded_injection::{RangePolicy, Robustness};
+use crate::dmc::GaussMarkovAccel;
 use crate::model::RangeBox;
 use crate::observer::{Discretization, HinfObserver, OneBody};
 use crate::options::Choice;
@@ -148,22 +149,44 @@ pub struct PyHinfObserver {
 #[pymethods]
 impl PyHinfObserver {
     /// The observer with gain `L` (6, 6) for the design's LPV model (μ and the noise weights a
-    /// saturated injection is measured in); see `filters.HinfObserver`.
+    /// saturated injection is measured in); see `filters.HinfObserver`. With `dmc` = (τ, σ_a)
+    /// `L` is (9, 6), the gain of a compensated design (`dmc_observer`).
     #[new]
+    #[pyo3(signature = (model, L, settings, dmc=None))]
     #[allow(non_snake_case)]
     fn new(
         model: ModelSpec,
         L: PyReadonlyArray2<'_, f64>,
         settings: ObserverSpec,
+        dmc: Option<(f64, f64)>,
     ) -> PyResult<Self> {
         let s = settings;
         let clamp = match s.clamp_box {
             Some(b) => Some(RangeBox::new(b.0, b.1, b.2, b.3)?),
             None => None,
         };
+        let (l, l_a) = match dmc {
+            None => (matrix6(&L, "L")?, None),
+            Some(_) => {
+                let v = L.as_array();
+                if v.shape() != [9, 6] {
+                    return Err(input_error(format!(
+                        "L of a compensated design must have shape (9, 6), got {:?}",
+                        v.shape()
+                    )));
+                }
+                let l = nalgebra::Matrix6::from_fn(|i, j| v[(i, j)]);
+                (
+                    l,
+                    Some(nalgebra::SMatrix::<f64, 3, 6>::from_fn(|i, j| {
+                        v[(6 + i, j)]
+                    })),
+                )
+            }
+        };
         let mut obs = HinfObserver::new(
             model.to_internal()?,
-            matrix6(&L, "L")?,
+            l,
             RangeSettings::new(s.range_threshold, None)?,
             clamp,
         )?;
@@ -174,6 +197,9 @@ impl PyHinfObserver {
             RangePolicy::parse("range_policy", &s.range_policy)?,
             s.range_tolerance,
         )?;
+        if let (Some((tau, sigma)), Some(l_a)) = (dmc, l_a) {
+            obs = obs.with_dmc(GaussMarkovAccel::new(tau, sigma)?, l_a)?;
+        }
         Ok(Self { inner: obs })
     }
 
@@ -209,7 +235,20 @@ impl PyHinfObserver {
         rho: Option<(f64, f64)>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let obs = &self.inner;
-        let x = state6(&x_hat.as_array().into_dyn(), "x_hat")?;
+        let xa = x_hat.as_array();
+        // A compensated observer's state is [x; a] (9,).
+        let n = if obs.dmc().is_some() { 9 } else { 6 };
+        if xa.len() != n {
+            return Err(input_error(format!(
+                "x_hat must have shape ({n},), got {:?}",
+                xa.shape()
+            )));
+        }
+        let x = Vector6::from_iterator(xa.iter().take(6).copied());
+        let a = nalgebra::Vector3::from_iterator(xa.iter().skip(6).copied());
+        if !x.iter().chain(a.iter()).all(|v| v.is_finite()) {
+            return Err(input_error("x_hat must be finite"));
+        }
         obs.check_estimate(&x)?;
         let ya = y.as_array();
         if ya.len() != 6 {
@@ -222,12 +261,11 @@ impl PyHinfObserver {
         crate::sensing::check_measurements(&[yv], &[visible])?;
         let s = obs.select_rho(&x, &yv, visible, rho);
         // A long Δt runs many predictor substeps: let Ctrl-C stop it.
-        let next = interruptible_here(py, || obs.step(&x, &yv, visible, s.rho, dt))?;
+        let (next, a_next) =
+            interruptible_here(py, || obs.step_dmc(&x, &a, &yv, visible, (s.rho, None), dt))?;
         let d = PyDict::new(py);
-        d.set_item(
-            "x",
-            Array1::from_iter(next.iter().copied()).into_pyarray(py),
-        )?;
+        let out = next.iter().chain(a_next.iter().take(n - 6));
+        d.set_item("x", Array1::from_iter(out.copied()).into_pyarray(py))?;
         d.set_item("rho", (s.rho.0, s.rho.1))?;
         d.set_item("status", s.status as u8)?;
         d.set_item("clamped", s.clamped)?;
@@ -278,8 +316,8 @@ pub(crate) fn run_observer<'py>(
         None => None,
     };
     let x0 = state6(&x0_hat.as_array().into_dyn(), "x0")?;
-    let (xs, info) = interruptible_here(py, || {
-        obs.run_los(&x0, &ts, &ys, &vs, given.as_deref(), los.as_deref())
+    let (xs, accels, info) = interruptible_here(py, || {
+        obs.run_full(&x0, &ts, &ys, &vs, (given.as_deref(), los.as_deref()))
     })?;
     let d = PyDict::new(py);
     d.set_item(
@@ -307,5 +345,11 @@ pub(crate) fn run_observer<'py>(
         Array1::from_iter(info.iter().map(|s| s.rejected)).into_pyarray(py),
     )?;
     d.set_item("structured", obs.is_structured())?;
+    if obs.dmc().is_some() {
+        d.set_item(
+            "accel",
+            Array2::from_shape_fn((n, 3), |(k, i)| accels[k][i]).into_pyarray(py),
+        )?;
+    }
     Ok(d)
 }

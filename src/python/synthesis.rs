@@ -12,6 +12,8 @@ use pyo3::types::PyDict;
 use super::convert::{count_arg, mat_out};
 use super::errors::input_error;
 use super::scenario::NoiseSpec;
+use crate::dmc::GaussMarkovAccel;
+use crate::dmc_design;
 use crate::lmi::SolveSettings;
 use crate::model::{LpvModel, RangeBox, Theta};
 use crate::options::Choice;
@@ -205,18 +207,26 @@ pub fn synthesize_py<'py>(
     Ok(d)
 }
 
-/// The scaled LMI data the synthesis solves, for the cvxpy cross-check.
+/// The scaled LMI data the synthesis solves, for the cvxpy cross-check; with `dmc` = (τ, σ_a)
+/// the compensated model's (`dmc_design`), whose scaling's T has the nine states.
 #[pyfunction(name = "_synthesis_problem")]
+#[pyo3(signature = (model, box_, options, dmc=None))]
 pub fn synthesis_problem_py<'py>(
     py: Python<'py>,
     model: ModelSpec,
     box_: (f64, f64, f64, f64),
     options: SynthesisSpec<'py>,
+    dmc: Option<(f64, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (m, bx, mut opts) = problem(&model, box_, &options)?;
-    // The full 6-state problem, as the cvxpy cross-check poses it.
+    // The full problem, as the cvxpy cross-check poses it.
     opts.decouple = false;
-    let sp = ScaledProblem::new(&m, &bx, &opts)?;
+    let mut sp = ScaledProblem::new(&m, &bx, &opts)?;
+    let mut t_aug = None;
+    if let Some((tau, sigma)) = dmc {
+        sp = dmc_design::augment(&sp, &GaussMarkovAccel::new(tau, sigma)?);
+        t_aug = Some(dmc_design::augmented_t(&sp.scaling));
+    }
     let d = PyDict::new(py);
     d.set_item("vertices", thetas_out(py, &sp.vertices))?;
     d.set_item("A", stack_out(py, &sp.a))?;
@@ -228,8 +238,67 @@ pub fn synthesis_problem_py<'py>(
     d.set_item("disk_radius", sp.disk_radius)?;
     d.set_item("gain_bound", sp.gain_bound)?;
     d.set_item("epsilon", sp.epsilon)?;
-    d.set_item("scaling", scaling_dict(py, &sp.scaling)?)?;
+    let sc = scaling_dict(py, &sp.scaling)?;
+    if let Some(t) = t_aug {
+        sc.set_item("T", Array1::from_iter(t).into_pyarray(py))?;
+    }
+    d.set_item("scaling", sc)?;
     Ok(d)
+}
+
+/// The H2 design on the compensated model, `dmc` = (τ, σ_a); see
+/// `cislunar_nav.guaranteed_cost.synthesize_h2` (its ``dmc``).
+#[pyfunction(name = "_synthesize_h2_dmc")]
+pub fn synthesize_h2_dmc_py<'py>(
+    py: Python<'py>,
+    model: ModelSpec,
+    box_: (f64, f64, f64, f64),
+    options: SynthesisSpec<'py>,
+    gamma_bound: Option<f64>,
+    dmc: (f64, f64),
+) -> PyResult<Bound<'py, PyDict>> {
+    let (m, bx, opts) = problem(&model, box_, &options)?;
+    let gm = GaussMarkovAccel::new(dmc.0, dmc.1)?;
+    let design = interruptible(py, || {
+        dmc_design::synthesize_h2_dmc(&m, &bx, &opts, &gm, gamma_bound)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("L", dmat_out(py, &design.l))?;
+    d.set_item("P", dmat_out(py, &design.p))?;
+    let sc = scaling_dict(py, &design.scaling)?;
+    sc.set_item("h2_scale", design.h2_scale)?;
+    sc.set_item("accel_scale", design.accel_scale)?;
+    let common = (
+        &design.z,
+        design.bound,
+        design.gamma_bound,
+        &design.vertices[..],
+    );
+    let report = (&design.status[..], design.iterations, design.solve_time);
+    h2_fields(py, &d, common, report, sc)?;
+    Ok(d)
+}
+
+/// Z, bound, γ, vertices; (status, iterations, solve time); scaling: the fields every H2-type
+/// design's dict has besides L and P.
+type H2Common<'a> = (&'a nalgebra::Matrix3<f64>, f64, Option<f64>, &'a [Theta]);
+
+fn h2_fields<'py>(
+    py: Python<'py>,
+    d: &Bound<'py, PyDict>,
+    (z, bound, gamma_bound, vertices): H2Common<'_>,
+    (status, iterations, solve_time): (&str, u32, f64),
+    scaling: Bound<'py, PyDict>,
+) -> PyResult<()> {
+    d.set_item("Z", mat_out(py, z))?;
+    d.set_item("bound", bound)?;
+    d.set_item("gamma_bound", gamma_bound)?;
+    d.set_item("vertices", thetas_out(py, vertices))?;
+    d.set_item("status", status)?;
+    d.set_item("iterations", iterations)?;
+    d.set_item("solve_time", solve_time)?;
+    d.set_item("scaling", scaling)?;
+    Ok(())
 }
 
 /// H2 (guaranteed-cost) and mixed H2/H∞ synthesis; see
@@ -258,15 +327,15 @@ pub(super) fn h2_dict<'py>(
     let d = PyDict::new(py);
     d.set_item("L", mat_out(py, &design.l))?;
     d.set_item("P", mat_out(py, &design.p))?;
-    d.set_item("Z", mat_out(py, &design.z))?;
-    d.set_item("bound", design.bound)?;
-    d.set_item("gamma_bound", design.gamma_bound)?;
-    d.set_item("vertices", thetas_out(py, &design.vertices))?;
-    d.set_item("status", &design.status)?;
-    d.set_item("iterations", design.iterations)?;
-    d.set_item("solve_time", design.solve_time)?;
     let sc = scaling_dict(py, &design.scaling)?;
     sc.set_item("h2_scale", design.h2_scale)?;
-    d.set_item("scaling", sc)?;
+    let common = (
+        &design.z,
+        design.bound,
+        design.gamma_bound,
+        &design.vertices[..],
+    );
+    let report = (&design.status[..], design.iterations, design.solve_time);
+    h2_fields(py, &d, common, report, sc)?;
     Ok(d)
 }
