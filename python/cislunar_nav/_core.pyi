@@ -350,10 +350,24 @@ def _synthesize(
     scaling."""
 
 def _synthesis_problem(
-    model: _ModelSpec, box_: tuple[float, float, float, float], options: _SynthesisOptions
+    model: _ModelSpec,
+    box_: tuple[float, float, float, float],
+    options: _SynthesisOptions,
+    dmc: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
     """The balanced LMI data the synthesis solves (for the cvxpy cross-check; always the full,
-    not decoupled, problem)."""
+    not decoupled, problem); with dmc = (tau, sigma_a) the compensated model's (9 states)."""
+
+def _synthesize_h2_dmc(
+    model: _ModelSpec,
+    box_: tuple[float, float, float, float],
+    options: _SynthesisOptions,
+    gamma_bound: float | None,
+    dmc: tuple[float, float],
+) -> dict[str, Any]:
+    """The H2 design on the model with Gauss-Markov acceleration states (src/dmc_design.rs):
+    L (9, 6), P (9, 9), Z, bound, gamma_bound, vertices, status, iterations, solve_time,
+    scaling (with h2_scale and accel_scale)."""
 
 def _synthesize_h2(
     model: _ModelSpec,
@@ -531,6 +545,7 @@ class HinfObserverCore:
         model: _ModelSpec,
         L: npt.NDArray[np.float64],
         settings: dict[str, Any],
+        dmc: tuple[float, float] | None = None,
     ) -> HinfObserverCore: ...
     def run(
         self,

@@ -29,6 +29,8 @@ LABELS: dict[str, str] = {
     "hinf:paper": "H∞ (paper)",
     "hinf:noise": "H∞ (noise)",
     "h2:certified": "H2 (certified)",
+    # The certified design with three Gauss–Markov acceleration states (`guaranteed_cost`).
+    "h2:certified+dmc": "H2 (certified)+DMC",
     "h2:scheduled": "H2 (scheduled)",
 }
 

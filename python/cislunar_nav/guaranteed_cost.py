@@ -9,6 +9,17 @@ parameter trajectory in the polytope; tr Z is minimized (Petersen & McFarlane 19
 Gahinet & Chilali 1997). Mixed H2/H∞ adds C_zᵀC_z/γ² to the first block, which certifies the
 L2 gain γ as well (the bounded real lemma with Q = γP). See ``src/guaranteed_cost.rs``.
 
+With ``dmc`` (a `filters.Dmc`) the design is made on the model with three first-order
+Gauss–Markov acceleration states appended (dynamic model compensation as augmented states,
+``src/dmc_design.rs``): state [x; a], ẋ = A(ρ)x + B_a a + B_w w, ȧ = −a/τ + √q w_a with
+B_a = [0; I₃], q = 2σ_a²/τ (the EKF's compensation model and defaults, ``src/dmc.rs``), C_y
+padded with zeros. The polytope is the plain design's; the gain L is (9, 6) and
+`filters.HinfObserver` runs it with the accelerations propagated by −a/τ between samples. The
+certificate then covers a truth whose unmodelled acceleration *is* such a Gauss–Markov
+process; the Sun's tidal acceleration is not one (it is deterministic, periodic at the
+synodic rate and 1.3e-3 … 6e-3 DU/TU² in size), so on the bicircular truth the bound is not a
+bound, only the design's intent (`bound_against_simulation` measures what a truth gives).
+
 A bound of the loop *as it runs* needs the noise the loop sees: the observer evaluates
 C_y(ρ) x + d(ρ) at the ranges solved from the noisy bearings, whose errors dominate the
 innovation (`sensing.range_noise`); `loop_noise` gives the scenario's noise with that bound
@@ -26,6 +37,7 @@ import pandas as pd
 
 from . import _core
 from .filter_names import filter_key
+from .filters.estimator import Dmc
 from .model import LpvModel
 from .parameter_box import as_box
 from .sensing.range_noise import effective_noise
@@ -33,6 +45,8 @@ from .synthesis import NoiseSpec, synthesize, vertex_matrices, weighted_model
 
 __all__ = [
     "H2Design",
+    "bound_against_simulation",
+    "compensated_matrices",
     "h2_options",
     "loop_noise",
     "plot_trade_curve",
@@ -51,9 +65,10 @@ class H2Design:
 
     Attributes
     ----------
-    L : ndarray (6, 6)
-        Gain of eq. ``obs`` (run it with `filters.HinfObserver`).
-    P : ndarray (6, 6)
+    L : ndarray (6, 6), or (9, 6) with ``dmc``
+        Gain of eq. ``obs`` (run it with `filters.HinfObserver`); with ``dmc`` its last three
+        rows are the acceleration states' gain.
+    P : ndarray (6, 6), or (9, 9) with ``dmc``
         P⁻¹ bounds the steady-state error covariance (original units).
     Z : ndarray (3, 3)
         Bound on the position error covariance (DU²).
@@ -68,9 +83,12 @@ class H2Design:
     status, iterations, solve_time
         Clarabel's report.
     scaling : dict
-        The balanced units (ω, T, p, η and the H2 scale h).
+        The balanced units (ω, T, p, η and the H2 scale h; with ``dmc`` the accelerations'
+        scale ``accel_scale``).
     model, box, options
         What was synthesized.
+    dmc : filters.Dmc or None
+        The acceleration states the design carries (module notes), None for the plain model.
     """
 
     L: np.ndarray
@@ -87,6 +105,7 @@ class H2Design:
     box: tuple[float, float, float, float]
     options: dict[str, Any] = field(default_factory=dict)
     gamma_star: float | None = None
+    dmc: Dmc | None = None
 
     @property
     def rms_bound_km(self) -> float:
@@ -99,7 +118,10 @@ class H2Design:
         At each vertex, [He(P̃ Ā_cl) + m C̄_zᵀC̄_z, P̃ B̃_cl; ·, −I] in the balanced units the
         core solved in (P̃ = h² T P T, Ā_cl = T⁻¹(A + L C_y)T/ω, B̃_cl = T⁻¹(B_w + L D_w)/(h√ω),
         m the mixed term), which must be negative definite; then C_z P⁻¹ C_zᵀ − Z (must be
-        negative semidefinite, relative to tr Z) and −P.
+        negative semidefinite, relative to tr Z) and −P. With ``dmc`` on the compensated
+        matrices of `compensated_matrices` (the accelerations scaled by T_v ω, T_v the velocity
+        scale). What the certificate covers, and how it compares with a simulated run, is
+        `bound_against_simulation`.
 
         Returns
         -------
@@ -109,22 +131,28 @@ class H2Design:
         T = np.asarray(self.scaling["T"], dtype=float)
         omega, p_len = float(self.scaling["omega"]), float(self.scaling["p"])
         h = float(self.scaling["h2_scale"])
+        if self.dmc is not None:
+            T = np.concatenate([T, np.full(3, T[3] * omega)])
+        n = T.size
         Tm, Ti = np.diag(T), np.diag(1 / T)
         Pt = h * h * Tm @ self.P @ Tm
-        Bw = np.zeros((6, 9))
-        Bw[3:, :3] = self.model.process_weight * np.eye(3)
-        Cz = np.hstack([np.eye(3), np.zeros((3, 3))])
+        Bw0 = np.zeros((6, 9))
+        Bw0[3:, :3] = self.model.process_weight * np.eye(3)
+        Cz = np.hstack([np.eye(3), np.zeros((3, n - 3))])
         Czb = Cz @ Tm / p_len
-        mixed = np.zeros((6, 6))
+        mixed = np.zeros((n, n))
         if self.gamma_bound is not None:
             g = self.gamma_bound / p_len
             mixed = Czb.T @ Czb * (h * h / (omega * g * g))
         rows = []
         for k, th in enumerate(self.vertices):
-            A, C, D = vertex_matrices(th)
+            A0, C0, D0 = vertex_matrices(th)
+            A, Bw, C, D = self._matrices(A0, Bw0, C0, D0)
             Acl = Ti @ (A + self.L @ C) @ Tm / omega
             Bcl = Ti @ (Bw + self.L @ D) / (h * math.sqrt(omega))
-            M = np.block([[Pt @ Acl + Acl.T @ Pt + mixed, Pt @ Bcl], [Bcl.T @ Pt, -np.eye(9)]])
+            M = np.block(
+                [[Pt @ Acl + Acl.T @ Pt + mixed, Pt @ Bcl], [Bcl.T @ Pt, -np.eye(Bw.shape[1])]]
+            )
             rows.append({"lmi": f"H2 vertex {k}", "max_eig": float(np.linalg.eigvalsh(M).max())})
         cost = Cz @ np.linalg.inv(self.P) @ Cz.T - self.Z
         rows.append(
@@ -163,7 +191,7 @@ class H2Design:
         scale = np.linalg.norm(X_bound, 2)
         rows = []
         for k, (r1, r2) in enumerate(rho):
-            stable, X = self._steady_covariance(m.A[k], m.B_w, m.C_y[k], m.D_w[k])
+            stable, X = self._steady_covariance(*self._matrices(m.A[k], m.B_w, m.C_y[k], m.D_w[k]))
             rows.append(
                 {
                     "r1": r1,
@@ -185,8 +213,46 @@ class H2Design:
         Acl = A + self.L @ C
         Bcl = B + self.L @ D
         if np.linalg.eigvals(Acl).real.max() >= 0:
-            return False, np.full((6, 6), np.nan)
+            return False, np.full(Acl.shape, np.nan)
         return True, solve_continuous_lyapunov(Acl, -Bcl @ Bcl.T)
+
+    def _matrices(
+        self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B_w, C_y, D_w) of the model the design was made on: the plain ones, or with
+        ``dmc`` the compensated ones (`compensated_matrices`)."""
+        if self.dmc is None:
+            return A, B, C, D
+        return compensated_matrices(A, B, C, D, self.dmc)
+
+
+def compensated_matrices(
+    A: np.ndarray, B_w: np.ndarray, C_y: np.ndarray, D_w: np.ndarray, dmc: Dmc
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The LPV matrices with the three Gauss–Markov acceleration states of `dmc` appended
+    (module notes; written again here, independently of ``src/dmc_design.rs``).
+
+    Parameters
+    ----------
+    A, B_w, C_y, D_w : ndarray (6, 6), (6, 9), (6, 6), (6, 9)
+        The plain model's at one ρ (or θ vertex).
+    dmc : filters.Dmc
+        τ and σ_a.
+
+    Returns
+    -------
+    (ndarray (9, 9), ndarray (9, 12), ndarray (6, 9), ndarray (6, 12))
+        [A, B_a; 0, −I/τ], blkdiag(B_w, √(2σ_a²/τ) I₃), [C_y, 0], [D_w, 0].
+    """
+    tau, sigma = float(dmc.tau), float(dmc.sigma)
+    Aa = np.zeros((9, 9))
+    Aa[:6, :6] = A
+    Aa[3:6, 6:] = np.eye(3)
+    Aa[6:, 6:] = -np.eye(3) / tau
+    Ba = np.zeros((9, 12))
+    Ba[:6, :9] = B_w
+    Ba[6:, 9:] = math.sqrt(2 * sigma * sigma / tau) * np.eye(3)
+    return Aa, Ba, np.hstack([C_y, np.zeros((6, 3))]), np.hstack([D_w, np.zeros((6, 3))])
 
 
 def _h2_options(
@@ -249,9 +315,11 @@ def synthesize_h2(
     decouple: bool = True,
     max_iter: int = 200,
     tol: float = 1e-9,
+    dmc: Dmc | None = None,
 ) -> H2Design:
     """Synthesize the constant gain that minimizes the certified bound on the steady mean
-    square position error over the polytope (module notes).
+    square position error over the polytope (module notes), on the plain model or, with
+    `dmc`, on the model with three Gauss–Markov acceleration states.
 
     Parameters
     ----------
@@ -278,6 +346,9 @@ def synthesize_h2(
         Solve the in-plane and out-of-plane parts as two LMI blocks (exact, faster).
     max_iter, tol : int, float
         Clarabel's iteration limit and tolerance.
+    dmc : filters.Dmc, optional
+        Acceleration states to append (module notes; ``filters.Dmc()`` has the EKF's default
+        τ = 2 TU, σ_a = 4e-3). The gain is then (9, 6).
 
     Returns
     -------
@@ -285,16 +356,32 @@ def synthesize_h2(
 
     Raises
     ------
+    InputError
+        `dmc` not a `filters.Dmc`, or its τ or σ_a out of range (the message names the field).
     SynthesisError
         Infeasible or failed solve, or a solution that fails its own LMI re-check.
     """
+    from ._core import InputError
+
+    if dmc is not None and not isinstance(dmc, Dmc):
+        raise InputError(f"dmc must be a filters.Dmc or None, got {dmc!r}")
     bx = as_box(box)
     m = weighted_model(model, bx, weights, noise)
     opts = _h2_options(polytope, segments, epsilon, decouple=decouple, max_iter=max_iter, tol=tol)
     g = None if gamma_bound is None else float(gamma_bound)
-    out = _core._synthesize_h2(m._spec(), bx, opts, g)
+    if dmc is None:
+        out = _core._synthesize_h2(m._spec(), bx, opts, g)
+    else:
+        out = _core._synthesize_h2_dmc(m._spec(), bx, opts, g, _dmc_spec(dmc))
     out["L"] = np.asarray(out["L"])
-    return H2Design(model=m, box=bx, options=opts, **out)
+    return H2Design(model=m, box=bx, options=opts, dmc=dmc, **out)
+
+
+def _dmc_spec(dmc: Dmc) -> tuple[float, float]:
+    """(τ, σ_a) as the core takes them; the core checks them and names the field."""
+    from ._arrays import as_number
+
+    return as_number(dmc.tau, "dmc tau"), as_number(dmc.sigma, "dmc sigma")
 
 
 def synthesize_mixed(model: LpvModel, box: object, k: float, **kwargs: Any) -> H2Design:
@@ -356,6 +443,74 @@ def loop_noise(scenario: Any, *, stride: int = 50) -> NoiseSpec:
     rho = simulate(scenario).true_ranges[:: max(int(stride), 1)]
     eff = effective_noise(scenario.noise_model, scenario.box, mu=scenario.mu, rho=rho)
     return NoiseSpec(scenario.process_sigma, eff.noise_model(), scenario.dt)
+
+
+def bound_against_simulation(
+    design: H2Design,
+    scenario: Any,
+    n_runs: int = 20,
+    *,
+    seed: int = 0,
+    n_threads: int | None = None,
+) -> pd.DataFrame:
+    """A design's certified RMS bound against the RMS position error of its observer on a
+    scenario (`trade.monte_carlo`, `n_runs` runs, initial estimates drawn from the prior), and
+    whether the scenario is one the certificate covers.
+
+    The certificate (module notes) covers the LPV error system with white process and bearing
+    noise of the design's intensities (`loop_noise` puts the range-solver errors in), ranges
+    in the box, and, with ``dmc``, an unmodelled acceleration that is the Gauss–Markov process
+    of τ and σ_a; the nominal CR3BP truth, whose acceleration is zero, is inside (a smaller
+    input cannot raise the bound). Not covered: the Sun of the bicircular truth and the DE421
+    ephemeris truth (deterministic accelerations, not Gauss–Markov), a constant unmodelled
+    acceleration, a line-of-sight bias, Student-t bearings beyond the design's intensities. The
+    RMS is over whole runs (the initial transient included), the bound is for the steady state.
+
+    Parameters
+    ----------
+    design : H2Design
+    scenario : simulation.Scenario
+    n_runs : int
+        Monte Carlo runs.
+    seed, n_threads
+        As `trade.monte_carlo`.
+
+    Returns
+    -------
+    DataFrame
+        One row: bound_km, rms_km, ratio (rms / bound), covered (the scenario is of the kind
+        the certificate covers), n_runs.
+    """
+    from . import trade
+    from .filters import HinfObserver
+
+    df = trade.monte_carlo(
+        scenario,
+        ["h2:design"],
+        n_runs,
+        designs={"design": HinfObserver(design)},
+        seed=seed,
+        n_threads=n_threads,
+        initial_error="drawn",
+    )
+    rms = pooled_rms_km(df, "h2:design")
+    covered = (
+        scenario.truth_model == "cr3bp"
+        and scenario.unmodeled_accel_mps2 == 0.0
+        and scenario.los_bias_arcsec == 0.0
+        and scenario.student_t_dof is None
+    )
+    return pd.DataFrame(
+        [
+            {
+                "bound_km": design.rms_bound_km,
+                "rms_km": rms,
+                "ratio": rms / design.rms_bound_km,
+                "covered": covered,
+                "n_runs": int(n_runs),
+            }
+        ]
+    )
 
 
 def trade_curve(

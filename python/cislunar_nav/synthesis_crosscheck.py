@@ -26,7 +26,10 @@ from . import _core
 
 
 def _problem_data(design: Any) -> dict[str, Any]:
-    return _core._synthesis_problem(design.model._spec(), design.box, design.options)
+    # A compensated H2 design (``dmc``) is checked on its 9-state problem.
+    dmc = getattr(design, "dmc", None)
+    spec = None if dmc is None else (float(dmc.tau), float(dmc.sigma))
+    return _core._synthesis_problem(design.model._spec(), design.box, design.options, spec)
 
 
 # Each solver's settings, stated rather than left to cvxpy's defaults (which move between
@@ -213,8 +216,8 @@ def frozen_grid(design: Any, n: int = 41, *, norms: bool = True) -> pd.DataFrame
 def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[str, Any]:
     """Solve an H2 (or mixed) design's LMIs again with cvxpy and `solver`.
 
-    The LMIs of ``src/guaranteed_cost.rs`` on the full 6-state problem (the core solves the
-    decoupled one): per vertex [He(P Ā + Y C̄) + m C̄_zᵀC̄_z, (√ω/h)(P B̄_w + Y D̄_w); ·, −I] ≺ 0,
+    The LMIs of ``src/guaranteed_cost.rs`` on the full problem (the core solves the decoupled
+    one; 9 states for a design with ``dmc``, ``src/dmc_design.rs``): per vertex [He(P Ā + Y C̄) + m C̄_zᵀC̄_z, (√ω/h)(P B̄_w + Y D̄_w); ·, −I] ≺ 0,
     [Z, C̄_z; C̄_zᵀ, P] ≻ 0, minimize tr Z, on the core's balanced data (`_synthesis_problem`)
     and the design's H2 scale h; the bound is p² h² tr Z.
 
@@ -241,21 +244,22 @@ def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[
     sc = data["scaling"]
     h = float(design.scaling["h2_scale"])
     root = np.sqrt(sc["omega"]) / h
-    P = cp.Variable((6, 6), symmetric=True)
-    Y = cp.Variable((6, 6))
-    Z = cp.Variable((3, 3), symmetric=True)
     Bw, Cz = data["B_w"], data["C_z"]
-    mixed = np.zeros((6, 6))
+    n, nw = Bw.shape
+    P = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, 6))
+    Z = cp.Variable((3, 3), symmetric=True)
+    mixed = np.zeros((n, n))
     if design.gamma_bound is not None:
         g = design.gamma_bound / sc["p"]
         mixed = Cz.T @ Cz * (h * h / (sc["omega"] * g * g))
     cost = cp.bmat([[Z, Cz], [Cz.T, P]])
-    cons = [P >> eps * np.eye(6), 0.5 * (cost + cost.T) >> eps * np.eye(9)]
+    cons = [P >> eps * np.eye(n), 0.5 * (cost + cost.T) >> eps * np.eye(n + 3)]
     for A, C, D in zip(data["A"], data["C"], data["D_w"], strict=True):
         X = P @ A + Y @ C
         B = root * (P @ Bw + Y @ D)
-        M = cp.bmat([[X + X.T + mixed, B], [B.T, -np.eye(9)]])
-        cons.append(0.5 * (M + M.T) << -eps * np.eye(15))
+        M = cp.bmat([[X + X.T + mixed, B], [B.T, -np.eye(nw)]])
+        cons.append(0.5 * (M + M.T) << -eps * np.eye(n + nw))
     prob = cp.Problem(cp.Minimize(cp.trace(Z)), cons)
     out = _bound_solve(prob, solver, solver_opts, start)
     out["L"] = None

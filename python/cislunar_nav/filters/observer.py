@@ -26,25 +26,31 @@ def _pair(v: Any, name: str, what: str) -> tuple[Any, Any]:
     return items[0], items[1]
 
 
-def observer_core(model: Any, L: np.ndarray, settings: dict[str, Any]) -> Any:
+def observer_core(
+    model: Any, L: np.ndarray, settings: dict[str, Any], dmc: Any | None = None
+) -> Any:
     """The core's H∞ observer (`_core.HinfObserverCore`) with these settings.
 
     Parameters
     ----------
     model : LpvModel
         The design's model: μ, and the noise weights W_b a saturated injection is measured in.
-    L : ndarray (6, 6)
+    L : ndarray (6, 6), or (9, 6) with `dmc`
         The observer gain.
     settings : dict
         `HinfObserver.settings`: ``range_threshold`` (conditioning threshold on 1 − c²),
         ``clamp_box`` ((r1_min, r1_max, r2_min, r2_max) or None), ``discretization``,
         ``one_body``, ``saturation`` (δ or None), ``range_policy`` and ``range_tolerance``.
+    dmc : filters.Dmc, optional
+        The acceleration states of a compensated design (`guaranteed_cost.synthesize_h2`'s
+        ``dmc``; ``src/dmc_observer.rs``).
 
     Returns
     -------
     _core.HinfObserverCore
     """
-    return _core.HinfObserverCore(model._spec(), L, settings)
+    spec = None if dmc is None else (float(dmc.tau), float(dmc.sigma))
+    return _core.HinfObserverCore(model._spec(), L, settings, spec)
 
 
 class HinfObserver:
@@ -63,6 +69,11 @@ class HinfObserver:
     whose error with no noise is the hold itself (first order in Δt, 2e-5 DU at 10 s);
     "sampled" runs a per-sample gain L_d (`discrete_synthesis.synthesize_sampled`, at its Δt):
     the CR3BP predicts and x̂_{k+1} = x̄(Δt) − L_d ν_k corrects once per sample.
+
+    A compensated design (``design.dmc``, `guaranteed_cost.synthesize_h2` with ``dmc``) runs
+    with its three acceleration states: the CR3BP with the acceleration â e^(−t/τ) predicts, â
+    decays by e^(−Δt/τ), and the exact exponential of the 9-state error dynamics corrects
+    (``src/dmc_observer.rs``); they start at zero. Not with "sampled".
 
     Parameters
     ----------
@@ -128,6 +139,7 @@ class HinfObserver:
         self.range_policy = range_policy
         self.range_tolerance = as_number(range_tolerance, "range_tolerance")
         self.name = name
+        self.dmc = getattr(design, "dmc", None)
         # The core checks the values (δ, the policy, the tolerance) and names the field.
         self._core = self._build_core()
 
@@ -153,7 +165,7 @@ class HinfObserver:
 
     def _build_core(self) -> Any:
         # Built once: run() and step() use the same core observer (and `trade` passes it on).
-        core = observer_core(self.design.model, self.L, self.settings)
+        core = observer_core(self.design.model, self.L, self.settings, self.dmc)
         # A scheduled design (`scheduled.ScheduledDesign`) evaluates L(θ) at each sample.
         wrap = getattr(self.design, "wrap_core", None)
         return core if wrap is None else wrap(core)
@@ -179,7 +191,7 @@ class HinfObserver:
 
         Parameters
         ----------
-        x_hat : array_like (6,)
+        x_hat : array_like (6,), or (9,) with the accelerations of a compensated design
             Estimate at the start of the interval.
         y_m : array_like (6,)
             The measurement (ê₁, ê₂) at the start of the interval. A body whose three
@@ -194,14 +206,15 @@ class HinfObserver:
 
         Returns
         -------
-        ndarray (6,)
+        ndarray (6,), or (9,) with the accelerations
             The estimate at the end of the interval.
         """
         x = np.ascontiguousarray(as_real(x_hat, "x_hat"))
         y = np.ascontiguousarray(as_real(y_m, "y_m"))
-        for name, a in (("x_hat", x), ("y_m", y)):
-            if a.shape != (6,):
-                raise InputError(f"{name} must have shape (6,), got {a.shape}")
+        n = 6 if self.dmc is None else 9
+        for name, a, m in (("x_hat", x, n), ("y_m", y, 6)):
+            if a.shape != (m,):
+                raise InputError(f"{name} must have shape ({m},), got {a.shape}")
         visible = _pair(visible, "visible", "(earth, moon) flags")
         if rho is not None:
             rho = as_real(rho, "rho")
@@ -241,9 +254,10 @@ class HinfObserver:
         -------
         Estimate
             x̂ at every sample (no covariance); ``info`` holds the ρ used, the range status,
-            whether ρ was clamped or rejected (``range_policy="reject"``), and ``nonfinite``
+            whether ρ was clamped or rejected (``range_policy="reject"``), ``nonfinite``
             (n, 2): the visible bodies whose measurement was not finite and was treated as
-            missing (`nonfinite_measurements`).
+            missing (`nonfinite_measurements`), and for a compensated design ``accel`` (n, 3),
+            the acceleration estimates (DU/TU²).
         """
         check_truth(truth)
         if rho not in ("measured", "truth"):
@@ -268,6 +282,8 @@ class HinfObserver:
                 *arrays, rho=np.ascontiguousarray(truth.true_ranges) if rho == "truth" else None
             )
         info = {k: out[k] for k in ("rho", "status", "clamped", "rejected", "structured")}
+        if "accel" in out:
+            info["accel"] = out["accel"]
         info["nonfinite"] = nonfinite_measurements(truth)
         return Estimate(self.name, truth.t.copy(), out["x"], None, info)
 

@@ -11,6 +11,7 @@ from .bakeoff import (
     BakeoffResult,
     bakeoff,
     bounded_observer,
+    certified_designs,
     plot_bakeoff,
     write_bakeoff,
 )
@@ -25,6 +26,7 @@ __all__ = [
     "StressResult",
     "bakeoff",
     "bounded_observer",
+    "certified_designs",
     "dmc_tradeoff",
     "label",
     "plot_bakeoff",

@@ -13,6 +13,10 @@ below the stress suite's Gaussian-equivalent one). The estimators are
   paper's box, linear (``"paper"``) and with the bounded injection and range rejection
   (``"paper+bounded"``: `HinfObserver` with ``saturation=3``, ``range_policy="reject"``);
   pass any other certified design or observer, e.g. ``{"paper": d1, "h2": d2}``),
+- the certified H2 observer, plain (``"h2:certified"``) and with three Gauss–Markov
+  acceleration states (``"h2:certified+dmc"``, the EKF's compensation defaults): the designs of
+  `guaranteed_cost.synthesize_h2` on the nominal case's loop noise (`certified_designs`); an
+  H2-type design in ``designs`` is named ``"h2:<name>"``, any other ``"hinf:<name>"``,
 - the native EKF and UKF,
 - the configurable estimators of `filters.estimator` by name (``"est:<name>"``, from
   ``estimators`` or `filters.estimator.PRESETS`): EKF/UKF with dynamic model compensation, the
@@ -55,6 +59,7 @@ __all__ = [
     "ESTIMATORS",
     "bakeoff",
     "bounded_observer",
+    "certified_designs",
     "plot_bakeoff",
     "write_bakeoff",
 ]
@@ -121,6 +126,41 @@ def bounded_observer(design: Any) -> HinfObserver:
     return HinfObserver(design, saturation=BOUNDED_SATURATION, range_policy=BOUNDED_RANGE_POLICY)
 
 
+def certified_designs(scenario: Scenario) -> dict[str, HinfObserver]:
+    """The bake-off's certified H2 observers: the design of `guaranteed_cost.synthesize_h2` on
+    the scenario's loop noise (`guaranteed_cost.loop_noise`), plain and with the acceleration
+    states of ``filters.Dmc()`` (τ = 2 TU, σ_a = 4e-3, the EKF+DMC defaults).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case whose noise the designs are for (the bake-off: its nominal case).
+
+    Returns
+    -------
+    dict of str to HinfObserver
+        ``{"certified": ..., "certified+dmc": ...}``.
+    """
+    from ..filters.estimator import Dmc
+    from ..guaranteed_cost import loop_noise, synthesize_h2
+
+    noise = loop_noise(scenario)
+    lpv = LpvModel(mu=scenario.mu)
+    return {
+        "certified": HinfObserver(synthesize_h2(lpv, scenario.box, noise=noise)),
+        "certified+dmc": HinfObserver(synthesize_h2(lpv, scenario.box, noise=noise, dmc=Dmc())),
+    }
+
+
+def _design_key(name: str, design: Any) -> str:
+    """The filter key of ``designs[name]``: ``"h2:<name>"`` for an H2-type design (or its
+    observer), else ``"hinf:<name>"``."""
+    from ..guaranteed_cost import H2Design
+
+    inner = design.design if isinstance(design, HinfObserver) else design
+    return f"h2:{name}" if isinstance(inner, H2Design) else f"hinf:{name}"
+
+
 def _timed(run: Any) -> float:
     best = math.inf
     for _ in range(3):
@@ -140,8 +180,8 @@ def _costs(
     truth = simulate(sc.replace(duration=min(sc.duration, 0.3)), seed=seed)
     runners = {"ekf": lambda: ekf(truth, backend="rust"), "ukf": lambda: ukf(truth, backend="rust")}
     for name in names:
-        if name.startswith("hinf:"):
-            d = designs[name[5:]]
+        if name.startswith(("hinf:", "h2:")):
+            d = designs[name.split(":", 1)[1]]
             obs = d if isinstance(d, HinfObserver) else HinfObserver(d)
             runners[name] = lambda obs=obs: obs.run(truth)
         elif name.startswith("est:"):
@@ -179,15 +219,15 @@ def bakeoff(
     Parameters
     ----------
     estimators : sequence of str, optional
-        `trade.monte_carlo` names; default ``"hinf:<name>"`` for each of `designs`, then
-        `ESTIMATORS`.
+        `trade.monte_carlo` names; default the design kind (``"hinf:<name>"`` or
+        ``"h2:<name>"``) for each of `designs`, then `ESTIMATORS`.
     cases : sequence of str, optional
         Names from `Scenario.stress_names` (default all, the nominal case first).
     n_runs : int
         Runs per case, the same runs for every estimator.
     designs : mapping of str to ObserverDesign or HinfObserver, optional
-        The H∞ observers (default: the paper-weighted design, linear and bounded; module
-        notes).
+        The observers (default: the paper-weighted design, linear and bounded, and the
+        certified H2 designs of `certified_designs`, plain and compensated; module notes).
     settings : mapping of str to filters.EstimatorSettings, optional
         Estimators for ``"est:<name>"`` besides `filters.estimator.PRESETS`.
     duration : float, optional
@@ -206,16 +246,23 @@ def bakeoff(
         cases, n_runs, seed, initial_error, divergence_threshold, n_threads, duration
     )
     first = scenarios[names[0]]
-    wants_design = estimators is None or any(str(n).startswith("hinf:") for n in estimators)
+    wants = [str(n) for n in estimators] if estimators is not None else None
     if designs is None:
-        # Synthesized only when an observer is asked for (the default list has one).
+        # Synthesized only when an observer is asked for (the default list has them).
         designs = {}
-        if wants_design:
+        if wants is None or any(n.startswith("hinf:") for n in wants):
             d = synthesize(LpvModel.paper(), first.box, max_speed=first.max_speed)
             designs = {"paper": d, "paper+bounded": bounded_observer(d)}
+        if wants is None or any(n.startswith("h2:") for n in wants):
+            nominal = scenarios.get("nominal") or Scenario.stress(
+                "nominal", duration=first.duration
+            )
+            designs.update(certified_designs(nominal))
     settings = dict(settings or {})
     est = list(
-        [f"hinf:{k}" for k in designs] + list(ESTIMATORS) if estimators is None else estimators
+        [_design_key(k, d) for k, d in designs.items()] + list(ESTIMATORS)
+        if estimators is None
+        else estimators
     )
     if not est:
         raise InputError("estimators is empty")

@@ -56,6 +56,7 @@ class _ObserverSpec(NamedTuple):
     model: Any
     L: np.ndarray
     settings: dict[str, Any]
+    dmc: Any = None
 
     @classmethod
     def of(cls, d: Any, key: str) -> _ObserverSpec:
@@ -67,7 +68,7 @@ class _ObserverSpec(NamedTuple):
                 f"designs[{key!r}] must be an ObserverDesign or a HinfObserver, got {d!r}"
             )
         obs = d if isinstance(d, HinfObserver) else HinfObserver(d)
-        return cls(obs.design.model, obs.L, obs.settings)
+        return cls(obs.design.model, obs.L, obs.settings, obs.dmc)
 
     def core(self) -> Any:
         """The core's observer (`_core.HinfObserverCore`) with these settings."""
@@ -116,7 +117,8 @@ def _filter_kinds(
     for name in names:
         if name in ("ekf", "ukf"):
             kinds.append(name)
-        elif name.startswith("hinf:"):
+        elif name.startswith(("hinf:", "h2:")):
+            # An H2-type design is run by the same observer (`filters.HinfObserver`).
             kinds.append("hinf")
             observers.append(_observer_args(name, designs))
         elif name.startswith("est:"):
@@ -124,8 +126,8 @@ def _filter_kinds(
             specs.append(_estimator_spec(name, estimators))
         else:
             raise InputError(
-                f"filters: unknown filter {name!r} (expected 'ekf', 'ukf', 'hinf:<design>' or "
-                "'est:<estimator>')"
+                f"filters: unknown filter {name!r} (expected 'ekf', 'ukf', 'hinf:<design>', "
+                "'h2:<design>' or 'est:<estimator>')"
             )
     return kinds, observers, specs
 

@@ -241,7 +241,7 @@ def _resolve_designs(
     """The observers of one point: designs as given, callables called with its scenario."""
     out: dict[str, _ObserverSpec] = {}
     for name in filters:
-        if not name.startswith("hinf:"):
+        if not name.startswith(("hinf:", "h2:")):
             continue
         key = name.split(":", 1)[1]
         if designs is None or key not in designs:
