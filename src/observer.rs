@@ -476,7 +476,7 @@ impl HinfObserver {
         t: &[f64],
         ys: &[Vector6<f64>],
         visible: &[(bool, bool)],
-        (rho_given, los_given): (Option<&[(f64, f64)]>, Option<&[Vector6<f64>]>),
+        (rho_given, los_given): GivenInputs<'_>,
     ) -> Result<RunOutput> {
         check_samples(t, ys, visible)?;
         let n = t.len();
@@ -531,6 +531,9 @@ impl HinfObserver {
         Ok((xs, accels, info))
     }
 }
+
+/// Ranges and lines of sight given to a run instead of measured (one per sample each).
+pub type GivenInputs<'a> = (Option<&'a [(f64, f64)]>, Option<&'a [Vector6<f64>]>);
 
 /// The estimates, the acceleration estimates and what each sample did.
 pub type RunOutput = (Vec<Vector6<f64>>, Vec<Vector3<f64>>, Vec<StepInfo>);

@@ -217,9 +217,10 @@ def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[
     """Solve an H2 (or mixed) design's LMIs again with cvxpy and `solver`.
 
     The LMIs of ``src/guaranteed_cost.rs`` on the full problem (the core solves the decoupled
-    one; 9 states for a design with ``dmc``, ``src/dmc_design.rs``): per vertex [He(P Ā + Y C̄) + m C̄_zᵀC̄_z, (√ω/h)(P B̄_w + Y D̄_w); ·, −I] ≺ 0,
-    [Z, C̄_z; C̄_zᵀ, P] ≻ 0, minimize tr Z, on the core's balanced data (`_synthesis_problem`)
-    and the design's H2 scale h; the bound is p² h² tr Z.
+    one; 9 states for a design with ``dmc``, ``src/dmc_design.rs``): per vertex
+    [He(P Ā + Y C̄) + m C̄_zᵀC̄_z, (√ω/h)(P B̄_w + Y D̄_w); ·, −I] ≺ 0, [Z, C̄_z; C̄_zᵀ, P] ≻ 0,
+    minimize tr Z, on the core's balanced data (`_synthesis_problem`) and the design's H2
+    scale h; the bound is p² h² tr Z.
 
     Parameters
     ----------

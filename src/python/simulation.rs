@@ -245,7 +245,8 @@ impl PyHinfObserver {
             )));
         }
         let x = Vector6::from_iterator(xa.iter().take(6).copied());
-        let a = nalgebra::Vector3::from_iterator(xa.iter().skip(6).copied());
+        // The length was checked: the accelerations are x_hat[6..9], or zero for a plain one.
+        let a = nalgebra::Vector3::from_fn(|i, _| if n == 9 { xa[6 + i] } else { 0.0 });
         if !x.iter().chain(a.iter()).all(|v| v.is_finite()) {
             return Err(input_error("x_hat must be finite"));
         }
