@@ -165,6 +165,24 @@ mod tests {
         (l, la)
     }
 
+    /// A sample near apolune: the dynamics, an estimate, the bearings of a nearby truth and
+    /// the estimate's ranges.
+    fn sample() -> (
+        crate::dynamics::Cr3bp,
+        Vector6<f64>,
+        Vector6<f64>,
+        (f64, f64),
+    ) {
+        let sys = crate::dynamics::Cr3bp::new(0.01215).unwrap();
+        let x = Vector6::new(1.0295, 0.001, -0.1868, 0.001, -0.119, 0.0);
+        let y = crate::sensing::measurement_unchecked(
+            &sys,
+            &Vector6::new(1.0296, 0.0, -0.1867, 0.0, -0.12, 0.0),
+        );
+        let rho = sys.ranges(&x);
+        (sys, x, y, rho)
+    }
+
     /// The held augmented ODE, integrated directly.
     struct Held<'a> {
         obs: &'a HinfObserver,
@@ -196,13 +214,7 @@ mod tests {
     /// the split exponential and without (a coupled L_a), to 1e-12.
     #[test]
     fn zoh_step_matches_direct_integration() {
-        let sys = crate::dynamics::Cr3bp::new(0.01215).unwrap();
-        let x = Vector6::new(1.0295, 0.001, -0.1868, 0.001, -0.119, 0.0);
-        let y = crate::sensing::measurement_unchecked(
-            &sys,
-            &Vector6::new(1.0296, 0.0, -0.1867, 0.0, -0.12, 0.0),
-        );
-        let rho = sys.ranges(&x);
+        let (sys, x, y, rho) = sample();
         let a0 = Vector3::new(1e-3, -2e-3, 5e-4);
         let (l, la0) = gains();
         for coupled in [false, true] {
@@ -241,13 +253,7 @@ mod tests {
     /// With L_a = 0 and â = 0 the compensated predictor step is the plain one, to rounding.
     #[test]
     fn zero_acceleration_gain_is_the_plain_step() {
-        let sys = crate::dynamics::Cr3bp::new(0.01215).unwrap();
-        let x = Vector6::new(1.0295, 0.001, -0.1868, 0.001, -0.119, 0.0);
-        let y = crate::sensing::measurement_unchecked(
-            &sys,
-            &Vector6::new(1.0296, 0.0, -0.1867, 0.0, -0.12, 0.0),
-        );
-        let rho = sys.ranges(&x);
+        let (_, x, y, rho) = sample();
         let (l, _) = gains();
         let plain =
             HinfObserver::new(LpvModel::paper(), l, RangeSettings::default(), None).unwrap();
