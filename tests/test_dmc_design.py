@@ -67,6 +67,16 @@ def test_compensated_design_is_certified_and_matches_cvxpy(comp, plain):
     assert g["trace"].max() <= comp.bound
 
 
+def test_mixed_compensated_design_matches_cvxpy(comp, scenario, noise):
+    # The mixed H2/H∞ design takes the same path: γ ≤ 5 γ* (γ* the plain H∞ optimum) on the
+    # 9-state model, its LMIs (with the mixed term) re-checked in NumPy and solved again with
+    # cvxpy to 1e-3; its bound is at least the pure design's (one more constraint).
+    d = gc.synthesize_mixed(LpvModel(mu=scenario.mu), scenario.box, 5.0, noise=noise, dmc=Dmc())
+    assert (d.verify()["max_eig"] < 0).all()
+    assert abs(cvxpy_h2(d)["bound"] / d.bound - 1) < 1e-3
+    assert d.bound >= comp.bound * (1 - 1e-6)
+
+
 def test_small_sigma_tends_to_the_plain_design_and_run(small, plain, scenario):
     """σ_a → 0: the compensated problem tends to the plain one plus three unforced, stable
     acceleration states, whose optimal P_aa grows without bound (their error covariance → 0).
