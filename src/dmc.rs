@@ -91,42 +91,89 @@ impl GaussMarkovAccel {
     /// Ψ(s) = e^(−cs) Σ_k (A + cI)^k s^(k+1)/(k+1)! B (module notes), summed until a term is
     /// below 1e-17 of the sum (5 terms at 10 s, at most 40).
     pub fn psi(&self, a: &Matrix6<f64>, s: f64) -> SMatrix<f64, 6, 3> {
-        let c = 1.0 / self.tau;
-        let ac = a + Matrix6::identity() * c;
-        // Columns of B = [0; I₃]: the last three columns of (A + cI)^k.
-        let mut term: SMatrix<f64, 6, 3> = SMatrix::zeros();
-        term.fixed_view_mut::<3, 3>(3, 0)
-            .copy_from(&Matrix3::identity());
-        term *= s;
-        let mut sum = term;
-        for k in 1..40 {
-            term = ac * term * (s / (k as f64 + 1.0));
-            sum += term;
-            if term.amax() <= 1e-17 * sum.amax() {
-                break;
-            }
-        }
-        sum * (-c * s).exp()
+        PsiSeries::new(a, 1.0 / self.tau, s).at(s)
     }
 
     /// The discrete model over `dt` with A the Jacobian at the interval's start.
     pub fn discretize(&self, a: &Matrix6<f64>, dt: f64) -> Discrete {
         let c = 1.0 / self.tau;
         let q = 2.0 * self.sigma * self.sigma / self.tau;
+        // One series serves Ψ at Δt and at the six nodes (s ≤ Δt converges at least as fast).
+        let series = PsiSeries::new(a, c, dt);
+        // M(s) M(s)ᵀ = [[Ψ Ψᵀ, e Ψ], [e Ψᵀ, e² I]], e = e^(−cs), by blocks.
         let mut qd = SMatrix::<f64, N_AUG, N_AUG>::zeros();
         for (node, weight) in GL6 {
             let s = 0.5 * dt * (node + 1.0);
-            let mut m = SMatrix::<f64, N_AUG, 3>::zeros();
-            m.fixed_view_mut::<6, 3>(0, 0).copy_from(&self.psi(a, s));
-            m.fixed_view_mut::<3, 3>(6, 0)
-                .copy_from(&(Matrix3::identity() * (-c * s).exp()));
-            qd += m * m.transpose() * (0.5 * dt * weight * q);
+            let w = 0.5 * dt * weight * q;
+            let psi = series.at(s);
+            let e = (-c * s).exp();
+            let mut pp = qd.fixed_view_mut::<6, 6>(0, 0);
+            pp += psi * psi.transpose() * w;
+            let mut pa = qd.fixed_view_mut::<6, 3>(0, 6);
+            pa += psi * (e * w);
+            for i in 6..N_AUG {
+                qd[(i, i)] += e * e * w;
+            }
+        }
+        for i in 0..6 {
+            for j in 6..N_AUG {
+                qd[(j, i)] = qd[(i, j)];
+            }
         }
         Discrete {
-            psi: self.psi(a, dt),
+            psi: series.at(dt),
             decay: (-c * dt).exp(),
             q: (qd + qd.transpose()) * 0.5,
         }
+    }
+}
+
+/// Most terms of [`PsiSeries`].
+const MAX_TERMS: usize = 40;
+
+/// Ψ's series over one interval: the matrices M_k = (A + cI)^k B / (k+1)!, formed once, and
+/// Ψ(s) = e^(−cs) s Σ_k M_k s^k evaluated by Horner's rule at any s of the interval (the six
+/// quadrature nodes and Δt cost one product chain instead of seven).
+struct PsiSeries {
+    m: [SMatrix<f64, 6, 3>; MAX_TERMS],
+    len: usize,
+    c: f64,
+}
+
+impl PsiSeries {
+    /// The terms until one is below 1e-17 of the sum at s = `span`, the longest s asked for.
+    fn new(a: &Matrix6<f64>, c: f64, span: f64) -> Self {
+        let ac = a + Matrix6::identity() * c;
+        // B = [0; I₃]: the last three columns of (A + cI)^k.
+        let mut term: SMatrix<f64, 6, 3> = SMatrix::zeros();
+        term.fixed_view_mut::<3, 3>(3, 0)
+            .copy_from(&Matrix3::identity());
+        let mut m = [SMatrix::<f64, 6, 3>::zeros(); MAX_TERMS];
+        m[0] = term;
+        let mut power = span;
+        let mut sum = term * span;
+        let mut len = MAX_TERMS;
+        for (k, mk) in m.iter_mut().enumerate().skip(1) {
+            term = ac * term / (k as f64 + 1.0);
+            *mk = term;
+            power *= span;
+            let t = term * power;
+            sum += t;
+            if t.amax() <= 1e-17 * sum.amax() {
+                len = k + 1;
+                break;
+            }
+        }
+        Self { m, len, c }
+    }
+
+    /// Ψ(s).
+    fn at(&self, s: f64) -> SMatrix<f64, 6, 3> {
+        let mut acc = self.m[self.len - 1];
+        for mk in self.m[..self.len - 1].iter().rev() {
+            acc = acc * s + mk;
+        }
+        acc * (s * (-self.c * s).exp())
     }
 }
 

@@ -329,12 +329,36 @@ pub fn magnus_stm(
     let a1 = Cr3bp::jacobian_of_hessian(&h1);
     let am = Cr3bp::jacobian_of_hessian(&hm);
     let omega2 = (a0 + a1) * (h / 2.0);
-    let omega = (a0 + am * 4.0 + a1) * (h / 6.0) + (a1 * a0 - a0 * a1) * (h * h / 12.0);
+    let omega = (a0 + am * 4.0 + a1) * (h / 6.0) + jacobian_commutator(&h1, &h0) * (h * h / 12.0);
     let n = omega.norm();
     if !n.is_finite() || (omega - omega2).norm() > MAGNUS_ACCEPT * n {
         return None;
     }
     crate::expm::expm(&omega)
+}
+
+/// The commutator [A₁, A₀] = A₁A₀ − A₀A₁ of two Jacobians Aₖ = [[0, I], [Hₖ, 2Ω]] from their
+/// Hessians, in closed form: [[H₀ − H₁, 0], [2Ω (H₀ − H₁), (H₁ + 4Ω²) − (H₀ + 4Ω²)]]. The
+/// identity and 2Ω blocks multiply exactly, so each entry is rounded as in the two 6 × 6
+/// products (the same bits: `jacobian_commutator_is_the_products_to_the_bit`) at a small
+/// fraction of their cost; H + 4Ω² is rounded before the difference, as the products round it.
+fn jacobian_commutator(h1: &Matrix3<f64>, h0: &Matrix3<f64>) -> Matrix6<f64> {
+    let d = h0 - h1;
+    let mut c = Matrix6::zeros();
+    for j in 0..3 {
+        for i in 0..3 {
+            c[(i, j)] = d[(i, j)];
+            c[(3 + i, 3 + j)] = if i == j && i < 2 {
+                (h1[(i, i)] - 4.0) - (h0[(i, i)] - 4.0)
+            } else {
+                h1[(i, j)] - h0[(i, j)]
+            };
+        }
+        // 2Ω = [[0, 2, 0], [−2, 0, 0], [0, 0, 0]] (the rows of `jacobian_of_hessian`).
+        c[(3, j)] = 2.0 * d[(1, j)];
+        c[(4, j)] = -2.0 * d[(0, j)];
+    }
+    c
 }
 
 /// Relative difference of the second- and fourth-order Magnus Ω above which [`magnus_stm`]
@@ -378,6 +402,34 @@ mod tests {
             assert!(Cr3bp::new(mu).is_err(), "mu = {mu}");
         }
         assert!(Cr3bp::new(0.5).is_ok());
+    }
+
+    /// The closed-form commutator equals the two 6 × 6 products to the bit, near the Earth,
+    /// the Moon and between them (Hessians over six orders of magnitude).
+    #[test]
+    fn jacobian_commutator_is_the_products_to_the_bit() {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let states = [
+            paper_state(),
+            Vector6::new(0.9893, 0.0021, 0.0046, 0.01, 1.2, -0.3),
+            Vector6::new(-0.31, 0.77, 0.12, 0.0, 0.0, 0.0),
+            Vector6::new(1.1557, -0.003, 0.0, 0.0, 0.0, 0.0),
+            Vector6::new(0.02, 0.05, -0.01, 0.0, 0.0, 0.0),
+        ];
+        let mut n = 0;
+        for x0 in &states {
+            for x1 in &states {
+                let (h0, h1) = (sys.potential_hessian(x0), sys.potential_hessian(x1));
+                let (a0, a1) = (sys.jacobian(x0), sys.jacobian(x1));
+                let c = jacobian_commutator(&h1, &h0);
+                let products = a1 * a0 - a0 * a1;
+                // Equal as numbers: the bits, except that a structural zero may carry
+                // either sign (it only ever meets nonzero terms in Ω).
+                assert_eq!(c, products, "{x0} {x1}");
+                n += usize::from(x0 != x1);
+            }
+        }
+        assert_eq!(n, 20);
     }
 
     /// Φ by Magnus against Φ by the variational equations (DOP853 at 1e-13) along the

@@ -24,7 +24,8 @@ use crate::dmc::{Compensated, GaussMarkovAccel};
 use crate::dynamics::{magnus_stm, Cr3bp};
 use crate::error::{ensure, CoreError, Result};
 use crate::filters::{
-    channels, check_run, flow_stm, predict_with_stm, FilterModel, FilterRun, StmMethod,
+    channels, check_run, flow_stm, joseph, p_ht, predict_with_stm, FilterModel, FilterRun,
+    Innovation, StmMethod,
 };
 use crate::hinf_filter::{correct, HinfSettings, OnInfeasible};
 use crate::imm::ImmSettings;
@@ -92,6 +93,55 @@ pub struct EstimatorRun {
     pub mode_probabilities: Vec<Vec<f64>>,
 }
 
+/// One sample of an estimator's run, as [`Estimator::run_each`] hands it over.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample<'a> {
+    /// The position–velocity estimate after the sample.
+    pub x: Vector6<f64>,
+    /// Its covariance block.
+    pub p: Matrix6<f64>,
+    /// The NIS (NaN when no body was used).
+    pub nis: f64,
+    /// Which bodies' channels the update used.
+    pub used: (bool, bool),
+    /// Which visible bodies the gate rejected.
+    pub gated: (bool, bool),
+    /// The estimated accelerations (None without compensation).
+    pub accel: Option<Vector3<f64>>,
+    /// The H∞ condition failed here and the Kalman update was kept.
+    pub infeasible: bool,
+    /// The IMM's mode probabilities (empty without a bank).
+    pub mode_probabilities: &'a [f64],
+}
+
+impl EstimatorRun {
+    /// An empty run with room for `n` samples.
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            run: FilterRun::with_capacity(n),
+            ..Default::default()
+        }
+    }
+
+    /// Stores sample `k`.
+    fn push(&mut self, k: usize, s: &Sample<'_>) {
+        self.run.nis.push(s.nis);
+        self.run.used.push(s.used);
+        self.run.x.push(s.x);
+        self.run.p.push(s.p);
+        self.gated.push(s.gated);
+        if let Some(a) = s.accel {
+            self.accel.push(a);
+        }
+        if s.infeasible {
+            self.infeasible.push(k);
+        }
+        if !s.mode_probabilities.is_empty() {
+            self.mode_probabilities.push(s.mode_probabilities.to_vec());
+        }
+    }
+}
+
 /// One update's result: the correction, P⁺, the NIS and ln N(ν; 0, S).
 pub(crate) struct Updated<const N: usize> {
     pub dx: SVector<f64, N>,
@@ -140,8 +190,8 @@ impl Points {
         out: &mut [SVector<f64, N>],
     ) {
         let scaled = p * self.scale;
-        let cols: SMatrix<f64, N, N> = match nalgebra::Cholesky::new(scaled) {
-            Some(c) => c.l(),
+        let cols: SMatrix<f64, N, N> = match crate::cholesky::Cholesky::new(&scaled) {
+            Some(c) => *c.l(),
             None => {
                 *fallbacks += 1;
                 // The rare path: a dynamic matrix (its generic-size eigen-decomposition needs
@@ -176,7 +226,8 @@ struct Linearized<const N: usize, const M: usize> {
     zp: SVector<f64, M>,
     pzz: SMatrix<f64, M, M>,
     pxz: SMatrix<f64, N, M>,
-    h: Option<SMatrix<f64, M, N>>,
+    /// H's position columns (the others are zero).
+    h: Option<SMatrix<f64, M, 3>>,
 }
 
 impl Estimator {
@@ -227,14 +278,35 @@ impl Estimator {
         ys: &[Vector6<f64>],
         visible: &[(bool, bool)],
     ) -> Result<EstimatorRun> {
+        let mut out = EstimatorRun::with_capacity(t.len());
+        let mut k = 0;
+        out.run.sqrt_fallbacks = self.run_each(x0, p0, t, ys, visible, |s| {
+            out.push(k, s);
+            k += 1;
+        })?;
+        Ok(out)
+    }
+
+    /// [`Self::run`] handing each sample to `visit` instead of storing it (a study's metrics
+    /// need no history); returns the number of sigma-point square roots that fell back from
+    /// Cholesky.
+    pub fn run_each(
+        &self,
+        x0: &Vector6<f64>,
+        p0: &Matrix6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+        visit: impl FnMut(&Sample<'_>),
+    ) -> Result<usize> {
         self.model.check()?;
         check_run(&self.model.sys, x0, p0, t, ys, visible)?;
         if let Some(imm) = &self.settings.imm {
-            return bank::run(self, imm, x0, p0, t, ys, visible);
+            return bank::run(self, imm, x0, p0, t, ys, visible, visit).map(|()| 0);
         }
         match self.settings.dmc {
-            Some(d) if d.sigma > 0.0 => self.run_n::<9>(x0, p0, t, ys, visible),
-            _ => self.run_n::<6>(x0, p0, t, ys, visible),
+            Some(d) if d.sigma > 0.0 => self.run_n::<9>(x0, p0, t, ys, visible, visit),
+            _ => self.run_n::<6>(x0, p0, t, ys, visible, visit),
         }
     }
 
@@ -245,7 +317,8 @@ impl Estimator {
         t: &[f64],
         ys: &[Vector6<f64>],
         visible: &[(bool, bool)],
-    ) -> Result<EstimatorRun> {
+        mut visit: impl FnMut(&Sample<'_>),
+    ) -> Result<usize> {
         let n = t.len();
         let sigma_a = self.settings.dmc.map_or(0.0, |d| d.sigma);
         let mut x = SVector::<f64, N>::from_fn(|i, _| if i < 6 { x0[i] } else { 0.0 });
@@ -261,10 +334,6 @@ impl Estimator {
         let points = match self.settings.base {
             Base::Ukf { alpha, beta, kappa } => Some(Points::new::<N>(alpha, beta, kappa)?),
             Base::Ekf(_) => None,
-        };
-        let mut out = EstimatorRun {
-            run: FilterRun::with_capacity(n),
-            ..Default::default()
         };
         let mut fb = 0usize;
         let mut sigmas = vec![SVector::<f64, N>::zeros(); 2 * N + 1];
@@ -283,11 +352,11 @@ impl Estimator {
             let avail = channels(&ys[k], visible[k]);
             let sig = points.as_ref().map(|w| (w, sigmas.as_slice()));
             let used = self.gate(&x, &p, sig, &ys[k], avail)?;
-            out.gated.push((avail.0 && !used.0, avail.1 && !used.1));
             let (dx, p_kf, nis) = match self.update_used(&x, &p, sig, &ys[k], used)? {
                 Some(u) => (u.dx, u.p, u.nis),
                 None => (SVector::zeros(), p, f64::NAN),
             };
+            let mut infeasible = false;
             match self.settings.hinf {
                 None => {
                     x += dx;
@@ -299,7 +368,7 @@ impl Estimator {
                         p = pp;
                     }
                     None if h.on_infeasible == OnInfeasible::Ekf => {
-                        out.infeasible.push(k);
+                        infeasible = true;
                         x += dx;
                         p = p_kf;
                     }
@@ -312,16 +381,18 @@ impl Estimator {
                     }
                 },
             }
-            out.run.nis.push(nis);
-            out.run.used.push(used);
-            out.run.x.push(head(&x));
-            out.run.p.push(Matrix6::from_fn(|i, j| p[(i, j)]));
-            if N > 6 {
-                out.accel.push(Vector3::new(x[6], x[7], x[8]));
-            }
+            visit(&Sample {
+                x: head(&x),
+                p: Matrix6::from_fn(|i, j| p[(i, j)]),
+                nis,
+                used,
+                gated: (avail.0 && !used.0, avail.1 && !used.1),
+                accel: (N > 6).then(|| Vector3::new(x[6], x[7], x[8])),
+                infeasible,
+                mode_probabilities: &[],
+            });
         }
-        out.run.sqrt_fallbacks = fb;
-        Ok(out)
+        Ok(fb)
     }
 
     /// The state flow over `dt` with the compensation acceleration `a` (zero: the CR3BP).
@@ -463,14 +534,13 @@ impl Estimator {
             None => {
                 let x6 = head(x);
                 let h6 = measurement_jacobian(sys, &x6);
-                let h =
-                    SMatrix::<f64, M, N>::from_fn(|i, j| if j < 6 { h6[(idx[i], j)] } else { 0.0 });
-                let pxz = p * h.transpose();
+                let hp = SMatrix::<f64, M, 3>::from_fn(|i, j| h6[(idx[i], j)]);
+                let pxz = p_ht(p, &hp);
                 Linearized {
                     zp: pick(&measurement_unchecked(sys, &x6)),
-                    pzz: h * pxz,
+                    pzz: hp * pxz.fixed_rows::<3>(0),
                     pxz,
-                    h: Some(h),
+                    h: Some(hp),
                 }
             }
             Some((w, sigmas)) => {
@@ -580,24 +650,25 @@ impl Estimator {
         let blocks: &[usize] = if M == 6 { &[0, 3] } else { &[0] };
         let r_eff = effective_r(self.settings.update, &nu, &lin.pzz, &r, blocks)?;
         let s = lin.pzz + r_eff;
-        let si = s.try_inverse().ok_or_else(|| {
-            CoreError::InvalidInput("the innovation covariance S is singular; check R".into())
-        })?;
-        let k = lin.pxz * si;
+        // One Cholesky factor gives K, the NIS and ln det S (S is symmetric positive definite
+        // here: the rule's R is); an S that is not so numerically falls back to its inverse,
+        // with a NaN likelihood.
+        let (k, nis, log_det) = match Innovation::factor(&s) {
+            Some(f) => (f.gain(&lin.pxz), f.nis(&nu), f.log_det()),
+            None => {
+                let si = s.try_inverse().ok_or_else(|| {
+                    CoreError::InvalidInput(
+                        "the innovation covariance S is singular; check R".into(),
+                    )
+                })?;
+                (lin.pxz * si, (nu.transpose() * si * nu)[(0, 0)], f64::NAN)
+            }
+        };
         let dx = k * nu;
         let p_new = match lin.h {
-            Some(h) => {
-                let ikh = SMatrix::<f64, N, N>::identity() - k * h;
-                ikh * p * ikh.transpose() + k * r_eff * k.transpose()
-            }
+            Some(hp) => joseph(p, &k, &hp, &r_eff),
             None => p - k * s * k.transpose(),
         };
-        let nis = (nu.transpose() * si * nu)[(0, 0)];
-        // ln N(ν; 0, S): S is symmetric positive definite here (its inverse exists and the
-        // rule's R is), so its Cholesky factor gives ln det S to rounding.
-        let log_det = nalgebra::Cholesky::new(sym(&s)).map_or(f64::NAN, |c| {
-            2.0 * c.l_dirty().diagonal().map(f64::ln).sum()
-        });
         let log_likelihood = -0.5 * (nis + log_det + M as f64 * (2.0 * std::f64::consts::PI).ln());
         Ok(Updated {
             dx,

@@ -15,11 +15,14 @@
 //! - R = blkdiag(W₁² I₃, W₂² I₃) at the prior estimate's ranges (or a constant R, subset).
 //! - Q = σ² Γ Γᵀ, Γ = Σ_{k=0}^{3} A^k Δt^{k+1}/(k+1)! B with A the Jacobian at the start of the
 //!   interval (`disturbance::process_noise_matrix`), or a constant Q.
-//! - EKF: P⁻ = F P Fᵀ + Q; update in Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ.
+//! - EKF: P⁻ = F P Fᵀ + Q; update in Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, with
+//!   K = P Hᵀ S⁻¹ and the NIS νᵀ S⁻¹ ν by triangular solves with the Cholesky factor of S (the
+//!   one its conditioning check computes; filterpy forms S⁻¹, so the two agree to rounding),
+//!   and the products with H and I − KH over H's three position columns (`joseph`).
 //! - UKF: Merwe's scaled sigma points (x, x + U_k, x − U_k with Uᵀ U = (n + λ) P, U the upper
 //!   Cholesky factor, or the clipped symmetric square root when Cholesky fails); filterpy 2.0's
 //!   order: draw, propagate, unscented transform + Q, *redraw* from the prior for the update;
-//!   update P − K S Kᵀ.
+//!   update P − K S Kᵀ (K and the NIS by the Cholesky factor of S, as the EKF).
 //! - P is symmetrized after every predict and update, as in the references.
 
 use nalgebra::{Cholesky, Matrix6, SMatrix, SVector, SymmetricEigen, Vector6};
@@ -214,31 +217,59 @@ pub(crate) fn check_run(
     check_measurements(ys, visible)
 }
 
-fn inverse<const M: usize>(s: &SMatrix<f64, M, M>) -> Result<SMatrix<f64, M, M>> {
-    check_innovation(s)?;
-    s.try_inverse().ok_or_else(|| {
-        CoreError::InvalidInput("the innovation covariance S is singular; check R".into())
-    })
+/// An innovation covariance S = L Lᵀ, checked as [`check_innovation`] checks it. The gain and
+/// the NIS come from triangular solves with its Cholesky factor (the one the check computes)
+/// instead of a separate inverse of S: the same K and νᵀ S⁻¹ ν to rounding, at a fraction of
+/// the cost.
+pub(crate) struct Innovation<const M: usize>(crate::cholesky::Cholesky<M>);
+
+impl<const M: usize> Innovation<M> {
+    /// The factor of S, or the refusal of [`check_innovation`].
+    pub(crate) fn new(s: &SMatrix<f64, M, M>) -> Result<Self> {
+        // S = H P Hᵀ + R is symmetric positive definite in exact arithmetic; when it is not so
+        // numerically, or its Cholesky pivots span more than 1/ε (a lower bound of its
+        // condition number), its inverse has no correct digit: an R of 1e-300 against
+        // H P Hᵀ ~ 1e-9 made scipy's inv (filterpy's) warn "ill-conditioned" and return noise.
+        // Refused instead.
+        let c = Self::factor(s).filter(|c| {
+            let d = c.0.l().diagonal();
+            let d2 = d.component_mul(&d);
+            d2.min() > d2.max() * f64::EPSILON
+        });
+        c.ok_or_else(|| {
+            CoreError::InvalidInput(
+                "the innovation covariance S is singular to working precision; R is too small \
+                 against H P Hᵀ (or P0 or Q too large)"
+                    .to_string(),
+            )
+        })
+    }
+
+    /// The Cholesky factor of (S + Sᵀ)/2 without the conditioning test (None when it fails).
+    pub(crate) fn factor(s: &SMatrix<f64, M, M>) -> Option<Self> {
+        crate::cholesky::Cholesky::new(&((s + s.transpose()) * 0.5)).map(Self)
+    }
+
+    /// ln det S.
+    pub(crate) fn log_det(&self) -> f64 {
+        self.0.log_det()
+    }
+
+    /// K = P_xz S⁻¹, row by row (S symmetric).
+    pub(crate) fn gain<const N: usize>(&self, pxz: &SMatrix<f64, N, M>) -> SMatrix<f64, N, M> {
+        self.0.solve_rows(pxz)
+    }
+
+    /// The NIS νᵀ S⁻¹ ν = |L⁻¹ ν|².
+    pub(crate) fn nis(&self, nu: &SVector<f64, M>) -> f64 {
+        self.0.quadratic_form(nu)
+    }
 }
 
-/// Refuses an innovation covariance S that is not positive definite to working precision.
+/// Refuses an innovation covariance S that is not positive definite to working precision
+/// (see [`Innovation::new`]).
 pub fn check_innovation<const M: usize>(s: &SMatrix<f64, M, M>) -> Result<()> {
-    // S = H P Hᵀ + R is symmetric positive definite in exact arithmetic; when it is not so
-    // numerically, or its Cholesky pivots span more than 1/ε (a lower bound of its condition
-    // number), its inverse has no correct digit: an R of 1e-300 against H P Hᵀ ~ 1e-9 made
-    // scipy's inv (filterpy's) warn "ill-conditioned" and return noise. Refused instead; the
-    // inverse itself is unchanged (try_inverse, the golden numbers).
-    let pivots = Cholesky::new((s + s.transpose()) * 0.5).map(|c| {
-        let d = c.l_dirty().diagonal();
-        let d2 = d.component_mul(&d);
-        (d2.min(), d2.max())
-    });
-    let conditioned = matches!(pivots, Some((lo, hi)) if lo > hi * f64::EPSILON);
-    ensure(conditioned, || {
-        "the innovation covariance S is singular to working precision; R is too small \
-         against H P Hᵀ (or P0 or Q too large)"
-            .to_string()
-    })
+    Innovation::new(s).map(|_| ())
 }
 
 fn gather<const M: usize>(v: &Vector6<f64>, idx: &[usize; M]) -> SVector<f64, M> {
@@ -257,6 +288,58 @@ macro_rules! dispatch {
     };
 }
 
+/// P H ᵀ for H = [H_p 0] (the bearings depend on the position only): the product over the
+/// three position columns; the skipped terms are exact zeros, so each entry is the full
+/// product's to the bit.
+pub(crate) fn p_ht<const N: usize, const M: usize>(
+    p: &SMatrix<f64, N, N>,
+    hp: &SMatrix<f64, M, 3>,
+) -> SMatrix<f64, N, M> {
+    p.fixed_columns::<3>(0) * hp.transpose()
+}
+
+/// The Joseph form (I − K H) P (I − K H)ᵀ + K R Kᵀ for H = [H_p 0], not yet symmetrized.
+///
+/// I − K H = [L | I's last N − 3 columns] with L = I₃-padded − K H_p (N × 3), so each product
+/// with it runs over three columns and adds the identity's one exact term where the full
+/// product adds it; K R Kᵀ scales K's columns when R is diagonal (the range model's R). Every
+/// entry is rounded as in the full 6 × 6 (9 × 9) products, to the bit
+/// (`joseph_form_is_the_full_products_to_the_bit`), at about half their cost.
+pub(crate) fn joseph<const N: usize, const M: usize>(
+    p: &SMatrix<f64, N, N>,
+    k: &SMatrix<f64, N, M>,
+    hp: &SMatrix<f64, M, 3>,
+    r: &SMatrix<f64, M, M>,
+) -> SMatrix<f64, N, N> {
+    let kh = k * hp;
+    let l = SMatrix::<f64, N, 3>::from_fn(|i, j| {
+        if i == j {
+            1.0 - kh[(i, j)]
+        } else {
+            -kh[(i, j)]
+        }
+    });
+    let mut a = l * p.fixed_rows::<3>(0);
+    for i in 3..N {
+        for j in 0..N {
+            a[(i, j)] += p[(i, j)];
+        }
+    }
+    let mut out = a.fixed_columns::<3>(0) * l.transpose();
+    for i in 0..N {
+        for j in 3..N {
+            out[(i, j)] += a[(i, j)];
+        }
+    }
+    let diagonal = (0..M).all(|i| (0..M).all(|j| i == j || r[(i, j)] == 0.0));
+    let kr = if diagonal {
+        SMatrix::<f64, N, M>::from_fn(|i, j| k[(i, j)] * r[(j, j)])
+    } else {
+        k * r
+    };
+    out + kr * k.transpose()
+}
+
 /// filterpy's EKF update on the channels `idx`, Joseph form. Returns the NIS.
 fn ekf_update<const M: usize>(
     m: &FilterModel,
@@ -269,16 +352,14 @@ fn ekf_update<const M: usize>(
     let h6 = measurement_jacobian(&m.sys, x);
     let hx6 = measurement_unchecked(&m.sys, x);
     let r = SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])]);
-    let h = SMatrix::<f64, M, 6>::from_fn(|i, j| h6[(idx[i], j)]);
-    let pht = *p * h.transpose();
-    let s = h * pht + r;
-    let si = inverse(&s)?;
-    let k = pht * si;
+    let hp = SMatrix::<f64, M, 3>::from_fn(|i, j| h6[(idx[i], j)]);
+    let pht = p_ht(p, &hp);
+    let s = Innovation::new(&(hp * pht.fixed_rows::<3>(0) + r))?;
+    let k = s.gain(&pht);
     let y = gather(z, idx) - gather(&hx6, idx);
     *x += k * y;
-    let ikh = Matrix6::identity() - k * h;
-    *p = sym(&(ikh * *p * ikh.transpose() + k * r * k.transpose()));
-    Ok((y.transpose() * si * y)[(0, 0)])
+    *p = sym(&joseph(p, &k, &hp, &r));
+    Ok(s.nis(&y))
 }
 
 /// Everything a filter run checks before its first step (the model, x0, P0, the times and the
@@ -406,8 +487,8 @@ impl MerwePoints {
     ) -> [Vector6<f64>; N_SIGMA] {
         let scaled = p * (self.lambda + 6.0);
         // Rows of Uᵀ U = M: with Cholesky M = L Lᵀ, U = Lᵀ and row k of U is column k of L.
-        let cols: Matrix6<f64> = match Cholesky::new(scaled) {
-            Some(c) => c.l(),
+        let cols: Matrix6<f64> = match crate::cholesky::Cholesky::new(&scaled) {
+            Some(c) => *c.l(),
             None => {
                 *fallbacks += 1;
                 let e = SymmetricEigen::new(sym(&scaled));
@@ -455,12 +536,12 @@ fn ukf_update<const M: usize>(
         s += dz * dz.transpose() * w.wc[i];
         pxz += (sigmas[i] - *x) * dz.transpose() * w.wc[i];
     }
-    let si = inverse(&s)?;
-    let k = pxz * si;
+    let factor = Innovation::new(&s)?;
+    let k = factor.gain(&pxz);
     let y = gather(z, idx) - zp;
     *x += k * y;
     *p = sym(&(*p - k * s * k.transpose()));
-    Ok((y.transpose() * si * y)[(0, 0)])
+    Ok(factor.nis(&y))
 }
 
 /// The unscented Kalman filter.
@@ -482,12 +563,32 @@ impl Ukf {
         ys: &[Vector6<f64>],
         visible: &[(bool, bool)],
     ) -> Result<FilterRun> {
+        let mut out = FilterRun::with_capacity(t.len());
+        out.sqrt_fallbacks = self.run_each(x0, p0, t, ys, visible, |x, p, nis, used| {
+            out.nis.push(nis);
+            out.used.push(used);
+            out.x.push(*x);
+            out.p.push(*p);
+        })?;
+        Ok(out)
+    }
+
+    /// [`Self::run`] handing each sample to `visit` as [`Ekf::run_each`] does, instead of
+    /// storing it; returns the number of sigma-point square roots that fell back from Cholesky.
+    pub fn run_each(
+        &self,
+        x0: &Vector6<f64>,
+        p0: &Matrix6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+        mut visit: impl FnMut(&Vector6<f64>, &Matrix6<f64>, f64, (bool, bool)),
+    ) -> Result<usize> {
         let m = &self.model;
         let w = &self.points;
         m.check()?;
         check_run(&m.sys, x0, p0, t, ys, visible)?;
         let n = t.len();
-        let mut out = FilterRun::with_capacity(n);
         let mut fb = 0usize;
         let (mut x, mut p) = (*x0, *p0);
         let mut sigmas = w.sigma_points(&x, &p, &mut fb);
@@ -518,13 +619,9 @@ impl Ukf {
             let used = channels(&ys[k], visible[k]);
             let nis =
                 dispatch!(used, ukf_update, m, w, &sigmas, &mut x, &mut p, &ys[k]).transpose()?;
-            out.nis.push(nis.unwrap_or(f64::NAN));
-            out.used.push(used);
-            out.x.push(x);
-            out.p.push(p);
+            visit(&x, &p, nis.unwrap_or(f64::NAN), used);
         }
-        out.sqrt_fallbacks = fb;
-        Ok(out)
+        Ok(fb)
     }
 }
 
@@ -561,6 +658,40 @@ mod tests {
             let d =
                 (measurement_unchecked(&sys, &a) - measurement_unchecked(&sys, &b)) / (2.0 * eps);
             assert!((d - h.column(j)).amax() < 1e-6, "column {j}");
+        }
+    }
+
+    /// The structured P Hᵀ, H P Hᵀ and Joseph form equal the full products (H with its zero
+    /// velocity columns, I − K H, K R Kᵀ) to the bit, for a diagonal and a full R, on the
+    /// 6-state and the 9-state of the compensated estimators.
+    #[test]
+    fn joseph_form_is_the_full_products_to_the_bit() {
+        fn check<const N: usize, const M: usize>(seed: f64) {
+            let v = |i: usize, j: usize, c: f64| ((i * 31 + j * 17) as f64 * c + seed).sin();
+            let a = SMatrix::<f64, N, N>::from_fn(|i, j| v(i, j, 0.37) * 1e-4);
+            let p = a * a.transpose() + SMatrix::<f64, N, N>::identity() * 1e-9;
+            let hp = SMatrix::<f64, M, 3>::from_fn(|i, j| v(i, j, 1.3) * 40.0);
+            let h = SMatrix::<f64, M, N>::from_fn(|i, j| if j < 3 { hp[(i, j)] } else { 0.0 });
+            let k = SMatrix::<f64, N, M>::from_fn(|i, j| v(i, j, 0.71) * 1e-3);
+            let b = SMatrix::<f64, M, M>::from_fn(|i, j| v(i, j, 2.1) * 1e-5);
+            let full_r = b * b.transpose();
+            let diag_r = SMatrix::<f64, M, M>::from_diagonal(&full_r.diagonal());
+            assert_eq!(p_ht(&p, &hp), p * h.transpose());
+            assert_eq!(
+                hp * p_ht(&p, &hp).fixed_rows::<3>(0),
+                h * (p * h.transpose())
+            );
+            for r in [full_r, diag_r] {
+                let ikh = SMatrix::<f64, N, N>::identity() - k * h;
+                let full = ikh * p * ikh.transpose() + k * r * k.transpose();
+                assert_eq!(joseph(&p, &k, &hp, &r), full);
+            }
+        }
+        for seed in [0.1, 0.7, 2.3] {
+            check::<6, 6>(seed);
+            check::<6, 3>(seed);
+            check::<9, 6>(seed);
+            check::<9, 3>(seed);
         }
     }
 

@@ -12,6 +12,7 @@ extern crate openblas_src;
 
 pub mod bounded_injection;
 pub mod cancel;
+pub mod cholesky;
 pub mod discrete_synthesis;
 pub mod disturbance;
 pub mod dmc;

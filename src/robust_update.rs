@@ -20,8 +20,9 @@
 //! - Gating ([`gate_passes`]): a body whose marginal NIS ν_bᵀ (P_zz + R)_bb⁻¹ ν_b exceeds a
 //!   χ²₃ threshold is left out of the update (Bar-Shalom, Li & Kirubarajan 2001, §5.7).
 
-use nalgebra::{Cholesky, Matrix3, SMatrix, SVector};
+use nalgebra::{Matrix3, SMatrix, SVector};
 
+use crate::cholesky::Cholesky;
 use crate::error::{ensure, CoreError, Result};
 
 /// Most reweighting iterations of a Huber or Student-t update.
@@ -93,8 +94,8 @@ impl UpdateRule {
     }
 }
 
-fn chol<const M: usize>(m: &SMatrix<f64, M, M>) -> Result<Cholesky<f64, nalgebra::Const<M>>> {
-    Cholesky::new(*m).ok_or_else(|| {
+fn chol<const M: usize>(m: &SMatrix<f64, M, M>) -> Result<Cholesky<M>> {
+    Cholesky::new(m).ok_or_else(|| {
         CoreError::InvalidInput("the innovation covariance S is not positive definite".into())
     })
 }
@@ -114,7 +115,7 @@ pub fn effective_r<const M: usize>(
         UpdateRule::Huber { threshold } if threshold.is_infinite() => Ok(*r),
         UpdateRule::StudentT { dof } if dof.is_infinite() => Ok(*r),
         UpdateRule::Huber { threshold } => {
-            let l = chol(r)?.l();
+            let l = *chol(r)?.l();
             let mut w = SVector::<f64, M>::repeat(1.0);
             let mut rj = *r;
             for _ in 0..MAX_ITERATIONS {
@@ -150,14 +151,14 @@ pub fn effective_r<const M: usize>(
             for _ in 0..MAX_ITERATIONS {
                 let s = chol(&(pzz + rj))?;
                 let resid = rj * s.solve(nu);
-                let post = pzz - pzz * s.solve(pzz);
+                let post = pzz - pzz * s.solve_columns(pzz);
                 let mut change = 0.0f64;
                 for (b, &o) in blocks.iter().enumerate() {
                     // tr(Σ_b⁻¹ (r rᵀ + P⁺)_bb) by a Cholesky solve of the 3 × 3 block.
                     let sb = Matrix3::from_fn(|i, j| sigma[(o + i, o + j)]);
                     let mb =
                         Matrix3::from_fn(|i, j| resid[o + i] * resid[o + j] + post[(o + i, o + j)]);
-                    let q = chol(&sb)?.solve(&mb).trace();
+                    let q = chol(&sb)?.solve_columns(&mb).trace();
                     let new = (dof + 3.0) / (dof + q);
                     change = change.max((new - lam[b]).abs());
                     lam[b] = new;

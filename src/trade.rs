@@ -273,15 +273,11 @@ fn run_filter(
             kf.run_each(x0_hat, &s.p0, t, ys, visible, |x, p, _, _| add(x, Some(p)))
         }
         TradeFilter::Ukf(kf) => kf
-            .run(x0_hat, &s.p0, t, ys, visible)
-            .map(|r| r.x.iter().zip(&r.p).for_each(|(x, p)| add(x, Some(p)))),
-        TradeFilter::Estimator(kf) => kf.run(x0_hat, &s.p0, t, ys, visible).map(|r| {
-            r.run
-                .x
-                .iter()
-                .zip(&r.run.p)
-                .for_each(|(x, p)| add(x, Some(p)))
-        }),
+            .run_each(x0_hat, &s.p0, t, ys, visible, |x, p, _, _| add(x, Some(p)))
+            .map(|_| ()),
+        TradeFilter::Estimator(kf) => kf
+            .run_each(x0_hat, &s.p0, t, ys, visible, |r| add(&r.x, Some(&r.p)))
+            .map(|_| ()),
     };
     match out {
         Ok(()) => Ok((acc.finish(), kept)),

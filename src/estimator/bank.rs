@@ -3,10 +3,10 @@
 
 use nalgebra::{SMatrix, SVector, Vector3, Vector6};
 
-use super::{head, sym, Estimator, EstimatorRun};
+use super::{head, sym, Estimator, Sample};
 use crate::dmc::N_AUG;
 use crate::error::Result;
-use crate::filters::{channels, FilterRun};
+use crate::filters::channels;
 use crate::imm::{posterior, ImmSettings, ModeProbabilities};
 
 type X = SVector<f64, N_AUG>;
@@ -49,7 +49,9 @@ fn mixture(w: &[f64], modes: &[Mode]) -> (X, P) {
     (x, sym(&p))
 }
 
-/// The bank over a run (module notes); called by [`Estimator::run`] after its checks.
+/// The bank over a run (module notes), each sample handed to `visit`; called by
+/// [`Estimator::run_each`] after its checks.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn run(
     est: &Estimator,
     imm: &ImmSettings,
@@ -58,7 +60,8 @@ pub(crate) fn run(
     t: &[f64],
     ys: &[Vector6<f64>],
     visible: &[(bool, bool)],
-) -> Result<EstimatorRun> {
+    mut visit: impl FnMut(&Sample<'_>),
+) -> Result<()> {
     let nm = imm.modes().len();
     let mut modes: Vec<Mode> = imm
         .modes()
@@ -83,38 +86,34 @@ pub(crate) fn run(
         .collect();
     let mut mu: Vec<f64> = imm.initial().to_vec();
     let n = t.len();
-    let mut out = EstimatorRun {
-        run: FilterRun::with_capacity(n),
-        ..Default::default()
-    };
+    // The per-sample buffers, allocated once.
+    let mut c = vec![0.0; nm];
+    let mut w = vec![0.0; nm];
+    let mut mixed = vec![(X::zeros(), P::zeros()); nm];
     let mut nis = vec![f64::NAN; nm];
     let mut log_l = vec![0.0; nm];
     for k in 0..n {
         crate::cancel::check()?;
         // c_j = Σ_i π_ij μ_i, the prior mode probabilities; at the first sample too (μ(0) is
         // the distribution before it, as in filterpy's IMMEstimator).
-        let c: Vec<f64> = (0..nm)
-            .map(|j| (0..nm).map(|i| imm.transition(i, j) * mu[i]).sum())
-            .collect();
+        for (j, cj) in c.iter_mut().enumerate() {
+            *cj = (0..nm).map(|i| imm.transition(i, j) * mu[i]).sum();
+        }
         if k > 0 {
             let dt = t[k] - t[k - 1];
-            let mixed: Vec<(X, P)> = (0..nm)
-                .map(|j| {
-                    let w: Vec<f64> = (0..nm)
-                        .map(|i| {
-                            if c[j] > 0.0 {
-                                imm.transition(i, j) * mu[i] / c[j]
-                            } else {
-                                f64::from(u8::from(i == j))
-                            }
-                        })
-                        .collect();
-                    mixture(&w, &modes)
-                })
-                .collect();
-            for (m, (x, p)) in modes.iter_mut().zip(mixed) {
-                m.x = x;
-                m.p = p;
+            for (j, mj) in mixed.iter_mut().enumerate() {
+                for (i, wi) in w.iter_mut().enumerate() {
+                    *wi = if c[j] > 0.0 {
+                        imm.transition(i, j) * mu[i] / c[j]
+                    } else {
+                        f64::from(u8::from(i == j))
+                    };
+                }
+                *mj = mixture(&w, &modes);
+            }
+            for (m, (x, p)) in modes.iter_mut().zip(&mixed) {
+                m.x = *x;
+                m.p = *p;
                 m.drop_accel_if_plain();
                 m.est.predict_ekf(&mut m.x, &mut m.p, dt)?;
             }
@@ -138,15 +137,16 @@ pub(crate) fn run(
         };
         let (x, p) = mixture(&mu, &modes);
         let best = (0..nm).fold(0, |b, j| if mu[j] > mu[b] { j } else { b });
-        out.run.nis.push(nis[best]);
-        out.run.used.push(used);
-        out.run.x.push(head(&x));
-        out.run
-            .p
-            .push(SMatrix::<f64, 6, 6>::from_fn(|i, j| p[(i, j)]));
-        out.accel.push(Vector3::new(x[6], x[7], x[8]));
-        out.gated.push((false, false));
-        out.mode_probabilities.push(mu.clone());
+        visit(&Sample {
+            x: head(&x),
+            p: SMatrix::<f64, 6, 6>::from_fn(|i, j| p[(i, j)]),
+            nis: nis[best],
+            used,
+            gated: (false, false),
+            accel: Some(Vector3::new(x[6], x[7], x[8])),
+            infeasible: false,
+            mode_probabilities: &mu,
+        });
     }
-    Ok(out)
+    Ok(())
 }

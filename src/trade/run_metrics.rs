@@ -82,7 +82,7 @@ impl MetricsAccumulator {
         }
         if let (true, Some(pk)) = (self.covariance, p) {
             let (lo, hi) = self.nees_bounds;
-            let v = pk.lu().solve(e).map_or(f64::NAN, |s| e.dot(&s));
+            let v = nees(pk, e);
             self.nees_sum += v;
             if v >= lo && v <= hi {
                 self.inside += 1;
@@ -105,6 +105,16 @@ impl MetricsAccumulator {
             nees_inside,
             diverged: self.diverged,
         }
+    }
+}
+
+/// The NEES eᵀ P⁻¹ e: by P's Cholesky factor (a covariance), else (P not positive definite
+/// numerically) by its LU decomposition; NaN when P is singular.
+#[inline]
+fn nees(p: &Matrix6<f64>, e: &Vector6<f64>) -> f64 {
+    match crate::cholesky::Cholesky::new(p) {
+        Some(c) => c.quadratic_form(e),
+        None => p.lu().solve(e).map_or(f64::NAN, |s| e.dot(&s)),
     }
 }
 
