@@ -6,7 +6,10 @@ per sample:
 - the truth as `simulation.simulate` makes it (the DOP853 flight between samples, the
   measurement, visibility and range solve), and the measurement + range solve alone (the
   vectorized `sensing` calls on the truth's states), the difference being the flight;
-- each estimator of the package on that truth (`benchmarks.filters.estimators`);
+- each estimator of the package (`ESTIMATORS`: the H∞ and H2 observers, the EKF, the UKF and
+  every preset of `filters.estimator.PRESETS`: DMC, Huber, Student-t, gating, extended H∞,
+  IMM) with its streamed metrics, timed inside the core on one thread as a study of them all
+  runs it (``trade.study._phase_times``: no histories), and the metrics alone;
 - the H∞ + EKF study phase by phase, timed inside the core on one thread
   (``trade.study._phase_times``, src/trade/budget.rs): the truth, each filter with its
   metrics, the metrics alone, the bookkeeping, their sum and the whole study as it runs;
@@ -24,27 +27,44 @@ import os
 
 import numpy as np
 
-from cislunar_nav import model, propagate, sensing, synthesis
+from cislunar_nav import guaranteed_cost, model, propagate, sensing, synthesis
 from cislunar_nav._core import Cr3bp
+from cislunar_nav.filter_names import label
+from cislunar_nav.filters import HinfObserver
+from cislunar_nav.filters.estimator import PRESETS
 from cislunar_nav.simulation import Scenario, simulate
 from cislunar_nav.trade.study import _phase_times
 
-from .filters import estimators
 from .timing import best_time
 
-__all__ = ["run"]
+__all__ = ["ESTIMATORS", "run"]
 
 STUDY = ["hinf:paper", "ekf"]
 
+#: Every estimator of the package by its study key: the paper's H∞ observer, the certified
+#: H2 observer (design "h2" of the study), the native EKF and UKF, and each preset of the
+#: configurable estimator.
+ESTIMATORS = ["hinf:paper", "hinf:h2", "ekf", "ukf", *(f"est:{k}" for k in PRESETS)]
 
-def _phases(sc: Scenario, designs: dict[str, object], runs: int, repeats: int) -> dict[str, float]:
-    """ns per sample of each phase of the H∞ + EKF study, each the best of `repeats`."""
+
+def _label(key: str) -> str:
+    return label("h2:certified" if key == "hinf:h2" else key)
+
+
+def _phases(
+    sc: Scenario,
+    designs: dict[str, object],
+    runs: int,
+    repeats: int,
+    filters: list[str] = STUDY,
+) -> dict[str, float]:
+    """ns per sample of each phase of the study of `filters`, each the best of `repeats`."""
     best: dict[str, float] = {}
     for _ in range(max(1, repeats)):
-        t = _phase_times(sc, STUDY, runs, designs=designs)
+        t = _phase_times(sc, filters, runs, designs=designs)
         ns = 1e9 / t["samples"]
         now = {"study": t["study"], "truth": t["truth"], "bookkeeping": t["bookkeeping"]}
-        for name, f, m in zip(STUDY, t["filters"], t["metrics"], strict=True):
+        for name, f, m in zip(filters, t["filters"], t["metrics"], strict=True):
             now[f"filter {name}"] = f
             now[f"metrics {name}"] = m
         for k, v in now.items():
@@ -88,19 +108,29 @@ def run(
         return sensing.solve_ranges(sensing.measurement(system, y))
 
     t_meas = best_time(measure, repeats) * ns
-    est_rows = estimators(duration, repeats)
     d = synthesis.synthesize(model.LpvModel.paper(), sc.box, max_speed=sc.max_speed)
-    ph = _phases(sc, {"paper": d}, runs, repeats)
+    h2 = guaranteed_cost.synthesize_h2(
+        model.LpvModel(mu=sc.mu), sc.box, noise=guaranteed_cost.loop_noise(sc)
+    )
+    designs: dict[str, object] = {"paper": d, "h2": HinfObserver(h2)}
+    ph = _phases(sc, designs, runs, repeats)
+    est = _phases(sc, designs, runs, repeats, ESTIMATORS)
     t_study = ph["study"]
+    nan = float("nan")
     rows: list[dict[str, object]] = [
         {"item": "truth (simulate)", "ns per sample": t_truth},
         {"item": "  of which measurement + range solve", "ns per sample": t_meas},
         {"item": "  of which flight between samples", "ns per sample": t_truth - t_meas},
     ]
-    rows += [
-        {"item": f"estimator {r['estimator']}", "ns per sample": float(r["per sample [us]"]) * 1e3}
-        for r in est_rows
+    # Their own study's rows: no share of the H∞ + EKF study.
+    est_rows: list[dict[str, object]] = [
+        {"item": "estimators with their metrics (core, one thread):", "ns per sample": nan}
     ]
+    for k in ESTIMATORS:
+        est_rows.append({"item": f"estimator {_label(k)}", "ns per sample": est[f"filter {k}"]})
+        est_rows.append({"item": "    of which metrics", "ns per sample": est[f"metrics {k}"]})
+    for r in est_rows:
+        r["share of study"] = nan
     parts = ["truth", "bookkeeping"] + [f"filter {f}" for f in STUDY]
     rows += [{"item": "study phases (core, one thread):", "ns per sample": float("nan")}]
     rows += [{"item": "  truth", "ns per sample": ph["truth"]}]
@@ -124,6 +154,7 @@ def run(
     for r in rows[:-1]:
         r["share of study"] = float(r["ns per sample"]) / t_study  # type: ignore[arg-type]
     rows[-1]["share of study"] = float("nan")
+    rows[3:3] = est_rows
     if full_truth:
         rows.append(
             {

@@ -27,8 +27,7 @@ impl<const M: usize> Cholesky<M> {
             for k in 0..j {
                 d -= l[(j, k)] * l[(j, k)];
             }
-            // Also refuses NaN.
-            if !(d > 0.0) {
+            if d.is_nan() || d <= 0.0 {
                 return None;
             }
             let ljj = d.sqrt();

@@ -37,6 +37,11 @@ def test_budget_reports_each_part_and_the_parts_add_up():
     rows = budget.run(duration=0.002, repeats=1, runs=1, full_truth=False)
     items = {r["item"]: r["ns per sample"] for r in rows}
     assert "truth (simulate)" in items and "estimator EKF" in items
+    # A row per estimator of the package, each timed in the core with its metrics.
+    labels = [f"estimator {budget._label(k)}" for k in budget.ESTIMATORS]
+    assert len(set(labels)) == len(budget.ESTIMATORS) >= 14
+    assert all(items[lab] > 0 for lab in labels)
+    assert "estimator H2 (certified)" in labels and "estimator EKF+IMM" in labels
     # The flight is the truth minus its measurement share, by construction of the table.
     flight = items["  of which flight between samples"]
     assert flight == items["truth (simulate)"] - items["  of which measurement + range solve"]
