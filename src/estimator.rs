@@ -125,10 +125,7 @@ impl EstimatorRun {
 
     /// Stores sample `k`.
     fn push(&mut self, k: usize, s: &Sample<'_>) {
-        self.run.nis.push(s.nis);
-        self.run.used.push(s.used);
-        self.run.x.push(s.x);
-        self.run.p.push(s.p);
+        self.run.push(&s.x, &s.p, s.nis, s.used);
         self.gated.push(s.gated);
         if let Some(a) = s.accel {
             self.accel.push(a);

@@ -86,6 +86,20 @@ impl FilterRun {
             sqrt_fallbacks: 0,
         }
     }
+
+    /// Stores one sample (the arguments of a `run_each` visitor).
+    pub(crate) fn push(
+        &mut self,
+        x: &Vector6<f64>,
+        p: &Matrix6<f64>,
+        nis: f64,
+        used: (bool, bool),
+    ) {
+        self.nis.push(nis);
+        self.used.push(used);
+        self.x.push(*x);
+        self.p.push(*p);
+    }
 }
 
 fn sym(p: &Matrix6<f64>) -> Matrix6<f64> {
@@ -397,10 +411,7 @@ impl Ekf {
     ) -> Result<FilterRun> {
         let mut out = FilterRun::with_capacity(t.len());
         self.run_each(x0, p0, t, ys, visible, |x, p, nis, used| {
-            out.nis.push(nis);
-            out.used.push(used);
-            out.x.push(*x);
-            out.p.push(*p);
+            out.push(x, p, nis, used)
         })?;
         Ok(out)
     }
@@ -565,10 +576,7 @@ impl Ukf {
     ) -> Result<FilterRun> {
         let mut out = FilterRun::with_capacity(t.len());
         out.sqrt_fallbacks = self.run_each(x0, p0, t, ys, visible, |x, p, nis, used| {
-            out.nis.push(nis);
-            out.used.push(used);
-            out.x.push(*x);
-            out.p.push(*p);
+            out.push(x, p, nis, used)
         })?;
         Ok(out)
     }
