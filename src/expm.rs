@@ -4,16 +4,21 @@
 //! J. Matrix Anal. Appl. 26, 2005 (Algorithm 2.3, the one scipy's `expm` is built on): the
 //! [m/m] Padé approximant of the lowest degree m ∈ {3, 5, 7, 9} whose θ_m bounds ‖A‖₁, each
 //! accurate to double precision there; above θ₉, A is divided by 2^s so that ‖A‖₁ ≤ θ₁₃ = 5.37,
-//! the [13/13] approximant taken and the result squared s times. The hot loops' arguments are
-//! small (an observer's F·Δt or a Magnus Ω over one 10-s sample, ‖·‖₁ ~ 1e-3 to 1e-1), where
-//! degree 3 or 5 costs one or two products instead of six. The accuracy is normwise (ε
-//! relative to the whole matrix): a block many orders below the rest, such as the position
-//! block of a Van Loan noise integral over a short Δt, can carry a larger relative error
-//! (2e-10 measured at ‖A‖₁ = 1.5e-3); the observer's, the EKF's and the synthesis' uses need
-//! the normwise accuracy only. Fixed sizes, no heap: the observer and the EKF call it once per
-//! sample.
+//! the [13/13] approximant taken and the result squared s times. A Magnus Ω over one 10-s
+//! sample (‖·‖₁ ~ 1e-3) takes degree 3, one product instead of six. The paper's H∞ observer
+//! does not: its ‖FΔt‖₁ is 1.8 … 22 across Table I's box (the gain's non-normal injection),
+//! though its spectral radius is only 0.05 … 0.56, so it takes degree 13 and at perilune two
+//! squarings. For it, [`expm_affine`] computes exp([A g; 0 0]) from N-square products (the
+//! zero last row left out, the same bits as the assembled matrix) and [`expm_affine_phi`]
+//! its last column alone. The accuracy is normwise (ε relative to the whole matrix): a block
+//! many orders below the rest, such as the position block of a Van Loan noise integral over a
+//! short Δt, can carry a larger relative error (2e-10 measured at ‖A‖₁ = 1.5e-3); the
+//! observer's, the EKF's and the synthesis' uses need the normwise accuracy only. Fixed sizes,
+//! no heap: the observer and the EKF call it once per sample.
 
-use nalgebra::SMatrix;
+use std::ops::{Add, AddAssign, Mul, Sub};
+
+use nalgebra::{SMatrix, SVector};
 
 /// Padé [13/13] coefficients b₀ … b₁₃.
 const B: [f64; 14] = [
@@ -106,14 +111,249 @@ fn solve<const D: usize>(
     Some(r)
 }
 
+/// What the Padé evaluation needs of a square matrix: a plain one, or the affine
+/// [`Affine`] form of an augmented one.
+trait Square:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Mul<f64, Output = Self>
+    + AddAssign
+{
+    fn identity() -> Self;
+    fn zeros() -> Self;
+    fn norm1(&self) -> f64;
+    fn is_finite(&self) -> bool;
+    /// X with M X = R (`None` if M is singular). Without `whole`, only what
+    /// [`Square::last_column`] reads is solved for.
+    fn solve(m: Self, r: Self, whole: bool) -> Option<Self>;
+}
+
+impl<const D: usize> Square for SMatrix<f64, D, D> {
+    fn identity() -> Self {
+        SMatrix::identity()
+    }
+    fn zeros() -> Self {
+        SMatrix::zeros()
+    }
+    fn norm1(&self) -> f64 {
+        norm1(self)
+    }
+    fn is_finite(&self) -> bool {
+        self.iter().all(|v| v.is_finite())
+    }
+    fn solve(m: Self, r: Self, _whole: bool) -> Option<Self> {
+        solve(m, r)
+    }
+}
+
+/// The (N+1)-square matrix [m v; 0 c], stored without its last row of zeros. Every
+/// operation is the one on the assembled matrix with the terms of the zero row left out, in
+/// the same order: exact zeros added or multiplied change no bit, so the results are those of
+/// the assembled matrix (up to the sign of a zero), at the cost of N-square products.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Affine<const N: usize> {
+    m: SMatrix<f64, N, N>,
+    v: SVector<f64, N>,
+    c: f64,
+}
+
+impl<const N: usize> Add for Affine<N> {
+    type Output = Self;
+    #[inline]
+    fn add(self, o: Self) -> Self {
+        Self {
+            m: self.m + o.m,
+            v: self.v + o.v,
+            c: self.c + o.c,
+        }
+    }
+}
+
+impl<const N: usize> Sub for Affine<N> {
+    type Output = Self;
+    #[inline]
+    fn sub(self, o: Self) -> Self {
+        Self {
+            m: self.m - o.m,
+            v: self.v - o.v,
+            c: self.c - o.c,
+        }
+    }
+}
+
+impl<const N: usize> AddAssign for Affine<N> {
+    #[inline]
+    fn add_assign(&mut self, o: Self) {
+        *self = *self + o;
+    }
+}
+
+impl<const N: usize> Mul<f64> for Affine<N> {
+    type Output = Self;
+    #[inline]
+    fn mul(self, s: f64) -> Self {
+        Self {
+            m: self.m * s,
+            v: self.v * s,
+            c: self.c * s,
+        }
+    }
+}
+
+impl<const N: usize> Mul for Affine<N> {
+    type Output = Self;
+    /// [m₁ v₁; 0 c₁][m₂ v₂; 0 c₂] = [m₁m₂, m₁v₂ + v₁c₂; 0, c₁c₂]: the last column's sum over
+    /// k ends with the k = N term, as in the assembled product.
+    #[inline]
+    fn mul(self, o: Self) -> Self {
+        Self {
+            m: self.m * o.m,
+            v: self.m * o.v + self.v * o.c,
+            c: self.c * o.c,
+        }
+    }
+}
+
+impl<const N: usize> Square for Affine<N> {
+    fn identity() -> Self {
+        Self {
+            m: SMatrix::identity(),
+            v: SVector::zeros(),
+            c: 1.0,
+        }
+    }
+    fn zeros() -> Self {
+        Self {
+            m: SMatrix::zeros(),
+            v: SVector::zeros(),
+            c: 0.0,
+        }
+    }
+    fn norm1(&self) -> f64 {
+        // The zero row adds nothing to a column's sum.
+        norm1(&self.m).max(self.v.iter().map(|x| x.abs()).sum::<f64>() + self.c.abs())
+    }
+    fn is_finite(&self) -> bool {
+        self.m.iter().chain(self.v.iter()).all(|x| x.is_finite()) && self.c.is_finite()
+    }
+    /// [`solve`] on the assembled matrices: the zero row is never a pivot before the last
+    /// column (a tie at zero fails both ways) and is never eliminated (its factor is zero),
+    /// and in the back substitution it contributes zeros to all but the last column.
+    fn solve(mut m: Self, mut r: Self, whole: bool) -> Option<Self> {
+        for k in 0..N {
+            // `solve`'s pivot: the last of the largest |m_ik| (a NaN or an infinity there
+            // fails as it does in `solve`).
+            let mut p = k;
+            for i in k..N {
+                let v = m.m[(i, k)].abs();
+                if !v.is_finite() {
+                    return None;
+                }
+                if v >= m.m[(p, k)].abs() {
+                    p = i;
+                }
+            }
+            if m.m[(p, k)] == 0.0 {
+                return None;
+            }
+            m.m.swap_rows(k, p);
+            m.v.swap_rows(k, p);
+            r.m.swap_rows(k, p);
+            r.v.swap_rows(k, p);
+            for i in (k + 1)..N {
+                let f = m.m[(i, k)] / m.m[(k, k)];
+                if f != 0.0 {
+                    for j in k..N {
+                        m.m[(i, j)] -= f * m.m[(k, j)];
+                    }
+                    m.v[i] -= f * m.v[k];
+                    if whole {
+                        for j in 0..N {
+                            r.m[(i, j)] -= f * r.m[(k, j)];
+                        }
+                    }
+                    r.v[i] -= f * r.v[k];
+                }
+            }
+        }
+        if m.c == 0.0 || !m.c.is_finite() {
+            return None;
+        }
+        let c = r.c / m.c;
+        for k in (0..N).rev() {
+            if whole {
+                for j in 0..N {
+                    let mut acc = r.m[(k, j)];
+                    for i in (k + 1)..N {
+                        acc -= m.m[(k, i)] * r.m[(i, j)];
+                    }
+                    r.m[(k, j)] = acc / m.m[(k, k)];
+                }
+            }
+            let mut acc = r.v[k];
+            for i in (k + 1)..N {
+                acc -= m.m[(k, i)] * r.v[i];
+            }
+            acc -= m.v[k] * c;
+            r.v[k] = acc / m.m[(k, k)];
+        }
+        r.c = c;
+        Some(r)
+    }
+}
+
 /// e^A for a small square matrix. Returns `None` if A is not finite or the Padé denominator
 /// is singular (neither happens for finite A after scaling).
 pub fn expm<const D: usize>(a: &SMatrix<f64, D, D>) -> Option<SMatrix<f64, D, D>> {
-    if !a.iter().all(|v| v.is_finite()) {
+    pade(*a, true)
+}
+
+/// exp([A g; 0 0]) = [E φ; 0 1] of the augmented matrix of an affine ODE x' = A x + g over
+/// a unit step (E = e^A, φ = φ₁(A) g): the same numbers as [`expm`] of the assembled
+/// (N+1)-square matrix, from N-square products ([`Affine`]).
+pub fn expm_affine<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    g: &SVector<f64, N>,
+) -> Option<(SMatrix<f64, N, N>, SVector<f64, N>)> {
+    let e = pade(
+        Affine {
+            m: *a,
+            v: *g,
+            c: 0.0,
+        },
+        true,
+    )?;
+    Some((e.m, e.v))
+}
+
+/// φ alone of [`expm_affine`] (the step of x' = A x + g from x = 0), the same bits: the
+/// solve skips E's columns when no squaring needs them.
+pub fn expm_affine_phi<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    g: &SVector<f64, N>,
+) -> Option<SVector<f64, N>> {
+    let e = pade(
+        Affine {
+            m: *a,
+            v: *g,
+            c: 0.0,
+        },
+        false,
+    )?;
+    Some(e.v)
+}
+
+/// Algorithm 2.3 of Higham 2005 (module notes) on any [`Square`]. Without `whole`, only the
+/// last column of an [`Affine`] result is meant (the other columns are then not solved for
+/// unless the squarings need them).
+fn pade<T: Square>(a: T, whole: bool) -> Option<T> {
+    if !a.is_finite() {
         return None;
     }
-    let nrm = norm1(a);
-    let id = SMatrix::<f64, D, D>::identity();
+    let nrm = a.norm1();
+    let id = T::identity();
     if nrm <= THETA_9 {
         // U = A Σ b_{2i+1} A^{2i}, V = Σ b_{2i} A^{2i} with the powers A², A⁴, … formed once.
         let b: &[f64] = if nrm <= THETA_3 {
@@ -127,8 +367,8 @@ pub fn expm<const D: usize>(a: &SMatrix<f64, D, D>) -> Option<SMatrix<f64, D, D>
         };
         let a2 = a * a;
         let mut power = id;
-        let mut u = SMatrix::<f64, D, D>::zeros();
-        let mut v = SMatrix::<f64, D, D>::zeros();
+        let mut u = T::zeros();
+        let mut v = T::zeros();
         for (i, pair) in b.chunks_exact(2).enumerate() {
             if i > 0 {
                 power = if i == 1 { a2 } else { power * a2 };
@@ -137,7 +377,7 @@ pub fn expm<const D: usize>(a: &SMatrix<f64, D, D>) -> Option<SMatrix<f64, D, D>
             u += power * pair[1];
         }
         let u = a * u;
-        return solve(v - u, v + u);
+        return T::solve(v - u, v + u, whole);
     }
     let s = if nrm > THETA_13 {
         (nrm / THETA_13).log2().ceil() as i32
@@ -156,7 +396,7 @@ pub fn expm<const D: usize>(a: &SMatrix<f64, D, D>) -> Option<SMatrix<f64, D, D>
             + id * B[1]);
     let v =
         a6 * (a6 * B[12] + a4 * B[10] + a2 * B[8]) + a6 * B[6] + a4 * B[4] + a2 * B[2] + id * B[0];
-    let mut r = solve(v - u, v + u)?;
+    let mut r = T::solve(v - u, v + u, whole || s > 0)?;
     for _ in 0..s {
         r = r * r;
     }
@@ -227,5 +467,56 @@ mod tests {
             let exact = Matrix2::new(th.cos(), -th.sin(), th.sin(), th.cos());
             assert!((r - exact).amax() < 4.0 * f64::EPSILON, "θ = {theta}");
         }
+    }
+
+    /// The affine form gives the assembled exponential's numbers bit for bit, in every
+    /// branch (degrees 3 … 9, 13 unscaled and scaled by up to 2^40), for 4 + 1 and 2 + 1
+    /// (the observer's blocks) and a singular denominator fails both ways.
+    #[test]
+    fn affine_form_is_the_assembled_exponential_to_the_bit() {
+        use nalgebra::{Matrix4, Matrix5, Vector2, Vector4};
+        let base = Matrix4::from_fn(|i, j| {
+            ((i * 5 + j * 7 + 3) % 13) as f64 / 13.0 - 0.45 - (i == j) as u8 as f64 * 0.7
+        });
+        let g = Vector4::new(0.3, -1.1, 0.25, 2.0);
+        let mut checked = 0;
+        for scale in [1e-4, 0.01, 0.1, 0.5, 1.0, 1.5, 3.0, 20.0, 1e3, 1e6, 1e12] {
+            let a = base * scale;
+            let v = g * scale;
+            let mut full = Matrix5::zeros();
+            full.fixed_view_mut::<4, 4>(0, 0).copy_from(&a);
+            full.fixed_view_mut::<4, 1>(0, 4).copy_from(&v);
+            let e = expm(&full).unwrap();
+            let (m, phi) = expm_affine(&a, &v).unwrap();
+            assert_eq!(m, e.fixed_view::<4, 4>(0, 0).into_owned(), "scale {scale}");
+            assert_eq!(
+                phi,
+                e.fixed_view::<4, 1>(0, 4).into_owned(),
+                "scale {scale}"
+            );
+            assert_eq!(expm_affine_phi(&a, &v).unwrap(), phi);
+            assert_eq!(e.fixed_view::<1, 5>(4, 0), Matrix5::identity().row(4));
+            let a2 = a.fixed_view::<2, 2>(1, 1).into_owned();
+            let v2 = Vector2::new(v[1], v[2]);
+            let full2 = Matrix3::new(
+                a2[(0, 0)],
+                a2[(0, 1)],
+                v2[0],
+                a2[(1, 0)],
+                a2[(1, 1)],
+                v2[1],
+                0.0,
+                0.0,
+                0.0,
+            );
+            let e2 = expm(&full2).unwrap();
+            let (m2, phi2) = expm_affine(&a2, &v2).unwrap();
+            assert_eq!(m2, e2.fixed_view::<2, 2>(0, 0).into_owned());
+            assert_eq!(phi2, e2.fixed_view::<2, 1>(0, 2).into_owned());
+            checked += 1;
+        }
+        assert_eq!(checked, 11);
+        assert!(expm_affine(&Matrix2::new(f64::NAN, 0.0, 0.0, 0.0), &Vector2::zeros()).is_none());
+        assert!(expm_affine(&Matrix2::zeros(), &Vector2::new(f64::INFINITY, 0.0)).is_none());
     }
 }

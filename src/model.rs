@@ -128,6 +128,36 @@ impl LpvModel {
         c
     }
 
+    /// C_y(θ) x from C_y's six non-zeros: the dense product's other terms are exact zeros,
+    /// so this is `c_y(th) * x` to the bit (up to the sign of a zero) for the observer's
+    /// per-sample loop.
+    #[inline]
+    pub fn c_y_times(&self, th: &Theta, x: &Vector6<f64>) -> Vector6<f64> {
+        let (c1, c2) = (-th.u1, -th.u2);
+        Vector6::new(
+            c1 * x[0],
+            c1 * x[1],
+            c1 * x[2],
+            c2 * x[0],
+            c2 * x[1],
+            c2 * x[2],
+        )
+    }
+
+    /// L C_y(θ) from C_y's non-zeros, as [`Self::c_y_times`]: column j < 3 is
+    /// L₍:,j₎(−1/r₁) + L₍:,j+3₎(−1/r₂) (the dense sum's order), the velocity columns are zero.
+    #[inline]
+    pub fn times_c_y(&self, l: &Matrix6<f64>, th: &Theta) -> Matrix6<f64> {
+        let (c1, c2) = (-th.u1, -th.u2);
+        let mut out = Matrix6::zeros();
+        for j in 0..3 {
+            for i in 0..6 {
+                out[(i, j)] = l[(i, j)] * c1 + l[(i, j + 3)] * c2;
+            }
+        }
+        out
+    }
+
     /// d(ρ) of eq. `sensor`: (−μ/r₁, 0, 0, (1−μ)/r₂, 0, 0).
     #[inline]
     pub fn d(&self, r1: f64, r2: f64) -> Vector6<f64> {
@@ -171,6 +201,18 @@ mod tests {
 
     fn paper_model() -> LpvModel {
         LpvModel::paper()
+    }
+
+    /// The structured products are the dense ones to the bit.
+    #[test]
+    fn structured_c_y_products_are_the_dense_ones() {
+        let m = paper_model();
+        let th = m.theta(1.013, 0.137);
+        let l =
+            Matrix6::from_fn(|i, j| ((i * 7 + j * 5) % 11) as f64 * 0.37 - 1.9 + i as f64 * 1e3);
+        let x = Vector6::new(1.02, -0.03, -0.18, 0.01, -0.12, 0.004);
+        assert_eq!(m.times_c_y(&l, &th), l * m.c_y(&th));
+        assert_eq!(m.c_y_times(&th, &x), m.c_y(&th) * x);
     }
 
     /// A(ρ)x + b(ρ) is the CR3BP vector field and C_y(ρ)x + d(ρ) the LOS vectors when ρ is the

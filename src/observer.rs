@@ -19,12 +19,12 @@
 //! visible body's columns. ρ can be clamped to the design's box, where the
 //! certificate holds.
 
-use nalgebra::{Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::bounded_injection::{scale_columns, Robustness};
 use crate::dynamics::{Body, Cr3bp};
 use crate::error::{ensure, CoreError, Result};
-use crate::expm::expm;
+use crate::expm::{expm_affine, expm_affine_phi};
 use crate::model::{LpvModel, RangeBox};
 use crate::scheduled_gain::ScheduledGain;
 use crate::sensing::check_samples;
@@ -287,12 +287,11 @@ impl HinfObserver {
                 }
             }
         }
-        let c = self.model.c_y(&th);
         // The innovation at ρ; a saturated injection scales each body's columns of L by its
         // factor, frozen over the interval like ρ (`bounded_injection`).
-        let nu = y0 - c * x_hat - self.model.d(r1, r2);
+        let nu = y0 - self.model.c_y_times(&th, x_hat) - self.model.d(r1, r2);
         scale_columns(&mut l, self.robust.factors(&nu, &th));
-        let f = self.model.a(&th) + l * c;
+        let f = self.model.a(&th) + self.model.times_c_y(&l, &th);
         let fail = || CoreError::IntegrationFailed {
             t: 0.0,
             reason: "observer step: non-finite exponential".into(),
@@ -301,21 +300,21 @@ impl HinfObserver {
         // as forcing (Predictor).
         let (start, g) = match self.discretization {
             Discretization::Zoh => (
-                *x_hat,
+                Some(x_hat),
                 -(l * (y0 - self.model.d(r1, r2))) + self.model.b(r1, r2),
             ),
-            Discretization::Predictor => (Vector6::zeros(), -(l * nu)),
+            Discretization::Predictor => (None, -(l * nu)),
             Discretization::Sampled => {
                 return self.finite_estimate(self.predict(x_hat, dt)? - l * nu, dt);
             }
         };
         let mut out = Vector6::zeros();
         if self.structured {
-            zoh_block::<4, 5>(&f, &g, &start, &XY, dt, &mut out).ok_or_else(fail)?;
-            zoh_block::<2, 3>(&f, &g, &start, &Z, dt, &mut out).ok_or_else(fail)?;
+            zoh_block(&f, &g, start, &XY, dt, &mut out).ok_or_else(fail)?;
+            zoh_block(&f, &g, start, &Z, dt, &mut out).ok_or_else(fail)?;
         } else {
             let all = [0, 1, 2, 3, 4, 5];
-            zoh_block::<6, 7>(&f, &g, &start, &all, dt, &mut out).ok_or_else(fail)?;
+            zoh_block(&f, &g, start, &all, dt, &mut out).ok_or_else(fail)?;
         }
         if self.discretization == Discretization::Predictor {
             out += self.predict(x_hat, dt)?;
@@ -443,26 +442,37 @@ impl HinfObserver {
     }
 }
 
-/// The exact ZOH step of the sub-system on `idx` (N states, M = N + 1 augmented).
+/// The exact ZOH step of the sub-system on `idx` (N states): [x̂⁺; 1] = exp([F g; 0 0]Δt)
+/// [x; 1], by [`expm_affine`] (the numbers of the assembled (N+1)-square exponential); `None`
+/// for x = 0.
 #[inline]
-fn zoh_block<const N: usize, const M: usize>(
+fn zoh_block<const N: usize>(
     f: &Matrix6<f64>,
     g: &Vector6<f64>,
-    x: &Vector6<f64>,
-    idx: &[usize],
+    x: Option<&Vector6<f64>>,
+    idx: &[usize; N],
     dt: f64,
     out: &mut Vector6<f64>,
 ) -> Option<()> {
-    let mut aug = SMatrix::<f64, M, M>::zeros();
+    let mut a = SMatrix::<f64, N, N>::zeros();
+    let mut b = SVector::<f64, N>::zeros();
     for (i, &si) in idx.iter().enumerate() {
         for (j, &sj) in idx.iter().enumerate() {
-            aug[(i, j)] = f[(si, sj)] * dt;
+            a[(i, j)] = f[(si, sj)] * dt;
         }
-        aug[(i, N)] = g[si] * dt;
+        b[i] = g[si] * dt;
     }
-    let e = expm(&aug)?;
+    let Some(x) = x else {
+        // From x = 0 (the predictor's correction) only φ is needed.
+        let phi = expm_affine_phi(&a, &b)?;
+        for (i, &si) in idx.iter().enumerate() {
+            out[si] = phi[i];
+        }
+        return Some(());
+    };
+    let (e, phi) = expm_affine(&a, &b)?;
     for (i, &si) in idx.iter().enumerate() {
-        let mut acc = e[(i, N)];
+        let mut acc = phi[i];
         for (j, &sj) in idx.iter().enumerate() {
             acc += e[(i, j)] * x[sj];
         }

@@ -81,6 +81,55 @@ def _noise_free(dts):
     )
 
 
+@pytest.mark.parametrize("max_speed", [None, 1e7])
+def test_exact_step_matches_scipy_expm(paper_design, max_speed):
+    """The ZOH and predictor steps against scipy's expm of the augmented [F g; 0 0]Δt (and
+    NumPy RK4 for the predictor's model part), across Table I's box (ρ inside it: the observer
+    clamps) and with a 1e7-per-TU design, whose ‖FΔt‖₁ ~ 1e3 needs up to ten squarings."""
+    from scipy.linalg import expm
+
+    d = paper_design
+    if max_speed is not None:
+        d = synthesis.synthesize(model.LpvModel.paper(), SHORT.box, max_speed=max_speed)
+    mu = d.model.mu
+    tr = simulation.simulate(SHORT)
+    dt = SHORT.dt
+    k = 57
+    x, y = tr.states[k] + 1e-6, tr.measurements[k]
+    for rho in [(1.0, 0.1), (1.03, 0.02), (0.96, 0.2), (0.99, 0.06)]:
+        mk = d.model.matrices(rho)
+        F = mk.A + d.L @ mk.C_y
+        nu = y - mk.C_y @ x - mk.d
+        aug = np.zeros((7, 7))
+        aug[:6, :6] = F * dt
+        aug[:6, 6] = (-d.L @ (y - mk.d) + mk.b) * dt
+        zoh = (expm(aug) @ np.append(x, 1.0))[:6]
+        got = filters.HinfObserver(d, discretization="zoh").step(x, y, dt, rho=rho)
+        # Both exponentials have a backward error of about ε‖aug‖₁, so they differ by a few
+        # ε‖aug‖₁‖[x; 1]‖ (measured: up to 16 ε‖aug‖₁; a wrong step is off by far more).
+        tol = 64 * np.finfo(float).eps * np.abs(aug).sum(axis=0).max() * max(1, np.abs(x).max())
+        np.testing.assert_allclose(got, zoh, rtol=0, atol=tol)
+        aug[:6, 6] = -d.L @ nu * dt
+        phi = expm(aug)[:6, 6]
+
+        def eom(s):
+            r1 = np.linalg.norm(s[:3] + [mu, 0, 0])
+            r2 = np.linalg.norm(s[:3] - [1 - mu, 0, 0])
+            k1, k2 = (1 - mu) / r1**3, mu / r2**3
+            ax = 2 * s[4] + s[0] - k1 * (s[0] + mu) - k2 * (s[0] - 1 + mu)
+            ay = -2 * s[3] + s[1] - (k1 + k2) * s[1]
+            return np.array([*s[3:], ax, ay, -(k1 + k2) * s[2]])
+
+        k1 = eom(x)
+        k2 = eom(x + 0.5 * dt * k1)
+        k3 = eom(x + 0.5 * dt * k2)
+        k4 = eom(x + dt * k3)
+        rk4 = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        got = filters.HinfObserver(d).step(x, y, dt, rho=rho)
+        tol = 64 * np.finfo(float).eps * np.abs(aug).sum(axis=0).max()
+        np.testing.assert_allclose(got, rk4 + phi, rtol=0, atol=max(tol, 1e-15))
+
+
 def test_zero_noise_predictor_tracks_to_integration_accuracy(paper_design):
     tr = simulation.simulate(_noise_free(10.0))
     est = filters.HinfObserver(paper_design).run(tr)
