@@ -110,11 +110,11 @@ impl HinfObserver {
         let (start, forcing) = if self.discretization == Discretization::Zoh {
             let u = inj.y0 - d;
             (
-                stack(*x_hat, *a_hat),
+                Some(stack(*x_hat, *a_hat)),
                 stack(-(inj.l * u) + self.model.b(r1, r2), -(la * u)),
             )
         } else {
-            (SVector::zeros(), stack(-(inj.l * inj.nu), -(la * inj.nu)))
+            (None, stack(-(inj.l * inj.nu), -(la * inj.nu)))
         };
         let fail = || CoreError::IntegrationFailed {
             t: 0.0,
@@ -122,11 +122,11 @@ impl HinfObserver {
         };
         let mut out = SVector::<f64, N_AUG>::zeros();
         if self.structured && g.structured {
-            zoh_block::<N_AUG, 6, 7>(&f, &forcing, &start, &XY9, dt, &mut out).ok_or_else(fail)?;
-            zoh_block::<N_AUG, 3, 4>(&f, &forcing, &start, &Z9, dt, &mut out).ok_or_else(fail)?;
+            zoh_block(&f, &forcing, start.as_ref(), &XY9, dt, &mut out).ok_or_else(fail)?;
+            zoh_block(&f, &forcing, start.as_ref(), &Z9, dt, &mut out).ok_or_else(fail)?;
         } else {
             let all: [usize; N_AUG] = std::array::from_fn(|i| i);
-            zoh_block::<N_AUG, 9, 10>(&f, &forcing, &start, &all, dt, &mut out).ok_or_else(fail)?;
+            zoh_block(&f, &forcing, start.as_ref(), &all, dt, &mut out).ok_or_else(fail)?;
         }
         if self.discretization == Discretization::Predictor {
             let sys = Compensated {

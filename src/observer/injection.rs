@@ -73,7 +73,7 @@ impl HinfObserver {
                 y0[j] = 0.0;
             }
         }
-        let nu = y0 - self.model.c_y(&th) * x_hat - self.model.d(r1, r2);
+        let nu = y0 - self.model.c_y_times(&th, x_hat) - self.model.d(r1, r2);
         let factors = self.robust.factors(&nu, &th);
         scale_columns(&mut l, factors);
         Ok(Injection {
