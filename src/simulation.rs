@@ -185,6 +185,21 @@ impl SimulationConfig {
         (self.duration / self.dt * (1.0 + 1e-12)).floor() as usize + 1
     }
 
+    /// The truth's state at t = 0, what [`simulate`] reports first: x₀ itself for the CR3BP
+    /// and bicircular truths; for the ephemeris truth x₀ read in the pulsating frame at the
+    /// epoch and reported on the samples' clock (its velocity is n times x₀'s, n the mean
+    /// motion at the real distance; [`crate::ephemeris::truth`]). The filters' initial
+    /// estimates are made from it ([`crate::trade::initial_estimate`]).
+    pub fn first_state(&self) -> Result<Vector6<f64>> {
+        match &self.ephemeris {
+            None => Ok(self.x0),
+            Some(e) => {
+                let xi = e.to_inertial(0.0, &self.x0)?;
+                Ok(e.sample(&e.geometry()?, &self.visibility, 0.0, &xi)?.state)
+            }
+        }
+    }
+
     /// Checks the configuration against the dynamics.
     pub fn validate(&self, sys: &Cr3bp) -> Result<()> {
         sys.check_state(&self.x0)?;

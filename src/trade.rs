@@ -14,10 +14,12 @@
 //!   error is not finite, or the filter itself failed (an integration failure, e.g. the
 //!   observer's "estimate diverged"); a failed filter's metrics are NaN.
 //!
-//! Initial estimate ([`InitialError`]): the same x̂(0) for every run (the paper's fixed
+//! Initial estimate ([`InitialError`]): x̂(0) = x(0) − x̃(0) for every run (the paper's fixed
 //! x̃(0)), or drawn per run, x̂(0) = x(0) − L z with L Lᵀ = P0 and z ~ N(0, I) from the run's
 //! derived generator `Rng::derived(seed, run, INITIAL_ERROR_STREAM)`: the setting of the
 //! posterior Cramér–Rao bound (its prior is P0), and the truth's own draws are unchanged.
+//! x(0) is the truth's first state ([`SimulationConfig::first_state`]), `cfg.x0` except on
+//! the ephemeris truth.
 
 use nalgebra::{Matrix6, Vector6};
 use rayon::prelude::*;
@@ -80,7 +82,7 @@ pub const INITIAL_ERROR_STREAM: u64 = 0x1E57_0000_0000_0002;
 /// How each run's initial estimate is made (module notes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum InitialError {
-    /// `x0_hat` for every run.
+    /// x(0) − x̃(0) for every run ([`TradeSettings::x0_error`]).
     #[default]
     Fixed,
     /// x(0) − L z per run, L the Cholesky factor of P0.
@@ -97,8 +99,8 @@ impl crate::options::Choice for InitialError {
 /// What a study needs besides the truth configuration.
 #[derive(Debug, Clone)]
 pub struct TradeSettings {
-    /// Initial estimate of every filter (with [`InitialError::Fixed`]).
-    pub x0_hat: Vector6<f64>,
+    /// Initial error x̃(0) of every filter (with [`InitialError::Fixed`]): x̂(0) = x(0) − x̃(0).
+    pub x0_error: Vector6<f64>,
     /// Fixed or drawn initial estimates.
     pub initial_error: InitialError,
     /// Initial covariance of the EKF and UKF.
@@ -222,7 +224,10 @@ fn is_divergence(e: &CoreError) -> bool {
     )
 }
 
-/// The initial estimate of run `run` (module notes).
+/// The initial estimate of run `run` (module notes): x(0) − x̃(0) or x(0) − L z, x(0) the
+/// truth's first state ([`SimulationConfig::first_state`]; not `cfg.x0` for the ephemeris
+/// truth, whose first state has the real mean motion in its velocity), so that the filters
+/// start with the initial error asked for and nothing else.
 pub fn initial_estimate(
     cfg: &SimulationConfig,
     s: &TradeSettings,
@@ -230,16 +235,22 @@ pub fn initial_estimate(
     run: u64,
 ) -> Result<Vector6<f64>> {
     match s.initial_error {
-        InitialError::Fixed => Ok(s.x0_hat),
+        InitialError::Fixed => fixed_estimate(cfg, &s.x0_error),
         InitialError::Drawn => {
             let l = nalgebra::Cholesky::new(s.p0)
                 .ok_or_else(|| CoreError::InvalidInput("P0 must be positive definite".to_string()))?
                 .l();
             let mut rng = Rng::derived(seed, run, INITIAL_ERROR_STREAM);
             let z = Vector6::from_fn(|_, _| rng.normal());
-            Ok(cfg.x0 - l * z)
+            Ok(cfg.first_state()? - l * z)
         }
     }
+}
+
+/// The fixed initial estimate x(0) − x̃(0), x(0) the truth's first state
+/// ([`SimulationConfig::first_state`]); `Scenario.x0_hat` in Python is this.
+pub fn fixed_estimate(cfg: &SimulationConfig, x0_error: &Vector6<f64>) -> Result<Vector6<f64>> {
+    Ok(cfg.first_state()? - x0_error)
 }
 
 /// Filter `f` on truth `tr`: its metrics, and its errors when the study keeps them (else an
@@ -459,7 +470,7 @@ pub(crate) mod tests {
         ];
         let e0 = Vector6::new(1e-5, 1e-5, 1e-5, 1e-4, 1e-4, 1e-4);
         let s = TradeSettings {
-            x0_hat: x0 - e0,
+            x0_error: e0,
             initial_error: InitialError::Fixed,
             p0: Matrix6::from_diagonal(&e0.component_mul(&e0)),
             nees_bounds: (1.237, 14.449),
@@ -490,7 +501,7 @@ pub(crate) mod tests {
             unreachable!()
         };
         let r = ekf
-            .run(&s.x0_hat, &s.p0, &tr.t, &tr.measurements, &vis)
+            .run(&(cfg.x0 - s.x0_error), &s.p0, &tr.t, &tr.measurements, &vis)
             .unwrap();
         let e: Vec<Vector6<f64>> = tr.states.iter().zip(&r.x).map(|(a, b)| a - b).collect();
         assert_eq!(a[2].errors[0], Errors::F64(e.clone()));
@@ -566,7 +577,7 @@ pub(crate) mod tests {
             assert_eq!(ra.errors, rb.errors);
         }
         s.initial_error = InitialError::Fixed;
-        assert_eq!(initial_estimate(&cfg, &s, 9, 5).unwrap(), s.x0_hat);
+        assert_eq!(initial_estimate(&cfg, &s, 9, 5).unwrap(), cfg.x0 - s.x0_error);
         assert!(
             <InitialError as crate::options::Choice>::parse("initial_error", "random").is_err()
         );

@@ -231,11 +231,39 @@ def test_ephemeris_truth_bearings_point_at_the_real_bodies(kernel):
     x0 = np.asarray(sc.x0)
     assert np.abs(tr.states[0, :3] - x0[:3]).max() < 1e-14
     assert np.abs(tr.states[0, 3:] - n * U.time_s * x0[3:]).max() < 1e-12
+    # The filters' fixed initial estimate is that first state minus x̃(0), nothing else: its
+    # velocity is the hand frame's n x0 (not x0's, ~10 m/s apart on the paper's orbit).
+    e0 = np.asarray(sc.x0_error)
+    np.testing.assert_array_equal(sc.x0_hat, tr.states[0] - e0)
+    assert np.abs(sc.x0_hat[3:] - (n * U.time_s * x0[3:] - e0[3:])).max() < 1e-12
     # It is not the CR3BP truth.
     cr = simulate(sc.replace(truth_model="cr3bp"), seed=0)
+    np.testing.assert_array_equal(cr.scenario.x0_hat, x0 - e0)
     assert np.abs(tr.states[-1] - cr.states[-1]).max() > 1e-7
     with pytest.raises(cn.InputError, match="unmodeled"):
         Scenario(truth_model="ephemeris", unmodeled_accel_mps2=1e-6)
+
+
+def test_studies_on_the_ephemeris_truth_start_from_its_first_state():
+    """x̂(0) = x(0) − x̃(0) (fixed) or x(0) − L z (drawn) with x(0) the ephemeris truth's first
+    state: with sample 0 hidden the estimate there is the prior, so the error at sample 0 is
+    x̃(0) itself, and a drawn error is the one the CR3BP truth's run of the same stream draws
+    (the draw does not depend on the truth)."""
+    from cislunar_nav import trade
+
+    sc = Scenario.stress("ephemeris")
+    sc = sc.replace(duration=3 * sc.dt, outages=((0.0, 0.5 * sc.dt),))
+    _, ef = trade.monte_carlo(sc, ["ekf", "ukf"], 2, keep_errors=True)
+    # x(0) − (x(0) − x̃(0)) rounds at the ulp of |x(0)| ≈ 1: 2.2e-16.
+    np.testing.assert_allclose(ef[:, :, 0], np.tile(sc.x0_error, (2, 2, 1)), rtol=0, atol=4.5e-16)
+    draws = {
+        m: trade.monte_carlo(
+            sc.replace(truth_model=m), ["ekf"], 3, keep_errors=True, initial_error="drawn"
+        )[1][:, 0, 0]
+        for m in ("ephemeris", "cr3bp")
+    }
+    assert np.unique(draws["ephemeris"][:, 0]).size == 3
+    np.testing.assert_allclose(draws["ephemeris"], draws["cr3bp"], rtol=0, atol=4.5e-16)
 
 
 def test_oem_round_trip(tmp_path):

@@ -519,6 +519,12 @@ def _simulate(system: Cr3bp, truth: _TruthSpec, seed: int, run: int) -> dict[str
     """One truth run: t, states, process, measurements, visibility, sigmas, ranges,
     one_minus_c2, range_status and the visibility masks."""
 
+def _initial_estimate(
+    system: Cr3bp, truth: _TruthSpec, x0_error: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """x(0) − x̃(0), x(0) the truth's first state (x0, or on the ephemeris truth x0 in the
+    pulsating frame with velocities per TU): Scenario.x0_hat."""
+
 def _truth_constants() -> dict[str, Any]:
     """Constants of the truth models: SUN_MASS, SUN_DISTANCE, KEPLER_SUN_RATE, FAULT_STREAM."""
 
@@ -652,7 +658,7 @@ class _StudySpec(TypedDict):
     n_runs: int
     filters: list[str]
     observers: list[HinfObserverCore]
-    x0_hat: npt.NDArray[np.float64]
+    x0_error: npt.NDArray[np.float64]
     initial_error: str
     P0: npt.NDArray[np.float64]
     process_sigma: float

@@ -37,6 +37,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(convert::range_box_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::check_truth_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::simulate_py, m)?)?;
+    m.add_function(wrap_pyfunction!(simulation::initial_estimate_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::truth_constants_py, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::paper_py, m)?)?;
     m.add_class::<simulation::PyHinfObserver>()?;

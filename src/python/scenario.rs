@@ -171,7 +171,8 @@ pub struct StudySpec<'py> {
     pub filters: Vec<String>,
     pub observers: Vec<PyRef<'py, PyHinfObserver>>,
     pub estimators: Vec<super::estimator::EstimatorSpec<'py>>,
-    pub x0_hat: PyReadonlyArray1<'py, f64>,
+    /// x̃(0): x̂(0) = x(0) − x̃(0) with x(0) the truth's first state.
+    pub x0_error: PyReadonlyArray1<'py, f64>,
     pub initial_error: String,
     pub P0: PyReadonlyArray2<'py, f64>,
     pub process_sigma: f64,
@@ -199,7 +200,7 @@ impl StudySpec<'_> {
     /// The core's study settings.
     pub fn settings(&self) -> PyResult<TradeSettings> {
         Ok(TradeSettings {
-            x0_hat: state6(&self.x0_hat.as_array().into_dyn(), "x0_hat")?,
+            x0_error: state6(&self.x0_error.as_array().into_dyn(), "x0_error")?,
             initial_error: InitialError::parse("initial_error", &self.initial_error)?,
             p0: matrix6(&self.P0, "P0")?,
             nees_bounds: self.nees_bounds,

@@ -30,6 +30,22 @@ pub fn check_truth_py(system: &PyCr3bp, truth: TruthSpec<'_>) -> PyResult<()> {
     Ok(truth.to_internal()?.validate(&system.inner)?)
 }
 
+/// The fixed initial estimate x(0) − x̃(0) of a scenario's filters, x(0) the truth's first
+/// state (`SimulationConfig::first_state`): `Scenario.x0_hat`.
+#[pyfunction(name = "_initial_estimate")]
+pub fn initial_estimate_py<'py>(
+    py: Python<'py>,
+    system: &PyCr3bp,
+    truth: TruthSpec<'py>,
+    x0_error: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+    let cfg = truth.to_internal()?;
+    cfg.validate(&system.inner)?;
+    let e = state6(&x0_error.as_array().into_dyn(), "x0_error")?;
+    let x = crate::trade::fixed_estimate(&cfg, &e)?;
+    Ok(Array1::from_iter(x.iter().copied()).into_pyarray(py))
+}
+
 /// One truth run; see `cislunar_nav.simulation.simulate`.
 #[pyfunction(name = "_simulate")]
 pub fn simulate_py<'py>(

@@ -395,8 +395,17 @@ class Scenario:
 
     @property
     def x0_hat(self) -> np.ndarray:
-        """x̂(0) = x(0) − x̃(0)."""
-        return np.asarray(self.x0) - np.asarray(self.x0_error)
+        """x̂(0) = x(0) − x̃(0), x(0) the truth's first state: `x0` itself, except on the
+        ephemeris truth, whose first state is `x0` read in the pulsating frame at the epoch
+        with velocities per TU (n times `x0`'s, n the real mean motion;
+        `cislunar_nav.ephemeris`), so that every filter starts with the error x̃(0) alone.
+        Computed by the core (``src/trade.rs``, ``fixed_estimate``), as the Monte Carlo
+        studies' fixed estimates are."""
+        from .._core import Cr3bp, _initial_estimate
+        from .truth import _truth_spec
+
+        e = np.asarray(self.x0_error, dtype=float)
+        return _initial_estimate(Cr3bp(self.mu), _truth_spec(self), e)
 
     @property
     def noise_model(self) -> RangeLinearNoise:

@@ -84,7 +84,8 @@ def monte_carlo(
         study is conditional on that one initial error. ``"drawn"``: run k starts from
         x̂(0) = x(0) − L z, L Lᵀ = P0 = `filters.default_P0`, z ~ N(0, I) from the run's own
         derived generator (the truth's draws are unchanged): the setting of the posterior
-        Cramér–Rao bound, whose prior is P0 (`analysis.pcrlb`).
+        Cramér–Rao bound, whose prior is P0 (`analysis.pcrlb`). In both, x(0) is the truth's
+        first state, as in `Scenario.x0_hat`.
     progress : bool, optional
         Report progress: a tqdm bar on a terminal, a log line every 15 s otherwise (logger
         ``cislunar_nav.progress``, or stderr when logging is not configured). The runs are then
@@ -213,7 +214,7 @@ def _study_spec(
         "filters": kinds,
         "observers": observers,
         "estimators": specs,
-        "x0_hat": np.ascontiguousarray(scenario.x0_hat, dtype=float),
+        "x0_error": np.ascontiguousarray(scenario.x0_error, dtype=float),
         "initial_error": "fixed",
         "P0": np.ascontiguousarray(default_P0(scenario)),
         "process_sigma": float(scenario.process_sigma),
