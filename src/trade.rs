@@ -577,7 +577,10 @@ pub(crate) mod tests {
             assert_eq!(ra.errors, rb.errors);
         }
         s.initial_error = InitialError::Fixed;
-        assert_eq!(initial_estimate(&cfg, &s, 9, 5).unwrap(), cfg.x0 - s.x0_error);
+        assert_eq!(
+            initial_estimate(&cfg, &s, 9, 5).unwrap(),
+            cfg.x0 - s.x0_error
+        );
         assert!(
             <InitialError as crate::options::Choice>::parse("initial_error", "random").is_err()
         );
