@@ -189,14 +189,15 @@ def test_nrho_carried_into_de421(nrho92):
     peri = ap[ap.kind == "perilune"]
     apo = ap[ap.kind == "apolune"]
     assert len(peri) == 10 and len(apo) == 10
-    # Within a few hundred km of the CR3BP orbit's perilune (3 249 km): measured 3 216 - 3 849 km
-    # (the largest, 600 km above, on the second revolution); a departure from the NRHO
-    # (perilunes below 3 000 km or an escape) fails this.
-    assert np.abs(peri.radius_km - nrho92.perilune_km).max() < 650
-    assert (peri.radius_km.between(3_100, 3_900)).all()
-    # Measured 70 082 - 72 881 km (CR3BP 71 221 km, published about 70 000 km).
-    assert (apo.radius_km.between(68_000, 74_000)).all()
-    # Perilune to perilune about 6.5 days (the 9:2 resonance: 6.56 d; measured 6.30 - 6.73 d).
+    # Within ~300 km of the CR3BP orbit's perilune (3 249 km): measured 3 303 - 3 539 km (the
+    # largest, 290 km above, on the second revolution). The plain minimum-norm update
+    # (velocity_scale=1) gives 3 216 - 3 849 km and fails this; so does a departure from the
+    # NRHO (perilunes below 3 000 km or an escape).
+    assert np.abs(peri.radius_km - nrho92.perilune_km).max() < 300
+    assert (peri.radius_km.between(3_249, 3_600)).all()
+    # Measured 70 164 - 71 726 km (CR3BP 71 221 km, published about 70 000 km).
+    assert (apo.radius_km.between(69_500, 72_500)).all()
+    # Perilune to perilune about 6.5 days (the 9:2 resonance: 6.56 d; measured 6.31 - 6.75 d).
     period = np.diff(peri.t_days.to_numpy())
     assert np.abs(period - 6.56).max() < 0.3
     # Dense output reproduces the patch points it starts from.

@@ -13,9 +13,11 @@
 //! point X_i. With
 //! the times fixed, Newton's method drives the continuity defects F_i = φ(X_i; t_i → t_{i+1}) −
 //! X_{i+1} (i = 0 … Nm − 1) to zero; the system has 6 more unknowns than equations and each
-//! update is the minimum-norm one, δX = −DFᵀ (DF DFᵀ)⁻¹ F, with DF made of the arcs' state
-//! transition matrices Φ_i and −I (Pavlak 2013, "Trajectory design and orbit maintenance
-//! strategies in multi-body dynamical regimes", PhD thesis, Purdue, §3.3; Zimovan, Howell &
+//! update is the weighted minimum-norm one, δX = −W DFᵀ (DF W DFᵀ)⁻¹ F, W = diag(I, s² I) per
+//! patch point, the update of least Σ |δr|² + |δv|²/s² ([`VELOCITY_SCALE`]: s = 100 keeps
+//! the seed's positions and so its perilunes), with DF made of the arcs' state transition matrices Φ_i and −I (Pavlak
+//! 2013, "Trajectory design and orbit maintenance strategies in multi-body dynamical
+//! regimes", PhD thesis, Purdue, §3.3; Zimovan, Howell &
 //! Davis 2017 converge the 9:2 NRHO in an ephemeris model this way). The defects come from
 //! the state alone at the settings' tolerances, the Φ_i (the direction only) from the
 //! variational equations at a looser one ([`STM_TOL`]). All revolutions are converged at once
@@ -46,6 +48,10 @@ pub struct ShootingSettings {
     pub max_iterations: usize,
     /// Integration tolerances of the arcs.
     pub tol: Tolerances,
+    /// Scale s of the velocities in the minimum-norm update: it minimises Σ |δr|² + |δv|²/s²
+    /// (DU, DU/TU), so s > 1 makes velocity changes cheaper than position changes (module
+    /// notes).
+    pub velocity_scale: f64,
 }
 
 impl Default for ShootingSettings {
@@ -63,6 +69,7 @@ impl Default for ShootingSettings {
                 atol: 1e-15,
                 ..Default::default()
             },
+            velocity_scale: VELOCITY_SCALE,
         }
     }
 }
@@ -80,12 +87,16 @@ impl ShootingSettings {
             },
         )?;
         ensure(
-            self.position_tol > 0.0 && self.velocity_tol > 0.0 && self.max_iterations >= 1,
+            self.position_tol > 0.0
+                && self.velocity_tol > 0.0
+                && self.max_iterations >= 1
+                && self.velocity_scale.is_finite()
+                && self.velocity_scale > 0.0,
             || {
                 format!(
-                    "position_tol and velocity_tol must be > 0 and max_iterations >= 1, got \
-                     {:e}, {:e} and {}",
-                    self.position_tol, self.velocity_tol, self.max_iterations
+                    "position_tol, velocity_tol and velocity_scale must be > 0 and \
+                     max_iterations >= 1, got {:e}, {:e}, {:e} and {}",
+                    self.position_tol, self.velocity_tol, self.velocity_scale, self.max_iterations
                 )
             },
         )?;
@@ -108,19 +119,29 @@ pub struct ShootingResult {
     pub iterations: usize,
 }
 
+/// Default [`ShootingSettings::velocity_scale`]: 1 m/s of velocity change costs as much as
+/// 3.8 km of position change (1 DU/TU is 1.025 km/s, 1 DU 384 400 km). The plain minimum norm
+/// (s = 1) prices 1 m/s like 377 km, so it corrects the seed's velocity mismatches (up to
+/// 7 m/s) by moving positions hundreds of km, and the 9:2 NRHO's perilunes moved up to 600 km
+/// (3 216–3 849 km over 10 revolutions from 2027-01-01); with s = 30, 100 or 1 000 they stay
+/// at 3 303–3 541 km (the same to a few km: the updates then change velocities only).
+pub const VELOCITY_SCALE: f64 = 100.0;
+
 /// Tolerances of the arcs' STMs (the Newton direction only): Φ's off-diagonal entries start
 /// at 0, so an absolute tolerance of 1e-15 on them cost 145 000 steps on the perilune arc
 /// where the state alone takes 80; at 1e-12 Φ takes 72 steps and is within 3e-11 (relative)
 /// of the tight one, far below what slows Newton's convergence.
 const STM_TOL: f64 = 1e-12;
 
-/// Largest step of the arcs' states (TU, 87 s): below every step DOP853 chooses at rtol
-/// 3e-14 along the NRHO (about 5e-4 TU at perilune), so each arc's step sequence is fixed and
-/// the defects are a smooth function of the patch points. With adaptive steps they jitter by
-/// about 2 mm (the perilune arc amplifies its local errors 260-fold, and which steps are
-/// taken changes with the patch points), a floor Newton's method cannot pass; with fixed
-/// steps it converges to 1e-13 DU. The truncation error of an 87-s step is at rounding.
-const ARC_MAX_STEP: f64 = 2e-4;
+/// Largest step of the arcs' states (TU, 43 s): below every step DOP853 chooses at rtol
+/// 3e-14 along the NRHO, so each arc's step sequence is fixed and the defects are a smooth
+/// function of the patch points. With adaptive steps they jitter by about 2 mm (the perilune
+/// arc amplifies its local errors 260-fold, and which steps are taken changes with the patch
+/// points), a floor Newton's method cannot pass; with fixed steps it converges to the
+/// tolerance. 2e-4 TU (87 s) fixed the steps of the plain minimum-norm solution (defects
+/// 0.29 mm) but not of the velocity-weighted one, which stalled at 1.3–2.4 mm; at 1e-4 it
+/// reaches 0.49 mm. The truncation error of a 43-s step is at rounding.
+const ARC_MAX_STEP: f64 = 1e-4;
 
 /// The arcs between fixed patch-point times: what a Newton iteration integrates.
 struct Arcs<'a, 'm> {
@@ -282,7 +303,7 @@ pub fn multiple_shooting(
         model,
         times,
         // A failing trial arc (one sent into the Moon) should fail fast: an arc of an eighth
-        // of the NRHO takes about a thousand fixed steps.
+        // of the NRHO takes about two thousand fixed steps.
         tol: Tolerances {
             max_steps: settings.tol.max_steps.min(20_000),
             ..settings.tol
@@ -323,15 +344,19 @@ pub fn multiple_shooting(
             return Err(stop("iteration limit".to_string()));
         }
         let phis = arcs.stms(&x)?;
-        // DF DFᵀ is block tridiagonal: (i, i) = Φ_i Φ_iᵀ + I, (i, i+1) = −Φ_{i+1}ᵀ.
+        // The weighted minimum-norm update δX = −W DFᵀ (DF W DFᵀ)⁻¹ F, W = diag(1, s²) per
+        // patch point: DF W DFᵀ is block tridiagonal, (i, i) = Φ_i W Φ_iᵀ + W,
+        // (i, i+1) = −W Φ_{i+1}ᵀ.
+        let s2 = settings.velocity_scale * settings.velocity_scale;
+        let w = Matrix6::from_diagonal(&Vector6::new(1.0, 1.0, 1.0, s2, s2, s2));
         let m = 6 * segments;
         let mut a = DMatrix::<f64>::zeros(m, m);
         for i in 0..segments {
             let phi = &phis[i];
-            let d = phi * phi.transpose() + Matrix6::identity();
+            let d = phi * w * phi.transpose() + w;
             a.view_mut((6 * i, 6 * i), (6, 6)).copy_from(&d);
             if i + 1 < segments {
-                let off = -phis[i + 1].transpose();
+                let off = -w * phis[i + 1].transpose();
                 a.view_mut((6 * i, 6 * (i + 1)), (6, 6)).copy_from(&off);
                 a.view_mut((6 * (i + 1), 6 * i), (6, 6))
                     .copy_from(&off.transpose());
@@ -341,7 +366,7 @@ pub fn multiple_shooting(
             .cholesky()
             .ok_or_else(|| stop("DF DFᵀ is not positive definite".to_string()))?
             .solve(&f);
-        // δX = −DFᵀ λ: patch point j gets Φ_jᵀ λ_j (j < segments) minus λ_{j−1} (j > 0).
+        // δX = −W DFᵀ λ: patch point j gets W (Φ_jᵀ λ_j (j < segments) − λ_{j−1} (j > 0)).
         let dx: Vec<Vector6<f64>> = (0..n)
             .map(|j| {
                 let mut d = Vector6::zeros();
@@ -351,7 +376,7 @@ pub fn multiple_shooting(
                 if j > 0 {
                     d -= lambda.fixed_rows::<6>(6 * (j - 1));
                 }
-                d
+                w * d
             })
             .collect();
         let f_norm = f.norm();

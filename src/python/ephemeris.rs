@@ -267,6 +267,7 @@ pub struct ShootSpec<'py> {
     pub max_iterations: usize,
     pub rtol: f64,
     pub atol: f64,
+    pub velocity_scale: f64,
 }
 
 fn shooting_dict<'py>(py: Python<'py>, r: &ShootingResult) -> PyResult<Bound<'py, PyDict>> {
@@ -313,6 +314,7 @@ pub fn ephemeris_shoot_py<'py>(
             atol: options.atol,
             ..Default::default()
         },
+        velocity_scale: options.velocity_scale,
     };
     let period = options.period;
     let r = interruptible(py, || shoot_orbit(&model, &orbit, &x0, period, &settings))?;

@@ -4,9 +4,10 @@ The CR3BP orbit is sampled at m patch points per revolution over N revolutions, 
 after the patch times (so that no patch point sits at perilune); each sample is placed about
 the real Moon in the instantaneous Earth–Moon axes, without the pulsation (the orbit keeps its
 size and period: the Moon's pull does not depend on the Earth's distance), and becomes an
-inertial patch point, and Newton's method with fixed times and minimum-norm updates drives the
-position and velocity discontinuities between consecutive arcs to zero, all revolutions at
-once (Pavlak 2013, PhD thesis, Purdue, §3.3; the way Zimovan, Howell & Davis 2017 and the
+inertial patch point, and Newton's method with fixed times and minimum-norm updates (velocity
+changes weighted as cheaper than position changes, so that the perilunes stay near the
+seed's) drives the position and velocity discontinuities between consecutive arcs to zero,
+all revolutions at once (Pavlak 2013, PhD thesis, Purdue, §3.3; the way Zimovan, Howell & Davis 2017 and the
 Gateway team converge the 9:2 NRHO in an ephemeris model). The result is a quasi-periodic
 orbit of the ephemeris model; states between patch points come from propagation of the patch
 point before them (dense output).
@@ -154,6 +155,7 @@ def ephemeris_orbit(
     max_iterations: int = 20,
     rtol: float = 3e-14,
     atol: float = 1e-15,
+    velocity_scale: float = 100.0,
 ) -> EphemerisOrbit:
     """Carry a CR3BP periodic orbit into the ephemeris model by multiple shooting.
 
@@ -180,6 +182,12 @@ def ephemeris_orbit(
     rtol, atol : float
         Tolerances of the arcs (with 1e-13 the defects stall near 1 mm: the arcs' integration
         error is the floor of the Newton iteration).
+    velocity_scale : float
+        s > 0: each Newton update minimises Σ |δr|² + |δv|²/s² over the patch points (DU,
+        DU/TU). The default 100 prices 1 m/s
+        of velocity change like 3.8 km of position change, so the correction keeps the seed's
+        positions (and perilunes) and changes velocities; 1 is the plain minimum norm, which
+        prices 1 m/s like 377 km and moved the perilunes by up to 600 km (docs: truth page).
 
     Returns
     -------
@@ -207,6 +215,7 @@ def ephemeris_orbit(
         "max_iterations": int(max_iterations),
         "rtol": float(rtol),
         "atol": float(atol),
+        "velocity_scale": float(velocity_scale),
     }
     out = _ephemeris_shoot(ephemeris._spec(), options)
     return EphemerisOrbit(
