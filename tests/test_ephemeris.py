@@ -205,6 +205,13 @@ def test_nrho_carried_into_de421(nrho92):
     assert np.abs(x - orbit.states[2:4]).max() == 0.0
 
 
+def test_shooting_settings_are_checked(nrho92):
+    eph = Ephemeris(epoch="2027-01-01T00:00:00")
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(cn.InputError, match="velocity_scale"):
+            ephemeris_orbit(eph, nrho92.state0, nrho92.period, velocity_scale=bad)
+
+
 def test_ephemeris_truth_bearings_point_at_the_real_bodies(kernel):
     sc = Scenario(
         truth_model="ephemeris",
