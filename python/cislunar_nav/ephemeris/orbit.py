@@ -7,10 +7,10 @@ size and period: the Moon's pull does not depend on the Earth's distance), and b
 inertial patch point, and Newton's method with fixed times and minimum-norm updates (velocity
 changes weighted as cheaper than position changes, so that the perilunes stay near the
 seed's) drives the position and velocity discontinuities between consecutive arcs to zero,
-all revolutions at once (Pavlak 2013, PhD thesis, Purdue, §3.3; the way Zimovan, Howell & Davis 2017 and the
-Gateway team converge the 9:2 NRHO in an ephemeris model). The result is a quasi-periodic
-orbit of the ephemeris model; states between patch points come from propagation of the patch
-point before them (dense output).
+all revolutions at once (Pavlak 2013, PhD thesis, Purdue, §3.3; the way Zimovan, Howell &
+Davis 2017 and the Gateway team converge the 9:2 NRHO in an ephemeris model). The result is a
+quasi-periodic orbit of the ephemeris model; states between patch points come from
+propagation of the patch point before them (dense output).
 """
 
 from __future__ import annotations
