@@ -189,19 +189,27 @@ def test_nrho_carried_into_de421(nrho92):
     peri = ap[ap.kind == "perilune"]
     apo = ap[ap.kind == "apolune"]
     assert len(peri) == 10 and len(apo) == 10
-    # Within a few hundred km of the CR3BP orbit's perilune (3 249 km): measured 3 216 - 3 849 km
-    # (the largest, 600 km above, on the second revolution); a departure from the NRHO
-    # (perilunes below 3 000 km or an escape) fails this.
-    assert np.abs(peri.radius_km - nrho92.perilune_km).max() < 650
-    assert (peri.radius_km.between(3_100, 3_900)).all()
-    # Measured 70 082 - 72 881 km (CR3BP 71 221 km, published about 70 000 km).
-    assert (apo.radius_km.between(68_000, 74_000)).all()
-    # Perilune to perilune about 6.5 days (the 9:2 resonance: 6.56 d; measured 6.30 - 6.73 d).
+    # Within ~300 km of the CR3BP orbit's perilune (3 249 km): measured 3 303 - 3 539 km (the
+    # largest, 290 km above, on the second revolution). The plain minimum-norm update
+    # (velocity_scale=1) gives 3 216 - 3 849 km and fails this; so does a departure from the
+    # NRHO (perilunes below 3 000 km or an escape).
+    assert np.abs(peri.radius_km - nrho92.perilune_km).max() < 300
+    assert (peri.radius_km.between(3_249, 3_600)).all()
+    # Measured 70 164 - 71 726 km (CR3BP 71 221 km, published about 70 000 km).
+    assert (apo.radius_km.between(69_500, 72_500)).all()
+    # Perilune to perilune about 6.5 days (the 9:2 resonance: 6.56 d; measured 6.31 - 6.75 d).
     period = np.diff(peri.t_days.to_numpy())
     assert np.abs(period - 6.56).max() < 0.3
     # Dense output reproduces the patch points it starts from.
     x = orbit.states_at(orbit.times[2:4])
     assert np.abs(x - orbit.states[2:4]).max() == 0.0
+
+
+def test_shooting_settings_are_checked(nrho92):
+    eph = Ephemeris(epoch="2027-01-01T00:00:00")
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(cn.InputError, match="velocity_scale"):
+            ephemeris_orbit(eph, nrho92.state0, nrho92.period, velocity_scale=bad)
 
 
 def test_ephemeris_truth_bearings_point_at_the_real_bodies(kernel):
@@ -231,11 +239,39 @@ def test_ephemeris_truth_bearings_point_at_the_real_bodies(kernel):
     x0 = np.asarray(sc.x0)
     assert np.abs(tr.states[0, :3] - x0[:3]).max() < 1e-14
     assert np.abs(tr.states[0, 3:] - n * U.time_s * x0[3:]).max() < 1e-12
+    # The filters' fixed initial estimate is that first state minus x̃(0), nothing else: its
+    # velocity is the hand frame's n x0 (not x0's, ~10 m/s apart on the paper's orbit).
+    e0 = np.asarray(sc.x0_error)
+    np.testing.assert_array_equal(sc.x0_hat, tr.states[0] - e0)
+    assert np.abs(sc.x0_hat[3:] - (n * U.time_s * x0[3:] - e0[3:])).max() < 1e-12
     # It is not the CR3BP truth.
     cr = simulate(sc.replace(truth_model="cr3bp"), seed=0)
+    np.testing.assert_array_equal(cr.scenario.x0_hat, x0 - e0)
     assert np.abs(tr.states[-1] - cr.states[-1]).max() > 1e-7
     with pytest.raises(cn.InputError, match="unmodeled"):
         Scenario(truth_model="ephemeris", unmodeled_accel_mps2=1e-6)
+
+
+def test_studies_on_the_ephemeris_truth_start_from_its_first_state():
+    """x̂(0) = x(0) − x̃(0) (fixed) or x(0) − L z (drawn) with x(0) the ephemeris truth's first
+    state: with sample 0 hidden the estimate there is the prior, so the error at sample 0 is
+    x̃(0) itself, and a drawn error is the one the CR3BP truth's run of the same stream draws
+    (the draw does not depend on the truth)."""
+    from cislunar_nav import trade
+
+    sc = Scenario.stress("ephemeris")
+    sc = sc.replace(duration=3 * sc.dt, outages=((0.0, 0.5 * sc.dt),))
+    _, ef = trade.monte_carlo(sc, ["ekf", "ukf"], 2, keep_errors=True)
+    # x(0) − (x(0) − x̃(0)) rounds at the ulp of |x(0)| ≈ 1: 2.2e-16.
+    np.testing.assert_allclose(ef[:, :, 0], np.tile(sc.x0_error, (2, 2, 1)), rtol=0, atol=4.5e-16)
+    draws = {
+        m: trade.monte_carlo(
+            sc.replace(truth_model=m), ["ekf"], 3, keep_errors=True, initial_error="drawn"
+        )[1][:, 0, 0]
+        for m in ("ephemeris", "cr3bp")
+    }
+    assert np.unique(draws["ephemeris"][:, 0]).size == 3
+    np.testing.assert_allclose(draws["ephemeris"], draws["cr3bp"], rtol=0, atol=4.5e-16)
 
 
 def test_oem_round_trip(tmp_path):
