@@ -181,3 +181,12 @@ def test_trade_curve_and_figure():
     assert curve["gamma_bound"][1] is None or np.isnan(curve["gamma_bound"][1])
     fig = gc.plot_trade_curve(curve)
     assert len(fig.axes[0].lines) == 4
+
+
+def test_observer_of_an_h2_design_names_its_certificate(design):
+    # An H2 design has no γ: the repr shows the certified RMS bound instead (it used to fail).
+    text = repr(HinfObserver(design))
+    assert f"rms_bound_km={design.rms_bound_km:.4g}" in text and "gamma" not in text
+    sc = Scenario.paper()
+    paper = repr(HinfObserver(synthesize(LpvModel.paper(), sc.box, max_speed=sc.max_speed)))
+    assert "gamma=" in paper and "rms_bound_km" not in paper

@@ -144,8 +144,13 @@ class HinfObserver:
         self._core = self._build_core()
 
     def __repr__(self) -> str:
+        # An H∞ design certifies γ; the H2 designs (mixed ones may bound γ too) an RMS bound.
+        gamma = getattr(self.design, "gamma", getattr(self.design, "gamma_bound", None))
+        bound = getattr(self.design, "rms_bound_km", None)
+        cert = f"gamma={gamma:.4g}, " if gamma is not None else ""
+        cert += f"rms_bound_km={bound:.4g}, " if bound is not None else ""
         return (
-            f"HinfObserver({self.name!r}, gamma={self.design.gamma:.4g}, "
+            f"HinfObserver({self.name!r}, {cert}"
             f"discretization={self.discretization!r}, one_body={self.one_body!r}, "
             f"clamp_to_box={self.clamp_box is not None})"
         )
