@@ -17,7 +17,6 @@ pub mod discrete_synthesis;
 pub mod disturbance;
 pub mod dmc;
 pub mod dmc_design;
-pub mod dmc_observer;
 pub mod dynamics;
 pub mod ephemeris;
 pub mod error;

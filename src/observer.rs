@@ -32,6 +32,7 @@ use crate::sensing::check_samples;
 use crate::sensing::range::{solve_sample, RangeSettings, RangeStatus};
 use crate::sensing::{check_measurements, measured_bodies};
 
+pub mod compensated;
 mod injection;
 pub(crate) use injection::{drop_columns, Injection};
 
@@ -110,8 +111,8 @@ pub struct HinfObserver {
     pub robust: Robustness,
     /// A gain scheduled on the lines of sight (`scheduled_gain`), replacing `l`.
     pub(crate) schedule: Option<ScheduledGain>,
-    /// Acceleration states and their gain (`dmc_observer`; default none).
-    pub(crate) dmc: Option<crate::dmc_observer::DmcGain>,
+    /// Acceleration states and their gain ([`compensated`]; default none).
+    pub(crate) dmc: Option<compensated::DmcGain>,
 }
 
 /// Largest RK4 substep of the predictor (TU): 1e-4 TU ≈ 37.5 s keeps the local error below
@@ -395,7 +396,7 @@ impl HinfObserver {
     }
 
     /// [`Self::run_los`] that also returns the acceleration estimates of a compensated
-    /// observer (`dmc_observer`; zero without), one per sample. They start at zero, the mean
+    /// observer ([`compensated`]; zero without), one per sample. They start at zero, the mean
     /// of the Gauss–Markov process.
     pub fn run_full(
         &self,

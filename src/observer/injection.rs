@@ -1,6 +1,6 @@
 //! What one sample injects into the observer: the checks of a step, the gain at the sample
 //! with the columns of the unused bodies zeroed and the saturation applied, and the
-//! innovation; shared by the plain step and the compensated one (`dmc_observer`).
+//! innovation; shared by the plain step and the compensated one (`compensated`).
 
 use nalgebra::{Matrix6, SMatrix, Vector6};
 

@@ -166,7 +166,7 @@ pub struct PyHinfObserver {
 impl PyHinfObserver {
     /// The observer with gain `L` (6, 6) for the design's LPV model (μ and the noise weights a
     /// saturated injection is measured in); see `filters.HinfObserver`. With `dmc` = (τ, σ_a)
-    /// `L` is (9, 6), the gain of a compensated design (`dmc_observer`).
+    /// `L` is (9, 6), the gain of a compensated design (`observer::compensated`).
     #[new]
     #[pyo3(signature = (model, L, settings, dmc=None))]
     #[allow(non_snake_case)]

@@ -43,7 +43,7 @@ def observer_core(
         ``one_body``, ``saturation`` (δ or None), ``range_policy`` and ``range_tolerance``.
     dmc : filters.Dmc, optional
         The acceleration states of a compensated design (`guaranteed_cost.synthesize_h2`'s
-        ``dmc``; ``src/dmc_observer.rs``).
+        ``dmc``; ``src/observer/compensated.rs``).
 
     Returns
     -------
@@ -73,7 +73,7 @@ class HinfObserver:
     A compensated design (``design.dmc``, `guaranteed_cost.synthesize_h2` with ``dmc``) runs
     with its three acceleration states: the CR3BP with the acceleration â e^(−t/τ) predicts, â
     decays by e^(−Δt/τ), and the exact exponential of the 9-state error dynamics corrects
-    (``src/dmc_observer.rs``); they start at zero. Not with "sampled".
+    (``src/observer/compensated.rs``); they start at zero. Not with "sampled".
 
     Parameters
     ----------

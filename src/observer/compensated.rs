@@ -18,10 +18,10 @@
 
 use nalgebra::{SMatrix, SVector, Vector3, Vector6};
 
+use super::{drop_columns, is_axis_structured, zoh_block, Discretization, HinfObserver};
 use crate::bounded_injection::scale_columns;
 use crate::dmc::{Compensated, GaussMarkovAccel, N_AUG};
 use crate::error::{ensure, CoreError, Result};
-use crate::observer::{drop_columns, is_axis_structured, zoh_block, Discretization, HinfObserver};
 
 /// The acceleration part of a compensated observer.
 #[derive(Debug, Clone, Copy, PartialEq)]
