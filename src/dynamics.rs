@@ -305,7 +305,8 @@ impl OdeSystem<STM_DIM> for Variational<'_> {
 /// NRHO against the variational equations, the error of Φ grows about as the cube of that
 /// difference; at the threshold it is near 1e-11 relative, and every 10-s interval (the paper's
 /// sample rate, perilune included) passes with at most 1.0e-12. Callers then integrate the
-/// variational equations.
+/// variational equations. e^Ω is its Taylor polynomial of degree 4, 6 or 8 (`small_expm`:
+/// ‖Ω‖₁ ~ 1e-3 over a 10-s sample, accurate to rounding there, no linear solve).
 pub fn magnus_stm(
     sys: &Cr3bp,
     x0: &Vector6<f64>,
@@ -334,7 +335,7 @@ pub fn magnus_stm(
     if !n.is_finite() || (omega - omega2).norm() > MAGNUS_ACCEPT * n {
         return None;
     }
-    crate::expm::expm(&omega)
+    crate::small_expm::expm_small(&omega)
 }
 
 /// The commutator [A₁, A₀] = A₁A₀ − A₀A₁ of two Jacobians Aₖ = [[0, I], [Hₖ, 2Ω]] from their

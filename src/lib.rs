@@ -47,6 +47,7 @@ pub mod scheduled_synthesis;
 pub mod sensing;
 pub mod sensing_precision;
 pub mod simulation;
+pub mod small_expm;
 pub mod synthesis;
 pub mod trade;
 pub mod truth;
