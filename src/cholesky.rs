@@ -7,7 +7,10 @@
 //!
 //! Only the lower triangle of A is read. The factor is nalgebra's `Cholesky::new` to the bit
 //! (the same subtractions in the same order), and a pivot that is not positive (NaN included)
-//! refuses it as nalgebra does; the solves round in their own order.
+//! refuses it as nalgebra does; the solves round in their own order. They multiply by the
+//! reciprocals of L's diagonal, formed once with the factor, instead of dividing by it in
+//! every substitution step: a gain K = P Hᵀ S⁻¹ took 6 × 12 divisions, each on the
+//! substitution's critical path; the extra rounding of 1/L_ii is one ulp of each step.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -15,6 +18,8 @@ use nalgebra::{SMatrix, SVector};
 #[derive(Debug, Clone, Copy)]
 pub struct Cholesky<const M: usize> {
     l: SMatrix<f64, M, M>,
+    /// 1 / L_ii.
+    inv_diag: SVector<f64, M>,
 }
 
 impl<const M: usize> Cholesky<M> {
@@ -40,7 +45,8 @@ impl<const M: usize> Cholesky<M> {
                 l[(i, j)] = s / ljj;
             }
         }
-        Some(Self { l })
+        let inv_diag = SVector::<f64, M>::from_fn(|i, _| 1.0 / l[(i, i)]);
+        Some(Self { l, inv_diag })
     }
 
     /// L (zero above the diagonal).
@@ -59,7 +65,7 @@ impl<const M: usize> Cholesky<M> {
             for k in 0..i {
                 s -= l[(i, k)] * y[k];
             }
-            y[i] = s / l[(i, i)];
+            y[i] = s * self.inv_diag[i];
         }
         y
     }
@@ -74,7 +80,7 @@ impl<const M: usize> Cholesky<M> {
             for k in i + 1..M {
                 s -= l[(k, i)] * x[k];
             }
-            x[i] = s / l[(i, i)];
+            x[i] = s * self.inv_diag[i];
         }
         x
     }
