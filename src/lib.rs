@@ -10,6 +10,7 @@
 // Link the system OpenBLAS that Clarabel's SDP support needs.
 extern crate openblas_src;
 
+pub mod arc_schedule;
 pub mod bounded_injection;
 pub mod cancel;
 pub mod cholesky;

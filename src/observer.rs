@@ -21,6 +21,7 @@
 
 use nalgebra::{Matrix6, SMatrix, SVector, Vector3, Vector6};
 
+use crate::arc_schedule::ArcGain;
 use crate::bounded_injection::Robustness;
 use crate::dynamics::{Body, Cr3bp};
 use crate::error::{ensure, CoreError, Result};
@@ -111,6 +112,9 @@ pub struct HinfObserver {
     pub robust: Robustness,
     /// A gain scheduled on the lines of sight (`scheduled_gain`), replacing `l`.
     pub(crate) schedule: Option<ScheduledGain>,
+    /// Constant gains on arcs of the orbit picked from the estimate (`arc_schedule`),
+    /// replacing `l` and the clamp box.
+    pub(crate) arcs: Option<ArcGain>,
     /// Acceleration states and their gain ([`compensated`]; default none).
     pub(crate) dmc: Option<compensated::DmcGain>,
 }
@@ -147,6 +151,7 @@ impl HinfObserver {
             one_body: OneBody::Predict,
             robust: Robustness::default(),
             schedule: None,
+            arcs: None,
             dmc: None,
         })
     }
@@ -161,6 +166,14 @@ impl HinfObserver {
         self
     }
 
+    /// The observer with the gain and range box of the estimate's arc at each sample.
+    pub fn with_arcs(mut self, gain: ArcGain) -> Self {
+        self.l = gain.gains()[0];
+        self.structured = gain.gains().iter().all(is_axis_structured);
+        self.arcs = Some(gain);
+        self
+    }
+
     /// The gain for one sample: L, or L(θ) at the lines of sight `los` (Earth, Moon) when
     /// given, else at the measured bearings of the visible bodies and the estimate's lines of
     /// sight for a hidden one.
@@ -171,6 +184,9 @@ impl HinfObserver {
         visible: (bool, bool),
         los: Option<&Vector6<f64>>,
     ) -> Matrix6<f64> {
+        if let Some(a) = &self.arcs {
+            return a.gain(x_hat);
+        }
         let Some(g) = &self.schedule else {
             return self.l;
         };
@@ -231,7 +247,12 @@ impl HinfObserver {
             }
         };
         let mut clamped = false;
-        if let Some(b) = self.clamp {
+        // An arc gain clamps to its arc's box (unless clamping is off).
+        let clamp = match (&self.arcs, self.clamp) {
+            (Some(a), Some(_)) => Some(a.range_box(x_hat)),
+            (_, c) => c,
+        };
+        if let Some(b) = clamp {
             let c = (
                 rho.0.clamp(b.r1_min, b.r1_max),
                 rho.1.clamp(b.r2_min, b.r2_max),

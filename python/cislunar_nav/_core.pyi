@@ -470,6 +470,24 @@ def _schedule_observer(
     """`observer` with the gain L[0] + Σ θᵢ L[i] (or P(θ)⁻¹ times it, P(θ) = P[0] + Σ θᵢ P[i])
     evaluated at each sample."""
 
+class _ArcSpec(TypedDict):
+    """K arcs of the orbit's phase (`arc_scheduled.ArcDesign._spec`): μ, (r2_min, r2_max) of
+    the phase, edges (K + 1,), gains (K, 6, 6), boxes (K, 4)."""
+
+    mu: float
+    r2_range: tuple[float, float]
+    edges: npt.NDArray[np.float64]
+    gains: npt.NDArray[np.float64]
+    boxes: npt.NDArray[np.float64]
+
+def _arc_observer(observer: HinfObserverCore, spec: _ArcSpec) -> HinfObserverCore:
+    """`observer` with the gain and range box of the estimate's arc at each sample."""
+
+def _arc_index(
+    spec: _ArcSpec, states: npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.float64], list[int]]:
+    """The phase ψ (N,) and the arc (N,) of states (N, 6)."""
+
 # --- end model and synthesis ---
 
 # --- simulation and observer ---

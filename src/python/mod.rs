@@ -1,6 +1,7 @@
 //! The binding layer: only conversions and argument checks live here; the numerics are in the
 //! core modules. Compiled with the `python` feature into `cislunar_nav._core`.
 
+mod arc_schedule;
 mod convert;
 mod design_extensions;
 mod dynamics;
@@ -61,6 +62,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scheduled::schedule_theta_py, m)?)?;
     m.add_function(wrap_pyfunction!(scheduled::schedule_observer_py, m)?)?;
     m.add_function(wrap_pyfunction!(scheduled::run_with_los_py, m)?)?;
+    m.add_function(wrap_pyfunction!(arc_schedule::arc_observer_py, m)?)?;
+    m.add_function(wrap_pyfunction!(arc_schedule::arc_index_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::monte_carlo_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::time_study_py, m)?)?;
     m.add_function(wrap_pyfunction!(pcrlb::pcrlb_py, m)?)?;

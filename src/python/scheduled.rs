@@ -36,7 +36,7 @@ impl ScheduleSpec<'_> {
 }
 
 /// (K, 6, 6) matrices; `what` names them in errors.
-fn matrices6(a: &PyReadonlyArray3<'_, f64>, what: &str) -> PyResult<Vec<Matrix6<f64>>> {
+pub(super) fn matrices6(a: &PyReadonlyArray3<'_, f64>, what: &str) -> PyResult<Vec<Matrix6<f64>>> {
     let v = a.as_array();
     if v.shape()[1..] != [6, 6] {
         return Err(input_error(format!(

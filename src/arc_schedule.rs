@@ -1,0 +1,212 @@
+//! The arc-scheduled gain: the orbit cut into K arcs by a phase computed from the estimate,
+//! one constant gain Lⱼ and one range box per arc (designed in `cislunar_nav.arc_scheduled`).
+//!
+//! The phase ψ ∈ [0, 2) comes from the Moon range r₂ and the sign of its rate ṙ₂:
+//! q = (ln r₂ − ln r₂,min)/(ln r₂,max − ln r₂,min) clamped to [0, 1], ψ = q while r₂ grows
+//! (perilune to apolune) and 2 − q while it shrinks. ψ is continuous along the orbit: where
+//! the sign of ṙ₂ is ill-determined (apolune, perilune) both branches meet (q = 1 or q = 0,
+//! ψ = 0 ≡ 2). The log spreads the arcs where the geometry changes fast (perilune).
+//! Arc j is [eⱼ, eⱼ₊₁) on the circle of length 2 (edges increasing, spanning less than 2).
+//!
+//! The gain is memoryless: the arc follows the estimate at each sample, and the certificate of
+//! the switched loop (`arc_scheduled.ArcDesign.switching`) needs a dwell time between switches,
+//! which the tests check on the runs (no chattering).
+
+use nalgebra::{Matrix6, Vector6};
+
+use crate::error::{ensure, Result};
+use crate::range_box::RangeBox;
+
+/// Length of the phase circle.
+pub const PHASE_PERIOD: f64 = 2.0;
+/// Most arcs.
+pub const MAX_ARCS: usize = 256;
+
+/// The phase ψ of a state (module notes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Phase {
+    /// μ of the CR3BP (the Moon at (1 − μ, 0, 0)).
+    pub mu: f64,
+    /// ln r₂ where q = 0.
+    pub log_r2_min: f64,
+    /// ln r₂ where q = 1.
+    pub log_r2_max: f64,
+}
+
+impl Phase {
+    /// A checked phase: μ in (0, 0.5], 0 < r₂,min < r₂,max finite.
+    pub fn new(mu: f64, r2_min: f64, r2_max: f64) -> Result<Self> {
+        ensure(mu.is_finite() && mu > 0.0 && mu <= 0.5, || {
+            format!("mu must be in (0, 0.5], got {mu}")
+        })?;
+        ensure(r2_min.is_finite() && r2_min > 0.0, || {
+            format!("r2_min must be positive and finite, got {r2_min}")
+        })?;
+        ensure(r2_max.is_finite() && r2_max > r2_min, || {
+            format!("r2_max must be finite and above r2_min = {r2_min}, got {r2_max}")
+        })?;
+        Ok(Self {
+            mu,
+            log_r2_min: r2_min.ln(),
+            log_r2_max: r2_max.ln(),
+        })
+    }
+
+    /// ψ of the state x (position, velocity).
+    pub fn at(&self, x: &Vector6<f64>) -> f64 {
+        let d = Vector6::new(x[0] - 1.0 + self.mu, x[1], x[2], x[3], x[4], x[5]);
+        let r2 = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let q = ((r2.ln() - self.log_r2_min) / (self.log_r2_max - self.log_r2_min)).clamp(0.0, 1.0);
+        // The sign of r⃗₂·v is the sign of ṙ₂; a non-finite estimate gives q = NaN → arc 0.
+        if d[0] * d[3] + d[1] * d[4] + d[2] * d[5] >= 0.0 {
+            q
+        } else {
+            PHASE_PERIOD - q
+        }
+    }
+}
+
+/// K constant gains on K arcs of the phase, each with the range box its certificate covers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArcGain {
+    /// The phase the arcs are cut in.
+    pub phase: Phase,
+    /// K + 1 increasing edges, e_K − e₀ ≤ 2 (arc j is [eⱼ, eⱼ₊₁) modulo 2).
+    edges: Vec<f64>,
+    /// L₀ … L_{K−1}.
+    gains: Vec<Matrix6<f64>>,
+    /// The range box of each arc (ρ is clamped to it).
+    boxes: Vec<RangeBox>,
+}
+
+impl ArcGain {
+    /// Checked arcs: K = `gains.len()` in 1 … [`MAX_ARCS`], K + 1 finite increasing edges
+    /// spanning exactly the circle (e_K = e₀ + 2), finite gains, one box per arc.
+    pub fn new(
+        phase: Phase,
+        edges: Vec<f64>,
+        gains: Vec<Matrix6<f64>>,
+        boxes: Vec<RangeBox>,
+    ) -> Result<Self> {
+        let k = gains.len();
+        ensure((1..=MAX_ARCS).contains(&k), || {
+            format!("gains must hold 1 to {MAX_ARCS} arcs, got {k}")
+        })?;
+        ensure(edges.len() == k + 1, || {
+            format!(
+                "edges must have {} entries for {k} arcs, got {}",
+                k + 1,
+                edges.len()
+            )
+        })?;
+        ensure(boxes.len() == k, || {
+            format!(
+                "boxes must have {k} entries for {k} arcs, got {}",
+                boxes.len()
+            )
+        })?;
+        ensure(
+            edges.iter().all(|e| e.is_finite()) && edges.windows(2).all(|w| w[1] > w[0]),
+            || format!("edges must be finite and strictly increasing, got {edges:?}"),
+        )?;
+        let span = edges[k] - edges[0];
+        ensure((span - PHASE_PERIOD).abs() <= 1e-12, || {
+            format!("edges must span the phase circle (last - first = {PHASE_PERIOD}), got {span}")
+        })?;
+        ensure(gains.iter().flatten().all(|v| v.is_finite()), || {
+            "arc gains must be finite".to_string()
+        })?;
+        Ok(Self {
+            phase,
+            edges,
+            gains,
+            boxes,
+        })
+    }
+
+    /// Number of arcs K.
+    pub fn len(&self) -> usize {
+        self.gains.len()
+    }
+
+    /// Whether there are none (never, for checked arcs).
+    pub fn is_empty(&self) -> bool {
+        self.gains.is_empty()
+    }
+
+    /// The arc of phase ψ (any real; NaN gives arc 0).
+    pub fn arc_of_phase(&self, psi: f64) -> usize {
+        let e0 = self.edges[0];
+        let p = e0 + (psi - e0).rem_euclid(PHASE_PERIOD);
+        // The last edge with eⱼ ≤ p (p < e_K by the reduction).
+        let j = self.edges[1..self.len()].partition_point(|&e| e <= p);
+        j.min(self.len() - 1)
+    }
+
+    /// The arc of the state x.
+    pub fn arc(&self, x: &Vector6<f64>) -> usize {
+        self.arc_of_phase(self.phase.at(x))
+    }
+
+    /// The gain of the estimate's arc.
+    pub fn gain(&self, x: &Vector6<f64>) -> Matrix6<f64> {
+        self.gains[self.arc(x)]
+    }
+
+    /// The range box of the estimate's arc.
+    pub fn range_box(&self, x: &Vector6<f64>) -> RangeBox {
+        self.boxes[self.arc(x)]
+    }
+
+    /// Every gain.
+    pub fn gains(&self) -> &[Matrix6<f64>] {
+        &self.gains
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arcs(edges: Vec<f64>) -> ArcGain {
+        let k = edges.len() - 1;
+        let b = RangeBox::PAPER;
+        let g = (0..k).map(|j| Matrix6::identity() * j as f64).collect();
+        ArcGain::new(Phase::new(0.01, 0.01, 0.2).unwrap(), edges, g, vec![b; k]).unwrap()
+    }
+
+    /// ψ rises from 0 to 1 while r₂ grows and falls back to 2 while it shrinks.
+    #[test]
+    fn phase_branches() {
+        let ph = Phase::new(0.01, 0.01, 0.2).unwrap();
+        let moon = 0.99;
+        let r = (0.01f64 * 0.2).sqrt(); // q = 1/2
+        let out = Vector6::new(moon + r, 0.0, 0.0, 1.0, 0.0, 0.0);
+        let back = Vector6::new(moon + r, 0.0, 0.0, -1.0, 0.0, 0.0);
+        assert!((ph.at(&out) - 0.5).abs() < 1e-12);
+        assert!((ph.at(&back) - 1.5).abs() < 1e-12);
+        let far = Vector6::new(moon + 0.3, 0.0, 0.0, -1.0, 0.0, 0.0);
+        assert_eq!(ph.at(&far), 1.0);
+        assert!(Phase::new(0.01, 0.2, 0.1).is_err() && Phase::new(0.0, 0.1, 0.2).is_err());
+    }
+
+    /// Arcs wrap around the circle from an offset first edge.
+    #[test]
+    fn arc_lookup_wraps() {
+        let a = arcs(vec![-0.1, 0.4, 1.0, 1.9]);
+        assert_eq!(a.arc_of_phase(-0.1), 0);
+        assert_eq!(a.arc_of_phase(0.39), 0);
+        assert_eq!(a.arc_of_phase(0.4), 1);
+        assert_eq!(a.arc_of_phase(1.5), 2);
+        assert_eq!(a.arc_of_phase(1.95), 0); // ≡ −0.05
+        assert_eq!(a.arc_of_phase(f64::NAN), 0);
+        let one = arcs(vec![0.0, 2.0]);
+        assert_eq!(one.arc_of_phase(1.7), 0);
+        let b = RangeBox::PAPER;
+        let ph = Phase::new(0.01, 0.01, 0.2).unwrap();
+        let g = vec![Matrix6::identity(); 2];
+        assert!(ArcGain::new(ph, vec![0.0, 1.0, 1.5], g.clone(), vec![b; 2]).is_err());
+        assert!(ArcGain::new(ph, vec![0.0, 1.0, 1.0], g.clone(), vec![b; 2]).is_err());
+        assert!(ArcGain::new(ph, vec![0.0, 1.0, 2.0], g, vec![b; 1]).is_err());
+    }
+}
