@@ -316,6 +316,7 @@ def synthesize_h2(
     max_iter: int = 200,
     tol: float = 1e-9,
     dmc: Dmc | None = None,
+    decay_rate: float | None = None,
 ) -> H2Design:
     """Synthesize the constant gain that minimizes the certified bound on the steady mean
     square position error over the polytope (module notes), on the plain model or, with
@@ -349,6 +350,10 @@ def synthesize_h2(
     dmc : filters.Dmc, optional
         Acceleration states to append (module notes; ``filters.Dmc()`` has the EKF's default
         τ = 2 TU, σ_a = 4e-3). The gain is then (9, 6).
+    decay_rate : float, optional
+        Also impose He(P A_cl) + 2α P ≺ 0 at every vertex (α per TU, Chilali–Gahinet): the
+        Lyapunov function of the certificate then decays at least at rate 2α, which a
+        switched design needs (`arc_scheduled`). Default None.
 
     Returns
     -------
@@ -368,6 +373,8 @@ def synthesize_h2(
     bx = as_box(box)
     m = weighted_model(model, bx, weights, noise)
     opts = _h2_options(polytope, segments, epsilon, decouple=decouple, max_iter=max_iter, tol=tol)
+    if decay_rate is not None:
+        opts["decay_rate"] = float(decay_rate)  # the core checks it and names the field
     g = None if gamma_bound is None else float(gamma_bound)
     if dmc is None:
         out = _core._synthesize_h2(m._spec(), bx, opts, g)
