@@ -155,7 +155,8 @@ def switching_constants(designs: list[H2Design]) -> tuple[np.ndarray, np.ndarray
         Xa = np.linalg.inv(designs[a].P)
         for b in range(k):
             if a != b:
-                c[a, b] = eigh(0.5 * (Xa + Xa.T), np.linalg.inv(designs[b].P), eigvals_only=True)[-1]
+                Xb = np.linalg.inv(designs[b].P)
+                c[a, b] = eigh(0.5 * (Xa + Xa.T), Xb, eigvals_only=True)[-1]
     return alpha, c
 
 
@@ -269,24 +270,71 @@ class ArcDesign:
         }
 
     def wrap_core(self, core: Any) -> Any:
-        """The core observer with the arcs' gains and boxes (`filters.HinfObserver` calls it)."""
+        """The core observer with the arcs' gains and boxes (`filters.HinfObserver` calls it).
+
+        Parameters
+        ----------
+        core : _core.HinfObserverCore
+            The observer built from the settings.
+
+        Returns
+        -------
+        _core.HinfObserverCore
+        """
         return _core._arc_observer(core, self._spec())
 
     def arc_of(self, states: np.ndarray) -> np.ndarray:
-        """The arc the core picks at each state (N, 6)."""
+        """The arc the core picks at each state.
+
+        Parameters
+        ----------
+        states : ndarray (N, 6)
+            Estimates (or true states).
+
+        Returns
+        -------
+        ndarray (N,) of int
+        """
         _, idx = _core._arc_index(self._spec(), np.ascontiguousarray(states, dtype=float))
         return np.asarray(idx, dtype=int)
 
     def excess0(self, sigma0: np.ndarray, arc: int) -> float:
-        """ε₀ = max(0, λ_max(Pⱼ Σ₀) − 1) for an initial covariance Σ₀ in arc j."""
+        """ε₀ = max(0, λ_max(Pⱼ Σ₀) − 1) for an initial covariance Σ₀ in arc j.
+
+        Parameters
+        ----------
+        sigma0 : ndarray (6, 6)
+            Initial second moment of the error (positive semidefinite).
+        arc : int
+            The arc at t₀.
+
+        Returns
+        -------
+        float
+        """
         from scipy.linalg import eigh
 
         top = eigh(np.asarray(sigma0, float), np.linalg.inv(self.arcs[arc].P), eigvals_only=True)
         return max(0.0, float(top[-1]) - 1.0)
 
     def bound_along(self, t: np.ndarray, arcs: np.ndarray, sigma0: np.ndarray | None) -> np.ndarray:
-        """The certified mean square position bound (DU²) at each sample of a switching
-        sequence `arcs` (module notes), from Σ₀ = `sigma0` (None: from Σ ≼ X_{arcs[0]})."""
+        """The certified mean square position bound at each sample of a switching sequence
+        (module notes; the function `bound_along` with this design's constants).
+
+        Parameters
+        ----------
+        t : ndarray (N,)
+            Sample times (TU).
+        arcs : ndarray (N,) of int
+            The arc used at each sample (e.g. `arc_of` of a run's estimates).
+        sigma0 : ndarray (6, 6) or None
+            Initial second moment of the error; None: Σ₀ ≼ X of the first arc.
+
+        Returns
+        -------
+        ndarray (N,)
+            DU².
+        """
         arcs = np.asarray(arcs, dtype=int)
         e0 = 0.0 if sigma0 is None else self.excess0(sigma0, int(arcs[0]))
         return bound_along(t, arcs, self.traces, self.alpha, self.c, e0)
@@ -306,15 +354,23 @@ class ArcDesign:
         return math.sqrt(float(np.mean(self.bound_along(r["t"], r["arcs"], None)))) * DU_KM
 
     def switches(self, arcs: np.ndarray) -> pd.DataFrame:
-        """The switches of a sequence of arcs: sample index, from, to, and the time spent in
-        the arc left (TU). A switch back within minutes is chattering."""
+        """The switches of a sequence of arcs. A switch back within minutes is chattering.
+
+        Parameters
+        ----------
+        arcs : ndarray (N,) of int
+            One arc per sample of the reference orbit's times.
+
+        Returns
+        -------
+        DataFrame
+            k (sample index), from, to, dwell (TU spent in the arc left).
+        """
         arcs = np.asarray(arcs, dtype=int)
         t = self.reference["t"][: arcs.size]
         k = np.flatnonzero(np.diff(arcs)) + 1
         start = np.concatenate([[0], k[:-1]])
-        return pd.DataFrame(
-            {"k": k, "from": arcs[k - 1], "to": arcs[k], "dwell": t[k] - t[start]}
-        )
+        return pd.DataFrame({"k": k, "from": arcs[k - 1], "to": arcs[k], "dwell": t[k] - t[start]})
 
     def verify(self) -> pd.DataFrame:
         """Every arc's LMIs re-checked (`H2Design.verify`), and the switching facts: each
@@ -333,9 +389,7 @@ class ArcDesign:
             rows[-1]["ok"] = rows[-1]["value"] < 0
             rows.append({"arc": j, "check": "decay rate", "value": self.alpha[j]})
             rows[-1]["ok"] = self.alpha[j] > 0
-            inside = _in_arc(
-                r["psi"], self.edges[j] - self.margin, self.edges[j + 1] + self.margin
-            )
+            inside = _in_arc(r["psi"], self.edges[j] - self.margin, self.edges[j + 1] + self.margin)
             rho = r["rho"][inside]
             b = d.box
             out = np.sum(
