@@ -85,6 +85,9 @@ def test_bad_arguments_are_input_errors(scenario):
 def test_design_verifies_and_its_arcs_cover_the_orbit(design):
     v = design.verify()
     assert v["ok"].all(), v[~v["ok"]]
+    # The decay LMI imposed on every arc (decay_rate = 10 per TU) holds a posteriori, with
+    # the solver's margin (epsilon 1e-7 in balanced units) only.
+    assert (design.alpha >= 10.0 * (1 - 1e-6)).all(), design.alpha
     # Every arc is visited along the reference orbit, in the cyclic order.
     seq = design.reference["arcs"]
     sw = design.switches(seq)
