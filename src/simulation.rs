@@ -5,8 +5,10 @@
 //! Per sample k (times t_k = k Δt) and in this order, from one generator per run (`Rng`
 //! stream (seed, run)): six normals drive the bearing noise of sample k (also for a hidden
 //! body, so that visibility never shifts the stream), then three draws give the disturbance
-//! held on [t_k, t_{k+1}). The trajectory between samples is integrated with DOP853 with the
-//! disturbance as a constant acceleration (paper eq. `lft_system`, x' = f(x) + B_w d).
+//! held on [t_k, t_{k+1}). The trajectory between samples is integrated with the
+//! disturbance as a constant acceleration (paper eq. `lft_system`, x' = f(x) + B_w d): for the
+//! CR3BP truth by one Taylor step per interval exact to double precision (`fly_cr3bp`), for
+//! the other truths by DOP853 at the configured tolerances.
 //!
 //! Beyond the filters' model (all off by default; the nominal run is bit-identical to one
 //! without them):
@@ -22,6 +24,7 @@ use nalgebra::{Vector3, Vector6};
 use crate::dynamics::Cr3bp;
 use crate::ephemeris::truth::{EphemerisTruth, ForcedEphemeris};
 use crate::error::{ensure, Result};
+use crate::integration::taylor::Jet;
 use crate::integration::{self, OdeSystem, Tolerances};
 use crate::random::Rng;
 use crate::sensing::faults::{FaultDraw, MeasurementFaults, FAULT_STREAM};
@@ -166,7 +169,8 @@ pub struct SimulationConfig {
     pub visibility: VisibilitySettings,
     /// Range-solver settings (no fallback: the truth records what the bearings give).
     pub range: RangeSettings,
-    /// Integrator tolerances between samples.
+    /// Integrator tolerances between samples (the CR3BP truth's one Taylor step is exact to
+    /// double precision, below any of them; they apply to its fallback and the other truths).
     pub tol: Tolerances,
     /// The truth's dynamics beyond the CR3BP (default: none).
     pub truth: TruthModel,
@@ -258,7 +262,7 @@ const TRUTH_SAMPLE_BYTES: usize = std::mem::size_of::<f64>()
     + std::mem::size_of::<RangeSample>();
 
 /// A truth run, one entry per sample.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Truth {
     /// Sample times.
     pub t: Vec<f64>,
@@ -274,10 +278,68 @@ pub struct Truth {
     pub sigmas: Vec<(f64, f64)>,
     /// The range solver on the noisy bearings (no fallback).
     pub ranges: Vec<RangeSample>,
+    /// The solver's settings of `ranges`.
+    pub range_settings: RangeSettings,
+}
+
+impl Truth {
+    /// Empties every vector, keeping its memory, with room for `n` samples.
+    fn clear(&mut self, n: usize, range_settings: RangeSettings) {
+        fn reset<T>(v: &mut Vec<T>, n: usize) {
+            v.clear();
+            v.reserve(n);
+        }
+        reset(&mut self.t, n);
+        reset(&mut self.states, n);
+        reset(&mut self.process, n.saturating_sub(1));
+        reset(&mut self.measurements, n);
+        reset(&mut self.visibility, n);
+        reset(&mut self.sigmas, n);
+        reset(&mut self.ranges, n);
+        self.range_settings = range_settings;
+    }
+}
+
+/// The CR3BP truth's flight from (t, x) to t1 with the disturbance `d` held: one Taylor step
+/// exact to double precision ([`Jet::flow_forced`]; cheaper than a DOP853 step, whose 8th
+/// order needs 12 evaluations of the vector field where 4 … 7 Taylor orders reach the
+/// state's rounding), or DOP853 at `tol` when the interval is longer than `tol.max_step` or
+/// too long for one such step.
+fn fly_cr3bp(
+    sys: &Cr3bp,
+    jet: &mut Jet,
+    t: f64,
+    x: &Vector6<f64>,
+    d: &Vector3<f64>,
+    t1: f64,
+    tol: &Tolerances,
+) -> Result<Vector6<f64>> {
+    let h = t1 - t;
+    if h.abs() <= tol.max_step {
+        if let Some(y) = jet.flow_forced(sys, x, d, h) {
+            return Ok(y);
+        }
+    }
+    let forced = Forced { sys, accel: *d };
+    integration::flow_dop853(&forced, t, x, t1, tol, sys)
 }
 
 /// Simulates one run with generator stream (seed, run).
 pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Result<Truth> {
+    let mut out = Truth::default();
+    simulate_into(sys, cfg, seed, run, &mut out)?;
+    Ok(out)
+}
+
+/// [`simulate`] into `out`, whose vectors are cleared and reused (a study's worker keeps one
+/// truth across its runs: no allocation once they have grown to a run's length).
+pub fn simulate_into(
+    sys: &Cr3bp,
+    cfg: &SimulationConfig,
+    seed: u64,
+    run: u64,
+    out: &mut Truth,
+) -> Result<()> {
     cfg.validate(sys)?;
     let n = cfg.n_samples();
     let mut rng = Rng::stream(seed, run);
@@ -286,16 +348,9 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
         dropped: false,
         scale: (1.0, 1.0),
     };
-    let mut out = Truth {
-        t: Vec::with_capacity(n),
-        states: Vec::with_capacity(n),
-        process: Vec::with_capacity(n.saturating_sub(1)),
-        measurements: Vec::with_capacity(n),
-        visibility: Vec::with_capacity(n),
-        sigmas: Vec::with_capacity(n),
-        ranges: Vec::with_capacity(n),
-    };
+    out.clear(n, cfg.range);
     let mut g = Vector6::<f64>::zeros();
+    let mut jet = Jet::new();
     let mut x = cfg.x0;
     // The ephemeris truth flies the inertial state `xi` and is seen in its rotating frame,
     // whose geometry is a CR3BP with the ephemeris's μ.
@@ -380,8 +435,7 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
                 continue;
             }
             x = if cfg.truth.is_cr3bp() {
-                let forced = Forced { sys, accel: d };
-                integration::flow_dop853(&forced, t, &x, t1, &cfg.tol, sys)?
+                fly_cr3bp(sys, &mut jet, t, &x, &d, t1, &cfg.tol)?
             } else {
                 let field = TruthDynamics {
                     sys,
@@ -394,7 +448,7 @@ pub fn simulate(sys: &Cr3bp, cfg: &SimulationConfig, seed: u64, run: u64) -> Res
             out.process.push(d);
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 #[cfg(test)]
@@ -515,7 +569,9 @@ mod tests {
         for (a, b) in nominal.states.iter().zip(&massless.states) {
             assert!((a - b).amax() <= 1e-14);
         }
-        assert_eq!(nominal.measurements[7], massless.measurements[7]);
+        // The nominal truth flies one Taylor step per interval, the bicircular one DOP853
+        // (each exact to ~1e-15 per interval): the same measurement to a few roundings.
+        assert!((nominal.measurements[7] - massless.measurements[7]).amax() < 1e-14);
         // With the Sun the trajectory moves, by about ½ a t² for its tidal acceleration a.
         cfg.truth.sun = Some(Bicircular::default());
         let sun = simulate(&sys, &cfg, 9, 0).unwrap();

@@ -26,7 +26,7 @@
 //! of the span and to `max_step`); the same polynomial is the dense output inside the step.
 //! Everything in the step loop lives in fixed-size stack arrays.
 
-use nalgebra::Vector6;
+use nalgebra::{Vector3, Vector6};
 
 use super::{check_output_size, check_times, ensure_room, Solution, Status, Tolerances};
 use crate::dynamics::Cr3bp;
@@ -34,6 +34,9 @@ use crate::error::{ensure, Result};
 
 /// Highest order the fixed-size jets hold.
 pub const MAX_ORDER: usize = 40;
+/// Highest order of [`Jet::flow_forced`]'s one step (below it, a step of relative length
+/// |h| ω ≲ 0.15 reaches double precision).
+pub const FLOW_MAX_ORDER: usize = 20;
 const LEN: usize = MAX_ORDER + 1;
 
 /// Taylor order for a tolerance ε (heyoka's `taylor_order_from_tol`): ceil(−ln ε / 2 + 1),
@@ -74,6 +77,9 @@ struct Work {
     g1: [f64; LEN],
     g2: [f64; LEN],
     a: [f64; LEN],
+    /// 1/S₁ and 1/S₂ at order 0 (the power recurrences divide by them at every order).
+    inv_s1: f64,
+    inv_s2: f64,
 }
 
 // Reference forms of the recurrences used (fused) in `Jet::fill`; the tests check them on
@@ -132,6 +138,8 @@ impl Jet {
                 g1: [0.0; LEN],
                 g2: [0.0; LEN],
                 a: [0.0; LEN],
+                inv_s1: 0.0,
+                inv_s2: 0.0,
             },
         }
     }
@@ -147,13 +155,28 @@ impl Jet {
     /// orders 0..=order are written and read, so nothing needs clearing between steps.
     pub fn fill(&mut self, sys: &Cr3bp, x0: &Vector6<f64>, order: usize) {
         assert!((1..=MAX_ORDER).contains(&order), "order out of range");
-        let mu = sys.mu();
-        let m1 = 1.0 - mu;
-        const ALPHA: f64 = -1.5;
-        self.order = order;
+        self.start(x0);
+        for k in 0..order {
+            self.next_order(sys.mu(), k, None);
+        }
+    }
+
+    /// Order 0 of the jet: the state `x0`.
+    fn start(&mut self, x0: &Vector6<f64>) {
+        self.order = 0;
         for (ci, &v) in self.c.iter_mut().zip(x0.iter()) {
             ci[0] = v;
         }
+    }
+
+    /// From the positions and velocities of order k (orders 0..=k known), the accelerations
+    /// of order k and so the state's order k + 1. `accel`, a constant acceleration added to
+    /// (ẍ, ÿ, z̈), enters order 0 alone.
+    #[inline]
+    fn next_order(&mut self, mu: f64, k: usize, accel: Option<&Vector3<f64>>) {
+        let m1 = 1.0 - mu;
+        const ALPHA: f64 = -1.5;
+        self.order = k + 1;
         let Work {
             x1,
             x2,
@@ -162,11 +185,11 @@ impl Jet {
             g1,
             g2,
             a,
+            inv_s1,
+            inv_s2,
         } = &mut self.w;
         let [cx, cy, cz, cvx, cvy, cvz] = &mut self.c;
-        let mut inv_s1 = 0.0;
-        let mut inv_s2 = 0.0;
-        for k in 0..order {
+        {
             // Positions and velocities at order k are known; the acceleration at order k
             // follows. Independent sums share one loop (parallel accumulation chains).
             x1[k] = cx[k] + if k == 0 { mu } else { 0.0 };
@@ -192,10 +215,10 @@ impl Jet {
             s2[k] = q2 + q;
             // G_i = S_i^(−3/2) by the power recurrence.
             if k == 0 {
-                inv_s1 = 1.0 / s1[0];
-                inv_s2 = 1.0 / s2[0];
-                g1[0] = inv_s1 * inv_s1.sqrt();
-                g2[0] = inv_s2 * inv_s2.sqrt();
+                *inv_s1 = 1.0 / s1[0];
+                *inv_s2 = 1.0 / s2[0];
+                g1[0] = *inv_s1 * inv_s1.sqrt();
+                g2[0] = *inv_s2 * inv_s2.sqrt();
             } else {
                 let kf = k as f64;
                 let (mut p1, mut p2) = (0.0, 0.0);
@@ -204,8 +227,8 @@ impl Jet {
                     p1 += wgt * s1[k - j] * g1[j];
                     p2 += wgt * s2[k - j] * g2[j];
                 }
-                g1[k] = p1 * inv_s1 / kf;
-                g2[k] = p2 * inv_s2 / kf;
+                g1[k] = p1 * *inv_s1 / kf;
+                g2[k] = p2 * *inv_s2 / kf;
             }
             a[k] = m1 * g1[k] + mu * g2[k];
             // B = (1−μ) G1 X1 + μ G2 X2, A y, A z.
@@ -222,9 +245,14 @@ impl Jet {
                 py += aj * cyl;
                 pz += aj * czl;
             }
-            let ax = 2.0 * cvy[k] + cx[k] - (m1 * b1 + mu * b2);
-            let ay = -2.0 * cvx[k] + cy[k] - py;
-            let az = -pz;
+            let mut ax = 2.0 * cvy[k] + cx[k] - (m1 * b1 + mu * b2);
+            let mut ay = -2.0 * cvx[k] + cy[k] - py;
+            let mut az = -pz;
+            if let (0, Some(d)) = (k, accel) {
+                ax += d[0];
+                ay += d[1];
+                az += d[2];
+            }
             let inv = 1.0 / (k as f64 + 1.0);
             cx[k + 1] = cvx[k] * inv;
             cy[k + 1] = cvy[k] * inv;
@@ -268,6 +296,42 @@ impl Jet {
     /// ‖coefficients of order k‖∞ over the six components.
     pub fn norm_inf(&self, k: usize) -> f64 {
         self.c.iter().fold(0.0f64, |m, ci| m.max(ci[k].abs()))
+    }
+
+    /// The state at offset `h` from `x0` of the CR3BP with the constant acceleration `accel`
+    /// added to (ẍ, ÿ, z̈) (a held disturbance), by one Taylor step of `h` whose order is
+    /// chosen here: orders are added until two consecutive terms ‖x_k‖∞ |h|^k fall below
+    /// ε/2 · max(1, ‖x0‖∞) (ε the machine epsilon). Over a sample interval the terms fall
+    /// geometrically by about |h| ω (ω ≤ 133 per TU at the NRHO's perilune: 3.5e-3 per order
+    /// at Δt = 10 s), so the neglected tail is below the rounding of the state itself: the
+    /// step is exact to double precision at order 4 … 7, whatever tolerance is asked for.
+    /// `None` when the terms have not fallen so far by order [`FLOW_MAX_ORDER`] (a span long
+    /// against the convergence radius) or are not finite: the caller takes an adaptive solve.
+    pub fn flow_forced(
+        &mut self,
+        sys: &Cr3bp,
+        x0: &Vector6<f64>,
+        accel: &Vector3<f64>,
+        h: f64,
+    ) -> Option<Vector6<f64>> {
+        self.start(x0);
+        let floor = 0.5 * f64::EPSILON * self.norm_inf(0).max(1.0);
+        let mut hk = 1.0;
+        let mut below = 0;
+        for k in 0..FLOW_MAX_ORDER {
+            self.next_order(sys.mu(), k, Some(accel));
+            hk *= h.abs();
+            let term = self.norm_inf(k + 1) * hk;
+            if !term.is_finite() {
+                return None;
+            }
+            below = if term <= floor { below + 1 } else { 0 };
+            if below == 2 {
+                let y = self.eval(h);
+                return y.iter().all(|v| v.is_finite()).then_some(y);
+            }
+        }
+        None
     }
 
     /// The series summed at time offset h (Horner).
@@ -563,6 +627,53 @@ mod tests {
         let r = solve_dop853(&sys, 0.0, x, h, &tol, Some(&[h]), &[], &sys).unwrap();
         let diff = (jet.eval(h) - r.y[0]).amax();
         assert!(diff < 1e-12, "{diff}");
+    }
+
+    /// The CR3BP with a constant acceleration, for DOP853 (the simulation's `Forced`).
+    struct Held<'a>(&'a Cr3bp, Vector3<f64>);
+    impl crate::ode::OdeSystem<6> for Held<'_> {
+        fn rhs(&self, _t: f64, y: &Vector6<f64>) -> Vector6<f64> {
+            let mut f = self.0.eom(y);
+            for i in 0..3 {
+                f[i + 3] += self.1[i];
+            }
+            f
+        }
+    }
+
+    /// One sample interval (10 s) with a held disturbance, every 0.02 TU along a revolution
+    /// (perilune included), against DOP853 at rtol = 3e-14 (whose one-interval error is below
+    /// 1e-16): the same state to a few roundings, at order 4 … 8. A disturbance of 1 DU/TU²
+    /// (a hundred times the paper's) is followed as closely; a span of 0.5 TU is refused.
+    #[test]
+    fn one_interval_with_a_held_disturbance_is_exact_to_rounding() {
+        let (sys, x0) = paper();
+        let dt = 10.0 / 375_699.0;
+        let tight = Tolerances {
+            rtol: 3e-14,
+            atol: 1e-16,
+            ..Default::default()
+        };
+        let mut jet = Jet::new();
+        let mut x = x0;
+        let (mut lo, mut hi) = (usize::MAX, 0);
+        for _ in 0..80 {
+            for a in [Vector3::new(0.01, -0.004, 0.007), Vector3::new(1.0, 0.0, -1.0)] {
+                let y = jet.flow_forced(&sys, &x, &a, dt).unwrap();
+                (lo, hi) = (lo.min(jet.order), hi.max(jet.order));
+                let held = Held(&sys, a);
+                let r = solve_dop853(&held, 0.0, x, dt, &tight, Some(&[dt]), &[], &sys).unwrap();
+                let diff = (y - r.y[0]).amax();
+                assert!(diff <= 4.0 * f64::EPSILON, "{diff:e} at {x:?}");
+            }
+            x = solve_dop853(&sys, 0.0, x, 0.02, &tight, Some(&[0.02]), &[], &sys)
+                .unwrap()
+                .y[0];
+        }
+        assert!(lo >= 3 && hi <= 8, "orders {lo} … {hi}");
+        assert!(jet.flow_forced(&sys, &x0, &Vector3::zeros(), 0.5).is_none());
+        let bad = Vector6::repeat(f64::NAN);
+        assert!(jet.flow_forced(&sys, &bad, &Vector3::zeros(), dt).is_none());
     }
 
     #[test]
