@@ -29,7 +29,7 @@ use crate::model::{LpvModel, RangeBox};
 use crate::ode::OdeSystem;
 use crate::scheduled_gain::ScheduledGain;
 use crate::sensing::check_samples;
-use crate::sensing::range::{solve_sample, RangeSettings, RangeStatus};
+use crate::sensing::range::{solve_sample, RangeSample, RangeSettings, RangeStatus};
 use crate::sensing::{check_measurements, measured_bodies};
 
 pub mod compensated;
@@ -200,7 +200,8 @@ impl HinfObserver {
     }
 
     /// ρ for one sample: the closed form on the bearings, or the estimate's ranges when the
-    /// sample is flagged (a non-finite measurement counts as a hidden body); `given` overrides both (for runs with ρ from the truth).
+    /// sample is flagged (a non-finite measurement counts as a hidden body); `given` overrides
+    /// both (for runs with ρ from the truth).
     pub fn select_rho(
         &self,
         x_hat: &Vector6<f64>,
@@ -208,28 +209,38 @@ impl HinfObserver {
         visible: (bool, bool),
         given: Option<(f64, f64)>,
     ) -> StepInfo {
-        let visible = measured_bodies(y, visible);
-        let mut rejected = false;
-        let (mut rho, status) = match given {
-            Some(r) => (r, RangeStatus::Ok),
+        match given {
+            Some(r) => self.clamp_rho(r, RangeStatus::Ok, false),
             None => {
-                let mu = self.model.mu;
-                let yz = x_hat[1] * x_hat[1] + x_hat[2] * x_hat[2];
-                let est = (
-                    ((x_hat[0] + mu).powi(2) + yz).sqrt(),
-                    ((x_hat[0] - 1.0 + mu).powi(2) + yz).sqrt(),
-                );
-                let s = solve_sample(y, &self.range, visible, Some(est));
-                let closed = (s.r1, s.r2);
-                rejected = s.status == RangeStatus::Ok
-                    && self.robust.rejects(closed, est, self.clamp.as_ref());
-                if rejected {
-                    (est, RangeStatus::Fallback)
-                } else {
-                    (closed, s.status)
-                }
+                let visible = measured_bodies(y, visible);
+                self.select_solved(x_hat, &solve_sample(y, &self.range, visible, None))
             }
-        };
+        }
+    }
+
+    /// ρ from the range solver's result `s` on a sample's bearings, solved with this
+    /// observer's settings and no fallback ([`Self::select_rho`] without the solve): the
+    /// closed form when `s` is well posed and not rejected, else the estimate's ranges. The
+    /// same numbers as the solver given the estimate's ranges as its fallback.
+    fn select_solved(&self, x_hat: &Vector6<f64>, s: &RangeSample) -> StepInfo {
+        let mu = self.model.mu;
+        let yz = x_hat[1] * x_hat[1] + x_hat[2] * x_hat[2];
+        let est = (
+            ((x_hat[0] + mu).powi(2) + yz).sqrt(),
+            ((x_hat[0] - 1.0 + mu).powi(2) + yz).sqrt(),
+        );
+        let closed = (s.r1, s.r2);
+        if s.status != RangeStatus::Ok {
+            self.clamp_rho(est, RangeStatus::Fallback, false)
+        } else if self.robust.rejects(closed, est, self.clamp.as_ref()) {
+            self.clamp_rho(est, RangeStatus::Fallback, true)
+        } else {
+            self.clamp_rho(closed, RangeStatus::Ok, false)
+        }
+    }
+
+    /// The sample's [`StepInfo`]: ρ moved onto the clamp box if there is one.
+    fn clamp_rho(&self, mut rho: (f64, f64), status: RangeStatus, rejected: bool) -> StepInfo {
         let mut clamped = false;
         if let Some(b) = self.clamp {
             let c = (
@@ -245,6 +256,11 @@ impl HinfObserver {
             clamped,
             rejected,
         }
+    }
+
+    /// The range solver's settings.
+    pub fn range_settings(&self) -> &RangeSettings {
+        &self.range
     }
 
     /// One sample interval Δt from x̂ with measurement y and ρ. Hidden components may be NaN;
@@ -404,13 +420,47 @@ impl HinfObserver {
         t: &[f64],
         ys: &[Vector6<f64>],
         visible: &[(bool, bool)],
-        (rho_given, los_given): GivenInputs<'_>,
+        given: GivenInputs<'_>,
     ) -> Result<RunOutput> {
+        let n = t.len();
+        let mut xs = Vec::with_capacity(n);
+        let mut accels = Vec::with_capacity(n);
+        let mut info = Vec::with_capacity(n);
+        self.run_each(x0_hat, t, ys, visible, given, None, |x, a, s| {
+            xs.push(*x);
+            accels.push(*a);
+            info.push(*s);
+        })?;
+        Ok((xs, accels, info))
+    }
+
+    /// [`Self::run_full`] handing each sample's estimate, acceleration estimate and
+    /// [`StepInfo`] to `sink` as it is made, without storing them (a study's metrics are
+    /// accumulated from them). `solved`, when given, is the range solver's result on each
+    /// sample of `ys` with this observer's [`RangeSettings`], the bodies of `visible` and no
+    /// fallback (what the truth records, [`crate::simulation::Truth::ranges`]): the
+    /// observer then does not solve the same bearings again (the same numbers).
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_each(
+        &self,
+        x0_hat: &Vector6<f64>,
+        t: &[f64],
+        ys: &[Vector6<f64>],
+        visible: &[(bool, bool)],
+        (rho_given, los_given): GivenInputs<'_>,
+        solved: Option<&[RangeSample]>,
+        mut sink: impl FnMut(&Vector6<f64>, &Vector3<f64>, &StepInfo),
+    ) -> Result<()> {
         check_samples(t, ys, visible)?;
         let n = t.len();
         if let Some(r) = rho_given {
             ensure(r.len() == n, || {
                 format!("need one rho per time, got {n} and {}", r.len())
+            })?;
+        }
+        if let Some(r) = solved {
+            ensure(r.len() == n, || {
+                format!("need one range sample per time, got {n} and {}", r.len())
             })?;
         }
         if let Some(u) = los_given {
@@ -429,17 +479,15 @@ impl HinfObserver {
         if n > 1 {
             self.check_substeps(t[n - 1] - t[0], "the span of t (t[-1] - t[0])")?;
         }
-        let mut xs = Vec::with_capacity(n);
-        let mut accels = Vec::with_capacity(n);
-        let mut info = Vec::with_capacity(n);
         let mut x = *x0_hat;
         let mut a = Vector3::zeros();
         for k in 0..n {
             crate::cancel::check()?;
-            xs.push(x);
-            accels.push(a);
-            let s = self.select_rho(&x, &ys[k], visible[k], rho_given.map(|r| r[k]));
-            info.push(s);
+            let s = match (rho_given, solved) {
+                (None, Some(r)) => self.select_solved(&x, &r[k]),
+                _ => self.select_rho(&x, &ys[k], visible[k], rho_given.map(|r| r[k])),
+            };
+            sink(&x, &a, &s);
             if k + 1 < n {
                 let los = los_given.map(|u| &u[k]);
                 let dt = t[k + 1] - t[k];
@@ -456,7 +504,7 @@ impl HinfObserver {
                 }
             }
         }
-        Ok((xs, accels, info))
+        Ok(())
     }
 }
 

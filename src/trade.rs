@@ -31,7 +31,9 @@ use crate::filters::{Ekf, Ukf};
 use crate::observer::HinfObserver;
 use crate::random::Rng;
 use crate::sensing::visibility::{EARTH_HIDDEN, MOON_HIDDEN};
-use crate::simulation::{simulate, SimulationConfig, Truth};
+use crate::simulation::{simulate_into, SimulationConfig, Truth};
+#[cfg(test)]
+use crate::simulation::simulate;
 
 mod budget;
 mod run_metrics;
@@ -277,9 +279,13 @@ fn run_filter(
     };
     let (t, ys) = (&tr.t, &tr.measurements);
     let out = match f {
-        TradeFilter::Hinf(obs) => obs
-            .run(x0_hat, t, ys, visible, None)
-            .map(|(x, _)| x.iter().for_each(|xk| add(xk, None))),
+        TradeFilter::Hinf(obs) => {
+            // The truth's range solve is the observer's when their settings agree.
+            let solved = (obs.range_settings() == &tr.range_settings).then_some(&tr.ranges[..]);
+            obs.run_each(x0_hat, t, ys, visible, (None, None), solved, |x, _, _| {
+                add(x, None)
+            })
+        }
         TradeFilter::Ekf(kf) => {
             kf.run_each(x0_hat, &s.p0, t, ys, visible, |x, p, _, _| add(x, Some(p)))
         }
@@ -300,12 +306,30 @@ fn run_filter(
     }
 }
 
+/// Each sample's (Earth, Moon) visible flags, into `out`.
+fn visibility_flags_into(tr: &Truth, out: &mut Vec<(bool, bool)>) {
+    out.clear();
+    out.extend(
+        tr.visibility
+            .iter()
+            .map(|c| (c & EARTH_HIDDEN == 0, c & MOON_HIDDEN == 0)),
+    );
+}
+
 /// Each sample's (Earth, Moon) visible flags.
 fn visibility_flags(tr: &Truth) -> Vec<(bool, bool)> {
-    tr.visibility
-        .iter()
-        .map(|c| (c & EARTH_HIDDEN == 0, c & MOON_HIDDEN == 0))
-        .collect()
+    let mut out = Vec::new();
+    visibility_flags_into(tr, &mut out);
+    out
+}
+
+/// What a run holds per sample, kept by a worker across its runs ([`study_run_in`]): the
+/// truth and the visible flags. Reused, they are allocated once per worker instead of once
+/// per run (about 20 MB per 3-TU run of fresh pages, 7 % of a run's time in page faults).
+#[derive(Debug, Default)]
+pub struct RunBuffers {
+    truth: Truth,
+    visible: Vec<(bool, bool)>,
 }
 
 /// Run `run` of a study: the truth with stream (seed, run), then every filter on it.
@@ -317,16 +341,30 @@ pub fn study_run(
     seed: u64,
     run: u64,
 ) -> Result<RunResult> {
+    study_run_in(&mut RunBuffers::default(), sys, cfg, filters, s, seed, run)
+}
+
+/// [`study_run`] in a worker's buffers (the same numbers).
+pub fn study_run_in(
+    buf: &mut RunBuffers,
+    sys: &Cr3bp,
+    cfg: &SimulationConfig,
+    filters: &[TradeFilter],
+    s: &TradeSettings,
+    seed: u64,
+    run: u64,
+) -> Result<RunResult> {
     crate::cancel::check()?;
-    let tr = simulate(sys, cfg, seed, run)?;
-    let visible = visibility_flags(&tr);
+    simulate_into(sys, cfg, seed, run, &mut buf.truth)?;
+    let tr = &buf.truth;
+    visibility_flags_into(tr, &mut buf.visible);
     let mut out = RunResult {
         metrics: Vec::with_capacity(filters.len()),
         errors: Vec::new(),
     };
     let x0_hat = initial_estimate(cfg, s, seed, run)?;
     for f in filters {
-        let (m, e) = run_filter(f, &tr, &visible, s, &x0_hat)?;
+        let (m, e) = run_filter(f, tr, &buf.visible, s, &x0_hat)?;
         out.metrics.push(m);
         if s.errors.keep {
             out.errors.push(s.errors.keep_of(e));
@@ -406,10 +444,14 @@ pub fn monte_carlo(
         &format!("a study of n_runs = {n_runs}"),
         "use fewer n_runs (split the study with first_run) or do not keep the errors",
     )?;
+    // Each worker reuses its buffers across the runs it takes (rayon calls the init once
+    // per split of the range, a few times per thread); they are freed with the study.
     let work = || {
         (first_run..end)
             .into_par_iter()
-            .map(|k| study_run(sys, cfg, filters, s, seed, k))
+            .map_init(RunBuffers::default, |buf, k| {
+                study_run_in(buf, sys, cfg, filters, s, seed, k)
+            })
             .collect::<Result<Vec<_>>>()
     };
     crate::parallel::with_threads(n_threads, work)
@@ -422,7 +464,7 @@ pub(crate) mod tests {
     use crate::integration::Tolerances;
     use crate::model::RangeBox;
     use crate::sensing::noise::{NoiseMode, NoiseModel, ARCSEC};
-    use crate::sensing::range::RangeSettings;
+    use crate::sensing::range::{RangeSettings, RangeStatus};
     use crate::sensing::visibility::VisibilitySettings;
     use crate::simulation::ProcessNoise;
 
@@ -524,6 +566,38 @@ pub(crate) mod tests {
         assert_eq!(a[2].metrics[0].rms[0], rms0);
         assert!(!a[2].metrics[0].diverged);
         assert!(a[2].metrics[0].nees_inside >= 0.0 && a[2].metrics[0].nees_inside <= 1.0);
+    }
+
+    /// The observer in a study takes the truth's range solve instead of solving the bearings
+    /// again: its errors are those of the observer run on the truth to the bit, with dropped
+    /// samples (the estimate's ranges) and with an observer whose solver settings differ from
+    /// the truth's (then it solves them itself).
+    #[test]
+    fn the_observer_in_a_study_is_the_observer_on_the_truth() {
+        use crate::model::LpvModel;
+        let (sys, mut cfg, _, s) = setup();
+        cfg.faults.dropout_probability = 0.3;
+        cfg.duration = 0.01;
+        let mut l = Matrix6::zeros();
+        for i in 0..3 {
+            l[(i, i)] = 2.0;
+            l[(i + 3, i)] = 3.0;
+        }
+        for threshold in [RangeSettings::DEFAULT_THRESHOLD, 0.5] {
+            let range = RangeSettings::new(threshold, None).unwrap();
+            let obs = HinfObserver::new(LpvModel::paper(), l, range, None).unwrap();
+            let filters = [TradeFilter::Hinf(obs.clone())];
+            let study = monte_carlo(&sys, &cfg, &filters, &s, 4, 1, 1, Some(1)).unwrap();
+            let tr = simulate(&sys, &cfg, 4, 1).unwrap();
+            let vis = visibility_flags(&tr);
+            assert!(vis.iter().any(|v| !v.0) && vis.iter().any(|v| v.0));
+            let (x, info) = obs
+                .run(&(cfg.x0 - s.x0_error), &tr.t, &tr.measurements, &vis, None)
+                .unwrap();
+            assert!(info.iter().any(|i| i.status == RangeStatus::Fallback));
+            let e: Vec<Vector6<f64>> = tr.states.iter().zip(&x).map(|(a, b)| a - b).collect();
+            assert_eq!(study[0].errors[0], Errors::F64(e), "threshold {threshold}");
+        }
     }
 
     #[test]

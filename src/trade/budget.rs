@@ -17,12 +17,12 @@ use cpu_clock::Instant;
 use nalgebra::Vector6;
 
 use super::{
-    check_study, initial_estimate, run_filter, study_run, visibility_flags, MetricsAccumulator,
-    TradeFilter, TradeSettings,
+    check_study, initial_estimate, run_filter, study_run_in, visibility_flags, MetricsAccumulator,
+    RunBuffers, TradeFilter, TradeSettings,
 };
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, Result};
-use crate::simulation::{simulate, SimulationConfig};
+use crate::simulation::{simulate_into, SimulationConfig, Truth};
 
 #[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 mod cpu_clock {
@@ -104,13 +104,16 @@ pub fn time_study(
     let mut replay = s.clone();
     replay.errors.keep = true;
     replay.errors.every = 1;
+    // The buffers a study's worker reuses across its runs (`monte_carlo`).
+    let mut buf = RunBuffers::default();
+    let mut tr = Truth::default();
     for run in runs {
         let clock = Instant::now();
-        std::hint::black_box(study_run(sys, cfg, filters, s, seed, run)?);
+        std::hint::black_box(study_run_in(&mut buf, sys, cfg, filters, s, seed, run)?);
         out.study += clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        let tr = simulate(sys, cfg, seed, run)?;
+        simulate_into(sys, cfg, seed, run, &mut tr)?;
         out.truth += clock.elapsed().as_secs_f64();
         out.samples += tr.t.len();
 

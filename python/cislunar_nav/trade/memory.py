@@ -21,11 +21,12 @@ __all__ = ["study_memory"]
 
 # Bytes per sample of one run in flight (src/simulation.rs `Truth`: t, state, disturbance,
 # measurement, visibility code, σ pair, range sample; the visibility pairs of
-# src/trade.rs `study_run`), and of each filter's output (src/filters.rs `FilterRun`: x, P,
-# NIS, channels; the observer keeps x̂ and its ρ) with the error vector x − x̂ of the metrics.
+# src/trade.rs `RunBuffers`, which each worker reuses across its runs), and of each filter's
+# output (src/filters.rs `FilterRun`: x, P, NIS, channels; the observer hands its estimates
+# to the metrics as it makes them and keeps none) with the error vector x − x̂ of the metrics.
 _TRUTH_BYTES = 8 + 48 + 24 + 48 + 1 + 16 + 40 + 2
 _ERROR_BYTES = 48
-_FILTER_BYTES = {"hinf": 48 + 48, "ekf": 346, "ukf": 346, "est": 346}
+_FILTER_BYTES = {"hinf": 0, "ekf": 346, "ukf": 346, "est": 346}
 # One row of metrics per run and filter: 12 floats, two NEES figures, the divergence flag,
 # and the DataFrame's run and filter columns.
 _METRICS_BYTES = 12 * 8 + 2 * 8 + 1 + 8 + 8
