@@ -31,9 +31,9 @@ use crate::filters::{Ekf, Ukf};
 use crate::observer::HinfObserver;
 use crate::random::Rng;
 use crate::sensing::visibility::{EARTH_HIDDEN, MOON_HIDDEN};
-use crate::simulation::{simulate_into, SimulationConfig, Truth};
 #[cfg(test)]
 use crate::simulation::simulate;
+use crate::simulation::{simulate_into, SimulationConfig, Truth};
 
 mod budget;
 mod run_metrics;

@@ -658,7 +658,10 @@ mod tests {
         let mut x = x0;
         let (mut lo, mut hi) = (usize::MAX, 0);
         for _ in 0..80 {
-            for a in [Vector3::new(0.01, -0.004, 0.007), Vector3::new(1.0, 0.0, -1.0)] {
+            for a in [
+                Vector3::new(0.01, -0.004, 0.007),
+                Vector3::new(1.0, 0.0, -1.0),
+            ] {
                 let y = jet.flow_forced(&sys, &x, &a, dt).unwrap();
                 (lo, hi) = (lo.min(jet.order), hi.max(jet.order));
                 let held = Held(&sys, a);
