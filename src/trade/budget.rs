@@ -1,12 +1,14 @@
 //! Where a study's time goes, per phase, measured in the core on the calling thread (the
-//! per-sample budget of `make bench`): the same work as [`study_run`], with a clock around
-//! each phase, so the parts are measured, not inferred by subtraction from separate calls.
+//! per-sample budget of `make bench`): the same work as [`study_run`](super::study_run), with
+//! a clock around each phase, so the parts are measured, not inferred by subtraction from
+//! separate calls.
 //!
-//! Per run: the whole [`study_run`] once (the study as it runs), then its phases again, each
-//! timed: the truth ([`simulate`]), the bookkeeping (visibility flags, the initial estimate,
-//! the result), and each filter with its streamed metrics. The metrics' own share is timed
-//! by replaying the accumulator on that filter's errors (with P0 for a filter that has a
-//! covariance: the NEES solve's cost does not depend on P's values).
+//! Per run: the whole run once (the study as it runs, in buffers reused across the runs as a
+//! worker of `monte_carlo` reuses them), then its phases again, each timed: the truth
+//! ([`simulate_into`]), the bookkeeping (visibility flags, the initial estimate, the result),
+//! and each filter with its streamed metrics. The metrics' own share is timed by replaying
+//! the accumulator on that filter's errors (with P0 for a filter that has a covariance: the
+//! NEES solve's cost does not depend on P's values).
 //!
 //! On 64-bit Linux the clock is the calling thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`): on a
 //! shared machine the time a thread waits for a core is not counted, so the phases of one
