@@ -147,16 +147,17 @@ def test_the_core_rejects_bad_truth_arguments(arg: str, value: object, message: 
 # -- nominal runs are what they were ---------------------------------------------------------
 
 
-def test_nominal_runs_are_bit_identical_to_before_the_truth_models() -> None:
-    # Fingerprint of a run made with the code before the truth models existed (commit
-    # 62db684) on this platform (glibc libm, see src/random.rs): the nominal path, both noise
-    # modes' draw layout and the Gauss–Markov update are unchanged to the last bit.
+def test_nominal_draws_are_bit_identical_to_before_the_truth_models() -> None:
+    # Fingerprint of the disturbance draws of a run made with the code before the truth models
+    # existed (commit 62db684) on this platform (glibc libm, see src/random.rs): both noise
+    # modes' draw layout and the Gauss–Markov update are unchanged to the last bit. The
+    # states, measurements and ranges were in that fingerprint until the CR3BP truth took one
+    # Taylor step per interval instead of DOP853's (they moved by 3.5e-18 DU here; the Rust
+    # test `one_interval_with_a_held_disturbance_is_exact_to_rounding` checks the flight).
     sc = Scenario.paper(duration=0.02, noise_mode="tangent", noise_cutoff_hz=0.1)
     tr = simulate(sc, seed=3, run=2)
-    h = hashlib.sha256()
-    for a in (tr.states, tr.measurements, tr.process, tr.ranges):
-        h.update(np.ascontiguousarray(a).tobytes())
-    assert h.hexdigest() == "18f37b41a294cde469de3857dfcc7da8a0b046f1b80edb63c672b3adf955c59f"
+    h = hashlib.sha256(np.ascontiguousarray(tr.process).tobytes())
+    assert h.hexdigest() == "ba647f770657285608bcd8e4bd54051b710bbced1e2dcd9436f3c90c4302b140"
 
 
 def test_random_faults_never_shift_the_main_stream() -> None:
