@@ -1,12 +1,14 @@
 //! Where a study's time goes, per phase, measured in the core on the calling thread (the
-//! per-sample budget of `make bench`): the same work as [`study_run`], with a clock around
-//! each phase, so the parts are measured, not inferred by subtraction from separate calls.
+//! per-sample budget of `make bench`): the same work as [`study_run`](super::study_run), with
+//! a clock around each phase, so the parts are measured, not inferred by subtraction from
+//! separate calls.
 //!
-//! Per run: the whole [`study_run`] once (the study as it runs), then its phases again, each
-//! timed: the truth ([`simulate`]), the bookkeeping (visibility flags, the initial estimate,
-//! the result), and each filter with its streamed metrics. The metrics' own share is timed
-//! by replaying the accumulator on that filter's errors (with P0 for a filter that has a
-//! covariance: the NEES solve's cost does not depend on P's values).
+//! Per run: the whole run once (the study as it runs, in buffers reused across the runs as a
+//! worker of `monte_carlo` reuses them), then its phases again, each timed: the truth
+//! ([`simulate_into`]), the bookkeeping (visibility flags, the initial estimate, the result),
+//! and each filter with its streamed metrics. The metrics' own share is timed by replaying
+//! the accumulator on that filter's errors (with P0 for a filter that has a covariance: the
+//! NEES solve's cost does not depend on P's values).
 //!
 //! On 64-bit Linux the clock is the calling thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`): on a
 //! shared machine the time a thread waits for a core is not counted, so the phases of one
@@ -17,12 +19,12 @@ use cpu_clock::Instant;
 use nalgebra::Vector6;
 
 use super::{
-    check_study, initial_estimate, run_filter, study_run, visibility_flags, MetricsAccumulator,
-    TradeFilter, TradeSettings,
+    check_study, initial_estimate, run_filter, study_run_in, visibility_flags, MetricsAccumulator,
+    RunBuffers, TradeFilter, TradeSettings,
 };
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, Result};
-use crate::simulation::{simulate, SimulationConfig};
+use crate::simulation::{simulate_into, SimulationConfig, Truth};
 
 #[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 mod cpu_clock {
@@ -104,13 +106,16 @@ pub fn time_study(
     let mut replay = s.clone();
     replay.errors.keep = true;
     replay.errors.every = 1;
+    // The buffers a study's worker reuses across its runs (`monte_carlo`).
+    let mut buf = RunBuffers::default();
+    let mut tr = Truth::default();
     for run in runs {
         let clock = Instant::now();
-        std::hint::black_box(study_run(sys, cfg, filters, s, seed, run)?);
+        std::hint::black_box(study_run_in(&mut buf, sys, cfg, filters, s, seed, run)?);
         out.study += clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        let tr = simulate(sys, cfg, seed, run)?;
+        simulate_into(sys, cfg, seed, run, &mut tr)?;
         out.truth += clock.elapsed().as_secs_f64();
         out.samples += tr.t.len();
 
