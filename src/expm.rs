@@ -4,8 +4,9 @@
 //! J. Matrix Anal. Appl. 26, 2005 (Algorithm 2.3, the one scipy's `expm` is built on): the
 //! [m/m] Padé approximant of the lowest degree m ∈ {3, 5, 7, 9} whose θ_m bounds ‖A‖₁, each
 //! accurate to double precision there; above θ₉, A is divided by 2^s so that ‖A‖₁ ≤ θ₁₃ = 5.37,
-//! the [13/13] approximant taken and the result squared s times. A Magnus Ω over one 10-s
-//! sample (‖·‖₁ ~ 1e-3) takes degree 3, one product instead of six. The paper's H∞ observer
+//! the [13/13] approximant taken and the result squared s times. (A Magnus Ω over one 10-s
+//! sample, ‖·‖₁ ~ 1e-3, would take degree 3; the EKF uses the Taylor polynomials of
+//! `crate::small_expm` there, which need no solve.) The paper's H∞ observer
 //! does not: its ‖FΔt‖₁ is 1.8 … 22 across Table I's box (the gain's non-normal injection),
 //! though its spectral radius is only 0.05 … 0.56, so it takes degree 13 and at perilune two
 //! squarings. For it, [`expm_affine`] computes exp([A g; 0 0]) from N-square products (the
@@ -69,7 +70,8 @@ const B9: [f64; 10] = [
     1.0,
 ];
 
-fn norm1<const D: usize>(a: &SMatrix<f64, D, D>) -> f64 {
+/// The matrix 1-norm (largest column sum), the norm Higham's θ_m bound.
+pub(crate) fn norm1<const D: usize>(a: &SMatrix<f64, D, D>) -> f64 {
     (0..D)
         .map(|j| a.column(j).iter().map(|v| v.abs()).sum::<f64>())
         .fold(0.0, f64::max)

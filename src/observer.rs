@@ -226,7 +226,7 @@ impl HinfObserver {
         given: Option<(f64, f64)>,
     ) -> StepInfo {
         match given {
-            Some(r) => self.clamp_rho(r, RangeStatus::Ok, false),
+            Some(r) => self.clamp_rho(x_hat, r, RangeStatus::Ok, false),
             None => {
                 let visible = measured_bodies(y, visible);
                 self.select_solved(x_hat, &solve_sample(y, &self.range, visible, None))
@@ -247,16 +247,23 @@ impl HinfObserver {
         );
         let closed = (s.r1, s.r2);
         if s.status != RangeStatus::Ok {
-            self.clamp_rho(est, RangeStatus::Fallback, false)
+            self.clamp_rho(x_hat, est, RangeStatus::Fallback, false)
         } else if self.robust.rejects(closed, est, self.clamp.as_ref()) {
-            self.clamp_rho(est, RangeStatus::Fallback, true)
+            self.clamp_rho(x_hat, est, RangeStatus::Fallback, true)
         } else {
-            self.clamp_rho(closed, RangeStatus::Ok, false)
+            self.clamp_rho(x_hat, closed, RangeStatus::Ok, false)
         }
     }
 
-    /// The sample's [`StepInfo`]: ρ moved onto the clamp box if there is one.
-    fn clamp_rho(&self, mut rho: (f64, f64), status: RangeStatus, rejected: bool) -> StepInfo {
+    /// The sample's [`StepInfo`]: ρ moved onto the clamp box if there is one (an arc gain's
+    /// box is the arc of the estimate `x_hat`).
+    fn clamp_rho(
+        &self,
+        x_hat: &Vector6<f64>,
+        mut rho: (f64, f64),
+        status: RangeStatus,
+        rejected: bool,
+    ) -> StepInfo {
         let mut clamped = false;
         // An arc gain clamps to its arc's box (unless clamping is off).
         let clamp = match (&self.arcs, self.clamp) {

@@ -11,6 +11,8 @@
 
 use nalgebra::SMatrix;
 
+use crate::expm::norm1;
+
 /// θ₄, θ₆, θ₈: the remainder bound of the module notes equals u = 2⁻⁵³ there (bisection on
 /// the bound, to 16 digits, rounded down).
 const THETA_4: f64 = 1.678_394_294_524_319e-3;
@@ -29,12 +31,6 @@ const INV_FACT: [f64; 9] = [
     1.0 / 5040.0,
     1.0 / 40320.0,
 ];
-
-fn norm1<const D: usize>(a: &SMatrix<f64, D, D>) -> f64 {
-    (0..D)
-        .map(|j| a.column(j).iter().map(|v| v.abs()).sum::<f64>())
-        .fold(0.0, f64::max)
-}
 
 /// c₀ I + c₁ A + c₂ A² (A² given).
 fn quadratic<const D: usize>(
