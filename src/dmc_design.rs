@@ -1,6 +1,6 @@
-//! The H2 (guaranteed-cost) observer design with dynamic model compensation: the LMIs of
-//! `guaranteed_cost` on the LPV model augmented with the three first-order Gauss–Markov
-//! acceleration states of `dmc`.
+//! The observer designs with dynamic model compensation: the LMIs of `guaranteed_cost` (H2 and
+//! mixed H2/H∞) and of `synthesis` (the paper's min-γ H∞ design) on the LPV model augmented
+//! with the three first-order Gauss–Markov acceleration states of `dmc`.
 //!
 //! Augmented model (state [x; a], nine states; w = (d, n, w_a), twelve inputs):
 //!
@@ -14,8 +14,10 @@
 //! (the plain design's) still suffice, and the certificate of `guaranteed_cost` reads the same:
 //! one P ≻ 0 (9 × 9) bounds the steady error covariance of [x; a] by P⁻¹ for every parameter
 //! trajectory in the polytope, and tr Z the mean square position error, *for a truth whose
-//! unmodelled acceleration is this Gauss–Markov process*. The gain L (9 × 6) has a position–
-//! velocity part (first six rows) and an acceleration part.
+//! unmodelled acceleration is this Gauss–Markov process*; likewise the bounded real lemma of
+//! `synthesis` on these matrices bounds the L2 gain from w (w_a included) to the position
+//! error. The gain L (9 × 6) has a position–velocity part (first six rows) and an
+//! acceleration part.
 //!
 //! Balanced units: those of the plain problem ([`crate::synthesis::Scaling`]) with the
 //! accelerations scaled by t_a = T_v ω (ā = a / t_a, T_v = p ω the velocity scale), so that the
@@ -24,13 +26,16 @@
 //! enter the in-plane velocities, a_z the out-of-plane one), so the two-block solve of
 //! `synthesis::AXIS_BLOCKS` applies with the acceleration states and inputs added to each.
 
-use nalgebra::{DMatrix, DVector, Matrix3};
+use nalgebra::{DMatrix, DVector};
 
 use crate::dmc::{GaussMarkovAccel, N_AUG};
 use crate::error::{ensure, Result};
-use crate::guaranteed_cost::{solve_scaled_h2, H2Solve};
-use crate::model::{LpvModel, RangeBox, Theta};
-use crate::synthesis::{decoupled_on, BlockIndex, ScaledProblem, Scaling, SynthesisOptions};
+use crate::guaranteed_cost::{solve_scaled_h2, H2Design, H2Solve};
+use crate::model::{LpvModel, RangeBox};
+use crate::synthesis::{
+    decoupled_on, solve_scaled_hinf, AccelStates, BlockIndex, ObserverDesign, ScaledProblem,
+    Scaling, SynthesisOptions,
+};
 
 /// Inputs of the augmented model: the nine of the plain one and w_a.
 const N_INPUTS: usize = 12;
@@ -55,36 +60,12 @@ const FULL_BLOCK: BlockIndex = (
     &[0, 1, 2],
 );
 
-/// An H2 observer design on the compensated model (module notes).
-#[derive(Debug, Clone)]
-pub struct DmcDesign {
-    /// Gain (9 × 6): rows 0–5 the position–velocity gain, rows 6–8 the accelerations'.
-    pub l: DMatrix<f64>,
-    /// Lyapunov matrix (9 × 9): P⁻¹ bounds the steady error covariance of [x; a].
-    pub p: DMatrix<f64>,
-    /// Z ≽ C_z P⁻¹ C_zᵀ: bound on the position error covariance (DU²).
-    pub z: Matrix3<f64>,
-    /// tr Z (DU²).
-    pub bound: f64,
-    /// The γ imposed by a mixed design (None for pure H2).
-    pub gamma_bound: Option<f64>,
-    /// The H2 scale h of the solve (`guaranteed_cost`, H2_SCALE).
-    pub h2_scale: f64,
-    /// The acceleration states' scale t_a of the balanced units (module notes).
-    pub accel_scale: f64,
-    /// The Gauss–Markov model the design is for.
-    pub accel: GaussMarkovAccel,
-    /// The θ vertices.
-    pub vertices: Vec<Theta>,
-    /// Clarabel's status.
-    pub status: String,
-    /// Interior-point iterations.
-    pub iterations: u32,
-    /// Setup plus solve time, seconds.
-    pub solve_time: f64,
-    /// The balanced units of the position–velocity states.
-    pub scaling: Scaling,
-}
+/// An H2 observer design on the compensated model (module notes): L 9 × 6, P 9 × 9, P⁻¹
+/// bounding the steady error covariance of [x; a].
+pub type DmcDesign = H2Design<DMatrix<f64>>;
+
+/// The paper's H∞ design (min γ, `synthesis`) on the compensated model (module notes).
+pub type DmcHinfDesign = ObserverDesign<DMatrix<f64>>;
 
 /// t_a = T_v ω (module notes).
 pub fn accel_scale(sc: &Scaling) -> f64 {
@@ -171,16 +152,29 @@ pub fn synthesize_h2_dmc(
         "gain_bound is not available for the H2 design".to_string()
     })?;
     let sp = augmented_problem(model, bx, opts, &gm)?;
-    let blocks = if decoupled_on(&sp, opts.decouple, AXIS_BLOCKS) {
-        AXIS_BLOCKS.to_vec()
-    } else {
-        vec![FULL_BLOCK]
-    };
+    let blocks = blocks_of(&sp, opts.decouple);
     let (s, h) = solve_scaled_h2(&sp, &blocks, &opts.settings, gamma_bound)?;
     Ok(into_design(sp, s, h, gm, gamma_bound))
 }
 
-/// The design in original units, as `guaranteed_cost::into_design` with the augmented T:
+/// L = ω T L̄ / η and T⁻ᵀ P̄ T⁻¹ · `p_factor` with the augmented T: a compensated solve in
+/// original units (`p_factor` is p/ω for the H∞ design, 1/h² for the H2 one).
+fn original_units(
+    sc: &Scaling,
+    l_bar: &DMatrix<f64>,
+    p_bar: &DMatrix<f64>,
+    p_factor: f64,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let t = augmented_t(sc);
+    let tm = DMatrix::from_diagonal(&DVector::from_row_slice(&t));
+    let ti = DMatrix::from_diagonal(&DVector::from_iterator(N_AUG, t.iter().map(|v| 1.0 / v)));
+    (
+        &tm * l_bar * (sc.omega / sc.eta),
+        &ti * p_bar * &ti * p_factor,
+    )
+}
+
+/// The H2 design in original units, as `guaranteed_cost::into_design` with the augmented T:
 /// L = ω T L̄ / η, P = T⁻ᵀ P̃ T⁻¹ / h², Z = p² h² Z̃.
 fn into_design(
     sp: ScaledProblem,
@@ -190,24 +184,75 @@ fn into_design(
     gamma_bound: Option<f64>,
 ) -> DmcDesign {
     let sc = sp.scaling;
-    let t = augmented_t(&sc);
-    let tm = DMatrix::from_diagonal(&DVector::from_row_slice(&t));
-    let ti = DMatrix::from_diagonal(&DVector::from_iterator(N_AUG, t.iter().map(|v| 1.0 / v)));
+    let (l, p) = original_units(&sc, &s.l_bar, &s.p_bar, 1.0 / (h * h));
     let z = s.z * (sc.p * sc.p * h * h);
-    DmcDesign {
-        l: &tm * &s.l_bar * (sc.omega / sc.eta),
-        p: &ti * &s.p_bar * &ti / (h * h),
+    H2Design {
+        l,
+        p,
         bound: z.trace(),
         z,
         gamma_bound,
         h2_scale: h,
-        accel_scale: accel_scale(&sc),
-        accel: gm,
         vertices: sp.vertices,
         status: s.sol.status,
         iterations: s.sol.iterations,
         solve_time: s.sol.solve_time,
         scaling: sc,
+        accel: Some(AccelStates {
+            model: gm,
+            scale: accel_scale(&sc),
+        }),
+    }
+}
+
+/// Minimizes the certified L2 gain γ from w = (d, n, w_a) to the position error on the
+/// compensated model: the bounded real lemma of `synthesis` (same polytope, weights and pole
+/// regions, the disk included) with P 9 × 9 and Y = P L 9 × 6 (module notes). The gain bound
+/// is not offered (its scale κ̄ is the plain problem's).
+///
+/// What γ certifies: ‖z̃‖₂ ≤ γ ‖w‖₂ for every parameter trajectory in the polytope, where w
+/// now includes the Gauss–Markov driving noise w_a (scaled by √q); a truth acceleration a(t)
+/// of finite energy that obeys ȧ = −a/τ + √q w_a is covered with ‖w_a‖₂ its driving
+/// signal's norm. As σ_a → 0 the acceleration states are undriven and stable, and γ tends to
+/// the plain design's (a block-diagonal P with P_aa large enough satisfies the 9-state LMIs).
+pub fn synthesize_hinf_dmc(
+    model: &LpvModel,
+    bx: &RangeBox,
+    opts: &SynthesisOptions,
+    gm: &GaussMarkovAccel,
+) -> Result<DmcHinfDesign> {
+    let gm = GaussMarkovAccel::new(gm.tau, gm.sigma)?;
+    ensure(opts.gain_bound.is_none(), || {
+        "gain_bound is not available for the design with acceleration states".to_string()
+    })?;
+    let sp = augmented_problem(model, bx, opts, &gm)?;
+    let blocks = blocks_of(&sp, opts.decouple);
+    let s = solve_scaled_hinf(&sp, &blocks, &opts.settings)?;
+    let sc = sp.scaling;
+    let (l, p) = original_units(&sc, &s.l_bar, &s.p_bar, sc.p / sc.omega);
+    Ok(ObserverDesign {
+        l,
+        p,
+        gamma: s.gamma_bar * sc.p,
+        vertices: sp.vertices,
+        status: s.sol.status,
+        iterations: s.sol.iterations,
+        solve_time: s.sol.solve_time,
+        scaling: sc,
+        accel: Some(AccelStates {
+            model: gm,
+            scale: accel_scale(&sc),
+        }),
+    })
+}
+
+/// The two decoupled blocks of [`AXIS_BLOCKS`] when the data have that structure (and it is
+/// asked for), else all nine states.
+fn blocks_of(sp: &ScaledProblem, decouple: bool) -> Vec<BlockIndex> {
+    if decoupled_on(sp, decouple, AXIS_BLOCKS) {
+        AXIS_BLOCKS.to_vec()
+    } else {
+        vec![FULL_BLOCK]
     }
 }
 
@@ -255,6 +300,46 @@ mod tests {
         assert_eq!((a.l.nrows(), a.l.ncols()), (9, 6));
     }
 
+    /// The H∞ design on the compensated model: the two-block solve equals the full one, γ is
+    /// at least the plain design's (w_a is one more input), and at σ_a = 0 (undriven, stable
+    /// accelerations) it is the plain γ to the solver's tolerance.
+    #[test]
+    fn hinf_design_decouples_and_tends_to_plain() {
+        let m = test_model(300.0, 2500.0);
+        let gm = GaussMarkovAccel::new(2.0, 4e-3).unwrap();
+        let a = synthesize_hinf_dmc(&m, &RangeBox::PAPER, &opts(true), &gm).unwrap();
+        let b = synthesize_hinf_dmc(&m, &RangeBox::PAPER, &opts(false), &gm).unwrap();
+        assert!(
+            (a.gamma / b.gamma - 1.0).abs() < 1e-5,
+            "{} {}",
+            a.gamma,
+            b.gamma
+        );
+        let plain = crate::synthesis::synthesize(&m, &RangeBox::PAPER, &opts(true)).unwrap();
+        assert!(
+            a.gamma >= plain.gamma * (1.0 - 1e-6),
+            "{} {}",
+            a.gamma,
+            plain.gamma
+        );
+        let zero = GaussMarkovAccel::new(2.0, 0.0).unwrap();
+        let z = synthesize_hinf_dmc(&m, &RangeBox::PAPER, &opts(true), &zero).unwrap();
+        assert!(
+            (z.gamma / plain.gamma - 1.0).abs() < 1e-5,
+            "{} {}",
+            z.gamma,
+            plain.gamma
+        );
+        assert_eq!((a.l.nrows(), a.l.ncols()), (9, 6));
+        assert_eq!(a.accel.unwrap().model, gm);
+        let bounded = SynthesisOptions {
+            gain_bound: Some(1.0),
+            ..opts(true)
+        };
+        let e = synthesize_hinf_dmc(&m, &RangeBox::PAPER, &bounded, &gm).unwrap_err();
+        assert!(e.to_string().contains("gain_bound"), "{e}");
+    }
+
     #[test]
     fn bad_settings_are_errors() {
         let m = test_model(300.0, 2500.0);
@@ -264,6 +349,10 @@ mod tests {
                 .unwrap_err()
                 .to_string();
             assert!(e.contains(field), "{e}");
+            let e = synthesize_hinf_dmc(&m, &RangeBox::PAPER, &opts(true), &gm)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(&format!("dmc {field}")), "{e}");
         }
     }
 }

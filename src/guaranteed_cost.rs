@@ -41,17 +41,18 @@ use crate::error::{ensure, Result};
 use crate::lmi::{BlockExpr, LmiProblem, LmiSolution, Sense, SolveSettings, Var};
 use crate::model::{LpvModel, RangeBox, Theta};
 use crate::synthesis::{
-    add_pole_regions, assemble, decoupled, problem_blocks, solve_certified, sub, BlockIndex,
-    ScaledProblem, Scaling, SynthesisOptions,
+    add_pole_regions, assemble, decoupled, problem_blocks, solve_certified, sub, AccelStates,
+    BlockIndex, ScaledProblem, Scaling, SynthesisOptions,
 };
 
-/// An H2 (guaranteed-cost) observer design.
+/// An H2 (guaranteed-cost) observer design: on the plain model (`M` = `Matrix6`), or on the
+/// model with the acceleration states of `dmc_design` (`M` = `DMatrix`: L 9 × 6, P 9 × 9).
 #[derive(Debug, Clone)]
-pub struct H2Design {
-    /// Observer gain of eq. `obs`.
-    pub l: Matrix6<f64>,
+pub struct H2Design<M = Matrix6<f64>> {
+    /// Observer gain of eq. `obs`; with acceleration states rows 6–8 are theirs.
+    pub l: M,
     /// Lyapunov matrix: P⁻¹ bounds the steady-state error covariance (original units).
-    pub p: Matrix6<f64>,
+    pub p: M,
     /// Z ≽ C_z P⁻¹ C_zᵀ: bound on the position error covariance (DU²).
     pub z: Matrix3<f64>,
     /// tr Z, the certified bound on the mean square position error (DU²).
@@ -70,6 +71,8 @@ pub struct H2Design {
     pub solve_time: f64,
     /// The balanced units.
     pub scaling: Scaling,
+    /// The acceleration states the design carries (None on the plain model).
+    pub accel: Option<AccelStates>,
 }
 
 /// The variables (P, Y, Z) of one block with P ≻ 0 and the cost LMI [Z, C_z; C_zᵀ, P] ≻ 0
@@ -248,6 +251,7 @@ pub(crate) fn into_design(
         iterations: s.sol.iterations,
         solve_time: s.sol.solve_time,
         scaling: sc,
+        accel: None,
     }
 }
 

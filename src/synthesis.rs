@@ -27,6 +27,7 @@
 
 use nalgebra::{DMatrix, Matrix6};
 
+use crate::dmc::GaussMarkovAccel;
 use crate::error::{ensure, CoreError, Result};
 use crate::lmi::{BlockExpr, LmiProblem, Sense, SolveSettings};
 use crate::model::{LpvModel, RangeBox, Theta};
@@ -128,13 +129,14 @@ impl Default for SynthesisOptions {
     }
 }
 
-/// The result of a synthesis.
+/// The result of a synthesis: on the plain model (`M` = `Matrix6`), or on the model with the
+/// acceleration states of `dmc_design` (`M` = `DMatrix`: L is 9 × 6, P 9 × 9).
 #[derive(Debug, Clone)]
-pub struct ObserverDesign {
-    /// Observer gain of eq. `obs`.
-    pub l: Matrix6<f64>,
+pub struct ObserverDesign<M = Matrix6<f64>> {
+    /// Observer gain of eq. `obs`; with acceleration states rows 6–8 are theirs.
+    pub l: M,
     /// Lyapunov matrix of the bounded real lemma (original coordinates).
-    pub p: Matrix6<f64>,
+    pub p: M,
     /// Certified L2 gain from w to the position error.
     pub gamma: f64,
     /// The θ vertices the LMIs were imposed on.
@@ -147,6 +149,17 @@ pub struct ObserverDesign {
     pub solve_time: f64,
     /// The scaling the LMIs were posed in.
     pub scaling: Scaling,
+    /// The acceleration states the design carries (None on the plain model).
+    pub accel: Option<AccelStates>,
+}
+
+/// The three Gauss–Markov acceleration states of a compensated design (`dmc_design`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AccelStates {
+    /// Their model (τ, σ_a).
+    pub model: GaussMarkovAccel,
+    /// Their scale t_a in the balanced units (`dmc_design::accel_scale`).
+    pub scale: f64,
 }
 
 /// Units in which the LMIs are posed (see the module notes): time τ = ω t, states
@@ -681,30 +694,58 @@ pub fn synthesize(
     opts: &SynthesisOptions,
 ) -> Result<ObserverDesign> {
     let sp = ScaledProblem::new(model, bx, opts)?;
-    let structured = decoupled(&sp, opts.decouple);
-    let blocks = problem_blocks(structured);
-
-    let mut pb = LmiProblem::new();
-    let gamma = pb.scalar();
-    let mut vars = Vec::new();
-    for (i, idx) in blocks.iter().enumerate() {
-        let tag = if structured { ["(xy)", "(z)"][i] } else { "" };
-        vars.push(add_block(&mut pb, &sp, *idx, gamma, tag)?);
-    }
-    pb.minimize(gamma, 1.0)?;
-
-    let sol = solve_certified(&pb, &opts.settings)?;
-    let (p_bar, l_bar) = assemble(&blocks, &vars, &sol.x)?;
-    let (l, p_orig, gamma_val) = sp.unscale(&p_bar, &l_bar, gamma.value(&sol.x)[(0, 0)]);
+    let blocks = problem_blocks(decoupled(&sp, opts.decouple));
+    let s = solve_scaled_hinf(&sp, &blocks, &opts.settings)?;
+    let (l, p_orig, gamma_val) = sp.unscale(&s.p_bar, &s.l_bar, s.gamma_bar);
     Ok(ObserverDesign {
         l,
         p: p_orig,
         gamma: gamma_val,
         vertices: sp.vertices,
-        status: sol.status,
-        iterations: sol.iterations,
-        solve_time: sol.solve_time,
+        status: s.sol.status,
+        iterations: s.sol.iterations,
+        solve_time: s.sol.solve_time,
         scaling: sp.scaling,
+        accel: None,
+    })
+}
+
+/// A certified solve of the min-γ LMIs in the balanced units: P̄, L̄ = P̄⁻¹Ȳ and γ̄.
+pub(crate) struct HinfSolve {
+    pub(crate) sol: crate::lmi::LmiSolution,
+    pub(crate) p_bar: DMatrix<f64>,
+    pub(crate) l_bar: DMatrix<f64>,
+    pub(crate) gamma_bar: f64,
+}
+
+/// Minimizes γ̄ subject to the LMIs of the module notes on the blocks of a scaled problem (one
+/// γ shared by the blocks). Shared by the plain design and the compensated one (`dmc_design`),
+/// whose problem has three more states.
+pub(crate) fn solve_scaled_hinf(
+    sp: &ScaledProblem,
+    blocks: &[BlockIndex],
+    settings: &SolveSettings,
+) -> Result<HinfSolve> {
+    let mut pb = LmiProblem::new();
+    let gamma = pb.scalar();
+    let mut vars = Vec::new();
+    for (i, idx) in blocks.iter().enumerate() {
+        let tag = if blocks.len() > 1 {
+            ["(xy)", "(z)"][i]
+        } else {
+            ""
+        };
+        vars.push(add_block(&mut pb, sp, *idx, gamma, tag)?);
+    }
+    pb.minimize(gamma, 1.0)?;
+    let sol = solve_certified(&pb, settings)?;
+    let (p_bar, l_bar) = assemble(blocks, &vars, &sol.x)?;
+    let gamma_bar = gamma.value(&sol.x)[(0, 0)];
+    Ok(HinfSolve {
+        sol,
+        p_bar,
+        l_bar,
+        gamma_bar,
     })
 }
 

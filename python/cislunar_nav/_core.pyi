@@ -344,10 +344,14 @@ class _SynthesisOptions(TypedDict):
     tol: float
 
 def _synthesize(
-    model: _ModelSpec, box_: tuple[float, float, float, float], options: _SynthesisOptions
+    model: _ModelSpec,
+    box_: tuple[float, float, float, float],
+    options: _SynthesisOptions,
+    dmc: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
     """H-infinity observer synthesis: L, P, gamma, vertices, status, iterations, solve_time,
-    scaling."""
+    scaling; with dmc = (tau, sigma_a) on the model with Gauss-Markov acceleration states
+    (src/dmc_design.rs): L (9, 6), P (9, 9), scaling with accel_scale."""
 
 def _synthesis_problem(
     model: _ModelSpec,

@@ -28,6 +28,8 @@ LABELS: dict[str, str] = {
     "hinf": "H∞",
     "hinf:paper": "H∞ (paper)",
     "hinf:noise": "H∞ (noise)",
+    # The paper-weighted design with three Gauss–Markov acceleration states (`synthesis`).
+    "hinf:paper+dmc": "H∞ (paper)+DMC",
     "h2:certified": "H2 (certified)",
     # The certified design with three Gauss–Markov acceleration states (`guaranteed_cost`).
     "h2:certified+dmc": "H2 (certified)+DMC",

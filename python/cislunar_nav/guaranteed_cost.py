@@ -41,7 +41,7 @@ from .filters.estimator import Dmc
 from .model import LpvModel
 from .parameter_box import as_box
 from .sensing.range_noise import effective_noise
-from .synthesis import NoiseSpec, synthesize, vertex_matrices, weighted_model
+from .synthesis import NoiseSpec, _dmc_spec, synthesize, vertex_matrices, weighted_model
 
 __all__ = [
     "H2Design",
@@ -375,13 +375,6 @@ def synthesize_h2(
         out = _core._synthesize_h2_dmc(m._spec(), bx, opts, g, _dmc_spec(dmc))
     out["L"] = np.asarray(out["L"])
     return H2Design(model=m, box=bx, options=opts, dmc=dmc, **out)
-
-
-def _dmc_spec(dmc: Dmc) -> tuple[float, float]:
-    """(τ, σ_a) as the core takes them; the core checks them and names the field."""
-    from ._arrays import as_number
-
-    return as_number(dmc.tau, "dmc tau"), as_number(dmc.sigma, "dmc sigma")
 
 
 def synthesize_mixed(model: LpvModel, box: object, k: float, **kwargs: Any) -> H2Design:

@@ -18,7 +18,7 @@ import math
 import numbers
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -36,6 +36,9 @@ from .design_weights import (
 from .model import LpvModel
 from .parameter_box import as_box
 
+if TYPE_CHECKING:
+    from .filters.estimator import Dmc
+
 __all__ = [
     "NoiseSpec",
     "ObserverDesign",
@@ -52,20 +55,26 @@ class ObserverDesign:
 
     Attributes
     ----------
-    L : ndarray (6, 6)
-        Gain of eq. ``obs``.
-    P : ndarray (6, 6)
+    L : ndarray (6, 6), or (9, 6) with ``dmc``
+        Gain of eq. ``obs`` (run it with `filters.HinfObserver`); with ``dmc`` its last three
+        rows are the acceleration states' gain.
+    P : ndarray (6, 6), or (9, 9) with ``dmc``
         Lyapunov matrix of the bounded real lemma (original coordinates).
     gamma : float
-        Certified L2 gain from w to the position error C_z e.
+        Certified L2 gain from w to the position error C_z e (with ``dmc``, w includes the
+        acceleration states' driving noise).
     vertices : ndarray (V, 5)
         θ = (s, 1/r1, 1/r2, W1, W2) at the polytope's vertices.
     status, iterations, solve_time
         Clarabel's report.
     scaling : dict
-        The balanced units (ω, T, p, η) the LMIs were posed in.
+        The balanced units (ω, T, p, η; with ``dmc`` the accelerations' scale
+        ``accel_scale``) the LMIs were posed in.
     model, box, options
         What was synthesized.
+    dmc : filters.Dmc or None
+        The three Gauss–Markov acceleration states the design carries (`synthesize`'s
+        ``dmc``), None for the plain model.
     """
 
     L: np.ndarray
@@ -79,13 +88,15 @@ class ObserverDesign:
     model: LpvModel
     box: tuple[float, float, float, float]
     options: dict[str, Any] = field(default_factory=dict)
+    dmc: Dmc | None = None
 
     def __repr__(self) -> str:
         # One line: the arrays (L, P, 32+ vertices) are attributes, not the summary.
         disk = self.options.get("disk_radius")
         bx = ", ".join(f"{v:.4g}" for v in self.box)
+        comp = "" if self.dmc is None else f"dmc=(tau={self.dmc.tau:g}, sigma={self.dmc.sigma:g}), "
         return (
-            f"ObserverDesign(gamma={self.gamma:.4g}, max_speed={disk!r}, "
+            f"ObserverDesign(gamma={self.gamma:.4g}, max_speed={disk!r}, {comp}"
             f"polytope={self.options.get('polytope', 'box')!r}, {len(self.vertices)} vertices, "
             f"box=({bx}), status={self.status!r})"
         )
@@ -105,7 +116,10 @@ class ObserverDesign:
         with A_cl = A + L C_y, B_cl = B_w + L D_w, is evaluated after the congruence
         diag(T, I, I), time scale ω and a positive factor, which change no sign but keep the
         entries O(1) so that roundoff cannot flip one (in raw units the matrix spans 15 orders
-        of magnitude). Negative margins certify the design; the last row is −λ_min(P).
+        of magnitude). With ``dmc`` on the compensated matrices of
+        `guaranteed_cost.compensated_matrices` (9 states, 12 inputs; the accelerations scaled
+        by T_v ω, T_v the velocity scale). Negative margins certify the design; the last row
+        is −λ_min(P).
 
         Returns
         -------
@@ -115,25 +129,29 @@ class ObserverDesign:
         """
         T, omega = self._congruence()
         p_len = float(self.scaling["p"])
+        if self.dmc is not None:
+            T = np.concatenate([T, np.full(3, T[3] * omega)])
         Tm = np.diag(T)
         Ti = np.diag(1 / T)
         Pbar = Tm @ self.P @ Tm * (omega / p_len)
         q = self.model.process_weight
-        Bw = np.zeros((6, 9))
-        Bw[3:, :3] = q * np.eye(3)
-        Cz = np.hstack([np.eye(3), np.zeros((3, 3))])
+        Bw0 = np.zeros((6, 9))
+        Bw0[3:, :3] = q * np.eye(3)
         gbar = self.gamma / p_len
         rows = []
         for k, th in enumerate(self.vertices):
-            A, C, D = self._vertex_matrices(th)
+            A0, C0, D0 = self._vertex_matrices(th)
+            A, Bw, C, D = self._matrices(A0, Bw0, C0, D0)
+            n, nw = Bw.shape
+            Cz = np.hstack([np.eye(3), np.zeros((3, n - 3))])
             Acl = Ti @ (A + self.L @ C) @ Tm / omega
             Bcl = Ti @ (Bw + self.L @ D) / omega
             Czb = Cz @ Tm / p_len
             M = np.block(
                 [
                     [Pbar @ Acl + Acl.T @ Pbar, Pbar @ Bcl, Czb.T],
-                    [Bcl.T @ Pbar, -gbar * np.eye(9), np.zeros((9, 3))],
-                    [Czb, np.zeros((3, 9)), -gbar * np.eye(3)],
+                    [Bcl.T @ Pbar, -gbar * np.eye(nw), np.zeros((nw, 3))],
+                    [Czb, np.zeros((3, nw)), -gbar * np.eye(3)],
                 ]
             )
             lam = float(np.linalg.eigvalsh((M + M.T) / 2).max())
@@ -147,6 +165,17 @@ class ObserverDesign:
         )
         return pd.DataFrame(rows)
 
+    def _matrices(
+        self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B_w, C_y, D_w) of the model the design was made on: the plain ones, or with
+        ``dmc`` the compensated ones (`guaranteed_cost.compensated_matrices`)."""
+        if self.dmc is None:
+            return A, B, C, D
+        from .guaranteed_cost import compensated_matrices
+
+        return compensated_matrices(A, B, C, D, self.dmc)
+
     def poles(self, r1: float, r2: float) -> np.ndarray:
         """Eigenvalues of the frozen error dynamics A(ρ) + L C_y(ρ) (per TU).
 
@@ -157,11 +186,12 @@ class ObserverDesign:
 
         Returns
         -------
-        ndarray (6,) of complex
+        ndarray (6,) of complex, or (9,) with ``dmc``
             The eigenvalues.
         """
         m = self.model.matrices([r1, r2])
-        return np.linalg.eigvals(m.A + self.L @ m.C_y)
+        A, _, C, _ = self._matrices(m.A, m.B_w, m.C_y, m.D_w)
+        return np.linalg.eigvals(A + self.L @ C)
 
     def frozen_grid(self, n: int = 41, *, norms: bool = True) -> pd.DataFrame:
         """Frozen-parameter check on an n × n grid of the box with python-control: the poles
@@ -218,8 +248,10 @@ def synthesize(
     decouple: bool = True,
     max_iter: int = 200,
     tol: float = 1e-9,
+    dmc: Dmc | None = None,
 ) -> ObserverDesign:
-    """Synthesize a constant H∞ observer gain L over a parameter box.
+    """Synthesize a constant H∞ observer gain L over a parameter box, on the plain model or,
+    with `dmc`, on the model with three Gauss–Markov acceleration states.
 
     Parameters
     ----------
@@ -264,6 +296,14 @@ def synthesize(
     tol : float
         Clarabel's gap and feasibility tolerance, in (0, 1e-3]: looser ones certify nothing
         (at 1e3 the solver stopped at its starting point with an unstable gain).
+    dmc : filters.Dmc, optional
+        Design on the model with three first-order Gauss–Markov acceleration states appended
+        (dynamic model compensation as augmented states, ``src/dmc_design.rs``): state
+        [x; a], ẋ = A(ρ)x + B_a a + B_w w, ȧ = −a/τ + √q w_a, B_a = [0; I₃], q = 2σ_a²/τ (the
+        EKF's compensation model and defaults), the same LMIs (bounded real lemma, pole
+        regions, polytope, weights) on 9 states; L is (9, 6) and `filters.HinfObserver` runs
+        it with the accelerations. γ then bounds the L2 gain from (w, w_a) to the position
+        error. Not with `gain_bound`.
 
     Every LMI is evaluated again at the solution; a design that fails that re-check is never
     returned (SynthesisError).
@@ -278,8 +318,13 @@ def synthesize(
         Infeasible or failed solve (the message has Clarabel's status), or a solution that
         fails its own LMI re-check.
     ValueError
-        A bad box, weight or option.
+        A bad box, weight or option; `dmc` not a `filters.Dmc`, or its τ or σ_a out of range
+        (the message names the field: "dmc tau", "dmc sigma").
     """
+    from .filters.estimator import Dmc
+
+    if dmc is not None and not isinstance(dmc, Dmc):
+        raise InputError(f"dmc must be a filters.Dmc or None, got {dmc!r}")
     model, box, noise, max_speed = _scenario_defaults(model, box, noise, max_speed)
     bx = as_box(box)
     m = weighted_model(model, bx, weights, noise)
@@ -295,7 +340,7 @@ def synthesize(
         max_iter=_checked_count(max_iter, "max_iter"),
         tol=as_number(tol, "tol"),
     )
-    out = _core._synthesize(m._spec(), bx, opts)
+    out = _core._synthesize(m._spec(), bx, opts, None if dmc is None else _dmc_spec(dmc))
     if max_speed is _UNSET:  # after the solve: bad input or a failed solve is an error, not this
         warnings.warn(
             "synthesize: no max_speed, so the design has no pole region and its bandwidth is "
@@ -304,7 +349,22 @@ def synthesize(
             UnboundedBandwidthWarning,
             stacklevel=2,
         )
-    return ObserverDesign(model=m, box=bx, options=opts, **out)
+    return ObserverDesign(model=m, box=bx, options=opts, dmc=dmc, **out)
+
+
+def _dmc_spec(dmc: Dmc) -> tuple[float, float]:
+    """(τ, σ_a) of a `filters.Dmc` as the core takes them; the core checks their range and
+    names the field ("dmc tau", "dmc sigma").
+
+    Parameters
+    ----------
+    dmc : filters.Dmc
+
+    Returns
+    -------
+    (float, float)
+    """
+    return as_number(dmc.tau, "dmc tau"), as_number(dmc.sigma, "dmc sigma")
 
 
 def vertex_matrices(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -15,6 +15,7 @@ Hamiltonian test accurate when the poles span 1e1 … 1e6 per TU.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from typing import Any
@@ -26,7 +27,7 @@ from . import _core
 
 
 def _problem_data(design: Any) -> dict[str, Any]:
-    # A compensated H2 design (``dmc``) is checked on its 9-state problem.
+    # A compensated design (``dmc``, H∞ or H2) is checked on its 9-state problem.
     dmc = getattr(design, "dmc", None)
     spec = None if dmc is None else (float(dmc.tau), float(dmc.sigma))
     return _core._synthesis_problem(design.model._spec(), design.box, design.options, spec)
@@ -113,32 +114,34 @@ def cvxpy_synthesis(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -
     start = time.perf_counter()
     data = _problem_data(design)
     eps = data["epsilon"]
-    P = cp.Variable((6, 6), symmetric=True)
-    Y = cp.Variable((6, 6))
+    Bw, Cz = data["B_w"], data["C_z"]
+    # 6 states and 9 inputs, or 9 and 12 for a compensated design (``dmc``).
+    n, nw = Bw.shape
+    P = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, 6))
     g = cp.Variable()
     bounded = data["gain_bound"] is not None
     beta = cp.Variable() if bounded else 0.0
-    cons = [P - beta * np.eye(6) >> eps * np.eye(6)]
-    Bw, Cz = data["B_w"], data["C_z"]
+    cons = [P - beta * np.eye(n) >> eps * np.eye(n)]
     for A, C, D in zip(data["A"], data["C"], data["D_w"], strict=True):
         X = P @ A + Y @ C
         M = cp.bmat(
             [
                 [X + X.T, P @ Bw + Y @ D, Cz.T],
-                [(P @ Bw + Y @ D).T, -g * np.eye(9), np.zeros((9, 3))],
-                [Cz, np.zeros((3, 9)), -g * np.eye(3)],
+                [(P @ Bw + Y @ D).T, -g * np.eye(nw), np.zeros((nw, 3))],
+                [Cz, np.zeros((3, nw)), -g * np.eye(3)],
             ]
         )
-        cons.append(0.5 * (M + M.T) << -eps * np.eye(18))
+        cons.append(0.5 * (M + M.T) << -eps * np.eye(n + nw + 3))
         if data["decay_rate"] is not None:
-            cons.append(X + X.T + 2 * data["decay_rate"] * P << -eps * np.eye(6))
+            cons.append(X + X.T + 2 * data["decay_rate"] * P << -eps * np.eye(n))
         if data["disk_radius"] is not None:
             r = data["disk_radius"]
             D2 = cp.bmat([[-P, X.T / r], [X / r, -P]])
-            cons.append(0.5 * (D2 + D2.T) << -(eps / r) * np.eye(12))
+            cons.append(0.5 * (D2 + D2.T) << -(eps / r) * np.eye(2 * n))
     if bounded:
         k = data["gain_bound"]
-        G = cp.bmat([[k * beta * np.eye(6), Y.T], [Y, k * beta * np.eye(6)]])
+        G = cp.bmat([[k * beta * np.eye(6), Y.T], [Y, k * beta * np.eye(n)]])
         cons += [0.5 * (G + G.T) >> 0, beta >= eps]
     prob = cp.Problem(cp.Minimize(g), cons)
     settings = {**SOLVER_SETTINGS.get(solver.upper(), {}), **solver_opts}
@@ -186,11 +189,16 @@ def frozen_grid(design: Any, n: int = 41, *, norms: bool = True) -> pd.DataFrame
     m = design.model.matrices(rho)
     T = np.asarray(design.scaling["T"], dtype=float)
     omega = float(design.scaling["omega"])
+    if getattr(design, "dmc", None) is not None:
+        # The compensated design's 9 states: the accelerations scaled by T_v ω.
+        T = np.concatenate([T, np.full(3, T[3] * omega)])
     Tm, Ti = np.diag(T), np.diag(1 / T)
     rows = []
     for k, (r1, r2) in enumerate(rho):
-        Acl = m.A[k] + design.L @ m.C_y[k]
-        Bcl = m.B_w + design.L @ m.D_w[k]
+        A, Bw, C, D = design._matrices(m.A[k], m.B_w, m.C_y[k], m.D_w[k])
+        Acl = A + design.L @ C
+        Bcl = Bw + design.L @ D
+        Cz = np.hstack([m.C_z, np.zeros((3, T.size - 6))])
         poles = np.linalg.eigvals(Acl)
         stable = bool(np.all(poles.real < 0))
         hinf = np.nan
@@ -198,7 +206,7 @@ def frozen_grid(design: Any, n: int = 41, *, norms: bool = True) -> pd.DataFrame
             # Same transfer function, frequency scaled by ω and states by T (see module notes).
             a = Ti @ Acl @ Tm / omega
             b = Ti @ Bcl / omega
-            sys = control.ss(a, b, m.C_z @ Tm, np.zeros((3, 9)))
+            sys = control.ss(a, b, Cz @ Tm, np.zeros((3, Bw.shape[1])))
             hinf = float(control.norm(sys, p="inf", method="slycot", tol=1e-12))
         rows.append(
             {
@@ -361,3 +369,62 @@ def _bound_solve(prob: Any, solver: str, solver_opts: dict[str, Any], start: flo
     }
     _solve(prob, solver, settings, start, out)
     return out
+
+
+def empirical_gain(design: Any, truth: Any, *, rho: str = "measured") -> dict[str, Any]:
+    """An H∞ design's certified γ against the L2 gain its observer shows on a simulated run.
+
+    The observer (`filters.HinfObserver`, the design's discretization and ranges as it runs)
+    starts from the true state, x̃(0) = 0 as the bounded real lemma assumes, and
+    ‖z̃‖₂² = Σ |x̃_k (position)|² Δt_k is set against ‖w‖₂² = Σ (|d_k / q|² + |n_k / W(ρ_k)|²) Δt_k
+    with d the truth's held disturbance, q the design model's process weight, n the bearing
+    noise (the measurement minus the noise-free one) and W the design's noise weights at the
+    true ranges. Over finite energy the certificate says ratio ≤ γ for the LPV error system.
+
+    What that covers: with ``rho="truth"`` the loop is the LPV error system up to the
+    sampled implementation; with ``"measured"`` (the package's runs) the closed-form ranges
+    from the noisy bearings enter C_y(ρ̂) x̂ + d(ρ̂) as an error that is not an input of w, and a
+    truth acceleration outside the model (the Sun, the ephemeris, a bias) is not in w either,
+    so there the ratio is a measurement, not a bound. The acceleration states' input w_a of a
+    compensated design is zero on a CR3BP truth (no unmodelled acceleration).
+
+    Parameters
+    ----------
+    design : ObserverDesign
+    truth : simulation.Truth
+        Both bodies visible at every sample.
+    rho : {"measured", "truth"}
+        As `filters.HinfObserver.run`.
+
+    Returns
+    -------
+    dict
+        ``ratio`` (‖z̃‖₂/‖w‖₂), ``gamma``, ``z_energy``, ``w_energy``.
+    """
+    from ._core import Cr3bp, InputError
+    from .filters import HinfObserver
+    from .sensing import measurement, ranges
+
+    if not np.asarray(truth.visible).all():
+        raise InputError("truth must have both bodies visible at every sample")
+    x0 = np.asarray(truth.states[0], dtype=float)
+    if getattr(design, "dmc", None) is not None:
+        x0 = np.concatenate([x0, np.zeros(3)])
+    est = HinfObserver(design).run(truth, x0=x0, rho=rho)
+    dt = np.diff(truth.t)
+    e = est.x[1:, :3] - truth.states[1:, :3]
+    system = Cr3bp(truth.scenario.mu)
+    noise = truth.measurements - measurement(system, truth.states)
+    w = design.model.noise.weights(ranges(system, truth.states))
+    g = noise / np.repeat(w, 3, axis=1)
+    q = design.model.process_weight
+    # Sample k's bearings are held over [t_k, t_{k+1}) as the disturbance is.
+    w_sq = np.sum((truth.process / q) ** 2, axis=1) + np.sum(g[:-1] ** 2, axis=1)
+    w_energy = float(np.sum(w_sq * dt))
+    z_energy = float(np.sum(np.sum(e**2, axis=1) * dt))
+    return {
+        "ratio": math.sqrt(z_energy / w_energy),
+        "gamma": float(design.gamma),
+        "z_energy": z_energy,
+        "w_energy": w_energy,
+    }

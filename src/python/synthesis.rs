@@ -185,25 +185,55 @@ pub(crate) fn scaling_dict<'py>(
     Ok(d)
 }
 
-/// H∞ observer synthesis; see `cislunar_nav.synthesis.synthesize`.
+/// H∞ observer synthesis; see `cislunar_nav.synthesis.synthesize`. With `dmc` = (τ, σ_a) on
+/// the compensated model (`dmc_design`): L is (9, 6), P (9, 9).
 #[pyfunction(name = "_synthesize")]
+#[pyo3(signature = (model, box_, options, dmc=None))]
 pub fn synthesize_py<'py>(
     py: Python<'py>,
     model: ModelSpec,
     box_: (f64, f64, f64, f64),
     options: SynthesisSpec<'py>,
+    dmc: Option<(f64, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (m, bx, opts) = problem(&model, box_, &options)?;
-    let design = interruptible(py, || synthesis::synthesize(&m, &bx, &opts))?;
     let d = PyDict::new(py);
-    d.set_item("L", mat_out(py, &design.l))?;
-    d.set_item("P", mat_out(py, &design.p))?;
-    d.set_item("gamma", design.gamma)?;
-    d.set_item("vertices", thetas_out(py, &design.vertices))?;
-    d.set_item("status", design.status)?;
-    d.set_item("iterations", design.iterations)?;
-    d.set_item("solve_time", design.solve_time)?;
-    d.set_item("scaling", scaling_dict(py, &design.scaling)?)?;
+    let (gamma, report, vertices, scaling, accel) = if let Some((tau, sigma)) = dmc {
+        let gm = GaussMarkovAccel::new(tau, sigma)?;
+        let design = interruptible(py, || dmc_design::synthesize_hinf_dmc(&m, &bx, &opts, &gm))?;
+        d.set_item("L", dmat_out(py, &design.l))?;
+        d.set_item("P", dmat_out(py, &design.p))?;
+        let report = (design.status, design.iterations, design.solve_time);
+        (
+            design.gamma,
+            report,
+            design.vertices,
+            design.scaling,
+            design.accel,
+        )
+    } else {
+        let design = interruptible(py, || synthesis::synthesize(&m, &bx, &opts))?;
+        d.set_item("L", mat_out(py, &design.l))?;
+        d.set_item("P", mat_out(py, &design.p))?;
+        let report = (design.status, design.iterations, design.solve_time);
+        (
+            design.gamma,
+            report,
+            design.vertices,
+            design.scaling,
+            design.accel,
+        )
+    };
+    d.set_item("gamma", gamma)?;
+    d.set_item("vertices", thetas_out(py, &vertices))?;
+    d.set_item("status", report.0)?;
+    d.set_item("iterations", report.1)?;
+    d.set_item("solve_time", report.2)?;
+    let sc = scaling_dict(py, &scaling)?;
+    if let Some(a) = accel {
+        sc.set_item("accel_scale", a.scale)?;
+    }
+    d.set_item("scaling", sc)?;
     Ok(d)
 }
 
@@ -267,7 +297,9 @@ pub fn synthesize_h2_dmc_py<'py>(
     d.set_item("P", dmat_out(py, &design.p))?;
     let sc = scaling_dict(py, &design.scaling)?;
     sc.set_item("h2_scale", design.h2_scale)?;
-    sc.set_item("accel_scale", design.accel_scale)?;
+    if let Some(a) = design.accel {
+        sc.set_item("accel_scale", a.scale)?;
+    }
     let common = (
         &design.z,
         design.bound,

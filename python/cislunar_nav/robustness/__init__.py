@@ -12,6 +12,7 @@ from .bakeoff import (
     bakeoff,
     bounded_observer,
     certified_designs,
+    paper_designs,
     plot_bakeoff,
     write_bakeoff,
 )
@@ -29,6 +30,7 @@ __all__ = [
     "certified_designs",
     "dmc_tradeoff",
     "label",
+    "paper_designs",
     "plot_bakeoff",
     "plot_stress",
     "stress_suite",

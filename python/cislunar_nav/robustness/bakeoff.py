@@ -10,9 +10,11 @@ floor; for Student-t bearings the floor is their own, ``analysis.pcrlb(heavy_tai
 below the stress suite's Gaussian-equivalent one). The estimators are
 
 - the H∞ observer designs by name (``designs``: by default the paper-weighted design of the
-  paper's box, linear (``"paper"``) and with the bounded injection and range rejection
-  (``"paper+bounded"``: `HinfObserver` with ``saturation=3``, ``range_policy="reject"``);
-  pass any other certified design or observer, e.g. ``{"paper": d1, "h2": d2}``),
+  paper's box, linear (``"paper"``), with the bounded injection and range rejection
+  (``"paper+bounded"``: `HinfObserver` with ``saturation=3``, ``range_policy="reject"``) and
+  with three Gauss–Markov acceleration states (``"paper+dmc"``, the EKF's compensation
+  defaults; `paper_designs`); pass any other certified design or observer, e.g.
+  ``{"paper": d1, "h2": d2}``),
 - the certified H2 observer, plain (``"h2:certified"``) and with three Gauss–Markov
   acceleration states (``"h2:certified+dmc"``, the EKF's compensation defaults): the designs of
   `guaranteed_cost.synthesize_h2` on the nominal case's loop noise (`certified_designs`); an
@@ -60,6 +62,7 @@ __all__ = [
     "bakeoff",
     "bounded_observer",
     "certified_designs",
+    "paper_designs",
     "plot_bakeoff",
     "write_bakeoff",
 ]
@@ -93,14 +96,16 @@ class BakeoffResult:
     runs : DataFrame
         The per-run rows of `trade.monte_carlo`, with a ``case`` column.
     bounds : dict of str to analysis.Pcrlb
-    n_runs, seed, duration, initial_error : the study's settings
+    n_runs : int or dict of str to int
+        Runs per case: one number for every case, or per case (`bakeoff`'s mapping).
+    seed, duration, initial_error : the study's settings
     """
 
     table: pd.DataFrame
     cost: pd.DataFrame
     runs: pd.DataFrame
     bounds: dict[str, Any]
-    n_runs: int
+    n_runs: int | dict[str, int]
     seed: int
     duration: float
     initial_error: str
@@ -124,6 +129,30 @@ def bounded_observer(design: Any) -> HinfObserver:
         ``HinfObserver(design, saturation=3, range_policy="reject")``.
     """
     return HinfObserver(design, saturation=BOUNDED_SATURATION, range_policy=BOUNDED_RANGE_POLICY)
+
+
+def paper_designs(scenario: Scenario) -> dict[str, Any]:
+    """The bake-off's paper-weighted H∞ observers: the design of `synthesis.synthesize` on the
+    scenario's box and disk (its ``max_speed``), linear and bounded (`bounded_observer`), and
+    the same design with the acceleration states of ``filters.Dmc()`` (τ = 2 TU,
+    σ_a = 4e-3, the EKF+DMC defaults; ``synthesize(..., dmc=Dmc())``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case whose box and sample interval the designs are for.
+
+    Returns
+    -------
+    dict of str to ObserverDesign or HinfObserver
+        ``{"paper": ..., "paper+bounded": ..., "paper+dmc": ...}``.
+    """
+    from ..filters.estimator import Dmc
+
+    lpv = LpvModel.paper()
+    d = synthesize(lpv, scenario.box, max_speed=scenario.max_speed)
+    comp = synthesize(lpv, scenario.box, max_speed=scenario.max_speed, dmc=Dmc())
+    return {"paper": d, "paper+bounded": bounded_observer(d), "paper+dmc": comp}
 
 
 def certified_designs(scenario: Scenario) -> dict[str, HinfObserver]:
@@ -202,7 +231,7 @@ def _costs(
 def bakeoff(
     estimators: Sequence[str] | None = None,
     cases: Sequence[str] | None = None,
-    n_runs: int = 20,
+    n_runs: int | Mapping[str, int] = 20,
     *,
     designs: Mapping[str, Any] | None = None,
     settings: Mapping[str, EstimatorSettings] | None = None,
@@ -223,11 +252,14 @@ def bakeoff(
         ``"h2:<name>"``) for each of `designs`, then `ESTIMATORS`.
     cases : sequence of str, optional
         Names from `Scenario.stress_names` (default all, the nominal case first).
-    n_runs : int
-        Runs per case, the same runs for every estimator.
+    n_runs : int or mapping of str to int
+        Runs per case, the same runs for every estimator; a mapping gives each case its own
+        count and must name every case run (runs 0 … n − 1 of a case are the same whatever
+        the others' counts, so a case's rows do not depend on it).
     designs : mapping of str to ObserverDesign or HinfObserver, optional
-        The observers (default: the paper-weighted design, linear and bounded, and the
-        certified H2 designs of `certified_designs`, plain and compensated; module notes).
+        The observers (default: the paper-weighted designs of `paper_designs`, linear, bounded
+        and compensated, and the certified H2 designs of `certified_designs`, plain and
+        compensated; module notes).
     settings : mapping of str to filters.EstimatorSettings, optional
         Estimators for ``"est:<name>"`` besides `filters.estimator.PRESETS`.
     duration : float, optional
@@ -242,17 +274,32 @@ def bakeoff(
     BakeoffResult
         The table, the costs, the per-run rows, the bounds and the settings.
     """
+    per_case = dict(n_runs) if isinstance(n_runs, Mapping) else None
     names, scenarios = _check_suite_args(
-        cases, n_runs, seed, initial_error, divergence_threshold, n_threads, duration
+        cases,
+        min(per_case.values(), default=0) if per_case is not None else n_runs,
+        seed,
+        initial_error,
+        divergence_threshold,
+        n_threads,
+        duration,
     )
+    if per_case is not None:
+        if set(per_case) != set(names):
+            raise InputError(
+                f"n_runs must name every case run ({', '.join(names)}), got {sorted(per_case)}"
+            )
+        for c, n in per_case.items():
+            if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                raise InputError(f"n_runs[{c!r}] must be a positive integer, got {n!r}")
+    runs_of = {c: per_case[c] if per_case is not None else n_runs for c in names}
     first = scenarios[names[0]]
     wants = [str(n) for n in estimators] if estimators is not None else None
     if designs is None:
         # Synthesized only when an observer is asked for (the default list has them).
         designs = {}
         if wants is None or any(n.startswith("hinf:") for n in wants):
-            d = synthesize(LpvModel.paper(), first.box, max_speed=first.max_speed)
-            designs = {"paper": d, "paper+bounded": bounded_observer(d)}
+            designs = paper_designs(first)
         if wants is None or any(n.startswith("h2:") for n in wants):
             nominal = scenarios.get("nominal") or Scenario.stress(
                 "nominal", duration=first.duration
@@ -275,7 +322,7 @@ def bakeoff(
         df = monte_carlo(
             sc,
             est,
-            n_runs,
+            runs_of[c],
             designs=designs,
             estimators=settings,
             seed=seed,
@@ -304,7 +351,7 @@ def bakeoff(
         cost=costs,
         runs=pd.concat(per_run, ignore_index=True),
         bounds=bounds,
-        n_runs=n_runs,
+        n_runs=per_case if per_case is not None else n_runs,
         seed=seed,
         duration=first.duration,
         initial_error=initial_error,
@@ -355,9 +402,23 @@ def plot_bakeoff(result: BakeoffResult):  # type: ignore[no-untyped-def]
     ax.set_yticks(range(len(names)), [label(n) for n in names])
     fig.colorbar(im, ax=ax, label="RMS position error / PCRLB [ratio]")
     ax.set_title(
-        f"Bake-off: {result.n_runs} runs of {result.duration:g} TU per case, seed {result.seed}"
+        f"Bake-off: {_runs_text(result)} of {result.duration:g} TU per case, seed {result.seed}"
     )
     return fig
+
+
+def _runs_text(result: BakeoffResult) -> str:
+    """ "20 runs", or "20 runs (5 for srp, dropouts)" when the cases' counts differ."""
+    n = result.n_runs
+    if not isinstance(n, dict):
+        return f"{n} runs"
+    most = max(n.values(), key=list(n.values()).count)
+    others = {}
+    for c, k in n.items():
+        if k != most:
+            others.setdefault(k, []).append(c)
+    rest = "; ".join(f"{k} for {', '.join(cs)}" for k, cs in others.items())
+    return f"{most} runs" + (f" ({rest})" if rest else "")
 
 
 def _pivot_markdown(result: BakeoffResult) -> str:
@@ -404,7 +465,7 @@ def write_bakeoff(result: BakeoffResult, out: str | Path) -> dict[str, Path]:
     }
     cost = result.cost
     md = [
-        f"RMS position error (km) and its ratio to the case's PCRLB; {result.n_runs} runs of "
+        f"RMS position error (km) and its ratio to the case's PCRLB; {_runs_text(result)} of "
         f"{result.duration:g} TU per case, seed {result.seed}, initial errors "
         f"{result.initial_error}.",
         "",
