@@ -407,10 +407,8 @@ def empirical_gain(design: Any, truth: Any, *, rho: str = "measured") -> dict[st
 
     if not np.asarray(truth.visible).all():
         raise InputError("truth must have both bodies visible at every sample")
-    x0 = np.asarray(truth.states[0], dtype=float)
-    if getattr(design, "dmc", None) is not None:
-        x0 = np.concatenate([x0, np.zeros(3)])
-    est = HinfObserver(design).run(truth, x0=x0, rho=rho)
+    # A compensated design's accelerations start at zero, the truth's (CR3BP) are zero.
+    est = HinfObserver(design).run(truth, x0=truth.states[0], rho=rho)
     dt = np.diff(truth.t)
     e = est.x[1:, :3] - truth.states[1:, :3]
     system = Cr3bp(truth.scenario.mu)

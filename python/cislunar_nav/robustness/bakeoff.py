@@ -430,7 +430,9 @@ def _pivot_markdown(result: BakeoffResult) -> str:
         cells = []
         for c in cases:
             r = t[(t["filter"] == n) & (t["case"] == c)].iloc[0]
-            cell = f"{r['rms_pos_km']:.4g} km ({r['ratio_pos']:.3g}×)"
+            # Every run diverged: no RMS over the runs that did not.
+            ok = math.isfinite(r["rms_pos_km"])
+            cell = f"{r['rms_pos_km']:.4g} km ({r['ratio_pos']:.3g}×)" if ok else "–"
             if r["diverged"] > 0:
                 cell += f", {r['diverged']:.0%} div."
             cells.append(cell)
