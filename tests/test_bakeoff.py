@@ -157,3 +157,18 @@ def test_no_robust_estimator_diverges_under_student_t_bearings(design):
     div = r.table.set_index("filter")["diverged"]
     assert div["hinf:paper"] > 0
     assert (div.drop("hinf:paper") == 0).all(), div
+
+
+def test_runs_per_case():
+    # A mapping gives each case its count; a case's rows are those of a call with that count
+    # alone (its runs are streams (seed, run) whatever the other cases do).
+    kw = dict(duration=0.005, seed=3, cost=False)
+    r = robustness.bakeoff(["ekf"], ["nominal", "srp"], {"nominal": 2, "srp": 1}, **kw)
+    assert dict(zip(r.table["case"], r.table["runs"], strict=True)) == {"nominal": 2, "srp": 1}
+    alone = robustness.bakeoff(["ekf"], ["srp"], 1, **kw).table
+    assert r.table[r.table["case"] == "srp"].reset_index(drop=True).equals(alone)
+    assert r.n_runs == {"nominal": 2, "srp": 1}
+    with pytest.raises(InputError, match="every case"):
+        robustness.bakeoff(["ekf"], ["nominal", "srp"], {"nominal": 2}, **kw)
+    with pytest.raises(InputError, match=r"n_runs\['srp'\]"):
+        robustness.bakeoff(["ekf"], ["nominal", "srp"], {"nominal": 2, "srp": 0}, **kw)

@@ -277,7 +277,7 @@ def bakeoff(
     per_case = dict(n_runs) if isinstance(n_runs, Mapping) else None
     names, scenarios = _check_suite_args(
         cases,
-        min(per_case.values(), default=0) if per_case is not None else n_runs,
+        n_runs if per_case is None else 1,  # a mapping's counts are checked below
         seed,
         initial_error,
         divergence_threshold,
