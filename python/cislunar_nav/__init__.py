@@ -7,6 +7,7 @@ vocabulary of scipy, filterpy and python-control. The paper this package starts 
 
 from . import (
     analysis,
+    arc_scheduled,
     design_weights,
     discrete_synthesis,
     ephemeris,
@@ -56,6 +57,7 @@ __all__ = [
     "SynthesisError",
     "Units",
     "analysis",
+    "arc_scheduled",
     "design_weights",
     "discrete_synthesis",
     "ephemeris",
