@@ -14,6 +14,9 @@ CARGO_TEST := cargo test --release --locked
 # patchelf (from the lock) on PATH: maturin develop sets the extension's rpath with it.
 MATURIN := PATH=$(abspath $(VENV))/bin:$$PATH VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin
 SPHINX := rm -rf docs/_build docs/api/generated && $(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+# pytest-xdist: one worker per core, each test file on one worker (its module fixtures are
+# computed once). `make test PYTEST_WORKERS=` runs the suite in one process.
+PYTEST_WORKERS ?= -n auto --dist loadfile
 # `make test-latest`: the newest versions pyproject.toml allows, in a separate environment.
 LATEST := .venv-latest
 
@@ -27,7 +30,7 @@ run: setup
 # the notebooks tests/test_notebooks.py executed (docs/_notebooks).
 test: setup wheel sdist
 	$(CARGO_TEST)
-	$(PY) -m pytest
+	$(PY) -m pytest $(PYTEST_WORKERS)
 	$(SPHINX)
 
 # The fuzz suite's long profile (tests/test_fuzz.py): random examples, 24 times as many as the
