@@ -37,6 +37,9 @@
 
 use nalgebra::{DMatrix, Matrix3, Matrix6};
 
+mod noise_bound;
+pub use noise_bound::{noise_bound, NoiseBound};
+
 use crate::error::{ensure, Result};
 use crate::lmi::{BlockExpr, LmiProblem, LmiSolution, Sense, SolveSettings, Var};
 use crate::model::{LpvModel, RangeBox, Theta};
@@ -165,7 +168,36 @@ pub fn synthesize_h2(
     ensure(opts.gain_bound.is_none(), || {
         "gain_bound is not available for the H2 design".to_string()
     })?;
-    let sp = ScaledProblem::new(model, bx, opts)?;
+    synthesize_h2_noise(model, bx, opts, gamma_bound, None)
+}
+
+/// [`synthesize_h2`] with the measurement noise given as a full matrix: D_w = [0, R] at every
+/// vertex, R R ᵀ the (6 × 6) intensity of the innovation noise (rad² TU; `noise_bound` gives
+/// a cover of sampled covariances), in place of blkdiag(W₁ I₃, W₂ I₃). The model's weights
+/// then only set the measurement scale η. A full R couples the axes: the problem is solved
+/// undecoupled (`decoupled` sees the structure).
+pub fn synthesize_h2_noise(
+    model: &LpvModel,
+    bx: &RangeBox,
+    opts: &SynthesisOptions,
+    gamma_bound: Option<f64>,
+    noise_root: Option<&Matrix6<f64>>,
+) -> Result<H2Design> {
+    let mut sp = ScaledProblem::new(model, bx, opts)?;
+    if let Some(r) = noise_root {
+        ensure(r.iter().all(|v| v.is_finite()), || {
+            "noise_root must be finite".to_string()
+        })?;
+        let mut d = DMatrix::<f64>::zeros(6, 9);
+        for i in 0..6 {
+            for j in 0..6 {
+                d[(i, 3 + j)] = r[(i, j)] / sp.scaling.eta;
+            }
+        }
+        for dk in &mut sp.d_w {
+            dk.copy_from(&d);
+        }
+    }
     let structured = decoupled(&sp, opts.decouple);
     let blocks = problem_blocks(structured);
     let (solved, h) = solve_scaled_h2(&sp, &blocks, &opts.settings, gamma_bound)?;

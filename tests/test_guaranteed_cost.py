@@ -39,7 +39,7 @@ def test_range_jacobian_matches_finite_difference_of_the_solver():
     # Central differences of the Rust solver (h = 1e-7: truncation ~h² · 1e2, rounding
     # ~1e-16/h · 10 ≈ 1e-8), against the analytic first order, at orbit-like geometries.
     for r1, r2 in [(1.0, 0.1), (1.005, 0.02), (0.999, 0.19), (1.05, 0.06)]:
-        e1, e2 = rn._geometry(r1, r2, 0.01215)
+        e1, e2, _ = rn._geometry(r1, r2, 0.01215)
         y = np.concatenate([e1, e2])
         fd = np.zeros((2, 6))
         h = 1e-7
@@ -61,7 +61,7 @@ def test_innovation_covariance_matches_monte_carlo_of_the_solver():
     noise = sensing.RangeLinearNoise()
     for r1, r2 in [(1.0, 0.1), (1.03, 0.04)]:
         w1, w2 = noise.weights([r1, r2])
-        e1, e2 = rn._geometry(r1, r2, 0.01215)
+        e1, e2, _ = rn._geometry(r1, r2, 0.01215)
         n = 40_000
         y = np.hstack(
             [e1 + w1 * rng.standard_normal((n, 3)), e2 + w2 * rng.standard_normal((n, 3))]
@@ -93,6 +93,106 @@ def test_effective_noise_bounds_every_point(scenario, noise):
     # The Moon channel is dominated by the range error (over 0.5 TU, before the first perilune,
     # six times its largest bearing σ; 8 times over the 3 TU orbit).
     assert s2 > 5 * scenario.noise_model.weights(rho).max()
+
+
+def _loop_covariance(e1, e2, rho, sigma):
+    # The per-point formula written out with outer products (the loop the batched code
+    # replaced): S = (I + G) W (I + G)ᵀ, G = [ê₁ J₁ / r₁; ê₂ J₂ / r₂].
+    c = float(e1 @ e2)
+    s = 1.0 - c * c
+    alpha, beta = float(e1[0]), float(e2[0])
+    r1, r2 = (c * beta - alpha) / s, (beta - c * alpha) / s
+    p1, p2 = np.eye(3) - np.outer(e1, e1), np.eye(3) - np.outer(e2, e2)
+    x = np.array([1.0, 0.0, 0.0])
+    dc = np.concatenate([e2 @ p1, e1 @ p2])
+    da = np.concatenate([x @ p1, np.zeros(3)])
+    db = np.concatenate([np.zeros(3), x @ p2])
+    j1 = (beta * dc + c * db - da + 2 * c * r1 * dc) / s
+    j2 = (db - alpha * dc - c * da + 2 * c * r2 * dc) / s
+    g = np.vstack([np.outer(e1, j1) / rho[0], np.outer(e2, j2) / rho[1]])
+    m = np.eye(6) + g
+    return m @ np.diag([sigma[0] ** 2] * 3 + [sigma[1] ** 2] * 3) @ m.T
+
+
+def test_batched_covariances_match_the_per_point_loop(scenario):
+    # Orbit states (full 3-D geometry) and x–z triangles, one batched call against the loop:
+    # the same arithmetic reordered, so equal to rounding (1e-12 relative).
+    from cislunar_nav.simulation import simulate
+
+    tr = simulate(scenario)
+    x = tr.states[::997]
+    st = rn.orbit_covariances(x, scenario.noise_model, scenario.mu)
+    for k, xk in enumerate(x):
+        d1 = np.array([-scenario.mu, 0, 0]) - xk[:3]
+        d2 = np.array([1 - scenario.mu, 0, 0]) - xk[:3]
+        rho = (np.linalg.norm(d1), np.linalg.norm(d2))
+        w = scenario.noise_model.weights(list(rho))
+        ref = _loop_covariance(d1 / rho[0], d2 / rho[1], rho, w)
+        assert np.abs(st[k] - ref).max() <= 1e-12 * np.abs(ref).max()
+    for r1, r2 in [(1.0, 0.1), (1.005, 0.02), (0.5, 0.1)]:
+        s = rn.innovation_covariance(r1, r2, 2e-4, 1e-3)
+        if r1 == 0.5:
+            assert s is None  # no triangle
+            continue
+        e1, e2, _ = rn._geometry(r1, r2, paper_mu())
+        ref = _loop_covariance(e1, e2, (r1, r2), (2e-4, 1e-3))
+        assert np.abs(s - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+def paper_mu():
+    from cislunar_nav import paper
+
+    return paper.MU
+
+
+def test_full_bound_matches_cvxpy_and_covers_every_sample(scenario):
+    # The least relative-trace cover (src/guaranteed_cost/noise_bound.rs) against the same SDP
+    # in cvxpy + Clarabel, on 40 orbit covariances: tr(M⁻¹S̄) to 1e-3 relative; then the core's
+    # bound on every 25th of 1 000 samples, scaled to cover all: S̄ − S ≽ 0 at each one
+    # (to rounding, 1e-12 of ‖S‖), and far below the isotropic bound in tr(M⁻¹ ·).
+    import cvxpy as cp
+
+    from cislunar_nav.simulation import simulate
+
+    st = rn.orbit_covariances(simulate(scenario).states[::50], scenario.noise_model, scenario.mu)
+    few = st[:: max(1, st.shape[0] // 40)][:40]
+    mean = few.mean(axis=0)
+    w, v = np.linalg.eigh(mean)
+    down = v @ np.diag(w**-0.5) @ v.T
+    S = cp.Variable((6, 6), symmetric=True)
+    cons = [S >> down @ s @ down for s in few]
+    cp.Problem(cp.Minimize(cp.trace(S)), cons).solve(solver="CLARABEL")
+    bar = rn.full_bound(few, samples=len(few))
+    minv = np.linalg.inv(mean)
+    assert abs(np.trace(minv @ bar) / S.value.trace() - 1) < 1e-3
+    many = st[:1000]
+    bar = rn.full_bound(many, samples=40)
+    worst = min(np.linalg.eigvalsh(bar - s).min() / np.linalg.norm(s, 2) for s in many)
+    assert worst >= -1e-12
+    a, b = rn.isotropic_bound(many)
+    iso = np.diag([a] * 3 + [b] * 3)
+    minv = np.linalg.inv(many.mean(axis=0))
+    assert np.trace(minv @ bar) < 0.2 * np.trace(minv @ iso)
+
+
+def test_full_noise_root_reproduces_the_weights_and_matches_cvxpy(scenario, noise, design):
+    # R = W q with W = blkdiag(W₁ I₃, W₂ I₃) and q a random rotation is a full root of the
+    # weighted model's intensity W² (R Rᵀ = W²): same bound, though the core now solves the
+    # undecoupled problem (equal by AXIS_BLOCKS' symmetry; 1e-5). R = q W mixes every axis
+    # (intensity q W² qᵀ): against cvxpy's solve of the same LMIs.
+    lpv = LpvModel(mu=scenario.mu)
+    w1, w2 = noise.measurement.sigma, noise.measurement.sigma2
+    k = math.sqrt(scenario.dt)
+    root = np.diag([w1 * k] * 3 + [w2 * k] * 3)
+    q, _ = np.linalg.qr(np.random.default_rng(3).standard_normal((6, 6)))
+    same = gc.synthesize_h2(lpv, scenario.box, noise=noise, noise_root=root @ q)
+    assert abs(same.bound / design.bound - 1) < 1e-5
+    full = gc.synthesize_h2(lpv, scenario.box, noise=noise, noise_root=q @ root, polytope="box")
+    assert full.verify()["max_eig"].max() < 0
+    ref = cvxpy_h2(full)
+    assert abs(ref["bound"] / full.bound - 1) < 1e-3
+    with pytest.raises(Exception, match="noise_root"):
+        gc.synthesize_h2(lpv, scenario.box, noise=noise, noise_root=np.full((6, 6), np.nan))
 
 
 def test_surface_polytope_contains_the_box_and_is_tighter(design):

@@ -378,9 +378,10 @@ def _synthesize_h2(
     box_: tuple[float, float, float, float],
     options: _SynthesisOptions,
     gamma_bound: float | None,
+    noise_root: npt.NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
     """H2 (guaranteed-cost) or mixed H2/H∞ synthesis: L, P, Z, bound, gamma_bound, vertices,
-    status, iterations, solve_time, scaling (with h2_scale)."""
+    status, iterations, solve_time, scaling (with h2_scale). `noise_root` (6, 6): D_w = [0, R]."""
 
 def _synthesize_sampled_h2(
     model: _ModelSpec,
@@ -491,6 +492,12 @@ def _arc_index(
     spec: _ArcSpec, states: npt.NDArray[np.float64]
 ) -> tuple[npt.NDArray[np.float64], list[int]]:
     """The phase ψ (N,) and the arc (N,) of states (N, 6)."""
+
+def _noise_bound(
+    samples: npt.NDArray[np.float64], every: int, margin: float, tol: float
+) -> tuple[npt.NDArray[np.float64], float, float, str, int]:
+    """The least relative-trace bound S̄ ≽ S_k of samples (N, 6, 6), posed on every
+    `every`-th, covering all: (S̄, tr(M⁻¹S̄), the cover factor, status, iterations)."""
 
 # --- end model and synthesis ---
 

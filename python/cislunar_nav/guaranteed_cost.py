@@ -89,6 +89,9 @@ class H2Design:
         What was synthesized.
     dmc : filters.Dmc or None
         The acceleration states the design carries (module notes), None for the plain model.
+    noise_root : ndarray (6, 6) or None
+        The full measurement noise R (D_w = [0, R], R Rᵀ the innovation noise's intensity) the
+        design was made with, None for the model's per-channel weights.
     """
 
     L: np.ndarray
@@ -106,6 +109,26 @@ class H2Design:
     options: dict[str, Any] = field(default_factory=dict)
     gamma_star: float | None = None
     dmc: Dmc | None = None
+    noise_root: np.ndarray | None = None
+
+    def d_w(self, D: np.ndarray) -> np.ndarray:
+        """The design model's D_w from the weighted one: with a full `noise_root` R its
+        measurement columns are R (`synthesize_h2`'s ``noise_root``), else D unchanged.
+
+        Parameters
+        ----------
+        D : ndarray (6, 9)
+            D_w of the weighted model (``vertex_matrices`` or ``model.matrices``).
+
+        Returns
+        -------
+        ndarray (6, 9)
+        """
+        if self.noise_root is None:
+            return D
+        out = np.array(D, dtype=float)
+        out[:, 3:] = self.noise_root
+        return out
 
     @property
     def rms_bound_km(self) -> float:
@@ -147,7 +170,7 @@ class H2Design:
         rows = []
         for k, th in enumerate(self.vertices):
             A0, C0, D0 = vertex_matrices(th)
-            A, Bw, C, D = self._matrices(A0, Bw0, C0, D0)
+            A, Bw, C, D = self._matrices(A0, Bw0, C0, self.d_w(D0))
             Acl = Ti @ (A + self.L @ C) @ Tm / omega
             Bcl = Ti @ (Bw + self.L @ D) / (h * math.sqrt(omega))
             M = np.block(
@@ -191,7 +214,9 @@ class H2Design:
         scale = np.linalg.norm(X_bound, 2)
         rows = []
         for k, (r1, r2) in enumerate(rho):
-            stable, X = self._steady_covariance(*self._matrices(m.A[k], m.B_w, m.C_y[k], m.D_w[k]))
+            stable, X = self._steady_covariance(
+                *self._matrices(m.A[k], m.B_w, m.C_y[k], self.d_w(m.D_w[k]))
+            )
             rows.append(
                 {
                     "r1": r1,
@@ -317,6 +342,7 @@ def synthesize_h2(
     tol: float = 1e-9,
     dmc: Dmc | None = None,
     decay_rate: float | None = None,
+    noise_root: np.ndarray | None = None,
 ) -> H2Design:
     """Synthesize the constant gain that minimizes the certified bound on the steady mean
     square position error over the polytope (module notes), on the plain model or, with
@@ -354,6 +380,11 @@ def synthesize_h2(
         Also impose He(P A_cl) + 2α P ≺ 0 at every vertex (α per TU, Chilali–Gahinet): the
         Lyapunov function of the certificate then decays at least at rate 2α, which a
         switched design needs (`arc_scheduled`). Default None.
+    noise_root : ndarray (6, 6), optional
+        A full measurement noise: D_w = [0, R] at every vertex, R Rᵀ the innovation noise's
+        intensity (rad² TU, e.g. the Cholesky factor of `sensing.range_noise.full_bound` times
+        √Δt), in place of the weights (which then set only the measurement scale). It couples
+        the axes, so the problem is solved undecoupled. Plain model only.
 
     Returns
     -------
@@ -376,12 +407,17 @@ def synthesize_h2(
     if decay_rate is not None:
         opts["decay_rate"] = float(decay_rate)  # the core checks it and names the field
     g = None if gamma_bound is None else float(gamma_bound)
+    root = None
+    if noise_root is not None:
+        root = np.ascontiguousarray(noise_root, dtype=float)
+        if dmc is not None:
+            raise InputError("noise_root is for the plain model: give dmc=None")
     if dmc is None:
-        out = _core._synthesize_h2(m._spec(), bx, opts, g)
+        out = _core._synthesize_h2(m._spec(), bx, opts, g, root)
     else:
         out = _core._synthesize_h2_dmc(m._spec(), bx, opts, g, _dmc_spec(dmc))
     out["L"] = np.asarray(out["L"])
-    return H2Design(model=m, box=bx, options=opts, dmc=dmc, **out)
+    return H2Design(model=m, box=bx, options=opts, dmc=dmc, noise_root=root, **out)
 
 
 def synthesize_mixed(model: LpvModel, box: object, k: float, **kwargs: Any) -> H2Design:

@@ -265,6 +265,10 @@ def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[
     cost = cp.bmat([[Z, Cz], [Cz.T, P]])
     cons = [P >> eps * np.eye(n), 0.5 * (cost + cost.T) >> eps * np.eye(n + 3)]
     for A, C, D in zip(data["A"], data["C"], data["D_w"], strict=True):
+        if getattr(design, "noise_root", None) is not None:
+            # A full measurement noise R replaces the weights: D̄_w = [0, R/η].
+            D = np.array(D)
+            D[:, 3:] = design.noise_root / sc["eta"]
         X = P @ A + Y @ C
         B = root * (P @ Bw + Y @ D)
         M = cp.bmat([[X + X.T + mixed, B], [B.T, -np.eye(nw)]])

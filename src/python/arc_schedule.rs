@@ -68,3 +68,36 @@ pub fn arc_index_py<'py>(
     let idx = xs.iter().map(|x| arcs.arc(x)).collect();
     Ok((psi.into_pyarray(py), idx))
 }
+
+/// The least relative-trace bound S̄ ≽ Sₖ of samples (N, 6, 6), posed on every `every`-th,
+/// covering all: (S̄, tr(M⁻¹S̄), the cover factor c, status, iterations); see
+/// `sensing.range_noise.full_bound`.
+#[pyfunction(name = "_noise_bound")]
+pub fn noise_bound_py<'py>(
+    py: Python<'py>,
+    samples: PyReadonlyArray3<'py, f64>,
+    every: usize,
+    margin: f64,
+    tol: f64,
+) -> PyResult<(Bound<'py, numpy::PyArray2<f64>>, f64, f64, String, u32)> {
+    let s = matrices6(&samples, "samples")?;
+    if !(tol.is_finite() && tol > 0.0 && tol <= 1e-3) {
+        return Err(input_error(format!(
+            "tol must be positive and at most 1e-3, got {tol:?}"
+        )));
+    }
+    let settings = crate::lmi::SolveSettings {
+        tol,
+        ..Default::default()
+    };
+    let b = super::interrupt::interruptible(py, || {
+        crate::guaranteed_cost::noise_bound(&s, every, margin, &settings)
+    })?;
+    Ok((
+        super::convert::mat_out(py, &b.s),
+        b.relative_trace,
+        b.scale,
+        b.status,
+        b.iterations,
+    ))
+}

@@ -64,6 +64,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scheduled::run_with_los_py, m)?)?;
     m.add_function(wrap_pyfunction!(arc_schedule::arc_observer_py, m)?)?;
     m.add_function(wrap_pyfunction!(arc_schedule::arc_index_py, m)?)?;
+    m.add_function(wrap_pyfunction!(arc_schedule::noise_bound_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::monte_carlo_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::time_study_py, m)?)?;
     m.add_function(wrap_pyfunction!(pcrlb::pcrlb_py, m)?)?;

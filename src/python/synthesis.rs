@@ -1,7 +1,7 @@
 //! Bindings of the LPV model and the H∞ synthesis (`cislunar_nav.model`,
 //! `cislunar_nav.synthesis`). Results cross as dicts of NumPy arrays.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Matrix6};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -335,17 +335,32 @@ fn h2_fields<'py>(
 
 /// H2 (guaranteed-cost) and mixed H2/H∞ synthesis; see
 /// `cislunar_nav.guaranteed_cost.synthesize_h2`.
+/// `noise_root` (6, 6): the full measurement noise R of `synthesize_h2_noise`.
 #[pyfunction(name = "_synthesize_h2")]
+#[pyo3(signature = (model, box_, options, gamma_bound, noise_root=None))]
 pub fn synthesize_h2_py<'py>(
     py: Python<'py>,
     model: ModelSpec,
     box_: (f64, f64, f64, f64),
     options: SynthesisSpec<'py>,
     gamma_bound: Option<f64>,
+    noise_root: Option<PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (m, bx, opts) = problem(&model, box_, &options)?;
+    let root = noise_root
+        .map(|r| {
+            let a = r.as_array();
+            if a.shape() != [6, 6] {
+                return Err(input_error(format!(
+                    "noise_root must have shape (6, 6), got {:?}",
+                    a.shape()
+                )));
+            }
+            Ok(Matrix6::from_fn(|i, j| a[(i, j)]))
+        })
+        .transpose()?;
     let design = interruptible(py, || {
-        crate::guaranteed_cost::synthesize_h2(&m, &bx, &opts, gamma_bound)
+        crate::guaranteed_cost::synthesize_h2_noise(&m, &bx, &opts, gamma_bound, root.as_ref())
     })?;
     h2_dict(py, &design)
 }

@@ -17,6 +17,13 @@ Earth–Moon axis, which turns S by diag(R, R); a per-channel isotropic bound bl
 ≽ S is invariant under it, so the bound depends on (r₁, r₂) alone. `effective_noise` returns
 the smallest such (a, b) (in a relative sense, see there) valid at every realizable point of a
 grid of the box: the noise model a certified H2 bound needs to be a bound of the loop as it runs.
+
+The isotropic bound must cover each S's largest direction (the along-range error) in every
+direction. `orbit_covariances` gives S at the true lines of sight of states (the full 3-D
+geometry, no longer rotation-invariant) and `full_bound` the least relative-trace 6 × 6
+S̄ ≽ S over them (a small SDP in the core, ``src/guaranteed_cost/noise_bound.rs``): it keeps
+the good directions, and covers those geometries (and their convex hull) only.
+All functions here are batched NumPy (one call over all points).
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import paper
+from .. import _core, paper
 from .._core import InputError
 from ..parameter_box import as_box
 from .noise import ConstantNoise, NoiseModel
@@ -33,24 +40,29 @@ from .noise import ConstantNoise, NoiseModel
 __all__ = [
     "EffectiveNoise",
     "effective_noise",
+    "full_bound",
     "innovation_covariance",
     "isotropic_bound",
     "los_innovation_covariance",
+    "orbit_covariances",
     "range_jacobian",
 ]
 
 
-def _geometry(r1: float, r2: float, mu: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """The unit vectors ê₁, ê₂ (spacecraft to Earth, to Moon) of the triangle with sides r₁, r₂
-    and the unit baseline, in the x–z plane; None when (r₁, r₂) is no triangle."""
+def _geometry(
+    r1: np.ndarray, r2: np.ndarray, mu: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The unit vectors ê₁, ê₂ (N, 3) (spacecraft to Earth, to Moon) of the triangles with
+    sides r₁, r₂ and the unit baseline, in the x–z plane, and which (N,) are triangles (the
+    others' rows are NaN)."""
+    r1, r2 = np.asarray(r1, float), np.asarray(r2, float)
     a = (r1 * r1 - r2 * r2 + 1.0) / 2.0
     h2 = r1 * r1 - a * a
-    if not h2 > 0:
-        return None
-    pos = np.array([-mu + a, 0.0, np.sqrt(h2)])
-    e1 = (np.array([-mu, 0.0, 0.0]) - pos) / r1
-    e2 = (np.array([1.0 - mu, 0.0, 0.0]) - pos) / r2
-    return e1, e2
+    ok = h2 > 0
+    pos = np.stack([-mu + a, np.zeros_like(a), np.sqrt(np.where(ok, h2, np.nan))], axis=-1)
+    e1 = (np.array([-mu, 0.0, 0.0]) - pos) / r1[..., None]
+    e2 = (np.array([1.0 - mu, 0.0, 0.0]) - pos) / r2[..., None]
+    return e1, e2, ok
 
 
 def range_jacobian(e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
@@ -61,28 +73,35 @@ def range_jacobian(e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    e1, e2 : ndarray (3,)
+    e1, e2 : ndarray (3,) or (N, 3)
         Unit lines of sight to the Earth and the Moon.
 
     Returns
     -------
-    ndarray (2, 6)
+    ndarray (2, 6) or (N, 2, 6)
         Rows r₁ and r₂, columns the six measured components.
     """
-    c = float(e1 @ e2)
+    e1, e2 = np.asarray(e1, float), np.asarray(e2, float)
+    one = e1.ndim == 1
+    e1, e2 = e1.reshape(-1, 3), e2.reshape(-1, 3)
+    c = np.einsum("ij,ij->i", e1, e2)[:, None]
     s = 1.0 - c * c
-    alpha, beta = float(e1[0]), float(e2[0])
+    alpha, beta = e1[:, :1], e2[:, :1]
     r1 = (c * beta - alpha) / s
     r2 = (beta - c * alpha) / s
-    p1 = np.eye(3) - np.outer(e1, e1)
-    p2 = np.eye(3) - np.outer(e2, e2)
-    x = np.array([1.0, 0.0, 0.0])
-    dc = np.concatenate([e2 @ p1, e1 @ p2])
-    da = np.concatenate([x @ p1, np.zeros(3)])
-    db = np.concatenate([np.zeros(3), x @ p2])
+    # v (I − êêᵀ) for the rows v of each sample.
+    e2p1 = e2 - c * e1
+    e1p2 = e1 - c * e2
+    xp1 = np.array([1.0, 0.0, 0.0]) - alpha * e1
+    xp2 = np.array([1.0, 0.0, 0.0]) - beta * e2
+    zero = np.zeros_like(e1)
+    dc = np.hstack([e2p1, e1p2])
+    da = np.hstack([xp1, zero])
+    db = np.hstack([zero, xp2])
     j1 = (beta * dc + c * db - da + 2 * c * r1 * dc) / s
     j2 = (db - alpha * dc - c * da + 2 * c * r2 * dc) / s
-    return np.vstack([j1, j2])
+    out = np.stack([j1, j2], axis=1)
+    return out[0] if one else out
 
 
 def innovation_covariance(
@@ -105,36 +124,77 @@ def innovation_covariance(
     ndarray (6, 6) or None
         S, or None when (r₁, r₂) is no triangle with the Earth–Moon baseline.
     """
-    geo = _geometry(r1, r2, mu)
-    if geo is None:
-        return None
-    return los_innovation_covariance(*geo, (r1, r2), (sigma1, sigma2))
+    st, ok = _covariances(np.array([[r1, r2]]), np.array([[sigma1, sigma2]]), mu)
+    return st[0] if ok[0] else None
+
+
+def _covariances(rho: np.ndarray, w: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
+    """S (N, 6, 6) at ranges (N, 2) with weights (N, 2) in the x–z plane, and which are
+    triangles (the others' S are NaN)."""
+    e1, e2, ok = _geometry(rho[:, 0], rho[:, 1], mu)
+    return los_innovation_covariance(e1, e2, rho, w), ok
+
+
+def orbit_covariances(states: np.ndarray, noise: NoiseModel, mu: float = paper.MU) -> np.ndarray:
+    """S at the true lines of sight of states (N, 6) (module notes): the full geometry, with
+    the noise model's weights at their ranges.
+
+    Parameters
+    ----------
+    states : ndarray (N, 6)
+        True states (rotating frame).
+    noise : noise model
+        The bearing noise W₁(r₁), W₂(r₂) (rad).
+    mu : float
+        CR3BP mass ratio.
+
+    Returns
+    -------
+    ndarray (N, 6, 6)
+    """
+    x = np.asarray(states, dtype=float).reshape(-1, 6)[:, :3]
+    d1 = np.array([-mu, 0.0, 0.0]) - x
+    d2 = np.array([1.0 - mu, 0.0, 0.0]) - x
+    rho = np.stack([np.linalg.norm(d1, axis=1), np.linalg.norm(d2, axis=1)], axis=1)
+    return los_innovation_covariance(d1 / rho[:, :1], d2 / rho[:, 1:], rho, noise.weights(rho))
 
 
 def los_innovation_covariance(
-    e1: np.ndarray, e2: np.ndarray, rho: tuple[float, float], sigma: tuple[float, float]
+    e1: np.ndarray, e2: np.ndarray, rho: object, sigma: object
 ) -> np.ndarray:
     """S = (I + G) diag(σ₁² I₃, σ₂² I₃) (I + G)ᵀ at given unit lines of sight (module notes),
     for any geometry (`innovation_covariance` places it in the x–z plane).
 
     Parameters
     ----------
-    e1, e2 : ndarray (3,)
+    e1, e2 : ndarray (3,) or (N, 3)
         Unit lines of sight to the Earth and the Moon.
-    rho : (float, float)
+    rho : (float, float) or ndarray (N, 2)
         True ranges (DU).
-    sigma : (float, float)
+    sigma : (float, float) or ndarray (N, 2)
         Per-axis 1-σ bearing noise of each channel (rad).
 
     Returns
     -------
-    ndarray (6, 6)
+    ndarray (6, 6) or (N, 6, 6)
     """
+    e1 = np.asarray(e1, float)
+    one = e1.ndim == 1
+    e1, e2 = e1.reshape(-1, 3), np.asarray(e2, float).reshape(-1, 3)
+    rho = np.broadcast_to(np.asarray(rho, float), (e1.shape[0], 2))
+    sigma = np.broadcast_to(np.asarray(sigma, float), (e1.shape[0], 2))
     j = range_jacobian(e1, e2)
-    g = np.vstack([np.outer(e1, j[0]) / rho[0], np.outer(e2, j[1]) / rho[1]])
+    g = np.concatenate(
+        [
+            e1[:, :, None] * j[:, None, 0, :] / rho[:, 0, None, None],
+            e2[:, :, None] * j[:, None, 1, :] / rho[:, 1, None, None],
+        ],
+        axis=1,
+    )
     m = np.eye(6) + g
-    w = np.diag([sigma[0] ** 2] * 3 + [sigma[1] ** 2] * 3)
-    return m @ w @ m.T
+    w = np.repeat(sigma**2, 3, axis=1)
+    out = (m * w[:, None, :]) @ np.transpose(m, (0, 2, 1))
+    return out[0] if one else out
 
 
 @dataclass(frozen=True)
@@ -207,14 +267,11 @@ def effective_noise(
     rho = np.asarray(rho, dtype=float).reshape(-1, 2)
     w = noise.weights(rho)
     nominal = w.max(axis=0)
-    blocks = []
-    for (r1, r2), (w1, w2) in zip(rho, w, strict=True):
-        s = innovation_covariance(r1, r2, w1, w2, mu=mu)
-        if s is not None:
-            blocks.append(s)
-    if not blocks:
+    st, ok = _covariances(rho, w, mu)
+    blocks = st[ok]
+    if not blocks.shape[0]:
         raise InputError(f"no point of the box {tuple(bx)} is a triangle with the Earth–Moon line")
-    a, b = isotropic_bound(np.array(blocks))
+    a, b = isotropic_bound(blocks)
     return EffectiveNoise(
         float(np.sqrt(a)), float(np.sqrt(b)), float(nominal[0]), float(nominal[1]), len(blocks)
     )
@@ -250,3 +307,33 @@ def isotropic_bound(st: np.ndarray) -> tuple[float, float]:
         if cost < best[0]:
             best = (cost, a, b)
     return best[1], best[2]
+
+
+def full_bound(st: np.ndarray, *, samples: int = 200, tol: float = 1e-8) -> np.ndarray:
+    """The least relative-trace bound S̄ ≽ S for every S of a stack (module notes; solved in
+    the core on at most `samples` evenly spaced members, then scaled so that it covers every
+    member exactly).
+
+    S̄ minimizes tr(M⁻¹ S̄), M the stack's mean: every direction's inflation counts relative
+    to its own size, so the small (cross-range) directions are kept small.
+
+    Parameters
+    ----------
+    st : ndarray (N, 6, 6)
+        Covariances (`orbit_covariances`), with a positive definite mean.
+    samples : int
+        Most members the SDP is posed on (every ⌈N / samples⌉-th).
+    tol : float
+        Clarabel's tolerance (at most 1e-3).
+
+    Returns
+    -------
+    ndarray (6, 6)
+        S̄, symmetric, S̄ − S ≽ 0 for every S of the stack.
+    """
+    st = np.ascontiguousarray(np.asarray(st, dtype=float).reshape(-1, 6, 6))
+    if not (isinstance(samples, int | np.integer) and samples >= 1):
+        raise InputError(f"samples must be a positive integer, got {samples!r}")
+    every = -(-st.shape[0] // int(samples))
+    bar, _, _, _, _ = _core._noise_bound(st, max(every, 1), 1e-9, float(tol))
+    return np.asarray(bar)
