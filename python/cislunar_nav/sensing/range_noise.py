@@ -296,17 +296,35 @@ def isotropic_bound(st: np.ndarray) -> tuple[float, float]:
         The two channels' variances.
     """
     s11, s12, s22 = st[:, :3, :3], st[:, :3, 3:], st[:, 3:, 3:]
-    a0 = float(np.linalg.eigvalsh(s11).max())
+    lam, u = np.linalg.eigh(s11)
+    a0 = float(lam.max())
     b0 = float(np.linalg.eigvalsh(s22).max())
+    # S₂₁(aI − S₁₁)⁻¹S₁₂ = Σᵢ vᵢvᵢᵀ/(a − λᵢ), vᵢ = S₂₁uᵢ; λ_max of the Schur complement is at
+    # most λ_max(S₂₂) + Σᵢ |vᵢ|²/(a − λᵢ), so only the samples whose bound exceeds the largest
+    # value found on the top few can hold the maximum (the others are skipped, exactly).
+    v = np.transpose(s12, (0, 2, 1)) @ u
+    vv = np.einsum("nij,nij->nj", v, v)
+    top22 = np.linalg.eigvalsh(s22)[:, -1]
     best = (np.inf, a0, b0)
     for a in a0 * np.geomspace(1.0 + 1e-6, 1e3, 400):
-        k = np.linalg.solve(a * np.eye(3) - s11, s12)
-        schur = s22 + np.transpose(s12, (0, 2, 1)) @ k
-        b = float(np.linalg.eigvalsh((schur + np.transpose(schur, (0, 2, 1))) / 2).max())
+        w = 1.0 / (a - lam)
+        upper = top22 + np.sum(vv * w, axis=1)
+        order = np.argsort(upper)[::-1]
+        b = _schur_top(s22, v, w, order[:64])
+        rest = order[64:][upper[order[64:]] > b]
+        if rest.size:
+            b = max(b, _schur_top(s22, v, w, rest))
         cost = a / a0 + b / b0
         if cost < best[0]:
             best = (cost, a, b)
     return best[1], best[2]
+
+
+def _schur_top(s22: np.ndarray, v: np.ndarray, w: np.ndarray, idx: np.ndarray) -> float:
+    """max over `idx` of λ_max(S₂₂ + V diag(w) Vᵀ) (`isotropic_bound`)."""
+    vi = v[idx]
+    schur = s22[idx] + (vi * w[idx, None, :]) @ np.transpose(vi, (0, 2, 1))
+    return float(np.linalg.eigvalsh((schur + np.transpose(schur, (0, 2, 1))) / 2)[:, -1].max())
 
 
 def full_bound(st: np.ndarray, *, samples: int = 200, tol: float = 1e-8) -> np.ndarray:
