@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_continuous_lyapunov
 
 from cislunar_nav import _core
 from cislunar_nav import arc_scheduled as arcs
@@ -24,8 +24,10 @@ def scenario() -> Scenario:
 
 @pytest.fixture(scope="module")
 def design(scenario):
-    # Four arcs: the perilune passage in two, the long arc to apolune and back in two.
-    return arcs.synthesize_arcs(scenario, 4, offset=-0.15)
+    # Four arcs: the perilune passage in two, the long arc to apolune and back in two. A
+    # 20-vertex surface polytope instead of the default 48 (the checks below hold for any
+    # polytope; the solves take a third of the time).
+    return arcs.synthesize_arcs(scenario, 4, offset=-0.15, segments=(2, 3))
 
 
 def _spec(edges, k=None):
@@ -78,6 +80,10 @@ def test_bad_arguments_are_input_errors(scenario):
         arcs.synthesize_arcs(scenario, 2, range_margin=0.7)
     with pytest.raises(InputError, match="decay_rate"):
         arcs.synthesize_arcs(scenario, 2, decay_rate=0.0)
+    with pytest.raises(InputError, match="one per arc: 2"):
+        arcs.synthesize_arcs(scenario, 2, decay_rate=[10.0, 20.0, 30.0])
+    with pytest.raises(InputError, match="noise must be"):
+        arcs.synthesize_arcs(scenario, 2, noise="diagonal")
     with pytest.raises(InputError, match="excess0"):
         arcs.bound_along(np.zeros(2), np.zeros(2), np.ones(1), np.ones(1), np.ones((1, 1)), -1)
 
@@ -128,11 +134,11 @@ def test_switching_constants_match_cvxpy(design):
 def test_bound_holds_for_the_exact_covariance_of_the_switched_error_system(design):
     # The error system the certificate is about, along the reference orbit: in arc j,
     # e' = (A(ρ) + Lⱼ C_y(ρ)) e + (B_w + Lⱼ D_w,ⱼ) w with ρ the orbit's ranges held over
-    # 300 s (a piecewise-constant trajectory inside arc j's polytope, which the certificate
-    # covers), from Σ₀ = P0. Σ is propagated exactly (Van Loan's exponential, scipy), so the
+    # 600 s (a piecewise-constant trajectory inside arc j's polytope, which the certificate
+    # covers), from Σ₀ = P0. Σ is propagated exactly (scipy's exponential and Lyapunov solver), so the
     # bound must hold at every step: a violation is a bug of the recursion (c, α, ε).
     r = design.reference
-    stride = 30
+    stride = 60
     t, rho, seq = r["t"][::stride], r["rho"][::stride], r["arcs"][::stride]
     bound = design.bound_along(t, seq, r["sigma0"])
     # The frozen closed loops of each arc at its samples, in one call of the model per arc.
@@ -142,21 +148,22 @@ def test_bound_holds_for_the_exact_covariance_of_the_switched_error_system(desig
         ks = np.flatnonzero(seq[:-1] == j)
         m = d.model.matrices(rho[ks])
         for i, k in enumerate(ks):
-            steps.append((k, m.A[i] + d.L @ m.C_y[i], m.B_w + d.L @ m.D_w[i]))
+            steps.append((k, m.A[i] + d.L @ m.C_y[i], m.B_w + d.L @ d.d_w(m.D_w[i])))
     steps.sort(key=lambda s: s[0])
     S = r["sigma0"].copy()
     worst = 0.0
     for k, A, B in steps:
-        V = np.zeros((2 * n, 2 * n))
-        V[:n, :n], V[:n, n:], V[n:, n:] = -A, B @ B.T, A.T
-        E = expm(V * (t[k + 1] - t[k]))
-        Phi = E[n:, n:].T
-        S = Phi @ S @ Phi.T + Phi @ E[:n, n:]
+        # Over a hold Σ − X decays as Φ(Σ − X)Φᵀ, X the frozen loop's steady covariance
+        # (A_cl is Hurwitz at every frozen ρ of a certified polytope): exact, and a 6 × 6
+        # exponential instead of Van Loan's 12 × 12.
+        X = solve_continuous_lyapunov(A, -B @ B.T)
+        Phi = expm(A * (t[k + 1] - t[k]))
+        S = Phi @ (S - X) @ Phi.T + X
         S = 0.5 * (S + S.T)
         worst = max(worst, np.trace(S[:3, :3]) / bound[k + 1])
     assert worst <= 1.0, worst
-    # Not vacuous: the exact covariance reaches 75 % of the bound (at 100-s holds) somewhere.
-    assert worst > 0.3
+    # Not vacuous: the exact covariance reaches 75 % of the bound (at 600-s holds) somewhere.
+    assert worst > 0.3, worst
 
 
 def test_loop_switches_without_chattering_and_meets_its_bound(design, scenario):
@@ -178,3 +185,28 @@ def test_loop_switches_without_chattering_and_meets_its_bound(design, scenario):
         e0 = est.x[0] - truth.states[0]
         bound = design.bound_along(truth.t, seq, np.outer(e0, e0))
         assert ms <= float(np.mean(bound)), (math.sqrt(ms), math.sqrt(np.mean(bound)))
+
+
+def test_full_noise_arcs_cover_their_samples_and_verify():
+    # Two arcs with the full 6 × 6 noise bound on one revolution (16-vertex polytope): each
+    # arc's S̄ⱼ = R Rᵀ/Δt lies above the innovation covariance at every orbit sample of the
+    # widened arc (the statement the certificate rests on; to rounding, 1e-12 of ‖S‖), below
+    # the isotropic bound's relative size, and every LMI of the design re-checks with it.
+    from cislunar_nav.sensing import range_noise as rn
+
+    sc = Scenario.paper(duration=1.6)
+    d = arcs.synthesize_arcs(sc, 2, offset=-0.5, noise="full", segments=(2, 2), samples=60)
+    v = d.verify()
+    assert v["ok"].all(), v[~v["ok"]]
+    truth = simulate(sc)
+    cov = rn.orbit_covariances(truth.states, sc.noise_model, sc.mu)
+    psi = d.reference["psi"]
+    for j, a in enumerate(d.arcs):
+        bar = a.noise_root @ a.noise_root.T / sc.dt
+        inside = arcs._in_arc(psi, d.edges[j] - d.margin, d.edges[j + 1] + d.margin)
+        st = cov[inside]
+        worst = (np.linalg.eigvalsh(bar - st)[:, 0] / np.linalg.norm(st, 2, axis=(1, 2))).min()
+        assert worst >= -1e-12, (j, worst)
+        mi = np.linalg.inv(st.mean(axis=0))
+        ia, ib = rn.isotropic_bound(st[::10])
+        assert np.trace(mi @ bar) < 0.5 * np.trace(mi @ np.diag([ia] * 3 + [ib] * 3))

@@ -34,6 +34,16 @@ one gain: 37 km). Every arc's design therefore also imposes He(Pⱼ A_cl) + 2αP
 Chilali–Gahinet LMI on the same P, `synthesize_h2`'s ``decay_rate``): a transient left by a
 switch is gone within each arc.
 
+**The loop noise.** By default (``noise="isotropic"``) each arc's bound is blkdiag(a I₃, b I₃)
+over the ranges of its samples, which covers any geometry with those ranges. With
+``noise="full"`` it is the least relative-trace 6 × 6 S̄ⱼ ≽ S at every orbit sample of the
+widened arc (`sensing.range_noise.full_bound`): it keeps the good (cross-range) directions,
+and it covers the lines of sight of those samples (and the convex hull of their S) only.
+Measured (3 TU, 20 runs): the arcs' own bounds fall (8 arcs: 9.9–24 km against 22–31 km),
+but the arcs' X differ so much in shape that c reaches 190 (4 arcs) to 1 390 (8 arcs) per
+switch, the switched bound rises to 322 and 7 537 km, and the loop itself is no better
+(23.2 and 25.5 km against 21.0 and 22.1 km): see docs/estimation.md.
+
 What the certificate does not cover: the arc's box and noise are the envelope of the orbit's
 samples widened by the margins, so a truth that leaves that tube (or an estimate whose
 phase lags the truth's by more than `margin`) is outside it; the noise bound is first order
@@ -55,7 +65,8 @@ from ._core import InputError
 from .filters.filter_model import default_P0
 from .guaranteed_cost import DU_KM, H2Design, synthesize_h2
 from .model import LpvModel
-from .sensing.range_noise import effective_noise
+from .sensing.noise import ConstantNoise
+from .sensing.range_noise import effective_noise, full_bound, orbit_covariances
 from .synthesis import NoiseSpec, vertex_matrices
 
 __all__ = [
@@ -119,6 +130,19 @@ def _in_arc(psi: np.ndarray, lo: float, hi: float) -> np.ndarray:
     if hi - lo >= PHASE_PERIOD:
         return np.ones(psi.shape, dtype=bool)
     return (psi - lo) % PHASE_PERIOD <= hi - lo
+
+
+def _decay_rates(decay_rate: Any, k: int) -> list[float | None]:
+    """One α (or None) per arc from a scalar, a sequence of K, or None; checked."""
+    if decay_rate is None:
+        return [None] * k
+    rates = np.atleast_1d(np.asarray(decay_rate, dtype=float))
+    if rates.shape not in ((1,), (k,)) or not (np.isfinite(rates).all() and (rates > 0).all()):
+        raise InputError(
+            f"decay_rate must be positive and finite (one, or one per arc: {k}) or None, "
+            f"got {decay_rate!r}"
+        )
+    return [float(v) for v in np.broadcast_to(rates, (k,))]
 
 
 def switching_constants(designs: list[H2Design]) -> tuple[np.ndarray, np.ndarray]:
@@ -408,7 +432,9 @@ def synthesize_arcs(
     range_margin: float = 0.01,
     offset: float = 0.0,
     stride: int = 10,
-    decay_rate: float | None = 10.0,
+    decay_rate: float | list[float] | None = 10.0,
+    noise: str = "isotropic",
+    samples: int = 200,
     **options: Any,
 ) -> ArcDesign:
     """Cut the scenario's orbit into `k` arcs of its phase and design one H2 gain per arc
@@ -428,12 +454,20 @@ def synthesize_arcs(
     offset : float
         The first edge of the arcs in ψ.
     stride : int
-        Every `stride`-th sample of an arc bounds its loop noise.
-    decay_rate : float or None
-        α imposed on every arc's design (He(Pⱼ A_cl) + 2α Pⱼ ≺ 0, per TU; None: none). The
-        per-arc optimum alone lets the quiet arcs' Lyapunov functions decay at 0.6 per TU,
-        slower than an arc lasts, and the errors left by perilune then grow through them
-        (module notes).
+        With ``noise="isotropic"``, every `stride`-th sample of an arc bounds its loop noise.
+    decay_rate : float, sequence of K floats, or None
+        α imposed on every arc's design (He(Pⱼ A_cl) + 2α Pⱼ ≺ 0, per TU; one per arc, or
+        None: none). The per-arc optimum alone lets the quiet arcs' Lyapunov functions decay
+        at 0.6 per TU, slower than an arc lasts, and the errors left by perilune then grow
+        through them (module notes).
+    noise : {"full", "isotropic"}
+        The arc's loop-noise bound: "full", the 6 × 6 least relative-trace S̄ ≽ S at every
+        orbit sample of the widened arc (`sensing.range_noise.full_bound` of
+        `orbit_covariances`); "isotropic", blkdiag(a I₃, b I₃) over the samples' ranges
+        (`effective_noise`), which covers any geometry with those ranges.
+    samples : int
+        With ``noise="full"``, the most samples of an arc its SDP is posed on (the bound is
+        then scaled to cover all of them).
     **options
         `guaranteed_cost.synthesize_h2`'s options (polytope, segments, epsilon, ...).
 
@@ -450,8 +484,9 @@ def synthesize_arcs(
         raise InputError(f"range_margin must be in [0, 0.5), got {range_margin!r}")
     if not (isinstance(stride, int | np.integer) and stride >= 1):
         raise InputError(f"stride must be a positive integer, got {stride!r}")
-    if decay_rate is not None and not (math.isfinite(decay_rate) and decay_rate > 0):
-        raise InputError(f"decay_rate must be positive and finite or None, got {decay_rate!r}")
+    if noise not in ("full", "isotropic"):
+        raise InputError(f"noise must be 'full' or 'isotropic', got {noise!r}")
+    rates = _decay_rates(decay_rate, int(k))
     truth = simulate(scenario)
     mu = float(scenario.mu)
     rho = np.asarray(truth.true_ranges, dtype=float)
@@ -459,8 +494,10 @@ def synthesize_arcs(
     psi = orbit_phase(truth.states, mu, r2_range)
     lpv = LpvModel(mu=mu)
     designs = []
+    cov = orbit_covariances(truth.states, scenario.noise_model, mu) if noise == "full" else None
     for j in range(int(k)):
-        sel = rho[_in_arc(psi, edges[j] - margin, edges[j + 1] + margin)]
+        inside = _in_arc(psi, edges[j] - margin, edges[j + 1] + margin)
+        sel = rho[inside]
         if sel.shape[0] < 2:
             raise InputError(f"arc {j} holds {sel.shape[0]} orbit samples; use fewer arcs")
         lo, hi = sel.min(axis=0), sel.max(axis=0)
@@ -470,9 +507,19 @@ def synthesize_arcs(
             lo[1] * (1 - range_margin),
             hi[1] * (1 + range_margin),
         )
-        eff = effective_noise(scenario.noise_model, box, mu=mu, rho=sel[:: int(stride)])
-        noise = NoiseSpec(scenario.process_sigma, eff.noise_model(), scenario.dt)
-        designs.append(synthesize_h2(lpv, box, noise=noise, decay_rate=decay_rate, **options))
+        if noise == "full":
+            s_bar = full_bound(cov[inside], samples=int(samples))
+            # σ per channel from S̄'s blocks: only the measurement scale η of the solve.
+            sig = [math.sqrt(np.linalg.eigvalsh(s_bar[i : i + 3, i : i + 3]).max()) for i in (0, 3)]
+            spec = NoiseSpec(scenario.process_sigma, ConstantNoise(*sig), scenario.dt)
+            root = np.linalg.cholesky(s_bar) * math.sqrt(scenario.dt)
+        else:
+            eff = effective_noise(scenario.noise_model, box, mu=mu, rho=sel[:: int(stride)])
+            spec = NoiseSpec(scenario.process_sigma, eff.noise_model(), scenario.dt)
+            root = None
+        designs.append(
+            synthesize_h2(lpv, box, noise=spec, decay_rate=rates[j], noise_root=root, **options)
+        )
     alpha, c = switching_constants(designs)
     boxes = np.array([d.box for d in designs])
     hull = (boxes[:, 0].min(), boxes[:, 1].max(), boxes[:, 2].min(), boxes[:, 3].max())
