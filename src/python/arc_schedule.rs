@@ -69,6 +69,9 @@ pub fn arc_index_py<'py>(
     Ok((psi.into_pyarray(py), idx))
 }
 
+/// S̄, tr(M⁻¹S̄), the cover factor, status and iterations of `noise_bound_py`.
+type NoiseBoundOut<'py> = (Bound<'py, numpy::PyArray2<f64>>, f64, f64, String, u32);
+
 /// The least relative-trace bound S̄ ≽ Sₖ of samples (N, 6, 6), posed on every `every`-th,
 /// covering all: (S̄, tr(M⁻¹S̄), the cover factor c, status, iterations); see
 /// `sensing.range_noise.full_bound`.
@@ -79,7 +82,7 @@ pub fn noise_bound_py<'py>(
     every: usize,
     margin: f64,
     tol: f64,
-) -> PyResult<(Bound<'py, numpy::PyArray2<f64>>, f64, f64, String, u32)> {
+) -> PyResult<NoiseBoundOut<'py>> {
     let s = matrices6(&samples, "samples")?;
     if !(tol.is_finite() && tol > 0.0 && tol <= 1e-3) {
         return Err(input_error(format!(
