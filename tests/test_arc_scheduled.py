@@ -135,14 +135,14 @@ def test_bound_holds_for_the_exact_covariance_of_the_switched_error_system(desig
     # The error system the certificate is about, along the reference orbit: in arc j,
     # e' = (A(ρ) + Lⱼ C_y(ρ)) e + (B_w + Lⱼ D_w,ⱼ) w with ρ the orbit's ranges held over
     # 600 s (a piecewise-constant trajectory inside arc j's polytope, which the certificate
-    # covers), from Σ₀ = P0. Σ is propagated exactly (scipy's exponential and Lyapunov solver), so the
-    # bound must hold at every step: a violation is a bug of the recursion (c, α, ε).
+    # covers), from Σ₀ = P0. Σ is propagated exactly (scipy's exponential and Lyapunov
+    # solver), so the bound must hold at every step: a violation is a bug of the recursion
+    # (c, α, ε).
     r = design.reference
     stride = 60
     t, rho, seq = r["t"][::stride], r["rho"][::stride], r["arcs"][::stride]
     bound = design.bound_along(t, seq, r["sigma0"])
     # The frozen closed loops of each arc at its samples, in one call of the model per arc.
-    n = 6
     steps = []
     for j, d in enumerate(design.arcs):
         ks = np.flatnonzero(seq[:-1] == j)
