@@ -29,7 +29,7 @@ use crate::filters::{
 };
 use crate::hinf_filter::{correct, HinfSettings, OnInfeasible};
 use crate::imm::ImmSettings;
-use crate::integration::flow_dop853;
+use crate::integration::{flow_dop853, flow_taylor};
 use crate::robust_update::{effective_r, gate_passes, UpdateRule};
 use crate::sensing::{measurement_jacobian, measurement_unchecked};
 
@@ -396,6 +396,9 @@ impl Estimator {
     fn flow(&self, x: &Vector6<f64>, a: &Vector3<f64>, dt: f64) -> Result<Vector6<f64>> {
         let sys: &Cr3bp = &self.model.sys;
         let c = self.settings.dmc.map_or(0.0, |d| 1.0 / d.tau);
+        if let Some(y) = flow_taylor(sys, x, a, c, dt, &self.model.tol) {
+            return Ok(y);
+        }
         let ode = Compensated { sys, a0: *a, c };
         flow_dop853(&ode, 0.0, x, dt, &self.model.tol, sys)
     }

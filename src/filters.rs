@@ -3,7 +3,9 @@
 //! The same mathematics as the filterpy 2.0 references in `cislunar_nav.filters` (`ekf`,
 //! `ukf`), so that the two can be compared to rounding:
 //!
-//! - Dynamics: the CR3BP, integrated by DOP853 between samples ([`flow_dop853`]); the EKF
+//! - Dynamics: the CR3BP, flown between samples by one Taylor step exact to rounding, as the
+//!   truth is ([`flow_taylor`]; DOP853 at the filter's tolerances, [`flow_dop853`], where that
+//!   step declines: an interval above `max_step` or too long for one step); the EKF
 //!   uses F = Φ(t_{k+1}, t_k), by default ([`StmMethod::Magnus`]) from the fourth-order Magnus
 //!   expansion on the integrated arc ([`magnus_stm`], within ~1e-12 of the variational
 //!   equations at the paper's 10-s rate and four times cheaper), falling back to, or on request
@@ -25,12 +27,12 @@
 //!   update P − K S Kᵀ (K and the NIS by the Cholesky factor of S, as the EKF).
 //! - P is symmetrized after every predict and update, as in the references.
 
-use nalgebra::{Cholesky, Matrix6, SMatrix, SVector, SymmetricEigen, Vector6};
+use nalgebra::{Cholesky, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
 
 use crate::disturbance::{check_process_sigma, process_noise_matrix};
 use crate::dynamics::{augment_with_identity, magnus_stm, split_augmented, Cr3bp, Variational};
 use crate::error::{ensure, CoreError, Result};
-use crate::integration::{flow_dop853, Tolerances};
+use crate::integration::{flow_dop853, flow_taylor, Tolerances};
 use crate::limits::ensure_covariance;
 use crate::sensing::noise::NoiseModel;
 // The channels of one sample: a body is used when flagged visible and its three measurement
@@ -157,8 +159,12 @@ fn flow(m: &FilterModel, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
     flow_of(&m.sys, &m.tol, x, dt)
 }
 
+/// One Taylor step exact to rounding ([`flow_taylor`]), DOP853 at `tol` where it declines.
 fn flow_of(sys: &Cr3bp, tol: &Tolerances, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
-    flow_dop853(sys, 0.0, x, dt, tol, sys)
+    match flow_taylor(sys, x, &Vector3::zeros(), 0.0, dt, tol) {
+        Some(y) => Ok(y),
+        None => flow_dop853(sys, 0.0, x, dt, tol, sys),
+    }
 }
 
 /// The state and Φ over `dt`.
@@ -733,6 +739,68 @@ mod tests {
             .sum();
         assert_eq!(fb, 1);
         assert!((cov - q).amax() < 1e-13 * q.amax());
+    }
+
+    /// The Taylor prediction against DOP853 at the filter's tolerances (forced by a `max_step`
+    /// just below the sample interval, so that the Taylor step declines and DOP853 takes two
+    /// steps): the paper's 10-s rate over 3 TU of the NRHO (six perilune passes), bearings
+    /// with a deterministic 1e-5 rad error. Both predictions are exact to a few roundings per
+    /// interval, so the filters differ by rounding carried through their feedback. Measured:
+    /// max |Δx| 5.3e-14 DU and 7.3e-13 DU/TU, max |ΔP_ij| / √(P_ii P_jj) 6.2e-10 (EKF);
+    /// 4.1e-14, 1.2e-12 and 3.5e-6 (UKF, whose P is formed from differences of flown sigma
+    /// points of size 1 spread by √6 σ, σ down to 6.6e-10 DU/TU here: a rounding of the flown
+    /// states is 1e-7 of that spread, carried through 112 558 samples). The bounds leave a
+    /// factor of about 10.
+    #[test]
+    fn taylor_prediction_is_the_dop853_filter_to_rounding() {
+        let m = model();
+        let dt = 10.0 / 375_699.0;
+        let n = (3.0 / dt) as usize;
+        let x_true = Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0);
+        let (mut t, mut ys, mut xt) = (Vec::new(), Vec::new(), x_true);
+        for k in 0..n {
+            if k > 0 {
+                xt = flow(&m, &xt, dt).unwrap();
+            }
+            t.push(k as f64 * dt);
+            let y = measurement_unchecked(&m.sys, &xt);
+            ys.push(y.map_with_location(|i, _, v| v + 1e-5 * (k as f64 * 0.7 + i as f64).sin()));
+        }
+        let vis = vec![(true, true); n];
+        let e0 = Vector6::new(1e-5, -1e-5, 1e-5, 1e-4, 1e-4, -1e-4);
+        let p0 = Matrix6::from_diagonal(&e0.component_mul(&e0));
+        let mut dop = m;
+        dop.tol.max_step = 0.99 * dt;
+        // Largest |Δ position|, |Δ velocity| and |ΔP_ij| / √(P_ii P_jj) over the run.
+        let compare = |a: &FilterRun, b: &FilterRun| {
+            let (mut dx, mut dv, mut dp) = (0.0f64, 0.0f64, 0.0f64);
+            for k in 0..n {
+                let d = a.x[k] - b.x[k];
+                dx = dx.max(d.fixed_rows::<3>(0).amax());
+                dv = dv.max(d.fixed_rows::<3>(3).amax());
+                let pk = &a.p[k];
+                let scale = Matrix6::from_fn(|i, j| (pk[(i, i)] * pk[(j, j)]).sqrt());
+                dp = dp.max((pk - b.p[k]).zip_map(&scale, |e, s| (e / s).abs()).max());
+            }
+            [dx, dv, dp]
+        };
+        let ekf = |model| Ekf {
+            model,
+            stm: StmMethod::Magnus,
+        };
+        let run = |f: &Ekf| f.run(&(x_true - e0), &p0, &t, &ys, &vis).unwrap();
+        let e = compare(&run(&ekf(m)), &run(&ekf(dop)));
+        let ukf = |model| Ukf {
+            model,
+            points: MerwePoints::new(1.0, 2.0, 0.0).unwrap(),
+        };
+        let run = |f: &Ukf| f.run(&(x_true - e0), &p0, &t, &ys, &vis).unwrap();
+        let u = compare(&run(&ukf(m)), &run(&ukf(dop)));
+        eprintln!("EKF {e:?}, UKF {u:?}");
+        for ([dx, dv, dp], p_bound) in [(e, 1e-8), (u, 3e-5)] {
+            assert!(dx > 0.0, "the two paths are not different arithmetic");
+            assert!(dx < 1e-12 && dv < 1e-11 && dp < p_bound, "{dx:e} {dv:e} {dp:e}");
+        }
     }
 
     #[test]

@@ -8,12 +8,43 @@
 //! when its error estimate accepts it (the same test, the same arithmetic), falling back to the
 //! adaptive solve otherwise (a span too long for one step, a non-finite state).
 
-use nalgebra::SVector;
+use std::cell::RefCell;
+
+use nalgebra::{SVector, Vector3, Vector6};
 
 use super::dop853::Stages;
+use super::taylor::Jet;
 use super::{all_finite, solve_dop853, OdeSystem, Tolerances};
 use crate::dynamics::Cr3bp;
 use crate::error::Result;
+
+thread_local! {
+    // The filters' jet: `flow_decaying` writes every order it reads, so what an earlier
+    // flight left in it never reaches a result (the same bits on any thread).
+    static JET: RefCell<Jet> = RefCell::new(Jet::new());
+}
+
+/// The CR3BP state at offset `h` from `x0` with the acceleration a₀ e^(−c t) added (c = 0: a
+/// held one; a₀ = 0: the CR3BP), by one Taylor step exact to double precision
+/// ([`Jet::flow_decaying`], as the truth flies), on a jet kept per thread. `None` when |h|
+/// exceeds `tol.max_step` or one step does not converge (a span long against the orbit's
+/// time scale, a non-finite state): the caller then integrates by [`flow_dop853`] at `tol`.
+/// Over a 10-s sample it replaces a DOP853 step whose own error is at rounding too (its
+/// estimate accepts the whole interval at rtol = 1e-12 with a wide margin), so the two
+/// differ by a few roundings per interval.
+pub fn flow_taylor(
+    sys: &Cr3bp,
+    x0: &Vector6<f64>,
+    a0: &Vector3<f64>,
+    c: f64,
+    h: f64,
+    tol: &Tolerances,
+) -> Option<Vector6<f64>> {
+    if !(h.abs() <= tol.max_step) {
+        return None;
+    }
+    JET.with(|jet| jet.borrow_mut().flow_decaying(sys, x0, a0, c, h))
+}
 
 /// The state at `tf` of y' = f(t, y) from (t0, y0) by DOP853 (module notes): one step of
 /// tf − t0 when it meets the tolerances and `max_step`, else [`solve_dop853`] to `tf`.

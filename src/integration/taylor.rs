@@ -170,8 +170,8 @@ impl Jet {
     }
 
     /// From the positions and velocities of order k (orders 0..=k known), the accelerations
-    /// of order k and so the state's order k + 1. `accel`, a constant acceleration added to
-    /// (ẍ, ÿ, z̈), enters order 0 alone.
+    /// of order k and so the state's order k + 1. `accel` is the order-k coefficient of an
+    /// acceleration added to (ẍ, ÿ, z̈) (a constant one enters order 0 alone).
     #[inline]
     fn next_order(&mut self, mu: f64, k: usize, accel: Option<&Vector3<f64>>) {
         let m1 = 1.0 - mu;
@@ -248,7 +248,7 @@ impl Jet {
             let mut ax = 2.0 * cvy[k] + cx[k] - (m1 * b1 + mu * b2);
             let mut ay = -2.0 * cvx[k] + cy[k] - py;
             let mut az = -pz;
-            if let (0, Some(d)) = (k, accel) {
+            if let Some(d) = accel {
                 ax += d[0];
                 ay += d[1];
                 az += d[2];
@@ -314,12 +314,31 @@ impl Jet {
         accel: &Vector3<f64>,
         h: f64,
     ) -> Option<Vector6<f64>> {
+        self.flow_decaying(sys, x0, accel, 0.0, h)
+    }
+
+    /// [`Jet::flow_forced`] with the added acceleration a₀ e^(−c t) (the filters' DMC
+    /// compensation, `dmc::Compensated`; c = 0 is the held disturbance): its order-k
+    /// coefficient a₀ (−c)^k / k! enters order k of the accelerations. The same order rule;
+    /// `None` likewise.
+    pub fn flow_decaying(
+        &mut self,
+        sys: &Cr3bp,
+        x0: &Vector6<f64>,
+        a0: &Vector3<f64>,
+        c: f64,
+        h: f64,
+    ) -> Option<Vector6<f64>> {
         self.start(x0);
         let floor = 0.5 * f64::EPSILON * self.norm_inf(0).max(1.0);
         let mut hk = 1.0;
         let mut below = 0;
+        let mut ak = *a0;
         for k in 0..FLOW_MAX_ORDER {
-            self.next_order(sys.mu(), k, Some(accel));
+            // A constant acceleration has no term above order 0 (nothing added there, so the
+            // held-disturbance step keeps its bits).
+            self.next_order(sys.mu(), k, (k == 0 || c != 0.0).then_some(&ak));
+            ak *= -c / (k as f64 + 1.0);
             hk *= h.abs();
             let term = self.norm_inf(k + 1) * hk;
             if !term.is_finite() {
@@ -638,6 +657,55 @@ mod tests {
                 f[i + 3] += self.1[i];
             }
             f
+        }
+    }
+
+    /// The CR3BP with a₀ e^(−c t) added, for DOP853 (the DMC filters' `dmc::Compensated`).
+    struct Decaying<'a>(&'a Cr3bp, Vector3<f64>, f64);
+    impl crate::ode::OdeSystem<6> for Decaying<'_> {
+        fn rhs(&self, t: f64, y: &Vector6<f64>) -> Vector6<f64> {
+            let mut f = self.0.eom(y);
+            let a = self.1 * (-self.2 * t).exp();
+            for i in 0..3 {
+                f[i + 3] += a[i];
+            }
+            f
+        }
+    }
+
+    /// The decaying acceleration of the DMC filters over one 10-s interval, every 0.02 TU of a
+    /// revolution, against DOP853 at rtol = 3e-14: within 4 ε as the held one, for the DMC
+    /// default τ = 2 TU and a decay so fast (c = 1e4 per TU, c Δt = 0.27) that the order-k
+    /// terms matter; the difference from a held a₀ (c = 0) is far above that bound, so the
+    /// terms above order 0 are seen. c = 0 is `flow_forced` to the bit.
+    #[test]
+    fn one_interval_with_a_decaying_acceleration_is_exact_to_rounding() {
+        let (sys, x0) = paper();
+        let dt = 10.0 / 375_699.0;
+        let tight = Tolerances {
+            rtol: 3e-14,
+            atol: 1e-16,
+            ..Default::default()
+        };
+        let mut jet = Jet::new();
+        let mut x = x0;
+        let a = Vector3::new(0.3, -0.2, 0.25);
+        for _ in 0..80 {
+            for c in [0.5, 1e4] {
+                let y = jet.flow_decaying(&sys, &x, &a, c, dt).unwrap();
+                let ode = Decaying(&sys, a, c);
+                let r = solve_dop853(&ode, 0.0, x, dt, &tight, Some(&[dt]), &[], &sys).unwrap();
+                let diff = (y - r.y[0]).amax();
+                assert!(diff <= 4.0 * f64::EPSILON, "{diff:e} at {x:?}, c = {c}");
+                let held = jet.flow_forced(&sys, &x, &a, dt).unwrap();
+                assert!((held - y).amax() > 1e3 * f64::EPSILON * c.min(1.0));
+            }
+            let held = jet.flow_forced(&sys, &x, &a, dt).unwrap();
+            let zero_rate = jet.flow_decaying(&sys, &x, &a, 0.0, dt).unwrap();
+            assert_eq!(held, zero_rate);
+            x = solve_dop853(&sys, 0.0, x, 0.02, &tight, Some(&[0.02]), &[], &sys)
+                .unwrap()
+                .y[0];
         }
     }
 
