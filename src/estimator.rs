@@ -396,7 +396,7 @@ impl Estimator {
     fn flow(&self, x: &Vector6<f64>, a: &Vector3<f64>, dt: f64) -> Result<Vector6<f64>> {
         let sys: &Cr3bp = &self.model.sys;
         let c = self.settings.dmc.map_or(0.0, |d| 1.0 / d.tau);
-        if let Some(y) = flow_taylor(sys, x, a, c, dt, &self.model.tol) {
+        if let Some(y) = flow_taylor(sys, x, a, c, dt, self.model.tol.max_step) {
             return Ok(y);
         }
         let ode = Compensated { sys, a0: *a, c };

@@ -161,7 +161,7 @@ fn flow(m: &FilterModel, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
 
 /// One Taylor step exact to rounding ([`flow_taylor`]), DOP853 at `tol` where it declines.
 fn flow_of(sys: &Cr3bp, tol: &Tolerances, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
-    match flow_taylor(sys, x, &Vector3::zeros(), 0.0, dt, tol) {
+    match flow_taylor(sys, x, &Vector3::zeros(), 0.0, dt, tol.max_step) {
         Some(y) => Ok(y),
         None => flow_dop853(sys, 0.0, x, dt, tol, sys),
     }

@@ -27,8 +27,11 @@ thread_local! {
 /// The CR3BP state at offset `h` from `x0` with the acceleration a₀ e^(−c t) added (c = 0: a
 /// held one; a₀ = 0: the CR3BP), by one Taylor step exact to double precision
 /// ([`Jet::flow_decaying`], as the truth flies), on a jet kept per thread. `None` when |h|
-/// exceeds `tol.max_step` or one step does not converge (a span long against the orbit's
-/// time scale, a non-finite state): the caller then integrates by [`flow_dop853`] at `tol`.
+/// exceeds `max_step` or one step does not converge (a span long against the orbit's time
+/// scale, a non-finite state): the caller then integrates by [`flow_dop853`] at its
+/// tolerances. (The observer keeps its RK4 step: four evaluations of the vector field cost
+/// less than the jet's short, latency-bound recurrences, measured 0.8× as fast with this
+/// step.)
 /// Over a 10-s sample it replaces a DOP853 step whose own error is at rounding too (its
 /// estimate accepts the whole interval at rtol = 1e-12 with a wide margin), so the two
 /// differ by a few roundings per interval.
@@ -38,9 +41,9 @@ pub fn flow_taylor(
     a0: &Vector3<f64>,
     c: f64,
     h: f64,
-    tol: &Tolerances,
+    max_step: f64,
 ) -> Option<Vector6<f64>> {
-    if !(h.abs() <= tol.max_step) {
+    if !(h.abs() <= max_step) {
         return None;
     }
     JET.with(|jet| jet.borrow_mut().flow_decaying(sys, x0, a0, c, h))
