@@ -799,7 +799,10 @@ mod tests {
         eprintln!("EKF {e:?}, UKF {u:?}");
         for ([dx, dv, dp], p_bound) in [(e, 1e-8), (u, 3e-5)] {
             assert!(dx > 0.0, "the two paths are not different arithmetic");
-            assert!(dx < 1e-12 && dv < 1e-11 && dp < p_bound, "{dx:e} {dv:e} {dp:e}");
+            assert!(
+                dx < 1e-12 && dv < 1e-11 && dp < p_bound,
+                "{dx:e} {dv:e} {dp:e}"
+            );
         }
     }
 
