@@ -43,7 +43,7 @@ pub fn flow_taylor(
     h: f64,
     max_step: f64,
 ) -> Option<Vector6<f64>> {
-    if !(h.abs() <= max_step) {
+    if h.is_nan() || h.abs() > max_step {
         return None;
     }
     JET.with(|jet| jet.borrow_mut().flow_decaying(sys, x0, a0, c, h))
