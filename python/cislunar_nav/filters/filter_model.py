@@ -21,7 +21,9 @@ from ..simulation import Truth
 #
 # Shared model (both filters use exactly the same one, so the comparison is fair):
 #
-# - Dynamics: the CR3BP, integrated by the Rust DOP853 between samples (scenario rtol/atol).
+# - Dynamics: the CR3BP, flown in Rust between samples: the EKF's mean by one Taylor step
+#   exact to rounding (DOP853 at the scenario's rtol/atol where the step declines), the UKF's
+#   sigma points by DOP853 (`propagate_batch`); the two agree to ~1e-13 DU over 10 s.
 # - Measurement: h(x) = (ê₁, ê₂), the noise-free LOS 6-vector (`sensing.measurement`). A hidden
 #   body's three channels are left out of that sample's update (z, H, R subset); with both
 #   hidden the update is skipped and the estimate is the prediction.

@@ -76,7 +76,8 @@ def ekf(
 ) -> Estimate:
     """An extended Kalman filter (filterpy's `ExtendedKalmanFilter`) on a truth run.
 
-    Prediction integrates x̂ in Rust (DOP853 at the scenario's tolerances) and sets filterpy's
+    Prediction flies x̂ in Rust (one Taylor step exact to rounding, DOP853 at the scenario's
+    tolerances where the step declines) and sets filterpy's
     ``F = Φ(t_{k+1}, t_k)``; P = F P Fᵀ + Q. Φ comes from the fourth-order Magnus expansion on
     the integrated arc, Φ = exp(h/6 (A₀ + 4A_m + A₁) + h²/12 [A₁, A₀]) with the analytic
     Jacobian A (``stm="magnus"``, `src/dynamics.rs` ``magnus_stm``: at most 1.0e-12 from the
