@@ -80,16 +80,19 @@ def test_mixed_compensated_design_matches_cvxpy(comp, scenario, noise):
 def test_small_sigma_tends_to_the_plain_design_and_run(small, plain, scenario):
     """σ_a → 0: the compensated problem tends to the plain one plus three unforced, stable
     acceleration states, whose optimal P_aa grows without bound (their error covariance → 0).
-    At σ_a = 0 Clarabel solves it and the bound and gain are the plain design's to its
-    tolerance (measured: bound 2e-6, gain 4e-5 relative). At small σ_a > 0 the growing P_aa
+    At σ_a = 0 Clarabel solves it and the bound and gain are the plain design's to the
+    solver's reach on a problem whose optimum has P_aa without bound: measured bound 2e-6 …
+    2.6e-5 and gain 4e-5 … 1.4e-4 relative as the last bits of the loop noise or OpenBLAS's
+    thread count change. The optimum is flat in L (a gain off by δ raises the bound by O(δ²)),
+    so the gain's tolerance is 1e-3 and the bound's 1e-4. At small σ_a > 0 the growing P_aa
     leaves the problem ill-conditioned and Clarabel stops "almost solved" (accepted: the
     certificate is the LMI re-check, `verify`), 3e-5 … 1.2e-4 above the optimum for σ_a from
     1e-9 to 1e-4, with the gain's position–velocity rows 2e-4 … 1.3e-3 of ‖L‖ off; the
     tolerances below are three times those measured scatters."""
     nL = np.linalg.norm(plain.L)
     zero, tiny = small[0.0], small[SMALL_SIGMA]
-    assert abs(zero.bound / plain.bound - 1) < 1e-5, (zero.bound, plain.bound)
-    assert np.linalg.norm(zero.L[:6] - plain.L) / nL < 1e-4
+    assert abs(zero.bound / plain.bound - 1) < 1e-4, (zero.bound, plain.bound)
+    assert np.linalg.norm(zero.L[:6] - plain.L) / nL < 1e-3
     assert abs(tiny.bound / plain.bound - 1) < 4e-4, (tiny.bound, plain.bound)
     rel = np.linalg.norm(tiny.L[:6] - plain.L) / nL
     assert rel < 4e-3, rel
@@ -104,7 +107,10 @@ def test_small_sigma_tends_to_the_plain_design_and_run(small, plain, scenario):
         b = HinfObserver(d).run(truth)
         diff = np.abs(a.x - b.x)[:, :3].max()
         assert diff < tol * err, (d.dmc, diff, err)
-        assert np.abs(b.info["accel"]).max() < 1e3 * max(d.dmc.sigma, 1e-9)
+        # The acceleration estimates stay a thousandth of σ_a, or at σ_a = 0 below 1e-5
+        # DU/TU² (400 times below the default σ_a; measured under 1e-6 and 4e-6, set by the solver's
+        # reach on the acceleration rows of L, see above).
+        assert np.abs(b.info["accel"]).max() < 1e3 * max(d.dmc.sigma, 1e-8)
 
 
 def test_step_is_the_run_and_bad_settings_raise(comp, scenario, noise):
