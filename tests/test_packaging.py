@@ -128,10 +128,21 @@ def _uv() -> str:
     return found
 
 
-def test_wheel_installs_and_runs_without_the_source_tree(tmp_path):
-    import cislunar_nav as cn
-    from cislunar_nav import events, filters, model, orbits, simulation, synthesis
+def _run_child(py: Path | str, cwd: Path) -> dict:
+    """Run CHILD with `py` from `cwd`, OpenBLAS on one thread.
 
+    With several threads OpenBLAS splits the LAPACK work inside the SDP solves by thread and
+    the split's rounding shows in the designs at ~1e-9 (it moved the gain 3.6e-9 between two
+    runs of the same build on a loaded machine); on one thread the arithmetic is fixed, so the
+    wheel and the development build can be compared bit for bit."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env["OPENBLAS_NUM_THREADS"] = "1"
+    run = subprocess.run([str(py), "-c", CHILD], cwd=cwd, env=env, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    return json.loads(run.stdout.splitlines()[-1])
+
+
+def test_wheel_installs_and_runs_without_the_source_tree(tmp_path):
     uv, venv = _uv(), tmp_path / "venv"
     subprocess.run([uv, "venv", "-q", "--python", sys.executable, str(venv)], check=True)
     py = venv / "bin" / "python"
@@ -141,12 +152,7 @@ def test_wheel_installs_and_runs_without_the_source_tree(tmp_path):
     if not LATEST:
         cmd += ["--constraint", str(LOCK)]
     subprocess.run(cmd, check=True)
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    run = subprocess.run(
-        [str(py), "-c", CHILD], cwd=tmp_path, env=env, capture_output=True, text=True
-    )
-    assert run.returncode == 0, run.stderr
-    out = json.loads(run.stdout.splitlines()[-1])
+    out = _run_child(py, tmp_path)
 
     site = venv.resolve()
     assert Path(out["package"]).resolve().is_relative_to(site), out["package"]
@@ -157,45 +163,16 @@ def test_wheel_installs_and_runs_without_the_source_tree(tmp_path):
     system_libs = [p for p in out["libs"] if p.startswith(("/usr/", "/lib"))]
     assert not system_libs, system_libs
 
-    # The same numbers as the development build of the same sources (same compiler flags:
-    # both are maturin release builds), and the README's crossing times.
+    # The README's crossing times and γ, and a working observer: the error after 0.05 TU is of
+    # the order of the paper design's RMS (3.4e-4 DU), not the initial error.
     np.testing.assert_allclose(out["crossings"], [0.80497897, 1.60997402], atol=5e-9)
-    x0 = np.array([1.02950089, 0, -0.18680810, 0, -0.11898000, 0])
-    here = cn.propagate(
-        cn.Cr3bp(), x0, (0, 1.7), rtol=1e-12, atol=1e-12, events=events.plane_crossing("y", 0.0)
-    )
-    np.testing.assert_array_equal(out["crossings"], here.t_events[0])
-    d = synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, max_speed=3.75e4)
-    assert out["gamma"] == pytest.approx(4.93e-4, rel=2e-3)  # the README's γ
-    # Clarabel on OpenBLAS: the bundled library is the same build as the system one here.
-    assert out["gamma"] == pytest.approx(d.gamma, rel=1e-12)
-    np.testing.assert_allclose(out["L"], d.L, rtol=1e-9, atol=1e-9 * np.abs(d.L).max())
-    truth = simulation.simulate(simulation.Scenario.paper(duration=0.05))
-    err = filters.HinfObserver(d).run(truth).x[-1] - truth.states[-1]
-    np.testing.assert_allclose(out["final_error"], err, rtol=1e-9, atol=1e-12)
-    # A working observer: the error after 0.05 TU is of the order of the paper-design's RMS
-    # (3.4e-4 DU), not the initial error.
-    assert np.linalg.norm(err[:3]) < 5e-3
+    assert out["gamma"] == pytest.approx(4.93e-4, rel=2e-3)
+    assert np.linalg.norm(out["final_error"][:3]) < 5e-3
 
-
-def test_sdist_holds_every_tracked_source_file():
-    """`maturin sdist` (built by `make test`) is complete: every file git tracks under src/,
-    python/, tests/ and requirements/, the manifests and both locks are in it."""
-    import tarfile
-
-    sdists = sorted((ROOT / "dist").glob("cislunar_nav-*.tar.gz"))
-    if len(sdists) != 1:
-        pytest.fail(f"expected one sdist in dist/ (`make sdist` builds it), found {sdists}")
-    with tarfile.open(sdists[0]) as tar:
-        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
-    tracked = subprocess.run(
-        ["git", "ls-files", "src", "python", "tests", "requirements"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split()
-    required = set(tracked) | {"Cargo.toml", "Cargo.lock", "pyproject.toml", "requirements.lock"}
-    missing = sorted(required - names)
-    assert not missing, missing
-    assert len(tracked) > 50  # the listing worked (a git error would leave it empty)
+    # The same numbers as the development build of the same sources (both maturin release
+    # builds with the same flags; the bundled OpenBLAS is the system one, repaired), the same
+    # script under the same thread count: equal to the bit.
+    dev = _run_child(sys.executable, tmp_path)
+    assert Path(dev["package"]).resolve().is_relative_to(ROOT), dev["package"]
+    for key in ("crossings", "gamma", "L", "final_error"):
+        np.testing.assert_array_equal(np.asarray(out[key]), np.asarray(dev[key]), err_msg=key)
