@@ -176,3 +176,26 @@ def test_wheel_installs_and_runs_without_the_source_tree(tmp_path):
     assert Path(dev["package"]).resolve().is_relative_to(ROOT), dev["package"]
     for key in ("crossings", "gamma", "L", "final_error"):
         np.testing.assert_array_equal(np.asarray(out[key]), np.asarray(dev[key]), err_msg=key)
+
+
+def test_sdist_holds_every_tracked_source_file():
+    """`maturin sdist` (built by `make test`) is complete: every file git tracks under src/,
+    python/, tests/ and requirements/, the manifests and both locks are in it."""
+    import tarfile
+
+    sdists = sorted((ROOT / "dist").glob("cislunar_nav-*.tar.gz"))
+    if len(sdists) != 1:
+        pytest.fail(f"expected one sdist in dist/ (`make sdist` builds it), found {sdists}")
+    with tarfile.open(sdists[0]) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    tracked = subprocess.run(
+        ["git", "ls-files", "src", "python", "tests", "requirements"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    required = set(tracked) | {"Cargo.toml", "Cargo.lock", "pyproject.toml", "requirements.lock"}
+    missing = sorted(required - names)
+    assert not missing, missing
+    assert len(tracked) > 50  # the listing worked (a git error would leave it empty)
