@@ -10,6 +10,7 @@
 //! Clarabel's form is min qᵀx s.t. A x + s = b, s ∈ K. A PSD cone of order m holds the upper
 //! triangle of an m×m matrix column by column, off-diagonal entries scaled by √2.
 
+use std::sync::Once;
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
@@ -485,6 +486,12 @@ impl LmiProblem {
 
     /// Compiles to Clarabel and solves.
     pub fn solve(&self, settings: &SolveSettings) -> Result<LmiSolution> {
+        self.solve_with(settings, true)
+    }
+
+    /// [`LmiProblem::solve`] with Clarabel's chordal decomposition on or off: off, the PSD
+    /// cones are solved whole (slower; the fallback where the decomposed problem stalls).
+    pub fn solve_with(&self, settings: &SolveSettings, chordal: bool) -> Result<LmiSolution> {
         ensure(self.n > 0, || "LMI problem has no variables".to_string())?;
         let start = Instant::now();
         // Columns of A (one per scalar), as (row, value) lists, and b.
@@ -542,11 +549,12 @@ impl LmiProblem {
         for &(k, c) in &self.objective {
             q[k] += c;
         }
+        blas_on_one_thread();
         let st = DefaultSettingsBuilder::default()
             .verbose(false)
             // Clarabel's chordal decomposition splits each BRL block matrix along its zero
             // blocks (the −γI diagonal, the uncoupled w and z channels): 4× faster here.
-            .chordal_decomposition_enable(true)
+            .chordal_decomposition_enable(chordal)
             .max_iter(settings.max_iter)
             .tol_gap_abs(settings.tol)
             .tol_gap_rel(settings.tol)
@@ -567,6 +575,26 @@ impl LmiProblem {
             solve_time: start.elapsed().as_secs_f64(),
         })
     }
+}
+
+extern "C" {
+    // OpenBLAS's own setter (every OpenBLAS build exports it, pthread and OpenMP alike).
+    fn openblas_set_num_threads(num_threads: std::ffi::c_int);
+}
+
+/// Runs OpenBLAS, under Clarabel's PSD cones, on one thread, once per process.
+///
+/// Two reasons. The designs' LAPACK calls sum in an order that depends on OpenBLAS's thread
+/// count, which by default is the machine's core count: the same problem gave gains 1e-9 apart
+/// on 1 and 2 threads, so a design would depend on the machine it was made on. And the
+/// matrices are small (order ≤ 60): BLAS threads only contend, with each other and with the
+/// Monte Carlo's workers (a plain H∞ design took 100 s with two spinning BLAS threads on a
+/// loaded 2-core machine, 6 s on one).
+fn blas_on_one_thread() {
+    static PIN: Once = Once::new();
+    // SAFETY: a plain setter of OpenBLAS's global thread count, called before any solve of
+    // this process uses it and never concurrently (Once).
+    PIN.call_once(|| unsafe { openblas_set_num_threads(1) });
 }
 
 #[cfg(test)]

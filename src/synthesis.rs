@@ -645,7 +645,7 @@ pub(crate) fn recheck(pb: &LmiProblem, sol: &crate::lmi::LmiSolution) -> Result<
         if eig.is_nan() || eig >= 0.0 {
             return Err(CoreError::Synthesis(format!(
                 "the solution fails its own LMI re-check: {} has largest eigenvalue {eig:e} \
-                 (must be < 0) although Clarabel reported {} after {} iterations",
+                 (must be < 0) although Clarabel's status was {} after {} iterations",
                 lmi.name, sol.status, sol.iterations
             )));
         }
@@ -667,24 +667,40 @@ pub(crate) fn lyapunov_positive(
 }
 
 /// Solves `pb` and refuses a solution Clarabel did not solve or that fails [`recheck`].
+///
+/// One retry: an iterate that Clarabel left short of its tolerance ("AlmostSolved" or
+/// "insufficient progress") and that fails the re-check is solved again with the PSD cones
+/// whole (no chordal decomposition). With OpenBLAS on one thread the slow H∞ test design
+/// (max_speed = 1000) stops decomposed at iteration 21, AlmostSolved whatever the tolerance
+/// (1e-8 … 1e-11), 4.3e-8 above its margin; whole, it passes the re-check after 28. A problem
+/// that passes first time is never re-solved, so its numbers do not depend on the retry.
 pub(crate) fn solve_certified(
     pb: &LmiProblem,
     settings: &SolveSettings,
 ) -> Result<crate::lmi::LmiSolution> {
     let sol = pb.solve(settings)?;
-    // The certificate is the re-check, not the status. Clarabel stalls ("insufficient
-    // progress") a few iterations short of its tolerance on some problems, and whether it
-    // does depends on the LAPACK kernel OpenBLAS picks for the CPU: the H2 design of the
-    // surface polytope stalled on AVX2 kernels after solving on AVX-512 ones. A stalled
-    // iterate that passes the re-check is a valid design (its bound slightly above optimal).
+    match certified(pb, &sol) {
+        Err(first) if sol.status == "AlmostSolved" || sol.stalled => {
+            let whole = pb.solve_with(settings, false)?;
+            certified(pb, &whole).map(|()| whole).map_err(|_| first)
+        }
+        checked => checked.map(|()| sol),
+    }
+}
+
+/// The certificate is the re-check, not the status. Clarabel stalls ("insufficient
+/// progress") a few iterations short of its tolerance on some problems, and whether it
+/// does depends on the LAPACK kernel OpenBLAS picks for the CPU: the H2 design of the
+/// surface polytope stalled on AVX2 kernels after solving on AVX-512 ones. A stalled
+/// iterate that passes the re-check is a valid design (its bound slightly above optimal).
+fn certified(pb: &LmiProblem, sol: &crate::lmi::LmiSolution) -> Result<()> {
     if !sol.solved && !sol.stalled {
         return Err(CoreError::Synthesis(format!(
             "Clarabel finished with status {} after {} iterations",
             sol.status, sol.iterations
         )));
     }
-    recheck(pb, &sol)?;
-    Ok(sol)
+    recheck(pb, sol)
 }
 
 /// Solves the LMIs of the module notes and returns the design.

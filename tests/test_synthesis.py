@@ -1,6 +1,11 @@
 """LPV model and H∞ synthesis, against the CR3BP and LOS code, cvxpy (Clarabel and SCS),
 python-control frozen-parameter checks and an independent NumPy evaluation of every LMI."""
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -166,3 +171,32 @@ def test_bad_input():
         model.LpvModel(noise=sensing.RangeLinearNoise(500, 50))
     with pytest.raises(ValueError, match="dt"):
         synthesis.NoiseSpec(0.01, sensing.RangeLinearNoise(), -1.0)
+
+
+BLAS_CHILD = """
+import ctypes, json
+from cislunar_nav import model, orbits, synthesis
+d = synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, max_speed=3.75e4)
+# The OpenBLAS the core links (numpy's own is libscipy_openblas: not this one).
+ours = sorted({line.split()[-1] for line in open("/proc/self/maps")
+               if "libopenblas" in line and "scipy_openblas" not in line})
+blas = ctypes.CDLL(ours[0])
+print(json.dumps({"threads": blas.openblas_get_num_threads(), "L": d.L.tobytes().hex(),
+                  "gamma": d.gamma.hex()}))
+"""
+
+
+def test_designs_do_not_depend_on_openblas_threads():
+    """The LMI layer runs OpenBLAS on one thread (src/lmi.rs): a design is the same to the bit
+    whatever OPENBLAS_NUM_THREADS (by default, the machine's core count) says; OpenBLAS's
+    own thread count after a solve is 1, which fails if the pin is removed."""
+    out = []
+    for threads in ("1", "4"):
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": threads}
+        run = subprocess.run(
+            [sys.executable, "-c", BLAS_CHILD], env=env, capture_output=True, text=True
+        )
+        assert run.returncode == 0, run.stderr
+        out.append(json.loads(run.stdout.splitlines()[-1]))
+    assert [o["threads"] for o in out] == [1, 1]
+    assert all(o == out[0] for o in out), out
