@@ -5,6 +5,7 @@ certificate against the exact covariance of the switched error system, and the l
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -121,7 +122,14 @@ def test_switching_constants_match_cvxpy(design):
             Acl = A + d.L @ C
             M = P @ Acl + Acl.T @ P
             cons.append(0.5 * (M + M.T) + 2 * a * P << 0)
-        cp.Problem(cp.Maximize(a), cons).solve(solver="CLARABEL")
+        # Where the imposed decay rate is the optimum (α = 10 on arc 2) many vertex LMIs are
+        # active at once and Clarabel may end "optimal_inaccurate" (3.7e-11 from scipy's value
+        # when it did): the agreement below is the check, not the status.
+        prob = cp.Problem(cp.Maximize(a), cons)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "Solution may be inaccurate")
+            prob.solve(solver="CLARABEL")
+        assert prob.status in ("optimal", "optimal_inaccurate"), prob.status
         assert abs(a.value - design.alpha[j]) <= 1e-5 * abs(design.alpha[j])
     for i, k in [(0, 1), (1, 2), (2, 3), (3, 0)]:
         Xa, Xb = (np.linalg.inv(design.arcs[m].P) for m in (i, k))
