@@ -20,8 +20,21 @@ def test_outputs_and_table(result):
     res, out = result
     assert {p.name for p in out.iterdir()} == {"errors.png", "metrics.csv", "scenario.toml"}
     table = pd.read_csv(out / "metrics.csv", index_col=0)
-    assert list(table.index) == ["hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified"]
-    assert list(table["label"]) == ["H∞ (paper)", "H∞ (noise)", "EKF", "UKF", "H2 (certified)"]
+    assert list(table.index) == [
+        "hinf:paper",
+        "hinf:noise",
+        "ekf",
+        "ukf",
+        "h2:certified",
+        "h2:arcs",
+    ]
+    labels = ["H∞ (paper)", "H∞ (noise)", "EKF", "UKF", "H2 (certified)", "H2 (4 arcs)"]
+    assert list(table["label"]) == labels
+    # The certified designs' bounds are the designs' own (the arcs' along the reference orbit).
+    assert table.loc["h2:arcs", "bound_km"] == pytest.approx(res.arcs.rms_bound_km, rel=1e-12)
+    assert table.loc["h2:certified", "bound_km"] == pytest.approx(
+        res.certified.rms_bound_km, rel=1e-12
+    )
     assert Scenario.load(out / "scenario.toml") == SHORT
     # Same data for every filter; the EKF and UKF agree closely, the observers are bounded.
     ekf, ukf = table.loc["ekf"], table.loc["ukf"]

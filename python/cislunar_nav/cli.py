@@ -297,7 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--filters",
         default=None,
-        help="comma-separated filter keys (default: hinf:paper,hinf:noise,ekf,ukf,h2:certified; "
+        help="comma-separated filter keys (default: hinf:paper,hinf:noise,ekf,ukf,h2:certified,"
+        "h2:arcs; "
         "also h2:scheduled, whose synthesis takes minutes)",
     )
     r.set_defaults(func=_reproduce_cmd)

@@ -34,6 +34,8 @@ LABELS: dict[str, str] = {
     # The certified design with three Gauss–Markov acceleration states (`guaranteed_cost`).
     "h2:certified+dmc": "H2 (certified)+DMC",
     "h2:scheduled": "H2 (scheduled)",
+    # One certified gain on each of 4 arcs of the orbit (`arc_scheduled`, `reproduce`).
+    "h2:arcs": "H2 (4 arcs)",
 }
 
 #: Older spellings a user may still pass, and the key each stands for: `reproduce`'s names

@@ -50,6 +50,8 @@ class ReproduceResult:
         The "H2 certified" design (the loop's noise, surface polytope), when run.
     scheduled : scheduled.ScheduledDesign or None
         The "H2 scheduled" design, when run.
+    arcs : arc_scheduled.ArcDesign or None
+        The "H2 (4 arcs)" design, when run.
     """
 
     scenario: Scenario
@@ -61,6 +63,7 @@ class ReproduceResult:
     l2_ratios: dict[str, float] = field(default_factory=dict)
     certified: Any = None
     scheduled: Any = None
+    arcs: Any = None
 
 
 def empirical_l2_ratio(truth: Truth, estimate: filters.Estimate, design: Any) -> float:
@@ -153,7 +156,14 @@ def reproduce(
     scenario: Scenario | None = None,
     *,
     seed: int | None = None,
-    filters_to_run: tuple[str, ...] = ("hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified"),
+    filters_to_run: tuple[str, ...] = (
+        "hinf:paper",
+        "hinf:noise",
+        "ekf",
+        "ukf",
+        "h2:certified",
+        "h2:arcs",
+    ),
     out: str | Path | None = None,
     progress: bool = True,
 ) -> ReproduceResult:
@@ -170,6 +180,9 @@ def reproduce(
         "hinf:paper" and "hinf:noise" (the two weight presets), "ekf", "ukf",
         "h2:certified" (the H2 design of `guaranteed_cost.synthesize_h2` on
         `guaranteed_cost.loop_noise`, whose certified RMS bound is the ``bound_km`` column),
+        "h2:arcs" (the best certified design: one H2 gain on each of 4 arcs of the orbit,
+        switched from the estimate, `arc_scheduled.synthesize_arcs(sc, 4, offset=-1/4)`, its
+        switched bound along the reference orbit in ``bound_km``),
         "h2:scheduled" (the gain scheduled on the lines of sight of
         `scheduled.synthesize_scheduled`, θ from the measured bearings, its bound in
         ``bound_km``; not run by default: its synthesis takes minutes and, run after the other
@@ -191,14 +204,16 @@ def reproduce(
     sc = scenario or Scenario.paper()
     if seed is not None:
         sc = sc.replace(seed=int(seed))
-    known = ("hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified", "h2:scheduled")
+    known = ("hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified", "h2:arcs", "h2:scheduled")
     filters_to_run = tuple(filter_key(f) for f in filters_to_run)
     unknown = set(filters_to_run) - set(known)
     if unknown:
         raise InputError(f"unknown filter(s): {sorted(unknown)}; the keys are {list(known)}")
     with_h2 = "h2:certified" in filters_to_run
     with_sched = "h2:scheduled" in filters_to_run
+    with_arcs = "h2:arcs" in filters_to_run
     steps = ["synthesis", *(["H2 synthesis"] if with_h2 else [])]
+    steps += ["arc synthesis"] if with_arcs else []
     steps += [*(["scheduled synthesis"] if with_sched else []), "truth", *filters_to_run]
     steps.append("metrics")
     bar = Progress(len(steps), "reproduce", "step", enabled=bool(progress))
@@ -224,6 +239,7 @@ def reproduce(
 
     designs = timed("synthesis", both_designs)
     certified = timed("H2 synthesis", _certified_design, sc) if with_h2 else None
+    arcs = timed("arc synthesis", _arc_design, sc) if with_arcs else None
     truth = timed("truth", simulate, sc)
     estimates: dict[str, filters.Estimate] = {}
 
@@ -242,6 +258,7 @@ def reproduce(
         "ekf": lambda: filters.ekf(truth),
         "ukf": lambda: filters.ukf(truth),
         "h2:certified": lambda: run_design(certified, "h2:certified"),
+        "h2:arcs": lambda: run_design(arcs, "h2:arcs"),
         "h2:scheduled": lambda: run_design(sched, "h2:scheduled"),
     }
     sched = None
@@ -264,13 +281,13 @@ def reproduce(
         designs[n[5:]].gamma if n.startswith("hinf:") else np.nan for n in metrics.index
     ]
     metrics["l2_ratio"] = [ratios.get(n, np.nan) for n in metrics.index]
-    if with_h2 or with_sched:
-        bounds = {"h2:certified": certified, "h2:scheduled": sched}
+    if with_h2 or with_sched or with_arcs:
+        bounds = {"h2:certified": certified, "h2:arcs": arcs, "h2:scheduled": sched}
         metrics["bound_km"] = [
             bounds[n].rms_bound_km if bounds.get(n) is not None else np.nan for n in metrics.index
         ]
     result = ReproduceResult(
-        sc, truth, designs, estimates, metrics, timings, ratios, certified, sched
+        sc, truth, designs, estimates, metrics, timings, ratios, certified, sched, arcs
     )
     if out is not None:
         write_outputs(result, out)
@@ -283,6 +300,16 @@ def _certified_design(sc: Scenario) -> Any:
 
     lpv = model.LpvModel(mu=sc.mu)
     return guaranteed_cost.synthesize_h2(lpv, sc.box, noise=guaranteed_cost.loop_noise(sc))
+
+
+def _arc_design(sc: Scenario) -> Any:
+    """Four arcs centred on perilune, α = 10 per TU (`arc_scheduled`, the best certified).
+
+    The arcs are cut on the scenario's truth over at least 3 TU (two revolutions of the 9:2
+    NRHO, period 1.51 TU), so that every arc holds orbit samples when the run is shorter."""
+    from .arc_scheduled import synthesize_arcs
+
+    return synthesize_arcs(sc.replace(duration=max(sc.duration, 3.0)), 4, offset=-1 / 4)
 
 
 def write_outputs(result: ReproduceResult, out: str | Path) -> dict[str, Path]:
