@@ -35,6 +35,9 @@ def test_outputs_and_table(result):
     assert table.loc["h2:certified", "bound_km"] == pytest.approx(
         res.certified.rms_bound_km, rel=1e-12
     )
+    # Every design's synthesis is timed, from the step timings; the EKF and UKF have none.
+    assert table.loc["h2:arcs", "synthesis_s"] == res.timings["arc synthesis"] > 0
+    assert np.isnan(table.loc["ekf", "synthesis_s"])
     assert Scenario.load(out / "scenario.toml") == SHORT
     # Same data for every filter; the EKF and UKF agree closely, the observers are bounded.
     ekf, ukf = table.loc["ekf"], table.loc["ukf"]

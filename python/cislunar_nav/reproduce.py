@@ -41,7 +41,8 @@ class ReproduceResult:
         One per filter run, by filter key (``"hinf:paper"``, ``"ekf"``, …; `filter_names`).
     metrics : DataFrame
         One row per filter (`analysis.compare`: indexed by the key, a ``label`` column), with
-        γ and the run's ‖z̃‖₂/‖w‖₂.
+        γ and the run's ‖z̃‖₂/‖w‖₂, the certified designs' ``bound_km`` and each design's
+        ``synthesis_s`` (wall time of its whole synthesis call; NaN for the EKF and UKF).
     timings : dict of str to float
         Wall time of each step (s).
     l2_ratios : dict of str to float
@@ -212,7 +213,7 @@ def reproduce(
     with_h2 = "h2:certified" in filters_to_run
     with_sched = "h2:scheduled" in filters_to_run
     with_arcs = "h2:arcs" in filters_to_run
-    steps = ["synthesis", *(["H2 synthesis"] if with_h2 else [])]
+    steps = ["synthesis paper", "synthesis noise", *(["H2 synthesis"] if with_h2 else [])]
     steps += ["arc synthesis"] if with_arcs else []
     steps += [*(["scheduled synthesis"] if with_sched else []), "truth", *filters_to_run]
     steps.append("metrics")
@@ -229,15 +230,18 @@ def reproduce(
 
     lpv = model.LpvModel.paper(sc.box, mu=sc.mu)
 
-    def both_designs() -> dict[str, synthesis.ObserverDesign]:
-        return {
-            w: synthesis.synthesize(
-                lpv, sc.box, weights=w, noise=sc.noise_spec(), max_speed=sc.max_speed
-            )
-            for w in ("paper", "noise")
-        }
-
-    designs = timed("synthesis", both_designs)
+    designs = {
+        w: timed(
+            f"synthesis {w}",
+            synthesis.synthesize,
+            lpv,
+            sc.box,
+            weights=w,
+            noise=sc.noise_spec(),
+            max_speed=sc.max_speed,
+        )
+        for w in ("paper", "noise")
+    }
     certified = timed("H2 synthesis", _certified_design, sc) if with_h2 else None
     arcs = timed("arc synthesis", _arc_design, sc) if with_arcs else None
     truth = timed("truth", simulate, sc)
@@ -286,6 +290,15 @@ def reproduce(
         metrics["bound_km"] = [
             bounds[n].rms_bound_km if bounds.get(n) is not None else np.nan for n in metrics.index
         ]
+    # Wall time of each design's synthesis (the whole call: noise bounds, arcs, solves), s.
+    synth = {
+        "hinf:paper": "synthesis paper",
+        "hinf:noise": "synthesis noise",
+        "h2:certified": "H2 synthesis",
+        "h2:arcs": "arc synthesis",
+        "h2:scheduled": "scheduled synthesis",
+    }
+    metrics["synthesis_s"] = [timings.get(synth.get(n, ""), np.nan) for n in metrics.index]
     result = ReproduceResult(
         sc, truth, designs, estimates, metrics, timings, ratios, certified, sched, arcs
     )
