@@ -164,6 +164,106 @@ impl ArcGain {
     }
 }
 
+/// The periodic gain L(t) = P(t)⁻¹ Y(t) of `guaranteed_cost::periodic`, scheduled on the
+/// orbit's clock: the run's time t is read as τ = t₀ + (t + `offset` − t₀) mod T on the
+/// reference orbit (T = t_K − t₀), and P, Y are interpolated linearly between the nodes of
+/// τ's segment. Evaluated exactly at each sample (a 6 × 6 Cholesky solve), not from a table:
+/// the certificate is about P(t)⁻¹Y(t) itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClockGain {
+    /// t₀ … t_K, increasing (TU).
+    nodes: Vec<f64>,
+    /// P_k at the K nodes (node K is node 0), each positive definite.
+    p: Vec<Matrix6<f64>>,
+    /// Y_k at the K nodes.
+    y: Vec<Matrix6<f64>>,
+    /// The range box of each segment (ρ is clamped to it).
+    boxes: Vec<RangeBox>,
+    /// The run's t = 0 on the reference clock (TU).
+    offset: f64,
+}
+
+impl ClockGain {
+    /// Checked: K = `p.len()` in 1 … [`MAX_ARCS`] with K + 1 finite increasing nodes, K
+    /// symmetric positive definite P_k (then every P(t) between them is), K finite Y_k and
+    /// K boxes, a finite offset.
+    pub fn new(
+        nodes: Vec<f64>,
+        p: Vec<Matrix6<f64>>,
+        y: Vec<Matrix6<f64>>,
+        boxes: Vec<RangeBox>,
+        offset: f64,
+    ) -> Result<Self> {
+        let k = p.len();
+        ensure((1..=MAX_ARCS).contains(&k), || {
+            format!("P must hold 1 to {MAX_ARCS} nodes, got {k}")
+        })?;
+        ensure(nodes.len() == k + 1, || {
+            format!("nodes must have {} entries for {k} segments, got {}", k + 1, nodes.len())
+        })?;
+        ensure(y.len() == k && boxes.len() == k, || {
+            format!("Y and boxes must have {k} entries, got {} and {}", y.len(), boxes.len())
+        })?;
+        ensure(
+            nodes.iter().all(|t| t.is_finite()) && nodes.windows(2).all(|w| w[1] > w[0]),
+            || format!("nodes must be finite and strictly increasing, got {nodes:?}"),
+        )?;
+        ensure(offset.is_finite(), || format!("offset must be finite, got {offset}"))?;
+        ensure(y.iter().flatten().all(|v| v.is_finite()), || {
+            "Y must be finite".to_string()
+        })?;
+        for (j, pk) in p.iter().enumerate() {
+            let sym = (pk - pk.transpose()).amax() <= 1e-12 * pk.amax();
+            ensure(sym && pk.cholesky().is_some(), || {
+                format!("P[{j}] must be symmetric positive definite")
+            })?;
+        }
+        Ok(Self {
+            nodes,
+            p,
+            y,
+            boxes,
+            offset,
+        })
+    }
+
+    /// The segment of run time t and the position s ∈ [0, 1) in it (NaN: segment 0, s = 0).
+    pub fn segment(&self, t: f64) -> (usize, f64) {
+        let k = self.p.len();
+        let t0 = self.nodes[0];
+        let tau = t0 + (t + self.offset - t0).rem_euclid(self.nodes[k] - t0);
+        if !tau.is_finite() {
+            return (0, 0.0);
+        }
+        let j = self.nodes[1..k].partition_point(|&e| e <= tau).min(k - 1);
+        let s = (tau - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j]);
+        (j, s.clamp(0.0, 1.0))
+    }
+
+    /// L(t) = P(t)⁻¹ Y(t).
+    pub fn gain(&self, t: f64) -> Matrix6<f64> {
+        let (j, s) = self.segment(t);
+        let n = (j + 1) % self.p.len();
+        let p = self.p[j] * (1.0 - s) + self.p[n] * s;
+        let y = self.y[j] * (1.0 - s) + self.y[n] * s;
+        // P(t) is a convex combination of checked positive definite matrices.
+        match p.cholesky() {
+            Some(c) => c.solve(&y),
+            None => p.lu().solve(&y).unwrap_or_else(Matrix6::zeros),
+        }
+    }
+
+    /// The range box of t's segment.
+    pub fn range_box(&self, t: f64) -> RangeBox {
+        self.boxes[self.segment(t).0]
+    }
+
+    /// P_k and Y_k (whether every gain keeps the axis structure).
+    pub fn terms(&self) -> impl Iterator<Item = &Matrix6<f64>> {
+        self.p.iter().chain(&self.y)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,6 +288,24 @@ mod tests {
         let far = Vector6::new(moon + 0.3, 0.0, 0.0, -1.0, 0.0, 0.0);
         assert_eq!(ph.at(&far), 1.0);
         assert!(Phase::new(0.01, 0.2, 0.1).is_err() && Phase::new(0.0, 0.1, 0.2).is_err());
+    }
+
+    /// The clock gain interpolates P and Y on the period's circle: at a node it is P_k⁻¹Y_k,
+    /// midway the solve of the means, one period later the same; bad nodes are refused.
+    #[test]
+    fn clock_gain_interpolates_on_the_period() {
+        let b = RangeBox::PAPER;
+        let p = vec![Matrix6::identity(), Matrix6::identity() * 3.0];
+        let y = vec![Matrix6::identity() * 2.0, Matrix6::identity() * 4.0];
+        let g = ClockGain::new(vec![0.0, 1.0, 1.5], p.clone(), y.clone(), vec![b; 2], 0.25).unwrap();
+        assert!((g.gain(-0.25) - Matrix6::identity() * 2.0).amax() < 1e-14);
+        // t = 0.25 + 0.5 ≡ τ = 1.25: midway in segment 1 (P 3 → 1, Y 4 → 2): 3/2.
+        assert!((g.gain(1.0) - Matrix6::identity() * 1.5).amax() < 1e-14);
+        assert!((g.gain(1.0 + 1.5) - g.gain(1.0)).amax() < 1e-13);
+        assert_eq!(g.segment(f64::NAN), (0, 0.0));
+        let bad = vec![Matrix6::identity(), -Matrix6::identity()];
+        assert!(ClockGain::new(vec![0.0, 1.0, 1.5], bad, y.clone(), vec![b; 2], 0.0).is_err());
+        assert!(ClockGain::new(vec![0.0, 1.0, 1.0], p, y, vec![b; 2], 0.0).is_err());
     }
 
     /// Arcs wrap around the circle from an offset first edge.

@@ -38,6 +38,7 @@
 use nalgebra::{DMatrix, Matrix3, Matrix6};
 
 mod noise_bound;
+pub mod periodic;
 pub use noise_bound::{noise_bound, NoiseBound};
 
 use crate::error::{ensure, Result};

@@ -21,7 +21,7 @@
 
 use nalgebra::{Matrix6, SMatrix, SVector, Vector3, Vector6};
 
-use crate::arc_schedule::ArcGain;
+use crate::arc_schedule::{ArcGain, ClockGain};
 use crate::bounded_injection::Robustness;
 use crate::dynamics::{Body, Cr3bp};
 use crate::error::{ensure, CoreError, Result};
@@ -115,6 +115,9 @@ pub struct HinfObserver {
     /// Constant gains on arcs of the orbit picked from the estimate (`arc_schedule`),
     /// replacing `l` and the clamp box.
     pub(crate) arcs: Option<ArcGain>,
+    /// A gain and box scheduled on the orbit's clock (`arc_schedule::ClockGain`): each
+    /// sample of a run uses L(t) and the box of the sample's time.
+    pub(crate) clock: Option<std::sync::Arc<ClockGain>>,
     /// Acceleration states and their gain ([`compensated`]; default none).
     pub(crate) dmc: Option<compensated::DmcGain>,
 }
@@ -152,6 +155,7 @@ impl HinfObserver {
             robust: Robustness::default(),
             schedule: None,
             arcs: None,
+            clock: None,
             dmc: None,
         })
     }
@@ -172,6 +176,27 @@ impl HinfObserver {
         self.structured = gain.gains().iter().all(is_axis_structured);
         self.arcs = Some(gain);
         self
+    }
+
+    /// The observer whose runs use the clock gain L(t) and its segment's box at each sample.
+    pub fn with_clock(mut self, gain: ClockGain) -> Self {
+        self.l = gain.gain(0.0);
+        self.structured = gain.terms().all(is_axis_structured);
+        self.clock = Some(std::sync::Arc::new(gain));
+        (self.arcs, self.schedule) = (None, None);
+        self
+    }
+
+    /// This observer frozen at the clock gain's time t (L(t), the box of t's segment when
+    /// clamping), for one sample of a run.
+    fn at_clock(&self, c: &ClockGain, t: f64) -> Self {
+        let mut o = self.clone();
+        o.l = c.gain(t);
+        if o.clamp.is_some() {
+            o.clamp = Some(c.range_box(t));
+        }
+        o.clock = None;
+        o
     }
 
     /// The gain for one sample: L, or L(θ) at the lines of sight `los` (Earth, Moon) when
@@ -509,20 +534,28 @@ impl HinfObserver {
         }
         let mut x = *x0_hat;
         let mut a = Vector3::zeros();
+        let mut frozen;
         for k in 0..n {
             crate::cancel::check()?;
+            let obs = match &self.clock {
+                Some(c) => {
+                    frozen = self.at_clock(c, t[k]);
+                    &frozen
+                }
+                None => self,
+            };
             let s = match (rho_given, solved) {
-                (None, Some(r)) => self.select_solved(&x, &r[k]),
-                _ => self.select_rho(&x, &ys[k], visible[k], rho_given.map(|r| r[k])),
+                (None, Some(r)) => obs.select_solved(&x, &r[k]),
+                _ => obs.select_rho(&x, &ys[k], visible[k], rho_given.map(|r| r[k])),
             };
             sink(&x, &a, &s);
             if k + 1 < n {
                 let los = los_given.map(|u| &u[k]);
                 let dt = t[k + 1] - t[k];
-                if self.dmc.is_some() {
-                    (x, a) = self.step_dmc(&x, &a, &ys[k], visible[k], (s.rho, los), dt)?;
+                if obs.dmc.is_some() {
+                    (x, a) = obs.step_dmc(&x, &a, &ys[k], visible[k], (s.rho, los), dt)?;
                 } else {
-                    x = self.step_los(&x, &ys[k], visible[k], (s.rho, los), dt)?;
+                    x = obs.step_los(&x, &ys[k], visible[k], (s.rho, los), dt)?;
                 }
                 if !x.iter().all(|v| v.is_finite()) {
                     return Err(CoreError::IntegrationFailed {

@@ -434,8 +434,19 @@ impl ScaledProblem {
         ensure(opts.epsilon.is_finite() && opts.epsilon >= 0.0, || {
             format!("epsilon must be finite and >= 0, got {}", opts.epsilon)
         })?;
+        let sc = Scaling::new(&vertices(model, bx, opts.polytope)?, opts.scale_states);
+        Self::with_scaling(model, bx, opts, sc)
+    }
+
+    /// [`Self::new`] in the units `sc` (of another box): problems that share variables across
+    /// boxes (the periodic design of `guaranteed_cost::periodic`) must share their units.
+    pub(crate) fn with_scaling(
+        model: &LpvModel,
+        bx: &RangeBox,
+        opts: &SynthesisOptions,
+        sc: Scaling,
+    ) -> Result<Self> {
         let vertices = vertices(model, bx, opts.polytope)?;
-        let sc = Scaling::new(&vertices, opts.scale_states);
         let t = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&sc.t));
         let t_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
             6,

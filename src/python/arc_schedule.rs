@@ -7,7 +7,7 @@ use super::convert::states6;
 use super::errors::input_error;
 use super::scheduled::matrices6;
 use super::simulation::PyHinfObserver;
-use crate::arc_schedule::{ArcGain, Phase};
+use crate::arc_schedule::{ArcGain, ClockGain, Phase};
 use crate::range_box::RangeBox;
 
 /// The arcs as `arc_scheduled.ArcDesign._spec()` describes them: μ, the phase's
@@ -103,4 +103,117 @@ pub fn noise_bound_py<'py>(
         b.status,
         b.iterations,
     ))
+}
+
+/// The clock gain as `periodic_h2.PeriodicDesign._spec()` describes it: K + 1 nodes, P and Y
+/// (K, 6, 6), K boxes (K, 4), the run's t = 0 on the reference clock.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct ClockSpec<'py> {
+    pub nodes: PyReadonlyArray1<'py, f64>,
+    pub p: PyReadonlyArray3<'py, f64>,
+    pub y: PyReadonlyArray3<'py, f64>,
+    pub boxes: PyReadonlyArray2<'py, f64>,
+    pub offset: f64,
+}
+
+/// K boxes from a (K, 4) array.
+fn boxes_of(b: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<RangeBox>> {
+    let b = b.as_array();
+    if b.shape()[1] != 4 {
+        return Err(input_error(format!(
+            "boxes must have shape (K, 4), got {:?}",
+            b.shape()
+        )));
+    }
+    Ok(b.outer_iter()
+        .map(|r| RangeBox::new(r[0], r[1], r[2], r[3]))
+        .collect::<crate::error::Result<Vec<_>>>()?)
+}
+
+impl ClockSpec<'_> {
+    fn to_internal(&self) -> PyResult<ClockGain> {
+        Ok(ClockGain::new(
+            self.nodes.as_array().to_vec(),
+            matrices6(&self.p, "P")?,
+            matrices6(&self.y, "Y")?,
+            boxes_of(&self.boxes)?,
+            self.offset,
+        )?)
+    }
+}
+
+/// `observer` with the clock gain L(t) and its segment's box at each sample; see
+/// `cislunar_nav.periodic_h2.PeriodicDesign.wrap_core`.
+#[pyfunction(name = "_clock_observer")]
+pub fn clock_observer_py(
+    observer: &PyHinfObserver,
+    spec: ClockSpec<'_>,
+) -> PyResult<PyHinfObserver> {
+    Ok(PyHinfObserver {
+        inner: observer.inner.clone().with_clock(spec.to_internal()?),
+    })
+}
+
+/// The gains L(t) (N, 6, 6) and segments (N,) at run times t (N,), as the observer uses them.
+#[pyfunction(name = "_clock_gain")]
+pub fn clock_gain_py<'py>(
+    py: Python<'py>,
+    spec: ClockSpec<'py>,
+    t: PyReadonlyArray1<'py, f64>,
+) -> PyResult<(Bound<'py, numpy::PyArray3<f64>>, Vec<usize>)> {
+    let g = spec.to_internal()?;
+    let t = t.as_array();
+    let gains = numpy::ndarray::Array3::from_shape_fn((t.len(), 6, 6), |(k, i, j)| {
+        g.gain(t[k])[(i, j)]
+    });
+    let seg = t.iter().map(|&tk| g.segment(tk).0).collect();
+    Ok((gains.into_pyarray(py), seg))
+}
+
+/// The periodic H2 design (`guaranteed_cost::periodic`) on K segments: boxes (K, 4), noise
+/// roots (K, 6, 6), nodes (K + 1,); see `cislunar_nav.periodic_h2.synthesize_periodic`.
+#[pyfunction(name = "_synthesize_periodic")]
+pub fn synthesize_periodic_py<'py>(
+    py: Python<'py>,
+    model: super::synthesis::ModelSpec,
+    boxes: PyReadonlyArray2<'py, f64>,
+    roots: PyReadonlyArray3<'py, f64>,
+    nodes: PyReadonlyArray1<'py, f64>,
+    options: super::synthesis::SynthesisSpec<'py>,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    use super::convert::mat_out;
+    let bx = boxes_of(&boxes)?;
+    let first = bx.first().map_or((0.9, 1.1, 0.01, 0.2), |b| {
+        (b.r1_min, b.r1_max, b.r2_min, b.r2_max)
+    });
+    let (m, _, opts) = super::synthesis::problem(&model, first, &options)?;
+    let r = matrices6(&roots, "noise_roots")?;
+    let t = nodes.as_array().to_vec();
+    let d = super::interrupt::interruptible(py, || {
+        crate::guaranteed_cost::periodic::synthesize_periodic(&m, &bx, &r, &t, &opts)
+    })?;
+    let out = pyo3::types::PyDict::new(py);
+    let stack = |ms: &[nalgebra::Matrix6<f64>]| {
+        numpy::ndarray::Array3::from_shape_fn((ms.len(), 6, 6), |(k, i, j)| ms[k][(i, j)])
+            .into_pyarray(py)
+    };
+    out.set_item("P", stack(&d.p))?;
+    out.set_item("Y", stack(&d.y))?;
+    let z: Vec<_> = d.z.iter().map(|z| mat_out(py, z)).collect();
+    out.set_item("Z", z)?;
+    out.set_item("bound", d.bound)?;
+    let verts: Vec<_> = d
+        .vertices
+        .iter()
+        .map(|v| super::synthesis::thetas_out(py, v))
+        .collect();
+    out.set_item("vertices", verts)?;
+    out.set_item("status", d.status)?;
+    out.set_item("iterations", d.iterations)?;
+    out.set_item("solve_time", d.solve_time)?;
+    let sc = super::synthesis::scaling_dict(py, &d.scaling)?;
+    sc.set_item("h2_scale", d.h2_scale)?;
+    out.set_item("scaling", sc)?;
+    Ok(out)
 }

@@ -65,6 +65,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(arc_schedule::arc_observer_py, m)?)?;
     m.add_function(wrap_pyfunction!(arc_schedule::arc_index_py, m)?)?;
     m.add_function(wrap_pyfunction!(arc_schedule::noise_bound_py, m)?)?;
+    m.add_function(wrap_pyfunction!(arc_schedule::clock_observer_py, m)?)?;
+    m.add_function(wrap_pyfunction!(arc_schedule::clock_gain_py, m)?)?;
+    m.add_function(wrap_pyfunction!(arc_schedule::synthesize_periodic_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::monte_carlo_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::time_study_py, m)?)?;
     m.add_function(wrap_pyfunction!(pcrlb::pcrlb_py, m)?)?;
