@@ -199,16 +199,26 @@ impl ClockGain {
             format!("P must hold 1 to {MAX_ARCS} nodes, got {k}")
         })?;
         ensure(nodes.len() == k + 1, || {
-            format!("nodes must have {} entries for {k} segments, got {}", k + 1, nodes.len())
+            format!(
+                "nodes must have {} entries for {k} segments, got {}",
+                k + 1,
+                nodes.len()
+            )
         })?;
         ensure(y.len() == k && boxes.len() == k, || {
-            format!("Y and boxes must have {k} entries, got {} and {}", y.len(), boxes.len())
+            format!(
+                "Y and boxes must have {k} entries, got {} and {}",
+                y.len(),
+                boxes.len()
+            )
         })?;
         ensure(
             nodes.iter().all(|t| t.is_finite()) && nodes.windows(2).all(|w| w[1] > w[0]),
             || format!("nodes must be finite and strictly increasing, got {nodes:?}"),
         )?;
-        ensure(offset.is_finite(), || format!("offset must be finite, got {offset}"))?;
+        ensure(offset.is_finite(), || {
+            format!("offset must be finite, got {offset}")
+        })?;
         ensure(y.iter().flatten().all(|v| v.is_finite()), || {
             "Y must be finite".to_string()
         })?;
@@ -297,7 +307,8 @@ mod tests {
         let b = RangeBox::PAPER;
         let p = vec![Matrix6::identity(), Matrix6::identity() * 3.0];
         let y = vec![Matrix6::identity() * 2.0, Matrix6::identity() * 4.0];
-        let g = ClockGain::new(vec![0.0, 1.0, 1.5], p.clone(), y.clone(), vec![b; 2], 0.25).unwrap();
+        let g =
+            ClockGain::new(vec![0.0, 1.0, 1.5], p.clone(), y.clone(), vec![b; 2], 0.25).unwrap();
         assert!((g.gain(-0.25) - Matrix6::identity() * 2.0).amax() < 1e-14);
         // t = 0.25 + 0.5 ≡ τ = 1.25: midway in segment 1 (P 3 → 1, Y 4 → 2): 3/2.
         assert!((g.gain(1.0) - Matrix6::identity() * 1.5).amax() < 1e-14);

@@ -493,6 +493,34 @@ def _arc_index(
 ) -> tuple[npt.NDArray[np.float64], list[int]]:
     """The phase ψ (N,) and the arc (N,) of states (N, 6)."""
 
+class _ClockSpec(TypedDict):
+    """The clock gain (`periodic_h2.PeriodicDesign._spec`): nodes (K + 1,), P and Y
+    (K, 6, 6), boxes (K, 4), the run's t = 0 on the reference clock."""
+
+    nodes: npt.NDArray[np.float64]
+    p: npt.NDArray[np.float64]
+    y: npt.NDArray[np.float64]
+    boxes: npt.NDArray[np.float64]
+    offset: float
+
+def _clock_observer(observer: HinfObserverCore, spec: _ClockSpec) -> HinfObserverCore:
+    """`observer` with the clock gain L(t) and its segment's box at each sample."""
+
+def _clock_gain(
+    spec: _ClockSpec, t: npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.float64], list[int]]:
+    """The gains L(t) (N, 6, 6) and segments (N,) at run times t (N,)."""
+
+def _synthesize_periodic(
+    model: _ModelSpec,
+    boxes: npt.NDArray[np.float64],
+    roots: npt.NDArray[np.float64],
+    nodes: npt.NDArray[np.float64],
+    options: _SynthesisOptions,
+) -> dict[str, Any]:
+    """The periodic H2 design on K segments: P, Y, Z per node, bound, vertices, status,
+    iterations, solve_time, scaling."""
+
 def _noise_bound(
     samples: npt.NDArray[np.float64], every: int, margin: float, tol: float
 ) -> tuple[npt.NDArray[np.float64], float, float, str, int]:

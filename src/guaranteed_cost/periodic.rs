@@ -83,7 +83,11 @@ fn segment_problems(
         format!("noise_roots must have {k} entries, got {}", roots.len())
     })?;
     ensure(nodes.len() == k + 1, || {
-        format!("nodes must have {} entries for {k} segments, got {}", k + 1, nodes.len())
+        format!(
+            "nodes must have {} entries for {k} segments, got {}",
+            k + 1,
+            nodes.len()
+        )
     })?;
     ensure(
         nodes.iter().all(|t| t.is_finite()) && nodes.windows(2).all(|w| w[1] > w[0]),
@@ -94,8 +98,10 @@ fn segment_problems(
     })?;
     ensure(
         opts.decay_rate.is_none() && opts.disk_radius.is_none() && opts.gain_bound.is_none(),
-        || "decay_rate, disk_radius and gain_bound are not available for the periodic design"
-            .to_string(),
+        || {
+            "decay_rate, disk_radius and gain_bound are not available for the periodic design"
+                .to_string()
+        },
     )?;
     let hull = RangeBox::new(
         boxes.iter().map(|b| b.r1_min).fold(f64::INFINITY, f64::min),
@@ -109,7 +115,11 @@ fn segment_problems(
         .zip(roots)
         .map(|(bx, r)| {
             let mut sp = ScaledProblem::with_scaling(model, bx, opts, sc)?;
-            let d = DMatrix::from_fn(6, 9, |i, j| if j < 3 { 0.0 } else { r[(i, j - 3)] / sc.eta });
+            let d = DMatrix::from_fn(
+                6,
+                9,
+                |i, j| if j < 3 { 0.0 } else { r[(i, j - 3)] / sc.eta },
+            );
             for dk in &mut sp.d_w {
                 dk.copy_from(&d);
             }
@@ -138,7 +148,11 @@ fn add_block(
     for j in 0..k {
         let v = super::add_cost_lmis(pb, &sps[j], idx, &format!("{tag} node {j}"))?;
         // Trapezoid weight of node j (periodic: node 0 closes segment K − 1).
-        let before = if j == 0 { nodes[k] - nodes[k - 1] } else { nodes[j] - nodes[j - 1] };
+        let before = if j == 0 {
+            nodes[k] - nodes[k - 1]
+        } else {
+            nodes[j] - nodes[j - 1]
+        };
         pb.minimize_trace(v.2, (before + nodes[j + 1] - nodes[j]) / (2.0 * period))?;
         vars.push(v);
     }
@@ -193,7 +207,11 @@ fn solve(
     let mut pb = LmiProblem::new();
     let mut all = Vec::new();
     for (i, idx) in blocks.iter().enumerate() {
-        let tag = if blocks.len() > 1 { ["(xy)", "(z)"][i] } else { "" };
+        let tag = if blocks.len() > 1 {
+            ["(xy)", "(z)"][i]
+        } else {
+            ""
+        };
         all.push(add_block(&mut pb, sps, nodes, *idx, (h, tag))?);
     }
     let sol = if certify {
@@ -210,7 +228,11 @@ fn solve(
     };
     for (idx, vars) in blocks.iter().zip(&all) {
         for (j, (p, y, z)) in vars.iter().enumerate() {
-            let (pv, yv, zv) = (p.value(&out.sol.x), y.value(&out.sol.x), z.value(&out.sol.x));
+            let (pv, yv, zv) = (
+                p.value(&out.sol.x),
+                y.value(&out.sol.x),
+                z.value(&out.sol.x),
+            );
             for (a, &sa) in idx.0.iter().enumerate() {
                 for (b, &sb) in idx.0.iter().enumerate() {
                     out.p[j][(sa, sb)] = pv[(a, b)];
@@ -266,12 +288,14 @@ pub fn synthesize_periodic(
         sc.t.iter().map(|v| 1.0 / v),
     ));
     let m6 = |m: DMatrix<f64>| Matrix6::from_iterator(m.iter().copied());
-    let p: Vec<_> = s.p.iter().map(|pk| m6(&t_inv * pk * &t_inv / (h * h))).collect();
-    let y = s
-        .y
-        .iter()
-        .map(|yk| m6(&t_inv * yk * (sc.omega / (sc.eta * h * h))))
-        .collect();
+    let p: Vec<_> =
+        s.p.iter()
+            .map(|pk| m6(&t_inv * pk * &t_inv / (h * h)))
+            .collect();
+    let y =
+        s.y.iter()
+            .map(|yk| m6(&t_inv * yk * (sc.omega / (sc.eta * h * h))))
+            .collect();
     let z: Vec<Matrix3<f64>> = s.z.iter().map(|zk| zk * (sc.p * sc.p * h * h)).collect();
     let k = z.len();
     let period = nodes[k] - nodes[0];
@@ -314,7 +338,12 @@ mod tests {
         let root = Matrix6::from_fn(|i, j| d[(i, 3 + j)]);
         let c = super::super::synthesize_h2_noise(&m, &bx, &opts, None, Some(&root)).unwrap();
         let p = synthesize_periodic(&m, &[bx], &[root], &[0.0, 1.5], &opts).unwrap();
-        assert!((p.bound / c.bound - 1.0).abs() < 1e-4, "{} {}", p.bound, c.bound);
+        assert!(
+            (p.bound / c.bound - 1.0).abs() < 1e-4,
+            "{} {}",
+            p.bound,
+            c.bound
+        );
         assert!(synthesize_periodic(&m, &[bx], &[root], &[0.0, 0.0], &opts).is_err());
         assert!(synthesize_periodic(&m, &[bx], &[], &[0.0, 1.0], &opts).is_err());
     }

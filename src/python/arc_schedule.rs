@@ -164,9 +164,8 @@ pub fn clock_gain_py<'py>(
 ) -> PyResult<(Bound<'py, numpy::PyArray3<f64>>, Vec<usize>)> {
     let g = spec.to_internal()?;
     let t = t.as_array();
-    let gains = numpy::ndarray::Array3::from_shape_fn((t.len(), 6, 6), |(k, i, j)| {
-        g.gain(t[k])[(i, j)]
-    });
+    let gains =
+        numpy::ndarray::Array3::from_shape_fn((t.len(), 6, 6), |(k, i, j)| g.gain(t[k])[(i, j)]);
     let seg = t.iter().map(|&tk| g.segment(tk).0).collect();
     Ok((gains.into_pyarray(py), seg))
 }
