@@ -164,6 +164,22 @@ impl ArcGain {
     }
 }
 
+/// Checks K + 1 finite, strictly increasing nodes of a period cut into K segments (shared with
+/// the periodic design, `guaranteed_cost::periodic`).
+pub fn check_nodes(nodes: &[f64], k: usize) -> Result<()> {
+    ensure(nodes.len() == k + 1, || {
+        format!(
+            "nodes must have {} entries for {k} segments, got {}",
+            k + 1,
+            nodes.len()
+        )
+    })?;
+    ensure(
+        nodes.iter().all(|t| t.is_finite()) && nodes.windows(2).all(|w| w[1] > w[0]),
+        || format!("nodes must be finite and strictly increasing, got {nodes:?}"),
+    )
+}
+
 /// The periodic gain L(t) = P(t)⁻¹ Y(t) of `guaranteed_cost::periodic`, scheduled on the
 /// orbit's clock: the run's time t is read as τ = t₀ + (t + `offset` − t₀) mod T on the
 /// reference orbit (T = t_K − t₀), and P, Y are interpolated linearly between the nodes of
@@ -198,13 +214,7 @@ impl ClockGain {
         ensure((1..=MAX_ARCS).contains(&k), || {
             format!("P must hold 1 to {MAX_ARCS} nodes, got {k}")
         })?;
-        ensure(nodes.len() == k + 1, || {
-            format!(
-                "nodes must have {} entries for {k} segments, got {}",
-                k + 1,
-                nodes.len()
-            )
-        })?;
+        check_nodes(&nodes, k)?;
         ensure(y.len() == k && boxes.len() == k, || {
             format!(
                 "Y and boxes must have {k} entries, got {} and {}",
@@ -212,10 +222,6 @@ impl ClockGain {
                 boxes.len()
             )
         })?;
-        ensure(
-            nodes.iter().all(|t| t.is_finite()) && nodes.windows(2).all(|w| w[1] > w[0]),
-            || format!("nodes must be finite and strictly increasing, got {nodes:?}"),
-        )?;
         ensure(offset.is_finite(), || {
             format!("offset must be finite, got {offset}")
         })?;

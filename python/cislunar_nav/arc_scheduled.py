@@ -73,6 +73,8 @@ __all__ = [
     "ArcDesign",
     "arc_edges",
     "bound_along",
+    "check_tube",
+    "envelope_box",
     "orbit_phase",
     "switching_constants",
     "synthesize_arcs",
@@ -143,6 +145,44 @@ def _decay_rates(decay_rate: Any, k: int) -> list[float | None]:
             f"got {decay_rate!r}"
         )
     return [float(v) for v in np.broadcast_to(rates, (k,))]
+
+
+def check_tube(margin: float, range_margin: float, stride: Any, noise: str) -> None:
+    """The tube arguments of the orbit-scheduled designs (this module's and `periodic_h2`'s)
+    checked: margin ≥ 0, range_margin in [0, 0.5), stride a positive integer, noise "full" or
+    "isotropic"; an `InputError` naming the field otherwise.
+
+    Parameters
+    ----------
+    margin, range_margin : float
+    stride : int
+    noise : str
+    """
+    if not (math.isfinite(margin) and margin >= 0):
+        raise InputError(f"margin must be finite and >= 0, got {margin!r}")
+    if not (math.isfinite(range_margin) and 0 <= range_margin < 0.5):
+        raise InputError(f"range_margin must be in [0, 0.5), got {range_margin!r}")
+    if not (isinstance(stride, int | np.integer) and stride >= 1):
+        raise InputError(f"stride must be a positive integer, got {stride!r}")
+    if noise not in ("full", "isotropic"):
+        raise InputError(f"noise must be 'full' or 'isotropic', got {noise!r}")
+
+
+def envelope_box(rho: np.ndarray, range_margin: float) -> tuple[float, float, float, float]:
+    """The range box of samples ρ (N, 2): their envelope widened by `range_margin` relative.
+
+    Parameters
+    ----------
+    rho : ndarray (N, 2)
+    range_margin : float
+
+    Returns
+    -------
+    (r1_min, r1_max, r2_min, r2_max)
+    """
+    lo, hi = rho.min(axis=0), rho.max(axis=0)
+    g = (1 - range_margin, 1 + range_margin)
+    return (float(lo[0] * g[0]), float(hi[0] * g[1]), float(lo[1] * g[0]), float(hi[1] * g[1]))
 
 
 def switching_constants(designs: list[H2Design]) -> tuple[np.ndarray, np.ndarray]:
@@ -478,14 +518,7 @@ def synthesize_arcs(
     from .simulation import simulate
 
     edges = arc_edges(k, offset)
-    if not (math.isfinite(margin) and margin >= 0):
-        raise InputError(f"margin must be finite and >= 0, got {margin!r}")
-    if not (math.isfinite(range_margin) and 0 <= range_margin < 0.5):
-        raise InputError(f"range_margin must be in [0, 0.5), got {range_margin!r}")
-    if not (isinstance(stride, int | np.integer) and stride >= 1):
-        raise InputError(f"stride must be a positive integer, got {stride!r}")
-    if noise not in ("full", "isotropic"):
-        raise InputError(f"noise must be 'full' or 'isotropic', got {noise!r}")
+    check_tube(margin, range_margin, stride, noise)
     rates = _decay_rates(decay_rate, int(k))
     truth = simulate(scenario)
     mu = float(scenario.mu)
@@ -500,13 +533,7 @@ def synthesize_arcs(
         sel = rho[inside]
         if sel.shape[0] < 2:
             raise InputError(f"arc {j} holds {sel.shape[0]} orbit samples; use fewer arcs")
-        lo, hi = sel.min(axis=0), sel.max(axis=0)
-        box = (
-            lo[0] * (1 - range_margin),
-            hi[0] * (1 + range_margin),
-            lo[1] * (1 - range_margin),
-            hi[1] * (1 + range_margin),
-        )
+        box = envelope_box(sel, range_margin)
         if noise == "full":
             s_bar = full_bound(cov[inside], samples=int(samples))
             # σ per channel from S̄'s blocks: only the measurement scale η of the solve.

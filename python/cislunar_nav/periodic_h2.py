@@ -51,7 +51,7 @@ import pandas as pd
 
 from . import _core, paper
 from ._core import InputError
-from .arc_scheduled import PHASE_PERIOD, orbit_phase
+from .arc_scheduled import PHASE_PERIOD, check_tube, envelope_box, orbit_phase
 from .design_weights import weighted_model
 from .filters.filter_model import default_P0
 from .guaranteed_cost import DU_KM, h2_options
@@ -475,14 +475,7 @@ def synthesize_periodic(
         raise InputError(f"k must be an integer from 1 to 256, got {k!r}")
     if not math.isfinite(offset):
         raise InputError(f"offset must be finite, got {offset!r}")
-    if not (math.isfinite(margin) and margin >= 0):
-        raise InputError(f"margin must be finite and >= 0, got {margin!r}")
-    if not (math.isfinite(range_margin) and 0 <= range_margin < 0.5):
-        raise InputError(f"range_margin must be in [0, 0.5), got {range_margin!r}")
-    if noise not in ("full", "isotropic"):
-        raise InputError(f"noise must be 'full' or 'isotropic', got {noise!r}")
-    if not (isinstance(stride, int | np.integer) and stride >= 1):
-        raise InputError(f"stride must be a positive integer, got {stride!r}")
+    check_tube(margin, range_margin, stride, noise)
     if not (math.isfinite(period) and period > 0):
         raise InputError(f"period must be positive and finite, got {period!r}")
     opts = h2_options(options)
@@ -502,9 +495,7 @@ def synthesize_periodic(
         sel = rho[inside]
         if sel.shape[0] < 2:
             raise InputError(f"segment {j} holds {sel.shape[0]} reference samples; use fewer")
-        lo, hi = sel.min(axis=0), sel.max(axis=0)
-        g = (1 - range_margin, 1 + range_margin)
-        boxes.append((lo[0] * g[0], hi[0] * g[1], lo[1] * g[0], hi[1] * g[1]))
+        boxes.append(envelope_box(sel, range_margin))
         if cov is not None:
             roots.append(np.linalg.cholesky(full_bound(cov[inside], samples=int(samples))) * sq)
         else:

@@ -82,17 +82,7 @@ fn segment_problems(
     ensure(roots.len() == k, || {
         format!("noise_roots must have {k} entries, got {}", roots.len())
     })?;
-    ensure(nodes.len() == k + 1, || {
-        format!(
-            "nodes must have {} entries for {k} segments, got {}",
-            k + 1,
-            nodes.len()
-        )
-    })?;
-    ensure(
-        nodes.iter().all(|t| t.is_finite()) && nodes.windows(2).all(|w| w[1] > w[0]),
-        || format!("nodes must be finite and strictly increasing, got {nodes:?}"),
-    )?;
+    crate::arc_schedule::check_nodes(nodes, k)?;
     ensure(roots.iter().flatten().all(|v| v.is_finite()), || {
         "noise_roots must be finite".to_string()
     })?;
