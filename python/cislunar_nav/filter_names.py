@@ -36,6 +36,8 @@ LABELS: dict[str, str] = {
     "h2:scheduled": "H2 (scheduled)",
     # One certified gain on each of 4 arcs of the orbit (`arc_scheduled`, `reproduce`).
     "h2:arcs": "H2 (4 arcs)",
+    # The gain continuous along the orbit, on its clock (`periodic_h2`, `reproduce`).
+    "h2:periodic": "H2 (periodic)",
 }
 
 #: Older spellings a user may still pass, and the key each stands for: `reproduce`'s names

@@ -53,6 +53,8 @@ class ReproduceResult:
         The "H2 scheduled" design, when run.
     arcs : arc_scheduled.ArcDesign or None
         The "H2 (4 arcs)" design, when run.
+    periodic : periodic_h2.PeriodicDesign or None
+        The "H2 (periodic)" design, when run.
     """
 
     scenario: Scenario
@@ -65,6 +67,7 @@ class ReproduceResult:
     certified: Any = None
     scheduled: Any = None
     arcs: Any = None
+    periodic: Any = None
 
 
 def empirical_l2_ratio(truth: Truth, estimate: filters.Estimate, design: Any) -> float:
@@ -184,6 +187,9 @@ def reproduce(
         "h2:arcs" (the best certified design: one H2 gain on each of 4 arcs of the orbit,
         switched from the estimate, `arc_scheduled.synthesize_arcs(sc, 4, offset=-1/4)`, its
         switched bound along the reference orbit in ``bound_km``),
+        "h2:periodic" (the best certified design: the gain continuous along the orbit on its
+        clock, `periodic_h2.synthesize_periodic(sc, 16)`, its bound from P0 in ``bound_km``;
+        not run by default: about 100 s of synthesis),
         "h2:scheduled" (the gain scheduled on the lines of sight of
         `scheduled.synthesize_scheduled`, θ from the measured bearings, its bound in
         ``bound_km``; not run by default: its synthesis takes minutes and, run after the other
@@ -205,7 +211,16 @@ def reproduce(
     sc = scenario or Scenario.paper()
     if seed is not None:
         sc = sc.replace(seed=int(seed))
-    known = ("hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified", "h2:arcs", "h2:scheduled")
+    known = (
+        "hinf:paper",
+        "hinf:noise",
+        "ekf",
+        "ukf",
+        "h2:certified",
+        "h2:arcs",
+        "h2:periodic",
+        "h2:scheduled",
+    )
     filters_to_run = tuple(filter_key(f) for f in filters_to_run)
     unknown = set(filters_to_run) - set(known)
     if unknown:
@@ -213,8 +228,10 @@ def reproduce(
     with_h2 = "h2:certified" in filters_to_run
     with_sched = "h2:scheduled" in filters_to_run
     with_arcs = "h2:arcs" in filters_to_run
+    with_periodic = "h2:periodic" in filters_to_run
     steps = ["synthesis paper", "synthesis noise", *(["H2 synthesis"] if with_h2 else [])]
     steps += ["arc synthesis"] if with_arcs else []
+    steps += ["periodic synthesis"] if with_periodic else []
     steps += [*(["scheduled synthesis"] if with_sched else []), "truth", *filters_to_run]
     steps.append("metrics")
     bar = Progress(len(steps), "reproduce", "step", enabled=bool(progress))
@@ -244,6 +261,7 @@ def reproduce(
     }
     certified = timed("H2 synthesis", _certified_design, sc) if with_h2 else None
     arcs = timed("arc synthesis", _arc_design, sc) if with_arcs else None
+    periodic = timed("periodic synthesis", _periodic_design, sc) if with_periodic else None
     truth = timed("truth", simulate, sc)
     estimates: dict[str, filters.Estimate] = {}
 
@@ -263,6 +281,7 @@ def reproduce(
         "ukf": lambda: filters.ukf(truth),
         "h2:certified": lambda: run_design(certified, "h2:certified"),
         "h2:arcs": lambda: run_design(arcs, "h2:arcs"),
+        "h2:periodic": lambda: run_design(periodic, "h2:periodic"),
         "h2:scheduled": lambda: run_design(sched, "h2:scheduled"),
     }
     sched = None
@@ -285,8 +304,13 @@ def reproduce(
         designs[n[5:]].gamma if n.startswith("hinf:") else np.nan for n in metrics.index
     ]
     metrics["l2_ratio"] = [ratios.get(n, np.nan) for n in metrics.index]
-    if with_h2 or with_sched or with_arcs:
-        bounds = {"h2:certified": certified, "h2:arcs": arcs, "h2:scheduled": sched}
+    if with_h2 or with_sched or with_arcs or with_periodic:
+        bounds = {
+            "h2:certified": certified,
+            "h2:arcs": arcs,
+            "h2:periodic": periodic,
+            "h2:scheduled": sched,
+        }
         metrics["bound_km"] = [
             bounds[n].rms_bound_km if bounds.get(n) is not None else np.nan for n in metrics.index
         ]
@@ -296,11 +320,12 @@ def reproduce(
         "hinf:noise": "synthesis noise",
         "h2:certified": "H2 synthesis",
         "h2:arcs": "arc synthesis",
+        "h2:periodic": "periodic synthesis",
         "h2:scheduled": "scheduled synthesis",
     }
     metrics["synthesis_s"] = [timings.get(synth.get(n, ""), np.nan) for n in metrics.index]
     result = ReproduceResult(
-        sc, truth, designs, estimates, metrics, timings, ratios, certified, sched, arcs
+        sc, truth, designs, estimates, metrics, timings, ratios, certified, sched, arcs, periodic
     )
     if out is not None:
         write_outputs(result, out)
@@ -323,6 +348,15 @@ def _arc_design(sc: Scenario) -> Any:
     from .arc_scheduled import synthesize_arcs
 
     return synthesize_arcs(sc.replace(duration=max(sc.duration, 3.0)), 4, offset=-1 / 4)
+
+
+def _periodic_design(sc: Scenario) -> Any:
+    """16 segments uniform in the orbit's phase, isotropic noise (`periodic_h2`): the lowest
+    RMS of the certified designs (15.1 km over 20 runs, bound 24.2 km). Its reference orbit is
+    cut as the arcs' is, on at least 3 TU of the truth."""
+    from .periodic_h2 import synthesize_periodic
+
+    return synthesize_periodic(sc.replace(duration=max(sc.duration, 3.0)), 16)
 
 
 def write_outputs(result: ReproduceResult, out: str | Path) -> dict[str, Path]:
