@@ -347,6 +347,64 @@ pub fn expm_affine_phi<const N: usize>(
     Some(e.v)
 }
 
+/// Largest ‖A²‖₁^{1/2} at which [`phi1_taylor`] tries the series: the paper design's observer
+/// blocks reach 6.2 at the box's smallest r₂ (‖A‖₁ = 39 there); far above, the terms'
+/// transient growth costs more products (and digits) than the Padé method.
+const PHI1_TAYLOR_MAX_ROOT: f64 = 16.0;
+
+/// Most terms [`phi1_taylor`] sums before it declines.
+const PHI1_TAYLOR_MAX_TERMS: usize = 64;
+
+/// Largest Σₖ‖vₖ‖₁ / ‖φ‖₁ (the terms' mass against the sum) [`phi1_taylor`] accepts: the
+/// rounding of the sum is a few u times that mass, so at most ~2⁶ u relative is lost (the
+/// paper design's blocks: at most 2.1).
+const PHI1_TAYLOR_MAX_MASS: f64 = 64.0;
+
+/// φ = φ₁(A) g = Σₖ Aᵏ g / (k+1)! (the last column of [`expm_affine`], the step of
+/// x' = A x + g from x = 0 over a unit step) by its Taylor series acting on g: matrix-vector
+/// products vₖ = A vₖ₋₁ / (k+1) instead of the Padé method's matrix products and solve
+/// (the approach of Al-Mohy & Higham 2011, "Computing the action of the matrix exponential",
+/// without their scaling: the observer's blocks have ‖A‖₁ of 2 … 39 across Table I's box but
+/// ‖A²‖₁^{1/2} of only 0.35 … 6.2, the 1-norm being inflated by the gain's non-normal
+/// injection, so the terms decay after a short transient).
+///
+/// The sum stops after term m once its tail is provably below u/2 of the sum: with
+/// t = ‖A‖₁/(m+2) and q = ‖A²‖₁/(m+2)² < 1, ‖v_{m+2j}‖ ≤ qʲ ‖vₘ‖ and
+/// ‖v_{m+2j+1}‖ ≤ t qʲ ‖vₘ‖ (since (m+1)!/(m+i+1)! ≤ (m+2)⁻ⁱ), so the tail is at most
+/// ‖vₘ‖ (q + t)/(1 − q) (in exact arithmetic). `None` (the caller takes the Padé method) when
+/// ‖A²‖₁^{1/2} > 16, when no such m ≤ 64 exists, when the terms' mass exceeds 64 ‖φ‖₁
+/// (cancellation) or when anything is not finite.
+pub fn phi1_taylor<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    g: &SVector<f64, N>,
+) -> Option<SVector<f64, N>> {
+    let n1 = norm1(a);
+    let n2 = norm1(&(a * a));
+    if !(n2 <= PHI1_TAYLOR_MAX_ROOT * PHI1_TAYLOR_MAX_ROOT && n1.is_finite())
+        || !g.iter().all(|v| v.is_finite())
+    {
+        return None;
+    }
+    let l1 = |v: &SVector<f64, N>| v.iter().map(|x| x.abs()).sum::<f64>();
+    let mut v = *g;
+    let mut sum = *g;
+    let mut mass = l1(g);
+    for k in 1..=PHI1_TAYLOR_MAX_TERMS {
+        v = a * v * (1.0 / (k + 1) as f64);
+        sum += v;
+        let size = l1(&v);
+        mass += size;
+        let (t, q) = (n1 / (k + 2) as f64, n2 / ((k + 2) * (k + 2)) as f64);
+        // vₖ = 0 ends the series exactly; else the tail bound against u/2 = ε/4 of the sum.
+        if size == 0.0 || (q < 1.0 && size * (q + t) / (1.0 - q) <= 0.25 * f64::EPSILON * l1(&sum))
+        {
+            let total = l1(&sum);
+            return (total.is_finite() && mass <= PHI1_TAYLOR_MAX_MASS * total).then_some(sum);
+        }
+    }
+    None
+}
+
 /// Algorithm 2.3 of Higham 2005 (module notes) on any [`Square`]. Without `whole`, only the
 /// last column of an [`Affine`] result is meant (the other columns are then not solved for
 /// unless the squarings need them).
@@ -474,6 +532,61 @@ mod tests {
     /// The affine form gives the assembled exponential's numbers bit for bit, in every
     /// branch (degrees 3 … 9, 13 unscaled and scaled by up to 2^40), for 4 + 1 and 2 + 1
     /// (the observer's blocks) and a singular denominator fails both ways.
+    /// The series action against closed forms (a rotation generator: φ₁ has sin θ/θ and
+    /// 2 sin²(θ/2)/θ; a triangular matrix with a large off-diagonal, non-normal as the
+    /// observer's blocks are) and against the Padé φ on non-normal 4 × 4 matrices of norm
+    /// 1e-4 … 77; and where it declines.
+    #[test]
+    fn phi1_taylor_matches_closed_forms_and_the_pade_phi() {
+        use nalgebra::{Matrix4, Vector2, Vector4};
+        let eps = f64::EPSILON;
+        for th in [1e-3f64, 0.1, 1.0, 3.0] {
+            let a = Matrix2::new(0.0, -th, th, 0.0);
+            let g = Vector2::new(0.7, -0.2);
+            let (s, c) = (th.sin() / th, 2.0 * (th / 2.0).sin().powi(2) / th);
+            let exact = Matrix2::new(s, -c, c, s) * g;
+            let got = phi1_taylor(&a, &g).unwrap();
+            // The terms' rounding (mass ≤ e^θ/θ ‖g‖ against a sum of ~‖g‖/θ).
+            assert!((got - exact).amax() < 8.0 * eps * th.exp(), "θ = {th}");
+        }
+        // At θ = 7.5 the terms reach e^θ/θ ~ 240 for a sum of ~0.3: declined (cancellation).
+        let rot = |th: f64| Matrix2::new(0.0, -th, th, 0.0);
+        assert!(phi1_taylor(&rot(7.5), &Vector2::new(0.7, -0.2)).is_none());
+        // [[a, c], [0, b]]: φ₁ = [[φ₁(a), c (φ₁(a) − φ₁(b))/(a − b)], [0, φ₁(b)]] with
+        // φ₁(z) = (eᶻ − 1)/z, on g = e₂.
+        let (a, b, c) = (-0.5, -2.0, 20.0);
+        let p1 = |z: f64| f64::exp_m1(z) / z;
+        let got = phi1_taylor(&Matrix2::new(a, c, 0.0, b), &Vector2::new(0.0, 1.0)).unwrap();
+        let exact = Vector2::new(c * (p1(a) - p1(b)) / (a - b), p1(b));
+        assert!((got - exact).amax() < 32.0 * eps * c, "{got} {exact}");
+        let base = Matrix4::from_fn(|i, j| {
+            ((i * 5 + j * 7 + 3) % 13) as f64 / 13.0 - 0.45 - (i == j) as u8 as f64 * 0.7
+        });
+        let g = Vector4::new(0.3, -1.1, 0.25, 2.0);
+        let mut shear = Matrix4::identity();
+        shear[(0, 2)] = 12.0;
+        shear[(1, 3)] = -9.0;
+        let shear_inv = shear.try_inverse().unwrap();
+        for scale in [1e-4, 0.01, 0.3, 1.0] {
+            // Similar to a matrix of modest spectrum (radius ≤ 1.4) with ‖A‖₁ up to 77
+            // (‖A²‖₁^{1/2} up to 13), as the observer's blocks are.
+            let a = shear * base * shear_inv * scale;
+            let pade = expm_affine_phi(&a, &g).unwrap();
+            let got = phi1_taylor(&a, &g).unwrap();
+            let tol = 64.0 * eps * norm1(&a).max(1.0) * g.amax();
+            assert!((got - pade).amax() < tol, "scale {scale}: {got} {pade}");
+        }
+        // Declined: ‖A²‖^{1/2} above 16, cancellation (eigenvalue −30: terms of 1e11 for a sum
+        // of 1/30), non-finite input; a zero forcing is exactly zero.
+        assert!(phi1_taylor(&(shear * base * shear_inv * 2.5), &g).is_none());
+        assert!(phi1_taylor(&(base * 40.0), &g).is_none());
+        assert!(phi1_taylor(&rot(17.0), &Vector2::new(1.0, 0.0)).is_none());
+        assert!(phi1_taylor(&(Matrix2::identity() * -30.0), &Vector2::new(1.0, 0.0)).is_none());
+        assert!(phi1_taylor(&Matrix2::new(f64::NAN, 0.0, 0.0, 0.0), &Vector2::zeros()).is_none());
+        assert!(phi1_taylor(&Matrix2::zeros(), &Vector2::new(f64::INFINITY, 0.0)).is_none());
+        assert_eq!(phi1_taylor(&(base * 2.0), &Vector4::zeros()), Some(Vector4::zeros()));
+    }
+
     #[test]
     fn affine_form_is_the_assembled_exponential_to_the_bit() {
         use nalgebra::{Matrix4, Matrix5, Vector2, Vector4};

@@ -25,7 +25,7 @@ use crate::arc_schedule::ArcGain;
 use crate::bounded_injection::Robustness;
 use crate::dynamics::{Body, Cr3bp};
 use crate::error::{ensure, CoreError, Result};
-use crate::expm::{expm_affine, expm_affine_phi};
+use crate::expm::{expm_affine, expm_affine_phi, phi1_taylor};
 use crate::model::{LpvModel, RangeBox};
 use crate::ode::OdeSystem;
 use crate::scheduled_gain::ScheduledGain;
@@ -563,8 +563,9 @@ pub(crate) fn zoh_block<const D: usize, const N: usize>(
         b[i] = g[si] * dt;
     }
     let Some(x) = x else {
-        // From x = 0 (the predictor's correction) only φ is needed.
-        let phi = expm_affine_phi(&a, &b)?;
+        // From x = 0 (the predictor's correction) only φ is needed: its Taylor series on the
+        // vector where it converges without cancellation, else the Padé method.
+        let phi = phi1_taylor(&a, &b).or_else(|| expm_affine_phi(&a, &b))?;
         for (i, &si) in idx.iter().enumerate() {
             out[si] = phi[i];
         }
