@@ -380,9 +380,9 @@ pub fn phi1_taylor<const N: usize>(
 ) -> Option<SVector<f64, N>> {
     let n1 = norm1(a);
     let n2 = norm1(&(a * a));
-    if !(n2 <= PHI1_TAYLOR_MAX_ROOT * PHI1_TAYLOR_MAX_ROOT && n1.is_finite())
-        || !g.iter().all(|v| v.is_finite())
-    {
+    // The negated test also declines a NaN norm.
+    let finite = n1.is_finite() && g.iter().all(|v| v.is_finite());
+    if !(n2 <= PHI1_TAYLOR_MAX_ROOT * PHI1_TAYLOR_MAX_ROOT && finite) {
         return None;
     }
     let l1 = |v: &SVector<f64, N>| v.iter().map(|x| x.abs()).sum::<f64>();
@@ -584,7 +584,10 @@ mod tests {
         assert!(phi1_taylor(&(Matrix2::identity() * -30.0), &Vector2::new(1.0, 0.0)).is_none());
         assert!(phi1_taylor(&Matrix2::new(f64::NAN, 0.0, 0.0, 0.0), &Vector2::zeros()).is_none());
         assert!(phi1_taylor(&Matrix2::zeros(), &Vector2::new(f64::INFINITY, 0.0)).is_none());
-        assert_eq!(phi1_taylor(&(base * 2.0), &Vector4::zeros()), Some(Vector4::zeros()));
+        assert_eq!(
+            phi1_taylor(&(base * 2.0), &Vector4::zeros()),
+            Some(Vector4::zeros())
+        );
     }
 
     #[test]
