@@ -11,8 +11,10 @@
 //! though its spectral radius is only 0.05 … 0.56, so it takes degree 13 and at perilune two
 //! squarings. For it, [`expm_affine`] computes exp([A g; 0 0]) from N-square products (the
 //! zero last row left out, the same bits as the assembled matrix) and [`expm_affine_phi`]
-//! its last column alone. The accuracy is normwise (ε relative to the whole matrix): a block
-//! many orders below the rest, such as the position block of a Van Loan noise integral over a
+//! its last column alone; the observer's predictor sums that column as the Taylor series on
+//! the vector instead ([`phi1_taylor`], no squaring), the Padé method where that series
+//! declines. The accuracy is normwise (ε relative to the whole matrix): a block many orders
+//! below the rest, such as the position block of a Van Loan noise integral over a
 //! short Δt, can carry a larger relative error (2e-10 measured at ‖A‖₁ = 1.5e-3); the
 //! observer's, the EKF's and the synthesis' uses need the normwise accuracy only. Fixed sizes,
 //! no heap: the observer and the EKF call it once per sample.
