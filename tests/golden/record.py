@@ -23,7 +23,9 @@ def reproduce_metrics() -> pd.DataFrame:
     """`reproduce` of the paper's scenario, seed 0 (all four filters, 3 TU)."""
     from cislunar_nav.reproduce import reproduce
 
-    return reproduce(seed=0, progress=False).metrics.reset_index(names="filter")
+    metrics = reproduce(seed=0, progress=False).metrics.reset_index(names="filter")
+    # Wall times are not numbers of the package: left out.
+    return metrics.drop(columns="synthesis_s")
 
 
 def _paper_design() -> Any:
