@@ -24,7 +24,14 @@ from ._outputs import output_dir, write_all
 from .filter_names import filter_key, label
 from .simulation import Scenario, Truth, simulate
 
-__all__ = ["ReproduceResult", "empirical_l2_ratio", "plot_errors", "reproduce"]
+__all__ = [
+    "DEFAULT_FILTERS",
+    "OPT_IN_FILTERS",
+    "ReproduceResult",
+    "empirical_l2_ratio",
+    "plot_errors",
+    "reproduce",
+]
 
 
 @dataclass
@@ -156,18 +163,16 @@ def plot_errors(result: ReproduceResult, *, every: int = 10):  # type: ignore[no
     return fig
 
 
+#: The rows `reproduce` runs by default, and those it runs only when asked (minutes of synthesis).
+DEFAULT_FILTERS = ("hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified", "h2:arcs")
+OPT_IN_FILTERS = ("h2:periodic", "h2:scheduled")
+
+
 def reproduce(
     scenario: Scenario | None = None,
     *,
     seed: int | None = None,
-    filters_to_run: tuple[str, ...] = (
-        "hinf:paper",
-        "hinf:noise",
-        "ekf",
-        "ukf",
-        "h2:certified",
-        "h2:arcs",
-    ),
+    filters_to_run: tuple[str, ...] = DEFAULT_FILTERS,
     out: str | Path | None = None,
     progress: bool = True,
 ) -> ReproduceResult:
@@ -211,16 +216,7 @@ def reproduce(
     sc = scenario or Scenario.paper()
     if seed is not None:
         sc = sc.replace(seed=int(seed))
-    known = (
-        "hinf:paper",
-        "hinf:noise",
-        "ekf",
-        "ukf",
-        "h2:certified",
-        "h2:arcs",
-        "h2:periodic",
-        "h2:scheduled",
-    )
+    known = DEFAULT_FILTERS + OPT_IN_FILTERS
     filters_to_run = tuple(filter_key(f) for f in filters_to_run)
     unknown = set(filters_to_run) - set(known)
     if unknown:
