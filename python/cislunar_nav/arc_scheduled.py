@@ -157,6 +157,11 @@ def check_tube(margin: float, range_margin: float, stride: Any, noise: str) -> N
     margin, range_margin : float
     stride : int
     noise : str
+
+    Returns
+    -------
+    None
+        The arguments are valid (it raises otherwise).
     """
     if not (math.isfinite(margin) and margin >= 0):
         raise InputError(f"margin must be finite and >= 0, got {margin!r}")
