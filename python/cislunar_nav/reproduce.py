@@ -189,12 +189,12 @@ def reproduce(
         "hinf:paper" and "hinf:noise" (the two weight presets), "ekf", "ukf",
         "h2:certified" (the H2 design of `guaranteed_cost.synthesize_h2` on
         `guaranteed_cost.loop_noise`, whose certified RMS bound is the ``bound_km`` column),
-        "h2:arcs" (the best certified design: one H2 gain on each of 4 arcs of the orbit,
+        "h2:arcs" (one H2 gain on each of 4 arcs of the orbit,
         switched from the estimate, `arc_scheduled.synthesize_arcs(sc, 4, offset=-1/4)`, its
         switched bound along the reference orbit in ``bound_km``),
         "h2:periodic" (the best certified design: the gain continuous along the orbit on its
         clock, `periodic_h2.synthesize_periodic(sc, 16)`, its bound from P0 in ``bound_km``;
-        not run by default: about 100 s of synthesis),
+        not run by default: about a minute of synthesis),
         "h2:scheduled" (the gain scheduled on the lines of sight of
         `scheduled.synthesize_scheduled`, θ from the measured bearings, its bound in
         ``bound_km``; not run by default: its synthesis takes minutes and, run after the other
@@ -337,7 +337,7 @@ def _certified_design(sc: Scenario) -> Any:
 
 
 def _arc_design(sc: Scenario) -> Any:
-    """Four arcs centred on perilune, α = 10 per TU (`arc_scheduled`, the best certified).
+    """Four arcs centred on perilune, α = 10 per TU (`arc_scheduled`; 3.7 s of synthesis).
 
     The arcs are cut on the scenario's truth over at least 3 TU (two revolutions of the 9:2
     NRHO, period 1.51 TU), so that every arc holds orbit samples when the run is shorter."""
