@@ -187,16 +187,13 @@ impl HinfObserver {
         self
     }
 
-    /// This observer frozen at the clock gain's time t (L(t), the box of t's segment when
-    /// clamping), for one sample of a run.
-    fn at_clock(&self, c: &ClockGain, t: f64) -> Self {
-        let mut o = self.clone();
-        o.l = c.gain(t);
-        if o.clamp.is_some() {
-            o.clamp = Some(c.range_box(t));
+    /// Sets this frozen copy to the clock gain's time t (L(t), the box of t's segment when
+    /// clamping), for one sample of a run: the copy is made once per run, not per sample.
+    fn freeze_at(&mut self, c: &ClockGain, t: f64) {
+        self.l = c.gain(t);
+        if self.clamp.is_some() {
+            self.clamp = Some(c.range_box(t));
         }
-        o.clock = None;
-        o
     }
 
     /// The gain for one sample: L, or L(θ) at the lines of sight `los` (Earth, Moon) when
@@ -534,13 +531,18 @@ impl HinfObserver {
         }
         let mut x = *x0_hat;
         let mut a = Vector3::zeros();
-        let mut frozen;
+        // The clock gain's observer: one copy without the clock, its L and box set per sample.
+        let mut frozen = self.clock.as_ref().map(|c| {
+            let mut o = self.clone();
+            o.clock = None;
+            (c.clone(), o)
+        });
         for k in 0..n {
             crate::cancel::check()?;
-            let obs = match &self.clock {
-                Some(c) => {
-                    frozen = self.at_clock(c, t[k]);
-                    &frozen
+            let obs = match &mut frozen {
+                Some((c, o)) => {
+                    o.freeze_at(c, t[k]);
+                    &*o
                 }
                 None => self,
             };
