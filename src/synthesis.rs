@@ -434,8 +434,9 @@ impl ScaledProblem {
         ensure(opts.epsilon.is_finite() && opts.epsilon >= 0.0, || {
             format!("epsilon must be finite and >= 0, got {}", opts.epsilon)
         })?;
-        let sc = Scaling::new(&vertices(model, bx, opts.polytope)?, opts.scale_states);
-        Self::with_scaling(model, bx, opts, sc)
+        let vertices = vertices(model, bx, opts.polytope)?;
+        let sc = Scaling::new(&vertices, opts.scale_states);
+        Ok(Self::from_vertices(model, opts, vertices, sc))
     }
 
     /// [`Self::new`] in the units `sc` (of another box): problems that share variables across
@@ -446,7 +447,21 @@ impl ScaledProblem {
         opts: &SynthesisOptions,
         sc: Scaling,
     ) -> Result<Self> {
-        let vertices = vertices(model, bx, opts.polytope)?;
+        Ok(Self::from_vertices(
+            model,
+            opts,
+            vertices(model, bx, opts.polytope)?,
+            sc,
+        ))
+    }
+
+    /// The scaled data of the polytope `vertices` in the units `sc`.
+    fn from_vertices(
+        model: &LpvModel,
+        opts: &SynthesisOptions,
+        vertices: Vec<Theta>,
+        sc: Scaling,
+    ) -> Self {
         let t = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&sc.t));
         let t_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
             6,
@@ -465,7 +480,7 @@ impl ScaledProblem {
             .map(|th| dm(&model.d_w(th)) / sc.eta)
             .collect();
         let t_max = sc.t.iter().copied().fold(0.0, f64::max);
-        Ok(Self {
+        Self {
             b_w: &t_inv * dm(&model.b_w()) / sc.omega,
             c_z: dm(&model.c_z()) * &t / sc.p,
             decay_rate: opts.decay_rate.map(|v| v / sc.omega),
@@ -477,7 +492,7 @@ impl ScaledProblem {
             a,
             c,
             d_w,
-        })
+        }
     }
 
     /// Maps a scaled solution (P̄, L̄ = P̄⁻¹Ȳ, γ̄) back to the original coordinates (module
