@@ -180,46 +180,51 @@ pub fn check_nodes(nodes: &[f64], k: usize) -> Result<()> {
     )
 }
 
-/// The periodic gain L(t) = P(t)⁻¹ Y(t) of `guaranteed_cost::periodic`, scheduled on the
-/// orbit's clock: the run's time t is read as τ = t₀ + (t + `offset` − t₀) mod T on the
-/// reference orbit (T = t_K − t₀), and P, Y are interpolated linearly between the nodes of
-/// τ's segment. Evaluated exactly at each sample (a 6 × 6 Cholesky solve), not from a table:
-/// the certificate is about P(t)⁻¹Y(t) itself.
+/// The gain L(t) = P(t)⁻¹ Y(t) of `guaranteed_cost::periodic`, scheduled on the orbit's clock,
+/// P and Y interpolated linearly between the nodes of the segment of τ = t + `offset`.
+/// Periodic (K node values, node K is node 0): τ is read as t₀ + (t + offset − t₀) mod T on
+/// the reference orbit (T = t_K − t₀). Finite horizon (K + 1 node values): the clock does not
+/// wrap; before t₀ and after t_K it holds the end nodes' gain and box (P_0⁻¹Y_0, P_K⁻¹Y_K),
+/// which the horizon's certificate does not cover. Evaluated exactly at each sample (a 6 × 6
+/// Cholesky solve), not from a table: the certificate is about P(t)⁻¹Y(t) itself.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClockGain {
     /// t₀ … t_K, increasing (TU).
     nodes: Vec<f64>,
-    /// P_k at the K nodes (node K is node 0), each positive definite.
+    /// P_k at the K (periodic) or K + 1 (finite horizon) nodes, each positive definite.
     p: Vec<Matrix6<f64>>,
-    /// Y_k at the K nodes.
+    /// Y_k at the same nodes.
     y: Vec<Matrix6<f64>>,
     /// The range box of each segment (ρ is clamped to it).
     boxes: Vec<RangeBox>,
     /// The run's t = 0 on the reference clock (TU).
     offset: f64,
+    /// Whether the clock wraps (node K is node 0).
+    periodic: bool,
 }
 
 impl ClockGain {
-    /// Checked: K = `p.len()` in 1 … [`MAX_ARCS`] with K + 1 finite increasing nodes, K
-    /// symmetric positive definite P_k (then every P(t) between them is), K finite Y_k and
-    /// K boxes, a finite offset.
+    /// Checked: K = `boxes.len()` segments in 1 … [`MAX_ARCS`] with K + 1 finite increasing
+    /// nodes, K (`periodic`) or K + 1 symmetric positive definite P_k (then every P(t)
+    /// between them is) and as many finite Y_k, a finite offset.
     pub fn new(
         nodes: Vec<f64>,
         p: Vec<Matrix6<f64>>,
         y: Vec<Matrix6<f64>>,
         boxes: Vec<RangeBox>,
-        offset: f64,
+        (offset, periodic): (f64, bool),
     ) -> Result<Self> {
-        let k = p.len();
+        let k = boxes.len();
         ensure((1..=MAX_ARCS).contains(&k), || {
-            format!("P must hold 1 to {MAX_ARCS} nodes, got {k}")
+            format!("boxes must hold 1 to {MAX_ARCS} segments, got {k}")
         })?;
         check_nodes(&nodes, k)?;
-        ensure(y.len() == k && boxes.len() == k, || {
+        let values = if periodic { k } else { k + 1 };
+        ensure(p.len() == values && y.len() == values, || {
             format!(
-                "Y and boxes must have {k} entries, got {} and {}",
-                y.len(),
-                boxes.len()
+                "P and Y must have {values} entries for {k} segments, got {} and {}",
+                p.len(),
+                y.len()
             )
         })?;
         ensure(offset.is_finite(), || {
@@ -240,14 +245,19 @@ impl ClockGain {
             y,
             boxes,
             offset,
+            periodic,
         })
     }
 
-    /// The segment of run time t and the position s ∈ [0, 1) in it (NaN: segment 0, s = 0).
+    /// The segment of run time t and the position s ∈ [0, 1] in it (NaN: segment 0, s = 0).
     pub fn segment(&self, t: f64) -> (usize, f64) {
-        let k = self.p.len();
-        let t0 = self.nodes[0];
-        let tau = t0 + (t + self.offset - t0).rem_euclid(self.nodes[k] - t0);
+        let k = self.boxes.len();
+        let (t0, tk) = (self.nodes[0], self.nodes[k]);
+        let tau = if self.periodic {
+            t0 + (t + self.offset - t0).rem_euclid(tk - t0)
+        } else {
+            (t + self.offset).clamp(t0, tk)
+        };
         if !tau.is_finite() {
             return (0, 0.0);
         }
@@ -259,6 +269,7 @@ impl ClockGain {
     /// L(t) = P(t)⁻¹ Y(t).
     pub fn gain(&self, t: f64) -> Matrix6<f64> {
         let (j, s) = self.segment(t);
+        // Periodic: node K is node 0; finite: j + 1 ≤ K < K + 1 values.
         let n = (j + 1) % self.p.len();
         let p = self.p[j] * (1.0 - s) + self.p[n] * s;
         let y = self.y[j] * (1.0 - s) + self.y[n] * s;
@@ -313,16 +324,44 @@ mod tests {
         let b = RangeBox::PAPER;
         let p = vec![Matrix6::identity(), Matrix6::identity() * 3.0];
         let y = vec![Matrix6::identity() * 2.0, Matrix6::identity() * 4.0];
-        let g =
-            ClockGain::new(vec![0.0, 1.0, 1.5], p.clone(), y.clone(), vec![b; 2], 0.25).unwrap();
+        let nodes = vec![0.0, 1.0, 1.5];
+        let g = ClockGain::new(
+            nodes.clone(),
+            p.clone(),
+            y.clone(),
+            vec![b; 2],
+            (0.25, true),
+        )
+        .unwrap();
         assert!((g.gain(-0.25) - Matrix6::identity() * 2.0).amax() < 1e-14);
         // t = 0.25 + 0.5 ≡ τ = 1.25: midway in segment 1 (P 3 → 1, Y 4 → 2): 3/2.
         assert!((g.gain(1.0) - Matrix6::identity() * 1.5).amax() < 1e-14);
         assert!((g.gain(1.0 + 1.5) - g.gain(1.0)).amax() < 1e-13);
         assert_eq!(g.segment(f64::NAN), (0, 0.0));
         let bad = vec![Matrix6::identity(), -Matrix6::identity()];
-        assert!(ClockGain::new(vec![0.0, 1.0, 1.5], bad, y.clone(), vec![b; 2], 0.0).is_err());
-        assert!(ClockGain::new(vec![0.0, 1.0, 1.0], p, y, vec![b; 2], 0.0).is_err());
+        let c = (0.0, true);
+        assert!(ClockGain::new(nodes.clone(), bad, y.clone(), vec![b; 2], c).is_err());
+        assert!(ClockGain::new(vec![0.0, 1.0, 1.0], p.clone(), y.clone(), vec![b; 2], c).is_err());
+        // Finite horizon: three node values, no wrap, the end gains held outside [t₀, t_K].
+        let mut p3 = p.clone();
+        p3.push(Matrix6::identity() * 2.0);
+        let mut y3 = y.clone();
+        y3.push(Matrix6::identity() * 8.0);
+        assert!(ClockGain::new(
+            nodes.clone(),
+            p.clone(),
+            y.clone(),
+            vec![b; 2],
+            (0.0, false)
+        )
+        .is_err());
+        let f = ClockGain::new(nodes, p3, y3, vec![b; 2], (0.0, false)).unwrap();
+        // Midway in segment 1: P 3 → 2, Y 4 → 8, (5/2)⁻¹ 6 = 12/5.
+        assert!((f.gain(1.25) - Matrix6::identity() * 2.4).amax() < 1e-14);
+        assert!((f.gain(1.5) - Matrix6::identity() * 4.0).amax() < 1e-14);
+        assert_eq!(f.gain(7.0), f.gain(1.5));
+        assert_eq!(f.gain(-1.0), f.gain(0.0));
+        assert_eq!(f.segment(9.0), (1, 1.0));
     }
 
     /// Arcs wrap around the circle from an offset first edge.

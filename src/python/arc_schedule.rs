@@ -106,7 +106,8 @@ pub fn noise_bound_py<'py>(
 }
 
 /// The clock gain as `periodic_h2.PeriodicDesign._spec()` describes it: K + 1 nodes, P and Y
-/// (K, 6, 6), K boxes (K, 4), the run's t = 0 on the reference clock.
+/// (K, 6, 6) periodic or (K + 1, 6, 6) on a finite horizon, K boxes (K, 4), the run's t = 0 on
+/// the reference clock, whether the clock wraps.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 pub struct ClockSpec<'py> {
@@ -115,6 +116,7 @@ pub struct ClockSpec<'py> {
     pub y: PyReadonlyArray3<'py, f64>,
     pub boxes: PyReadonlyArray2<'py, f64>,
     pub offset: f64,
+    pub periodic: bool,
 }
 
 /// K boxes from a (K, 4) array.
@@ -138,7 +140,7 @@ impl ClockSpec<'_> {
             matrices6(&self.p, "P")?,
             matrices6(&self.y, "Y")?,
             boxes_of(&self.boxes)?,
-            self.offset,
+            (self.offset, self.periodic),
         )?)
     }
 }
@@ -171,8 +173,10 @@ pub fn clock_gain_py<'py>(
 }
 
 /// The periodic H2 design (`guaranteed_cost::periodic`) on K segments: boxes (K, 4), noise
-/// roots (K, 6, 6), nodes (K + 1,); see `cislunar_nav.periodic_h2.synthesize_periodic`.
-#[pyfunction(name = "_synthesize_periodic")]
+/// roots (K, 6, 6), nodes (K + 1,); with `sigma0` (6, 6) the finite-horizon design from that
+/// initial second moment instead. See `cislunar_nav.periodic_h2.synthesize_periodic` and
+/// `cislunar_nav.finite_horizon_h2.synthesize_finite_horizon`.
+#[pyfunction(name = "_synthesize_periodic", signature = (model, boxes, roots, nodes, options, sigma0=None))]
 pub fn synthesize_periodic_py<'py>(
     py: Python<'py>,
     model: super::synthesis::ModelSpec,
@@ -180,6 +184,7 @@ pub fn synthesize_periodic_py<'py>(
     roots: PyReadonlyArray3<'py, f64>,
     nodes: PyReadonlyArray1<'py, f64>,
     options: super::synthesis::SynthesisSpec<'py>,
+    sigma0: Option<PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
     use super::convert::mat_out;
     let bx = boxes_of(&boxes)?;
@@ -189,8 +194,15 @@ pub fn synthesize_periodic_py<'py>(
     let (m, _, opts) = super::synthesis::problem(&model, first, &options)?;
     let r = matrices6(&roots, "noise_roots")?;
     let t = nodes.as_array().to_vec();
+    let sigma0 = sigma0
+        .map(|s| super::scenario::matrix6(&s, "sigma0"))
+        .transpose()?;
     let d = super::interrupt::interruptible(py, || {
-        crate::guaranteed_cost::periodic::synthesize_periodic(&m, &bx, &r, &t, &opts)
+        use crate::guaranteed_cost::periodic::{synthesize_finite_horizon, synthesize_periodic};
+        match &sigma0 {
+            None => synthesize_periodic(&m, &bx, &r, &t, &opts),
+            Some(s0) => synthesize_finite_horizon(&m, &bx, &r, &t, s0, &opts),
+        }
     })?;
     let out = pyo3::types::PyDict::new(py);
     let stack = |ms: &[nalgebra::Matrix6<f64>]| {
