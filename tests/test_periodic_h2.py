@@ -43,28 +43,40 @@ def _balanced(design):
     return Ti, Tm, om, eta, p, h, Ti @ Bw / om, Cz @ Tm / p
 
 
-def test_lmis_match_cvxpy(design):
-    # The LMIs of the module notes posed again in cvxpy (full 6-state problem, the core solves
-    # the decoupled one) on the core's balanced units and H2 scale, solved by Clarabel at the
-    # cross-checks' settings (`synthesis_crosscheck.SOLVER_SETTINGS`, 1e-8 gaps): the
-    # optimum (time mean of tr Z) agrees to 1e-3 relative (the issue's rule).
+def cvxpy_bound(design) -> float:
+    """The design's LMIs (the module notes of ``periodic.rs``, periodic or finite horizon)
+    posed again in cvxpy (full 6-state problem, the core solves the decoupled one) on the
+    core's balanced units and H2 scale, solved by Clarabel at the cross-checks' settings
+    (`synthesis_crosscheck.SOLVER_SETTINGS`, 1e-8 gaps): the optimum in original units (DU²).
+    Shared with tests/test_finite_horizon_h2.py."""
     import cvxpy as cp
+
+    from cislunar_nav.synthesis_crosscheck import SOLVER_SETTINGS
 
     Ti, Tm, om, eta, p, h, Bw, Cz = _balanced(design)
     eps, k, nodes = 1e-7, design.k, design.nodes
-    P = [cp.Variable((6, 6), symmetric=True) for _ in range(k)]
-    Y = [cp.Variable((6, 6)) for _ in range(k)]
-    Z = [cp.Variable((3, 3), symmetric=True) for _ in range(k)]
+    count = k if design.periodic else k + 1
+    P = [cp.Variable((6, 6), symmetric=True) for _ in range(count)]
+    Y = [cp.Variable((6, 6)) for _ in range(count)]
+    Z = [cp.Variable((3, 3), symmetric=True) for _ in range(count)]
     cons, obj = [], 0
-    period = nodes[-1] - nodes[0]
-    for j in range(k):
+    span = nodes[-1] - nodes[0]
+    for j in range(count):
         cost = cp.bmat([[Z[j], Cz], [Cz.T, P[j]]])
         cons += [P[j] >> eps * np.eye(6), 0.5 * (cost + cost.T) >> eps * np.eye(9)]
-        w = (nodes[j] - nodes[j - 1] if j else nodes[k] - nodes[k - 1]) + nodes[j + 1] - nodes[j]
-        obj = obj + cp.trace(Z[j]) * w / (2 * period)
+        if design.periodic:
+            before = nodes[j] - nodes[j - 1] if j else nodes[k] - nodes[k - 1]
+        else:
+            before = nodes[j] - nodes[j - 1] if j else 0.0
+        after = nodes[j + 1] - nodes[j] if j < k else 0.0
+        obj = obj + cp.trace(Z[j]) * (before + after) / (2 * span)
+    if not design.periodic:
+        # P(0) ≼ Σ₀⁻¹ in the balanced units: P̃(0) ≼ h² T Σ₀⁻¹ T.
+        M = h * h * Tm @ np.linalg.inv(design.sigma0) @ Tm
+        cons.append(0.5 * (M + M.T) - P[0] >> eps * np.eye(6))
     root = math.sqrt(om) / h
     for j in range(k):
-        n = (j + 1) % k
+        n = (j + 1) % count
         dot = (P[n] - P[j]) / (om * (nodes[j + 1] - nodes[j]))
         D = np.zeros((6, 9))
         D[:, 3:] = design.noise_roots[j] / eta
@@ -77,16 +89,20 @@ def test_lmis_match_cvxpy(design):
                 M = cp.bmat([[dot + X + X.T, B], [B.T, -np.eye(9)]])
                 cons.append(0.5 * (M + M.T) << -eps * np.eye(15))
     prob = cp.Problem(cp.Minimize(obj), cons)
-    from cislunar_nav.synthesis_crosscheck import SOLVER_SETTINGS
-
     # Clarabel stops "almost solved" on this problem (as the core does: the same stall a few
     # iterations short of 1e-8), which cvxpy reports as optimal_inaccurate with a warning;
-    # the agreement of the optimum below is the check (measured: 2e-7 relative).
+    # the agreement of the optimum is the check.
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", "Solution may be inaccurate")
         prob.solve(solver="CLARABEL", **SOLVER_SETTINGS["CLARABEL"])
     assert prob.status in ("optimal", "optimal_inaccurate"), prob.status
-    bound = float(prob.value) * p * p * h * h
+    return float(prob.value) * p * p * h * h
+
+
+def test_lmis_match_cvxpy(design):
+    # The optimum (time mean of tr Z) agrees to 1e-3 relative (the issue's rule; measured:
+    # 2e-7 relative).
+    bound = cvxpy_bound(design)
     assert abs(bound / design.bound - 1) < 1e-3, (bound, design.bound)
 
 
@@ -108,15 +124,18 @@ def test_design_verifies_and_core_gain_is_p_inverse_y(design):
     assert abs(mean / design.bound - 1) < 1e-8
 
 
-def test_bound_holds_for_the_exact_covariance_of_the_periodic_error_system(design):
-    # e' = (A(ρ) + L(t) C_y(ρ)) e + (B_w + L(t) D_w,k) w along the reference orbit, ρ and L
-    # held over 300 s (ρ held is a trajectory in the segment's polytope, which the certificate
-    # covers; L held differs from P(t)⁻¹Y(t) by O(Δt): 60-s holds move the worst ratio below
-    # by 0.6 %), from Σ₀ = P0, propagated exactly over each hold (Van Loan's exponential):
-    # below `bound_along` at every step, and not vacuous (measured: 82 % of it at worst).
+def exact_covariance_ratio(design, stride: int = 30) -> float:
+    """The largest ratio of the exact position second moment of the error system to
+    `bound_along` over the reference times, from Σ₀ = P0 (shared with
+    tests/test_finite_horizon_h2.py).
+
+    e' = (A(ρ) + L(t) C_y(ρ)) e + (B_w + L(t) D_w,k) w along the reference orbit, ρ and L held
+    over `stride` samples (ρ held is a trajectory in the segment's polytope, which the
+    certificate covers; L held differs from P(t)⁻¹Y(t) by O(Δt)), propagated exactly over each
+    hold (Van Loan's exponential)."""
     r = design.reference
-    stride = 30
-    t, rho = r["t"][::stride], r["rho"][::stride]
+    t = r["t"][::stride]
+    rho = r["rho"][: r["t"].size : stride]
     bound = design.bound_along(t, r["sigma0"])
     mats = design.model.matrices(rho)
     L = design.gain(t)
@@ -136,6 +155,13 @@ def test_bound_holds_for_the_exact_covariance_of_the_periodic_error_system(desig
         S = Phi @ S @ Phi.T + Phi @ E[:6, 6:]
         S = 0.5 * (S + S.T)
         worst = max(worst, np.trace(S[:3, :3]) / bound[k + 1])
+    return worst
+
+
+def test_bound_holds_for_the_exact_covariance_of_the_periodic_error_system(design):
+    # 300-s holds (60-s holds move the worst ratio by 0.6 %): below `bound_along` at every
+    # step, and not vacuous (measured: 82 % of it at worst).
+    worst = exact_covariance_ratio(design)
     assert worst <= 1.0, worst
     assert worst > 0.5, worst
 

@@ -495,13 +495,15 @@ def _arc_index(
 
 class _ClockSpec(TypedDict):
     """The clock gain (`periodic_h2.PeriodicDesign._spec`): nodes (K + 1,), P and Y
-    (K, 6, 6), boxes (K, 4), the run's t = 0 on the reference clock."""
+    (K, 6, 6) periodic or (K + 1, 6, 6) on a finite horizon, boxes (K, 4), the run's t = 0 on
+    the reference clock, whether the clock wraps."""
 
     nodes: npt.NDArray[np.float64]
     p: npt.NDArray[np.float64]
     y: npt.NDArray[np.float64]
     boxes: npt.NDArray[np.float64]
     offset: float
+    periodic: bool
 
 def _clock_observer(observer: HinfObserverCore, spec: _ClockSpec) -> HinfObserverCore:
     """`observer` with the clock gain L(t) and its segment's box at each sample."""
@@ -517,9 +519,11 @@ def _synthesize_periodic(
     roots: npt.NDArray[np.float64],
     nodes: npt.NDArray[np.float64],
     options: _SynthesisOptions,
+    sigma0: npt.NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
-    """The periodic H2 design on K segments: P, Y, Z per node, bound, vertices, status,
-    iterations, solve_time, scaling."""
+    """The periodic H2 design on K segments (with `sigma0`, the finite-horizon design from
+    that initial second moment): P, Y, Z per node, bound, vertices, status, iterations,
+    solve_time, scaling."""
 
 def _noise_bound(
     samples: npt.NDArray[np.float64], every: int, margin: float, tol: float

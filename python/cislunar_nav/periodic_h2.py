@@ -60,7 +60,7 @@ from .sensing.noise import ConstantNoise
 from .sensing.range_noise import effective_noise, full_bound, orbit_covariances
 from .synthesis import NoiseSpec, vertex_matrices
 
-__all__ = ["PeriodicDesign", "clock_nodes", "synthesize_periodic"]
+__all__ = ["PeriodicDesign", "assemble", "clock_nodes", "segment_data", "synthesize_periodic"]
 
 
 def clock_nodes(
@@ -174,10 +174,21 @@ class PeriodicDesign:
     reference: dict[str, Any]
     report: dict[str, Any]
 
+    #: Whether the clock wraps (node K is node 0); `finite_horizon_h2` overrides it.
+    periodic = True
+
     @property
     def k(self) -> int:
         """Number of segments K."""
-        return int(self.P.shape[0])
+        return int(self.nodes.size - 1)
+
+    def _next(self, j: int) -> int:
+        """The node that closes segment j."""
+        return (j + 1) % self.k
+
+    def _clock(self, t: np.ndarray) -> np.ndarray:
+        """Clock times τ of run times t (on the period's circle)."""
+        return (np.asarray(t, dtype=float) + self.offset) % self.period
 
     def _spec(self) -> dict[str, Any]:
         return {
@@ -186,6 +197,7 @@ class PeriodicDesign:
             "y": np.ascontiguousarray(self.Y, dtype=float),
             "boxes": np.ascontiguousarray(self.boxes, dtype=float),
             "offset": float(self.offset),
+            "periodic": self.periodic,
         }
 
     @property
@@ -235,12 +247,13 @@ class PeriodicDesign:
         return _core._clock_observer(core, self._spec())
 
     def _interp(self, t: np.ndarray, m: np.ndarray) -> np.ndarray:
-        """Node values m (K, ...) interpolated linearly at run times t (NumPy, periodic)."""
-        tau = (np.asarray(t, dtype=float) + self.offset) % self.period
+        """Node values m (one per node variable, ...) interpolated linearly at run times t
+        (NumPy, on the design's clock)."""
+        tau = self._clock(t)
         j = np.clip(np.searchsorted(self.nodes, tau, side="right") - 1, 0, self.k - 1)
         s = (tau - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j])
         shape = (-1,) + (1,) * (m.ndim - 1)
-        return (1 - s).reshape(shape) * m[j] + s.reshape(shape) * m[(j + 1) % self.k]
+        return (1 - s).reshape(shape) * m[j] + s.reshape(shape) * m[(j + 1) % len(m)]
 
     def traces(self, t: np.ndarray) -> np.ndarray:
         """tr Z(t) at run times t (DU²).
@@ -324,7 +337,7 @@ class PeriodicDesign:
         rows = []
         for j in range(self.k):
             dt = self.nodes[j + 1] - self.nodes[j]
-            nxt = (j + 1) % self.k
+            nxt = self._next(j)
             Pdot = (self.P[nxt] - self.P[j]) / dt
             for end, n in enumerate((j, nxt)):
                 P, Y = self.P[n], self.Y[n]
@@ -411,6 +424,112 @@ class PeriodicDesign:
         return _in_window(self.reference["tau"], lo, hi, self.period)
 
 
+def segment_data(
+    scenario: Any,
+    truth: Any,
+    masks: list[np.ndarray],
+    noise: str,
+    stride: int,
+    samples: int,
+    range_margin: float,
+) -> tuple[np.ndarray, np.ndarray, LpvModel, tuple[float, float, float, float]]:
+    """Each segment's range box and loop-noise root from the reference samples of its window
+    (module notes, "The segments"), and the weighted model of the hull of the boxes; shared
+    with `finite_horizon_h2`.
+
+    Parameters
+    ----------
+    scenario : simulation.Scenario
+    truth : simulation.Truth
+        The reference orbit.
+    masks : list of ndarray (N,) of bool
+        The samples of each segment's widened window.
+    noise, stride, samples, range_margin
+        As `synthesize_periodic`.
+
+    Returns
+    -------
+    boxes : ndarray (K, 4)
+    roots : ndarray (K, 6, 6)
+        R_k (rad √TU), D_w = [0, R_k].
+    model : LpvModel
+        With the weights: B_w and the measurement scale η.
+    hull : tuple
+        The hull of the boxes.
+
+    Raises
+    ------
+    InputError
+        A window with fewer than 2 reference samples.
+    """
+    mu = float(scenario.mu)
+    rho = np.asarray(truth.true_ranges, dtype=float)
+    cov = orbit_covariances(truth.states, scenario.noise_model, mu) if noise == "full" else None
+    boxes, roots = [], []
+    sq = math.sqrt(scenario.dt)
+    for j, inside in enumerate(masks):
+        sel = rho[inside]
+        if sel.shape[0] < 2:
+            raise InputError(f"segment {j} holds {sel.shape[0]} reference samples; use fewer")
+        boxes.append(envelope_box(sel, range_margin))
+        if cov is not None:
+            roots.append(np.linalg.cholesky(full_bound(cov[inside], samples=int(samples))) * sq)
+        else:
+            eff = effective_noise(scenario.noise_model, boxes[-1], mu=mu, rho=sel[:: int(stride)])
+            roots.append(np.diag([eff.sigma1] * 3 + [eff.sigma2] * 3) * sq)
+    bx = np.array(boxes)
+    hull = (
+        float(bx[:, 0].min()),
+        float(bx[:, 1].max()),
+        float(bx[:, 2].min()),
+        float(bx[:, 3].max()),
+    )
+    # The weights set only B_w and the measurement scale η (the noise is R_k): the largest σ
+    # per channel over the segments.
+    sig = [max(math.sqrt(np.max(np.diag(r @ r.T)[i : i + 3])) / sq for r in roots) for i in (0, 3)]
+    spec = NoiseSpec(scenario.process_sigma, ConstantNoise(*sig), scenario.dt)
+    m = weighted_model(LpvModel(mu=mu), hull, "noise", spec)
+    return bx, np.ascontiguousarray(np.array(roots)), m, hull
+
+
+def assemble(cls: type, out: dict[str, Any], start: float, **fields: Any) -> Any:
+    """The design of class `cls` from the core's solution and the other fields, with its
+    decay rate α computed from the solution (`PeriodicDesign.lmi_eigenvalues`) and the whole
+    call's wall time (shared with `finite_horizon_h2`).
+
+    Parameters
+    ----------
+    cls : type
+        `PeriodicDesign` or a subclass.
+    out : dict
+        What ``_core._synthesize_periodic`` returned.
+    start : float
+        `time.perf_counter` at the call's start.
+    **fields
+        The design's other attributes.
+
+    Returns
+    -------
+    PeriodicDesign
+        Of class `cls`, ``report["synthesis_time"]`` set.
+    """
+    import time
+
+    fields.update(
+        P=np.asarray(out["P"]),
+        Y=np.asarray(out["Y"]),
+        Z=np.array([np.asarray(z) for z in out["Z"]]),
+        bound=float(out["bound"]),
+        vertices=[np.asarray(v) for v in out["vertices"]],
+        alpha=0.0,
+        report={k_: out[k_] for k_ in ("status", "iterations", "solve_time", "scaling")},
+    )
+    alpha = float(cls(**fields).lmi_eigenvalues()["alpha"].min())
+    design = cls(**{**fields, "alpha": alpha})
+    design.report["synthesis_time"] = time.perf_counter() - start
+    return design
+
+
 def synthesize_periodic(
     scenario: Any,
     k: int,
@@ -487,33 +606,12 @@ def synthesize_periodic(
     psi = orbit_phase(truth.states, mu, (float(rho[:, 1].min()), float(rho[:, 1].max())))
     one = t - t[0] < period
     nodes = clock_nodes(k, period, spacing, {"tau": tau[one], "psi": psi[one]})
-    cov = orbit_covariances(truth.states, scenario.noise_model, mu) if noise == "full" else None
-    boxes, roots = [], []
-    sq = math.sqrt(scenario.dt)
-    for j in range(int(k)):
-        inside = _in_window(tau, nodes[j] - margin, nodes[j + 1] + margin, period)
-        sel = rho[inside]
-        if sel.shape[0] < 2:
-            raise InputError(f"segment {j} holds {sel.shape[0]} reference samples; use fewer")
-        boxes.append(envelope_box(sel, range_margin))
-        if cov is not None:
-            roots.append(np.linalg.cholesky(full_bound(cov[inside], samples=int(samples))) * sq)
-        else:
-            eff = effective_noise(scenario.noise_model, boxes[-1], mu=mu, rho=sel[:: int(stride)])
-            roots.append(np.diag([eff.sigma1] * 3 + [eff.sigma2] * 3) * sq)
-    bx = np.array(boxes)
-    hull = (bx[:, 0].min(), bx[:, 1].max(), bx[:, 2].min(), bx[:, 3].max())
-    # The weights set only B_w and the measurement scale η (the noise is R_k): the largest σ
-    # per channel over the segments.
-    sig = [max(math.sqrt(np.max(np.diag(r @ r.T)[i : i + 3])) / sq for r in roots) for i in (0, 3)]
-    spec = NoiseSpec(scenario.process_sigma, ConstantNoise(*sig), scenario.dt)
-    m = weighted_model(LpvModel(mu=mu), hull, "noise", spec)
+    masks = [
+        _in_window(tau, nodes[j] - margin, nodes[j + 1] + margin, period) for j in range(int(k))
+    ]
+    bx, roots, m, hull = segment_data(scenario, truth, masks, noise, stride, samples, range_margin)
     out = _core._synthesize_periodic(
-        m._spec(),
-        np.ascontiguousarray(bx),
-        np.ascontiguousarray(np.array(roots)),
-        np.ascontiguousarray(nodes),
-        opts,
+        m._spec(), np.ascontiguousarray(bx), np.ascontiguousarray(roots), nodes, opts
     )
     reference = {
         "t": t,
@@ -524,28 +622,20 @@ def synthesize_periodic(
         "noise_model": scenario.noise_model,
         "dt": scenario.dt,
     }
-    fields = dict(
+    design: PeriodicDesign = assemble(
+        PeriodicDesign,
+        out,
+        start,
         nodes=nodes,
-        P=np.asarray(out["P"]),
-        Y=np.asarray(out["Y"]),
-        Z=np.array([np.asarray(z) for z in out["Z"]]),
-        bound=float(out["bound"]),
         boxes=bx,
-        noise_roots=np.array(roots),
-        vertices=[np.asarray(v) for v in out["vertices"]],
+        noise_roots=roots,
         period=float(period),
         offset=float(offset),
         margin=float(margin),
         range_margin=float(range_margin),
         noise=noise,
         model=m,
-        box=tuple(float(v) for v in hull),
-        alpha=0.0,
+        box=hull,
         reference=reference,
-        report={k_: out[k_] for k_ in ("status", "iterations", "solve_time", "scaling")},
     )
-    design = PeriodicDesign(**fields)  # type: ignore[arg-type]
-    alpha = float(design.lmi_eigenvalues()["alpha"].min())
-    design = PeriodicDesign(**{**fields, "alpha": alpha})  # type: ignore[arg-type]
-    design.report["synthesis_time"] = time.perf_counter() - start
     return design
