@@ -56,7 +56,7 @@ __all__ = ["FiniteHorizonDesign", "horizon_nodes", "synthesize_finite_horizon"]
 MAX_EARLY = 16
 
 
-def horizon_nodes(k: int, horizon: float, reference: dict[str, Any], early: int = 4) -> np.ndarray:
+def horizon_nodes(k: int, horizon: float, reference: dict[str, Any], early: int = 2) -> np.ndarray:
     """K + early + 1 nodes from 0 to t_f: K uniform in the cumulated change of the orbit's
     phase ψ over the horizon (`periodic_h2.clock_nodes` on the horizon's span), then the
     first segment halved `early` times (nodes t₁/2, t₁/4, … t₁/2^early).
@@ -192,7 +192,7 @@ def synthesize_finite_horizon(
     k: int,
     *,
     horizon: float | None = None,
-    early: int = 4,
+    early: int = 2,
     sigma0: np.ndarray | None = None,
     margin: float = 0.005,
     range_margin: float = 0.01,
@@ -213,7 +213,9 @@ def synthesize_finite_horizon(
     horizon : float, optional
         t_f (TU), at most the scenario's duration (default: the duration).
     early : int
-        Halvings of the first segment.
+        Halvings of the first segment (with K = 16 on the paper scenario two halvings lower
+        the bound by 0.8 % and leave the loop's RMS as it was: P0, 12 km RMS in position, is
+        below the steady covariance, so the start needs no fast gain).
     sigma0 : ndarray (6, 6), optional
         The initial second moment of the error, symmetric positive definite; default
         `filters.default_P0` (the drawn initial errors' covariance).
@@ -267,19 +269,13 @@ def synthesize_finite_horizon(
     out = _core._synthesize_periodic(
         m._spec(), np.ascontiguousarray(bx), roots, nodes, opts, np.ascontiguousarray(s0)
     )
-    reference = {
-        "t": t[inside],
-        "tau": t,
-        "rho": rho,
-        "states": np.asarray(truth.states),
-        "sigma0": default_P0(scenario),
-        "noise_model": scenario.noise_model,
-        "dt": scenario.dt,
-    }
     design: FiniteHorizonDesign = assemble(
         FiniteHorizonDesign,
         out,
         start,
+        scenario,
+        truth,
+        (t[inside], t),
         nodes=nodes,
         boxes=bx,
         noise_roots=roots,
@@ -290,7 +286,6 @@ def synthesize_finite_horizon(
         noise=noise,
         model=m,
         box=hull,
-        reference=reference,
         sigma0=s0,
     )
     return design

@@ -492,10 +492,19 @@ def segment_data(
     return bx, np.ascontiguousarray(np.array(roots)), m, hull
 
 
-def assemble(cls: type, out: dict[str, Any], start: float, **fields: Any) -> Any:
+def assemble(
+    cls: type,
+    out: dict[str, Any],
+    start: float,
+    scenario: Any,
+    truth: Any,
+    times: tuple[np.ndarray, np.ndarray],
+    **fields: Any,
+) -> Any:
     """The design of class `cls` from the core's solution and the other fields, with its
-    decay rate α computed from the solution (`PeriodicDesign.lmi_eigenvalues`) and the whole
-    call's wall time (shared with `finite_horizon_h2`).
+    reference orbit, its decay rate α computed from the solution
+    (`PeriodicDesign.lmi_eigenvalues`) and the whole call's wall time (shared with
+    `finite_horizon_h2`).
 
     Parameters
     ----------
@@ -505,6 +514,12 @@ def assemble(cls: type, out: dict[str, Any], start: float, **fields: Any) -> Any
         What ``_core._synthesize_periodic`` returned.
     start : float
         `time.perf_counter` at the call's start.
+    scenario : simulation.Scenario
+    truth : simulation.Truth
+        The reference orbit.
+    times : (ndarray, ndarray)
+        The reference times the bound is averaged over (``reference["t"]``) and every
+        sample's clock time (``reference["tau"]``).
     **fields
         The design's other attributes.
 
@@ -515,6 +530,15 @@ def assemble(cls: type, out: dict[str, Any], start: float, **fields: Any) -> Any
     """
     import time
 
+    fields["reference"] = {
+        "t": times[0],
+        "tau": times[1],
+        "rho": np.asarray(truth.true_ranges, dtype=float),
+        "states": np.asarray(truth.states),
+        "sigma0": default_P0(scenario),
+        "noise_model": scenario.noise_model,
+        "dt": scenario.dt,
+    }
     fields.update(
         P=np.asarray(out["P"]),
         Y=np.asarray(out["Y"]),
@@ -613,19 +637,13 @@ def synthesize_periodic(
     out = _core._synthesize_periodic(
         m._spec(), np.ascontiguousarray(bx), np.ascontiguousarray(roots), nodes, opts
     )
-    reference = {
-        "t": t,
-        "tau": tau,
-        "rho": rho,
-        "states": np.asarray(truth.states),
-        "sigma0": default_P0(scenario),
-        "noise_model": scenario.noise_model,
-        "dt": scenario.dt,
-    }
     design: PeriodicDesign = assemble(
         PeriodicDesign,
         out,
         start,
+        scenario,
+        truth,
+        (t, tau),
         nodes=nodes,
         boxes=bx,
         noise_roots=roots,
@@ -636,6 +654,5 @@ def synthesize_periodic(
         noise=noise,
         model=m,
         box=hull,
-        reference=reference,
     )
     return design

@@ -51,18 +51,18 @@ pub const MAX_SEGMENTS: usize = 256;
 
 /// How the chain of nodes closes (module notes).
 #[derive(Debug, Clone, Copy)]
-pub enum Horizon {
+pub enum Horizon<'a> {
     /// One period: node K is node 0 (K node variables).
     Periodic,
     /// A finite horizon from the initial second moment Σ₀ of the error (K + 1 node variables,
     /// P(t₀) ≼ Σ₀⁻¹).
     Finite {
         /// Σ₀ (symmetric positive definite, original units).
-        sigma0: Matrix6<f64>,
+        sigma0: &'a Matrix6<f64>,
     },
 }
 
-impl Horizon {
+impl Horizon<'_> {
     /// The node variables of K segments.
     fn node_count(&self, k: usize) -> usize {
         match self {
@@ -113,7 +113,7 @@ fn segment_problems(
     model: &LpvModel,
     boxes: &[RangeBox],
     roots: &[Matrix6<f64>],
-    (nodes, horizon): (&[f64], &Horizon),
+    (nodes, horizon): (&[f64], &Horizon<'_>),
     opts: &SynthesisOptions,
 ) -> Result<Vec<ScaledProblem>> {
     let k = boxes.len();
@@ -125,7 +125,7 @@ fn segment_problems(
     })?;
     crate::arc_schedule::check_nodes(nodes, k)?;
     if let Horizon::Finite { sigma0 } = horizon {
-        let sym = (sigma0 - sigma0.transpose()).amax() <= 1e-12 * sigma0.amax();
+        let sym = (*sigma0 - sigma0.transpose()).amax() <= 1e-12 * sigma0.amax();
         ensure(
             sigma0.iter().all(|v| v.is_finite()) && sym && sigma0.cholesky().is_some(),
             || format!("sigma0 must be symmetric positive definite, got {sigma0}"),
@@ -175,7 +175,7 @@ type NodeVars = Vec<(Var, Var, Var)>;
 fn add_block(
     pb: &mut LmiProblem,
     sps: &[ScaledProblem],
-    (nodes, horizon): (&[f64], &Horizon),
+    (nodes, horizon): (&[f64], &Horizon<'_>),
     idx: BlockIndex,
     (h, tag): (f64, &str),
 ) -> Result<NodeVars> {
@@ -260,7 +260,7 @@ struct Solve {
 
 fn solve(
     sps: &[ScaledProblem],
-    chain: (&[f64], &Horizon),
+    chain: (&[f64], &Horizon<'_>),
     blocks: &[BlockIndex],
     h: f64,
     (settings, certify): (&SolveSettings, bool),
@@ -339,7 +339,7 @@ pub fn synthesize_finite_horizon(
     sigma0: &Matrix6<f64>,
     opts: &SynthesisOptions,
 ) -> Result<PeriodicDesign> {
-    let horizon = Horizon::Finite { sigma0: *sigma0 };
+    let horizon = Horizon::Finite { sigma0 };
     synthesize_clock(model, boxes, roots, (nodes, &horizon), opts)
 }
 
@@ -348,7 +348,7 @@ fn synthesize_clock(
     model: &LpvModel,
     boxes: &[RangeBox],
     roots: &[Matrix6<f64>],
-    chain: (&[f64], &Horizon),
+    chain: (&[f64], &Horizon<'_>),
     opts: &SynthesisOptions,
 ) -> Result<PeriodicDesign> {
     let (nodes, horizon) = chain;
@@ -421,10 +421,9 @@ mod tests {
     use super::*;
     use crate::synthesis::Polytope;
 
-    /// One segment with one box and the noise of the constant design is the constant H2
-    /// design (Ṗ = 0 on a period of one segment): the same bound, and refused bad input.
-    #[test]
-    fn one_segment_is_the_constant_design() {
+    /// The test model, a 16-vertex polytope of the paper's box and its first vertex's noise
+    /// root (the constant design's data).
+    fn constant_data() -> (LpvModel, SynthesisOptions, RangeBox, Matrix6<f64>) {
         let m = super::super::test_model(300.0, 2500.0);
         let opts = SynthesisOptions {
             polytope: Polytope::Surface { r1: 2, r2: 2 },
@@ -434,6 +433,14 @@ mod tests {
         let th = crate::synthesis::vertices(&m, &bx, opts.polytope).unwrap()[0];
         let d = m.d_w(&th);
         let root = Matrix6::from_fn(|i, j| d[(i, 3 + j)]);
+        (m, opts, bx, root)
+    }
+
+    /// One segment with one box and the noise of the constant design is the constant H2
+    /// design (Ṗ = 0 on a period of one segment): the same bound, and refused bad input.
+    #[test]
+    fn one_segment_is_the_constant_design() {
+        let (m, opts, bx, root) = constant_data();
         let c = super::super::synthesize_h2_noise(&m, &bx, &opts, None, Some(&root)).unwrap();
         let p = synthesize_periodic(&m, &[bx], &[root], &[0.0, 1.5], &opts).unwrap();
         assert!(
@@ -452,15 +459,7 @@ mod tests {
     /// costs more; P(t₀) ≼ Σ₀⁻¹ holds; a Σ₀ that is not positive definite is refused.
     #[test]
     fn finite_horizon_from_sigma0() {
-        let m = super::super::test_model(300.0, 2500.0);
-        let opts = SynthesisOptions {
-            polytope: Polytope::Surface { r1: 2, r2: 2 },
-            ..Default::default()
-        };
-        let bx = RangeBox::PAPER;
-        let th = crate::synthesis::vertices(&m, &bx, opts.polytope).unwrap()[0];
-        let d = m.d_w(&th);
-        let root = Matrix6::from_fn(|i, j| d[(i, 3 + j)]);
+        let (m, opts, bx, root) = constant_data();
         let nodes = [0.0, 0.1, 0.5, 1.5];
         let (b3, r3) = ([bx; 3], [root; 3]);
         let per = synthesize_periodic(&m, &b3, &r3, &nodes, &opts).unwrap();
