@@ -25,7 +25,11 @@
 //!   Cholesky factor, or the clipped symmetric square root when Cholesky fails); filterpy 2.0's
 //!   order: draw, propagate, unscented transform + Q, *redraw* from the prior for the update;
 //!   update P − K S Kᵀ (K and the NIS by the Cholesky factor of S, as the EKF).
-//! - P is symmetrized after every predict and update, as in the references.
+//! - P is symmetric after every predict and update. The UKF symmetrizes it, (P + Pᵀ)/2, as
+//!   the references do; the EKF forms F P Fᵀ + Q, H P Hᵀ and the Joseph form on and below the
+//!   diagonal and mirrors them ([`propagate_covariance`]), which differs from the references'
+//!   average by rounding (one ulp of an entry, carried through the filter's feedback: 3e-10
+//!   of √(P_ii P_jj) at most over the paper's 3 TU) at about half the products' cost.
 
 use nalgebra::{Cholesky, Matrix3, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
 
