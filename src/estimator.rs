@@ -24,8 +24,8 @@ use crate::dmc::{Compensated, GaussMarkovAccel};
 use crate::dynamics::{magnus_stm, Cr3bp};
 use crate::error::{ensure, CoreError, Result};
 use crate::filters::{
-    channels, check_run, flow_stm, hph, joseph, p_ht, predict_with_stm, propagate_covariance,
-    FilterModel, FilterRun, Innovation, StmMethod,
+    channels, check_run, flow_stm, joseph, p_ht, predict_with_stm, FilterModel, FilterRun,
+    Innovation, StmMethod,
 };
 use crate::hinf_filter::{correct, HinfSettings, OnInfeasible};
 use crate::imm::ImmSettings;
@@ -473,7 +473,7 @@ impl Estimator {
                 x[j] *= d.decay;
             }
         }
-        *p = propagate_covariance(&f, p, &q);
+        *p = sym(&(f * *p * f.transpose() + q));
         Ok(())
     }
 
@@ -538,7 +538,7 @@ impl Estimator {
                 let pxz = p_ht(p, &hp);
                 Linearized {
                     zp: pick(&measurement_unchecked(sys, &x6)),
-                    pzz: hph(&hp, &pxz),
+                    pzz: hp * pxz.fixed_rows::<3>(0),
                     pxz,
                     h: Some(hp),
                 }

@@ -25,18 +25,12 @@
 //!   Cholesky factor, or the clipped symmetric square root when Cholesky fails); filterpy 2.0's
 //!   order: draw, propagate, unscented transform + Q, *redraw* from the prior for the update;
 //!   update P − K S Kᵀ (K and the NIS by the Cholesky factor of S, as the EKF).
-//! - P is symmetric after every predict and update. The UKF symmetrizes it, (P + Pᵀ)/2, as
-//!   the references do; the EKF forms F P Fᵀ + Q, H P Hᵀ and the Joseph form on and below the
-//!   diagonal and mirrors them ([`propagate_covariance`]), which differs from the references'
-//!   average by rounding (one ulp of an entry, carried through the filter's feedback: 3e-10
-//!   of √(P_ii P_jj) at most over the paper's 3 TU) at about half the products' cost.
+//! - P is symmetrized after every predict and update, as in the references.
 
-use nalgebra::{Cholesky, Matrix3, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
+use nalgebra::{Cholesky, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
 
 use crate::disturbance::{check_process_sigma, process_noise_matrix};
-use crate::dynamics::{
-    augment_with_identity, magnus_stm_from, split_augmented, Cr3bp, Variational,
-};
+use crate::dynamics::{augment_with_identity, magnus_stm, split_augmented, Cr3bp, Variational};
 use crate::error::{ensure, CoreError, Result};
 use crate::integration::{flow_dop853, flow_taylor, Tolerances};
 use crate::limits::ensure_covariance;
@@ -211,72 +205,13 @@ pub fn predict_with_stm(
     dt: f64,
     stm: StmMethod,
 ) -> Result<(Vector6<f64>, Matrix6<f64>)> {
-    predict_with_stm_from(sys, tol, &sys.potential_hessian(x), x, dt, stm)
-}
-
-/// [`predict_with_stm`] with the potential's Hessian at `x` given (`g0`), the same bits.
-fn predict_with_stm_from(
-    sys: &Cr3bp,
-    tol: &Tolerances,
-    g0: &Matrix3<f64>,
-    x: &Vector6<f64>,
-    dt: f64,
-    stm: StmMethod,
-) -> Result<(Vector6<f64>, Matrix6<f64>)> {
     if stm == StmMethod::Magnus {
         let x1 = flow_of(sys, tol, x, dt)?;
-        if let Some(phi) = magnus_stm_from(sys, g0, x, &x1, dt) {
+        if let Some(phi) = magnus_stm(sys, x, &x1, dt) {
             return Ok((x1, phi));
         }
     }
     flow_stm(sys, tol, x, dt)
-}
-
-/// The EKF's prediction parts over `dt` from `x`: x(t + dt), F = Φ(t + dt, t) and Q. One
-/// Hessian of the potential at `x` serves Q's Jacobian and the Magnus expansion's first node
-/// (each computed it before): the same bits as [`FilterModel::q_at`] and [`predict_with_stm`].
-pub(crate) fn predict_parts(
-    m: &FilterModel,
-    x: &Vector6<f64>,
-    dt: f64,
-    stm: StmMethod,
-) -> Result<(Vector6<f64>, Matrix6<f64>, Matrix6<f64>)> {
-    let g0 = m.sys.potential_hessian(x);
-    let q = match m.q {
-        Some(q) => q,
-        None => process_noise_matrix(&Cr3bp::jacobian_of_hessian(&g0), dt, m.process_sigma),
-    };
-    let (x1, phi) = predict_with_stm_from(&m.sys, &m.tol, &g0, x, dt, stm)?;
-    Ok((x1, phi, q))
-}
-
-/// P⁻ = F P Fᵀ + Q, symmetric by construction: (F P) Fᵀ + Q is formed on and below the
-/// diagonal only, each entry summed as the full products sum it (so the lower triangle is
-/// theirs to the bit), and mirrored. The references form both triangles and average them,
-/// (M + Mᵀ)/2, which moves an entry by at most half an ulp of its rounding; the mirror saves
-/// the 15 of 36 entries above the diagonal and the average. Q is read on and below the
-/// diagonal (the held-disturbance Q = σ² Γ Γᵀ is exactly symmetric: each pair of entries is
-/// the same products summed in the same order; a constant Q's rounding asymmetry, if any, is
-/// read from its lower triangle).
-pub(crate) fn propagate_covariance<const N: usize>(
-    f: &SMatrix<f64, N, N>,
-    p: &SMatrix<f64, N, N>,
-    q: &SMatrix<f64, N, N>,
-) -> SMatrix<f64, N, N> {
-    let fp = f * p;
-    let mut out = SMatrix::<f64, N, N>::zeros();
-    for j in 0..N {
-        for i in j..N {
-            let mut s = fp[(i, 0)] * f[(j, 0)];
-            for k in 1..N {
-                s += fp[(i, k)] * f[(j, k)];
-            }
-            let v = s + q[(i, j)];
-            out[(i, j)] = v;
-            out[(j, i)] = v;
-        }
-    }
-    out
 }
 
 /// Checks the arrays of a run (the filterpy references call it too, `check_filter_inputs`).
@@ -311,24 +246,12 @@ pub(crate) struct Innovation<const M: usize>(crate::cholesky::Cholesky<M>);
 impl<const M: usize> Innovation<M> {
     /// The factor of S, or the refusal of [`check_innovation`].
     pub(crate) fn new(s: &SMatrix<f64, M, M>) -> Result<Self> {
-        Self::checked(Self::factor(s))
-    }
-
-    /// [`Self::new`] of an S formed symmetric ([`hph`] + R): the factor of its lower
-    /// triangle, without the average with its transpose that [`Self::factor`] takes (the
-    /// same matrix when S is exactly symmetric, as with the range model's diagonal R; a
-    /// constant R's rounding asymmetry, if any, is read from its lower triangle).
-    pub(crate) fn new_symmetric(s: &SMatrix<f64, M, M>) -> Result<Self> {
-        Self::checked(crate::cholesky::Cholesky::new(s).map(Self))
-    }
-
-    fn checked(c: Option<Self>) -> Result<Self> {
         // S = H P Hᵀ + R is symmetric positive definite in exact arithmetic; when it is not so
         // numerically, or its Cholesky pivots span more than 1/ε (a lower bound of its
         // condition number), its inverse has no correct digit: an R of 1e-300 against
         // H P Hᵀ ~ 1e-9 made scipy's inv (filterpy's) warn "ill-conditioned" and return noise.
         // Refused instead.
-        let c = c.filter(|c| {
+        let c = Self::factor(s).filter(|c| {
             let d = c.0.l().diagonal();
             let d2 = d.component_mul(&d);
             d2.min() > d2.max() * f64::EPSILON
@@ -395,34 +318,13 @@ pub(crate) fn p_ht<const N: usize, const M: usize>(
     p.fixed_columns::<3>(0) * hp.transpose()
 }
 
-/// H P Hᵀ = H_p (P Hᵀ)'s first three rows, symmetric by construction: formed on and below the
-/// diagonal (each entry the full product's to the bit) and mirrored, as
-/// [`propagate_covariance`] (module notes there).
-pub(crate) fn hph<const N: usize, const M: usize>(
-    hp: &SMatrix<f64, M, 3>,
-    pht: &SMatrix<f64, N, M>,
-) -> SMatrix<f64, M, M> {
-    let mut out = SMatrix::<f64, M, M>::zeros();
-    for j in 0..M {
-        for i in j..M {
-            let v = hp[(i, 0)] * pht[(0, j)] + hp[(i, 1)] * pht[(1, j)] + hp[(i, 2)] * pht[(2, j)];
-            out[(i, j)] = v;
-            out[(j, i)] = v;
-        }
-    }
-    out
-}
-
-/// The Joseph form (I − K H) P (I − K H)ᵀ + K R Kᵀ for H = [H_p 0], symmetric by
-/// construction.
+/// The Joseph form (I − K H) P (I − K H)ᵀ + K R Kᵀ for H = [H_p 0], not yet symmetrized.
 ///
 /// I − K H = [L | I's last N − 3 columns] with L = I₃-padded − K H_p (N × 3), so each product
 /// with it runs over three columns and adds the identity's one exact term where the full
-/// product adds it; K R Kᵀ scales K's columns when R is diagonal (the range model's R). The
-/// result is formed on and below the diagonal, every entry rounded as in the full 6 × 6
-/// (9 × 9) products, to the bit (`joseph_form_is_the_full_products_to_the_bit`), and
-/// mirrored (the references average the two triangles instead: [`propagate_covariance`]),
-/// at about a third of the full products' cost.
+/// product adds it; K R Kᵀ scales K's columns when R is diagonal (the range model's R). Every
+/// entry is rounded as in the full 6 × 6 (9 × 9) products, to the bit
+/// (`joseph_form_is_the_full_products_to_the_bit`), at about half their cost.
 pub(crate) fn joseph<const N: usize, const M: usize>(
     p: &SMatrix<f64, N, N>,
     k: &SMatrix<f64, N, M>,
@@ -443,30 +345,19 @@ pub(crate) fn joseph<const N: usize, const M: usize>(
             a[(i, j)] += p[(i, j)];
         }
     }
+    let mut out = a.fixed_columns::<3>(0) * l.transpose();
+    for i in 0..N {
+        for j in 3..N {
+            out[(i, j)] += a[(i, j)];
+        }
+    }
     let diagonal = (0..M).all(|i| (0..M).all(|j| i == j || r[(i, j)] == 0.0));
     let kr = if diagonal {
         SMatrix::<f64, N, M>::from_fn(|i, j| k[(i, j)] * r[(j, j)])
     } else {
         k * r
     };
-    let mut out = SMatrix::<f64, N, N>::zeros();
-    for j in 0..N {
-        for i in j..N {
-            // (A's first three columns) Lᵀ, plus A's column j where Lᵀ has the identity's 1.
-            let mut v = a[(i, 0)] * l[(j, 0)] + a[(i, 1)] * l[(j, 1)] + a[(i, 2)] * l[(j, 2)];
-            if j >= 3 {
-                v += a[(i, j)];
-            }
-            let mut krk = kr[(i, 0)] * k[(j, 0)];
-            for c in 1..M {
-                krk += kr[(i, c)] * k[(j, c)];
-            }
-            v += krk;
-            out[(i, j)] = v;
-            out[(j, i)] = v;
-        }
-    }
-    out
+    out + kr * k.transpose()
 }
 
 /// filterpy's EKF update on the channels `idx`, Joseph form. Returns the NIS.
@@ -483,11 +374,11 @@ fn ekf_update<const M: usize>(
     let r = SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])]);
     let hp = SMatrix::<f64, M, 3>::from_fn(|i, j| h6[(idx[i], j)]);
     let pht = p_ht(p, &hp);
-    let s = Innovation::new_symmetric(&(hph(&hp, &pht) + r))?;
+    let s = Innovation::new(&(hp * pht.fixed_rows::<3>(0) + r))?;
     let k = s.gain(&pht);
     let y = gather(z, idx) - gather(&hx6, idx);
     *x += k * y;
-    *p = joseph(p, &k, &hp, &r);
+    *p = sym(&joseph(p, &k, &hp, &r));
     Ok(s.nis(&y))
 }
 
@@ -552,9 +443,10 @@ impl Ekf {
             crate::cancel::check()?;
             if k > 0 {
                 let dt = t[k] - t[k - 1];
-                let (xn, f, q) = predict_parts(m, &x, dt, self.stm)?;
+                let q = m.q_at(&x, dt);
+                let (xn, f) = predict_with_stm(&m.sys, &m.tol, &x, dt, self.stm)?;
                 x = xn;
-                p = propagate_covariance(&f, &p, &q);
+                p = sym(&(f * p * f.transpose() + q));
             }
             let used = channels(&ys[k], visible[k]);
             let nis = dispatch!(used, ekf_update, m, &mut x, &mut p, &ys[k]).transpose()?;
@@ -785,8 +677,7 @@ mod tests {
 
     /// The structured P Hᵀ, H P Hᵀ and Joseph form equal the full products (H with its zero
     /// velocity columns, I − K H, K R Kᵀ) to the bit, for a diagonal and a full R, on the
-    /// 6-state and the 9-state of the compensated estimators; the symmetric ones (H P Hᵀ, the
-    /// Joseph form, F P Fᵀ + Q) on and below the diagonal, mirrored above it.
+    /// 6-state and the 9-state of the compensated estimators.
     #[test]
     fn joseph_form_is_the_full_products_to_the_bit() {
         fn check<const N: usize, const M: usize>(seed: f64) {
@@ -800,52 +691,21 @@ mod tests {
             let full_r = b * b.transpose();
             let diag_r = SMatrix::<f64, M, M>::from_diagonal(&full_r.diagonal());
             assert_eq!(p_ht(&p, &hp), p * h.transpose());
-            let s = hph(&hp, &p_ht(&p, &hp));
-            assert_eq!(s, s.transpose());
-            assert_eq!(lower(&s), lower(&(h * (p * h.transpose()))));
+            assert_eq!(
+                hp * p_ht(&p, &hp).fixed_rows::<3>(0),
+                h * (p * h.transpose())
+            );
             for r in [full_r, diag_r] {
                 let ikh = SMatrix::<f64, N, N>::identity() - k * h;
                 let full = ikh * p * ikh.transpose() + k * r * k.transpose();
-                let j = joseph(&p, &k, &hp, &r);
-                assert_eq!(j, j.transpose());
-                assert_eq!(lower(&j), lower(&full));
+                assert_eq!(joseph(&p, &k, &hp, &r), full);
             }
-            // F P Fᵀ + Q likewise, with a Φ-like F (near the identity) and a symmetric Q.
-            let f = SMatrix::<f64, N, N>::identity()
-                + SMatrix::<f64, N, N>::from_fn(|i, j| v(i, j, 0.53) * 1e-3);
-            let g = SMatrix::<f64, N, 3>::from_fn(|i, j| v(i, j, 0.29) * 1e-6);
-            let q = g * g.transpose();
-            assert_eq!(q, q.transpose());
-            let c = propagate_covariance(&f, &p, &q);
-            let full = f * p * f.transpose() + q;
-            assert_eq!(c, c.transpose());
-            assert_eq!(lower(&c), lower(&full));
-        }
-        fn lower<const N: usize>(a: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
-            SMatrix::<f64, N, N>::from_fn(|i, j| if i >= j { a[(i, j)] } else { 0.0 })
         }
         for seed in [0.1, 0.7, 2.3] {
             check::<6, 6>(seed);
             check::<6, 3>(seed);
             check::<9, 6>(seed);
             check::<9, 3>(seed);
-        }
-    }
-
-    /// One Hessian shared by Q and the Magnus expansion: the same bits as Q and Φ each formed
-    /// from its own, along the paper's orbit (perilune included) and for both STM methods.
-    #[test]
-    fn shared_hessian_prediction_is_the_separate_one_to_the_bit() {
-        let m = model();
-        let dt = 10.0 / 375_699.0;
-        let mut x = Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0);
-        for _ in 0..40 {
-            for stm in [StmMethod::Magnus, StmMethod::Variational] {
-                let (x1, phi, q) = predict_parts(&m, &x, dt, stm).unwrap();
-                let (y1, psi) = predict_with_stm(&m.sys, &m.tol, &x, dt, stm).unwrap();
-                assert_eq!((x1, phi, q), (y1, psi, m.q_at(&x, dt)));
-            }
-            x = flow(&m, &x, 0.04).unwrap();
         }
     }
 
