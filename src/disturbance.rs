@@ -21,37 +21,20 @@ pub fn process_noise_matrix(a: &Matrix6<f64>, dt: f64, sigma: f64) -> Matrix6<f6
     for k in 1..4 {
         let c = dt / (k as f64 + 1.0);
         term = if second_order {
-            // The lower half's product written out, summed over the six columns in order as
-            // the matrix product sums them (the same bits, without its call and copies).
-            let mut next = SMatrix::<f64, 6, 3>::zeros();
-            for j in 0..3 {
-                for i in 0..3 {
-                    next[(i, j)] = term[(i + 3, j)] * c;
-                    let mut s = a[(3 + i, 0)] * term[(0, j)];
-                    for m in 1..6 {
-                        s += a[(3 + i, m)] * term[(m, j)];
-                    }
-                    next[(3 + i, j)] = s * c;
+            let lower = a.fixed_rows::<3>(3) * term;
+            SMatrix::<f64, 6, 3>::from_fn(|i, j| {
+                if i < 3 {
+                    term[(i + 3, j)]
+                } else {
+                    lower[(i - 3, j)]
                 }
-            }
-            next
+            }) * c
         } else {
             a * term * c
         };
         g += term;
     }
-    // Γ Γᵀ is exactly symmetric (each pair of entries is the same products summed in the same
-    // order): one triangle is formed and mirrored, the same bits as the full product.
-    let s2 = sigma * sigma;
-    let mut q = Matrix6::zeros();
-    for j in 0..6 {
-        for i in j..6 {
-            let v = (g[(i, 0)] * g[(j, 0)] + g[(i, 1)] * g[(j, 1)] + g[(i, 2)] * g[(j, 2)]) * s2;
-            q[(i, j)] = v;
-            q[(j, i)] = v;
-        }
-    }
-    q
+    (g * g.transpose()) * (sigma * sigma)
 }
 
 /// Checks a per-component disturbance σ (of Q and of the PCRLB's Q).

@@ -149,7 +149,7 @@ impl Cr3bp {
     }
 
     /// The Jacobian [[0, I], [H, 2Ω]] from the potential's Hessian H (Ω the frame rotation).
-    pub(crate) fn jacobian_of_hessian(h: &Matrix3<f64>) -> Matrix6<f64> {
+    fn jacobian_of_hessian(h: &Matrix3<f64>) -> Matrix6<f64> {
         let mut j = Matrix6::zeros();
         for i in 0..3 {
             j[(i, i + 3)] = 1.0;
@@ -313,25 +313,11 @@ pub fn magnus_stm(
     x1: &Vector6<f64>,
     h: f64,
 ) -> Option<Matrix6<f64>> {
-    magnus_stm_from(sys, &sys.potential_hessian(x0), x0, x1, h)
-}
-
-/// [`magnus_stm`] with the potential's Hessian at x₀ given (`h0 = sys.potential_hessian(x0)`):
-/// the EKF's prediction shares it with its Q, which needs the same Jacobian at x₀. The same
-/// bits as [`magnus_stm`].
-pub fn magnus_stm_from(
-    sys: &Cr3bp,
-    h0: &Matrix3<f64>,
-    x0: &Vector6<f64>,
-    x1: &Vector6<f64>,
-    h: f64,
-) -> Option<Matrix6<f64>> {
-    let h0 = *h0;
     let f0 = sys.eom(x0);
     let f1 = sys.eom(x1);
     let xm = (x0 + x1) * 0.5 + (f0 - f1) * (h / 8.0);
     // One Hessian per node serves both the arc-length test and the Jacobians.
-    let [h1, hm] = [x1, &xm].map(|x| sys.potential_hessian(x));
+    let [h0, h1, hm] = [x0, x1, &xm].map(|x| sys.potential_hessian(x));
     let rate = [&h0, &h1, &hm]
         .iter()
         .map(|g| g.norm().sqrt())
@@ -343,22 +329,10 @@ pub fn magnus_stm_from(
     let a0 = Cr3bp::jacobian_of_hessian(&h0);
     let a1 = Cr3bp::jacobian_of_hessian(&h1);
     let am = Cr3bp::jacobian_of_hessian(&hm);
-    // Ω = (A₀ + 4 A_m + A₁) h/6 + [A₁, A₀] h²/12 and Ω − Ω₂, Ω₂ = (A₀ + A₁) h/2, in one pass
-    // over the entries: each rounded as the matrix expressions round it, the same bits.
-    let comm = jacobian_commutator(&h1, &h0);
-    let (c6, c2, c12) = (h / 6.0, h / 2.0, h * h / 12.0);
-    let mut omega = Matrix6::zeros();
-    let mut second_order_gap = Matrix6::zeros();
-    for j in 0..6 {
-        for i in 0..6 {
-            let (v0, v1) = (a0[(i, j)], a1[(i, j)]);
-            let o = ((v0 + am[(i, j)] * 4.0) + v1) * c6 + comm[(i, j)] * c12;
-            omega[(i, j)] = o;
-            second_order_gap[(i, j)] = o - (v0 + v1) * c2;
-        }
-    }
+    let omega2 = (a0 + a1) * (h / 2.0);
+    let omega = (a0 + am * 4.0 + a1) * (h / 6.0) + jacobian_commutator(&h1, &h0) * (h * h / 12.0);
     let n = omega.norm();
-    if !n.is_finite() || second_order_gap.norm() > MAGNUS_ACCEPT * n {
+    if !n.is_finite() || (omega - omega2).norm() > MAGNUS_ACCEPT * n {
         return None;
     }
     crate::small_expm::expm_small(&omega)
@@ -457,32 +431,6 @@ mod tests {
             }
         }
         assert_eq!(n, 20);
-    }
-
-    /// Ω formed entry by entry is the matrix expressions' Ω to the bit: Φ equals e^Ω of
-    /// (A₀ + 4 A_m + A₁) h/6 + [A₁, A₀] h²/12 with the Jacobians and products in full, at
-    /// 10-s and 10-min intervals along the paper's orbit.
-    #[test]
-    fn magnus_omega_is_the_matrix_expressions_to_the_bit() {
-        let sys = Cr3bp::new(MU_EARTH_MOON).unwrap();
-        let tol = crate::integration::Tolerances::default();
-        let mut x = paper_state();
-        let mut n = 0;
-        for _ in 0..60 {
-            for h in [10.0 / 375_699.0, 600.0 / 375_699.0] {
-                let x1 = crate::integration::flow_dop853(&sys, 0.0, &x, h, &tol, &sys).unwrap();
-                let f = |y: &Vector6<f64>| sys.eom(y);
-                let xm = (x + x1) * 0.5 + (f(&x) - f(&x1)) * (h / 8.0);
-                let (a0, a1, am) = (sys.jacobian(&x), sys.jacobian(&x1), sys.jacobian(&xm));
-                let omega = (a0 + am * 4.0 + a1) * (h / 6.0) + (a1 * a0 - a0 * a1) * (h * h / 12.0);
-                if let Some(phi) = magnus_stm(&sys, &x, &x1, h) {
-                    assert_eq!(phi, crate::small_expm::expm_small(&omega).unwrap());
-                    n += 1;
-                }
-            }
-            x = crate::integration::flow_dop853(&sys, 0.0, &x, 0.027, &tol, &sys).unwrap();
-        }
-        assert!(n >= 100, "{n}");
     }
 
     /// Φ by Magnus against Φ by the variational equations (DOP853 at 1e-13) along the
