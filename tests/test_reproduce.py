@@ -54,3 +54,25 @@ def test_same_seed_same_table(result):
     assert list(again.estimates) == ["hinf:paper", "ekf"]
     for name in ("hinf:paper", "ekf"):
         np.testing.assert_array_equal(again.estimates[name].x, res.estimates[name].x)
+
+
+def test_the_filterpy_backend_gives_the_native_filters_numbers():
+    """`backend="filterpy"` runs filterpy's EKF and UKF (the reference) instead of the native
+    ones: the same mathematics, so the table agrees to rounding. The estimates differ by a few
+    ulp of a 1-DU state (~1e-15 DU), which is ~1e-10 of a 5-km error (measured: 5e-10 on the
+    UKF over these 75 samples); 1e-8 leaves room for it and not for a modelling difference."""
+    kw = dict(filters_to_run=("ekf", "ukf"), progress=False)
+    native = reproduce.reproduce(SHORT, **kw)
+    ref = reproduce.reproduce(SHORT, backend="filterpy", **kw)
+    for key in ("ekf", "ukf"):
+        assert native.estimates[key].info["backend"] == "rust"
+        assert ref.estimates[key].info["backend"] == "filterpy"
+    cols = ["rms_x_km", "rms_y_km", "rms_z_km", "rms_velocity_m_s", "max_z_km", "nees_inside"]
+    np.testing.assert_allclose(native.metrics[cols], ref.metrics[cols], rtol=1e-8, atol=0)
+    # Not vacuous: the two runs are separate filter implementations, not one cached estimate.
+    assert not np.array_equal(native.estimates["ukf"].x, ref.estimates["ukf"].x)
+
+
+def test_an_unknown_backend_is_refused_before_any_synthesis():
+    with pytest.raises(reproduce.InputError, match="backend.*'matlab'"):
+        reproduce.reproduce(SHORT, backend="matlab", progress=False)

@@ -59,6 +59,7 @@ def _reproduce_cmd(args: argparse.Namespace) -> int:
         seed=args.seed,
         out=args.out,
         progress=not args.quiet,
+        backend=args.backend,
         **({"filters_to_run": tuple(chosen)} if chosen else {}),
     )
     units = sc.units
@@ -294,6 +295,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
     r.add_argument("--duration", type=float, default=None, help="override the duration (TU)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument(
+        "--backend",
+        choices=("rust", "filterpy"),
+        default="rust",
+        help="the EKF's and UKF's implementation: native (default) or filterpy's reference "
+        "(the same numbers to rounding, minutes slower)",
+    )
     r.add_argument(
         "--filters",
         default=None,

@@ -2,7 +2,8 @@
 
 Synthesizes the H∞ observer with both weight presets ("paper": the paper's unit process
 channel and 50″–500″ weights; "noise": the intensities the scenario draws), simulates the
-truth, runs both observers, the filterpy EKF and UKF on the same data, and reports RMS and
+truth, runs both observers, the EKF and UKF on the same data (the native filters by default;
+``backend="filterpy"`` runs filterpy's, which agree to rounding), and reports RMS and
 maximum errors per axis, γ, and the empirical L2 ratio ‖z̃‖₂/‖w‖₂ of each H∞ run.
 Writes the figure of the paper's Fig. ``errors``, the metrics as CSV and the scenario as TOML.
 """
@@ -22,6 +23,7 @@ from ._core import Cr3bp, InputError
 from ._figures import legend_outside, line_style
 from ._outputs import output_dir, write_all
 from .filter_names import filter_key, label
+from .filters.kalman import check_backend
 from .simulation import Scenario, Truth, simulate
 
 __all__ = [
@@ -175,6 +177,7 @@ def reproduce(
     filters_to_run: tuple[str, ...] = DEFAULT_FILTERS,
     out: str | Path | None = None,
     progress: bool = True,
+    backend: str = "rust",
 ) -> ReproduceResult:
     """Run the paper's scenario (or `scenario`) end to end; see the module notes.
 
@@ -203,6 +206,11 @@ def reproduce(
         Directory for errors.png, metrics.csv and scenario.toml.
     progress : bool
         Report progress: a tqdm bar on a terminal, log lines otherwise.
+    backend : {"rust", "filterpy"}
+        The EKF's and UKF's implementation (`filters.ekf`): the native filters (default,
+        about a second for 3 TU) or filterpy's with Rust prediction (the independent
+        reference, several minutes); the two agree to rounding
+        (``tests/test_native_filters.py``).
 
     Returns
     -------
@@ -216,6 +224,7 @@ def reproduce(
     sc = scenario or Scenario.paper()
     if seed is not None:
         sc = sc.replace(seed=int(seed))
+    check_backend(backend)  # before minutes of synthesis
     known = DEFAULT_FILTERS + OPT_IN_FILTERS
     filters_to_run = tuple(filter_key(f) for f in filters_to_run)
     unknown = set(filters_to_run) - set(known)
@@ -273,8 +282,8 @@ def reproduce(
     runners = {
         "hinf:paper": lambda: run_design(designs["paper"], "hinf:paper"),
         "hinf:noise": lambda: run_design(designs["noise"], "hinf:noise"),
-        "ekf": lambda: filters.ekf(truth),
-        "ukf": lambda: filters.ukf(truth),
+        "ekf": lambda: filters.ekf(truth, backend=backend),
+        "ukf": lambda: filters.ukf(truth, backend=backend),
         "h2:certified": lambda: run_design(certified, "h2:certified"),
         "h2:arcs": lambda: run_design(arcs, "h2:arcs"),
         "h2:periodic": lambda: run_design(periodic, "h2:periodic"),

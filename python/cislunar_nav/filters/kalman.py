@@ -31,7 +31,8 @@ from .filterpy_reference import _BatchUKF, _MerwePoints, _run, _StmEKF, check_fi
 _BACKENDS = ("filterpy", "rust")
 
 
-def _check_backend(backend: str) -> None:
+def check_backend(backend: str) -> None:
+    """An InputError unless `backend` is "filterpy" or "rust" (the Kalman filters' backends)."""
     if backend not in _BACKENDS:
         raise InputError(f'backend must be "filterpy" or "rust", got {backend!r}')
 
@@ -133,7 +134,7 @@ def ekf(
         positive definite, an entry of Q or P0 above 1e4 (a 1-σ of 100 DU, where the update
         loses every digit), a singular innovation covariance.
     """
-    _check_backend(backend)
+    check_backend(backend)
     if stm not in ("magnus", "variational"):
         raise InputError(f"stm must be 'magnus' or 'variational', got {stm!r}")
     s = _setup(truth, scenario, x0, P0, Q, R)
@@ -211,7 +212,7 @@ def ukf(
     alpha, beta, kappa = (
         as_number(v, nm) for nm, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa))
     )
-    _check_backend(backend)
+    check_backend(backend)
     flow, s = ephemeris_setup(truth, s, dynamics, backend)
     if backend == "rust":
         est, fallbacks = _native_run(
