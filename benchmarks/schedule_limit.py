@@ -13,17 +13,22 @@ own, and measures what is left:
 - **clock**: the gains of the EKF run along the noise-free reference orbit (the truth of the
   scenario without process noise, the EKF started on it with P0), applied on the run's clock:
   the best gain a clock schedule can hold, with no robustness margin and the bearings' own
-  noise (no triangulation).
+  noise (no triangulation);
+- **clock P, own geometry**: the reference EKF's covariance P_k on the clock, the gain formed
+  from it with the run's own geometry, K = P_k Hᵀ (H P_k Hᵀ + R)⁻¹ with H and R at the run's
+  estimate: what a schedule that follows the lines of sight but holds its covariance on the
+  clock can do.
 
 Nothing is asserted; the table is printed. Measured 2026-12-24, seeds 0, 1, 2 (3 TU, the
 scenario's fixed initial error): EKF 4.46 / 4.64 / 5.09 km, replayed 4.46 / 4.64 / 5.09 km,
-clock 15.2 / 12.8 / 6.7 km (truth − reference at most 237 / 88 / 97 km). The clock gain matches
-the EKF over the first revolution and loses after the second perilune, where the run's truth has
-drifted up to 237 km (seed 0) from the reference under the process noise: a gain read on the
-clock is then the gain of another perilune passage. The certified clock designs (periodic K =
-16: 15.1 km over 20 runs) are about where this class stands on seed 0: closing the gap to the
-EKF needs a gain that follows the run's own geometry (the estimate's or the measured lines of
-sight), not the clock.
+clock 15.2 / 12.8 / 6.7 km (truth − reference at most 237 / 88 / 97 km); seed 0, clock P with
+the run's own geometry: 15.8 km. The clock gain matches the EKF over the first revolution and
+loses after the second perilune, where the run's truth has drifted up to 237 km (seed 0) from
+the reference under the process noise: a gain read on the clock is then the gain of another
+perilune passage. Forming the gain from the run's own lines of sight does not help while the
+covariance is read on the clock (15.8 km): what the EKF has and a schedule does not is a
+covariance that carries the run's own information history. The certified clock designs
+(periodic K = 16: 15.1 km over 20 runs) are about where this class stands on seed 0.
 """
 
 from __future__ import annotations
@@ -99,6 +104,28 @@ def replay(sc: Scenario, truth, gains: np.ndarray) -> np.ndarray:
     return out
 
 
+def replay_covariance(sc: Scenario, truth, covariances: np.ndarray) -> np.ndarray:
+    """The loop with K_k = P_k Hᵀ (H P_k Hᵀ + R)⁻¹ from `covariances` (n, 6, 6) on the clock,
+    H and R at the loop's own estimate (the visible channels; module notes)."""
+    mu = sc.mu
+    x = np.asarray(sc.x0_hat, dtype=float).copy()
+    out = np.empty((len(truth.t), 6))
+    seen = np.isfinite(truth.measurements)
+    for k in range(len(truth.t)):
+        if k > 0:
+            x = _rk4(x, truth.t[k] - truth.t[k - 1], mu)
+        idx = np.flatnonzero(seen[k])
+        if idx.size:
+            ranges = np.array([np.linalg.norm(x[:3] - b) for b in _bodies(mu)])
+            w = np.asarray(sc.noise_model.weights(ranges))
+            H = _jacobian(x, mu)[idx]
+            S = H @ covariances[k] @ H.T + np.diag(np.repeat(w**2, 3)[idx])
+            K = np.linalg.solve(S, H @ covariances[k]).T
+            x = x + K @ (truth.measurements[k, idx] - _h(x, mu)[idx])
+        out[k] = x
+    return out
+
+
 def _rms_km(x: np.ndarray, truth) -> float:
     return float(np.sqrt(np.mean(np.sum((x[:, :3] - truth.states[:, :3]) ** 2, axis=1)))) * DU_KM
 
@@ -115,7 +142,10 @@ def main(seeds: list[int]) -> None:
     ref = simulate(Scenario.paper(process_noise="none"))
     er = kalman.ekf(ref, backend="rust", x0=ref.states[0], P0=default_P0(sc0))
     clock = ekf_gains(sc0, er.x, er.P, np.isfinite(ref.measurements))
-    print("seed | EKF km | replayed km | clock km | truth − reference max km")
+    print(
+        "seed | EKF km | replayed km | clock km | clock P, own geometry km"
+        " | truth − reference max km"
+    )
     for seed in seeds:
         sc = Scenario.paper(seed=seed)
         truth = simulate(sc)
@@ -124,7 +154,8 @@ def main(seeds: list[int]) -> None:
         dev = np.max(np.linalg.norm(truth.states[:, :3] - ref.states[:, :3], axis=1)) * DU_KM
         print(
             f"{seed} | {_rms_km(ek.x, truth):.2f} | {_rms_km(replay(sc, truth, own), truth):.2f}"
-            f" | {_rms_km(replay(sc, truth, clock), truth):.2f} | {dev:.0f}"
+            f" | {_rms_km(replay(sc, truth, clock), truth):.2f}"
+            f" | {_rms_km(replay_covariance(sc, truth, er.P), truth):.2f} | {dev:.0f}"
         )
 
 
