@@ -5,10 +5,8 @@
 use nalgebra::{Matrix6, SMatrix};
 
 use crate::error::{ensure, Result};
-use crate::simd::{add, mul, scale};
 
 /// Q = σ² Γ Γᵀ for a disturbance held over `dt` (the Python `process_noise_matrix`).
-#[inline(always)]
 pub fn process_noise_matrix(a: &Matrix6<f64>, dt: f64, sigma: f64) -> Matrix6<f64> {
     // The Jacobian of a second-order system has the rows [0 I] on top: there A T is T's lower
     // half, exactly (the full product adds only exact zeros to it), so only the lower half is
@@ -23,21 +21,20 @@ pub fn process_noise_matrix(a: &Matrix6<f64>, dt: f64, sigma: f64) -> Matrix6<f6
     for k in 1..4 {
         let c = dt / (k as f64 + 1.0);
         term = if second_order {
-            let lower = mul(&a.fixed_rows::<3>(3), &term);
-            let shifted = SMatrix::<f64, 6, 3>::from_fn(|i, j| {
+            let lower = a.fixed_rows::<3>(3) * term;
+            SMatrix::<f64, 6, 3>::from_fn(|i, j| {
                 if i < 3 {
                     term[(i + 3, j)]
                 } else {
                     lower[(i - 3, j)]
                 }
-            });
-            scale(&shifted, c)
+            }) * c
         } else {
-            scale(&mul(a, &term), c)
+            a * term * c
         };
-        g = add(&g, &term);
+        g += term;
     }
-    scale(&mul(&g, &g.transpose()), sigma * sigma)
+    (g * g.transpose()) * (sigma * sigma)
 }
 
 /// Checks a per-component disturbance σ (of Q and of the PCRLB's Q).

@@ -9,7 +9,6 @@ use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::error::{ensure, CoreError, Result};
 use crate::ode::OdeSystem;
-use crate::simd::{add, mul, scale};
 
 /// The paper's Earth–Moon mass ratio.
 pub const MU_EARTH_MOON: f64 = 0.01215;
@@ -126,7 +125,6 @@ impl Cr3bp {
     }
 
     /// Hessian of the effective potential U at a position.
-    #[inline(always)]
     pub fn potential_hessian(&self, x: &Vector6<f64>) -> Matrix3<f64> {
         let mu = self.mu;
         let (r1, r2) = self.ranges(x);
@@ -136,10 +134,7 @@ impl Cr3bp {
         let a2 = mu / r2.powi(3);
         let b1 = 3.0 * (1.0 - mu) / r1.powi(5);
         let b2 = 3.0 * mu / r2.powi(5);
-        let mut h = add(
-            &scale(&mul(&d1, &d1.transpose()), b1),
-            &scale(&mul(&d2, &d2.transpose()), b2),
-        );
+        let mut h = d1 * d1.transpose() * b1 + d2 * d2.transpose() * b2;
         for i in 0..3 {
             h[(i, i)] -= a1 + a2;
         }
@@ -149,13 +144,11 @@ impl Cr3bp {
     }
 
     /// Analytic Jacobian ∂f/∂x of the vector field (6×6).
-    #[inline(always)]
     pub fn jacobian(&self, x: &Vector6<f64>) -> Matrix6<f64> {
         Self::jacobian_of_hessian(&self.potential_hessian(x))
     }
 
     /// The Jacobian [[0, I], [H, 2Ω]] from the potential's Hessian H (Ω the frame rotation).
-    #[inline(always)]
     fn jacobian_of_hessian(h: &Matrix3<f64>) -> Matrix6<f64> {
         let mut j = Matrix6::zeros();
         for i in 0..3 {
@@ -314,7 +307,6 @@ impl OdeSystem<STM_DIM> for Variational<'_> {
 /// sample rate, perilune included) passes with at most 1.0e-12. Callers then integrate the
 /// variational equations. e^Ω is its Taylor polynomial of degree 4, 6 or 8 (`small_expm`:
 /// ‖Ω‖₁ ~ 1e-3 over a 10-s sample, accurate to rounding there, no linear solve).
-#[inline(always)]
 pub fn magnus_stm(
     sys: &Cr3bp,
     x0: &Vector6<f64>,
@@ -337,12 +329,8 @@ pub fn magnus_stm(
     let a0 = Cr3bp::jacobian_of_hessian(&h0);
     let a1 = Cr3bp::jacobian_of_hessian(&h1);
     let am = Cr3bp::jacobian_of_hessian(&hm);
-    let omega2 = scale(&add(&a0, &a1), h / 2.0);
-    let nodes = add(&add(&a0, &scale(&am, 4.0)), &a1);
-    let omega = add(
-        &scale(&nodes, h / 6.0),
-        &scale(&jacobian_commutator(&h1, &h0), h * h / 12.0),
-    );
+    let omega2 = (a0 + a1) * (h / 2.0);
+    let omega = (a0 + am * 4.0 + a1) * (h / 6.0) + jacobian_commutator(&h1, &h0) * (h * h / 12.0);
     let n = omega.norm();
     if !n.is_finite() || (omega - omega2).norm() > MAGNUS_ACCEPT * n {
         return None;
@@ -355,7 +343,6 @@ pub fn magnus_stm(
 /// identity and 2Ω blocks multiply exactly, so each entry is rounded as in the two 6 × 6
 /// products (the same bits: `jacobian_commutator_is_the_products_to_the_bit`) at a small
 /// fraction of their cost; H + 4Ω² is rounded before the difference, as the products round it.
-#[inline(always)]
 fn jacobian_commutator(h1: &Matrix3<f64>, h0: &Matrix3<f64>) -> Matrix6<f64> {
     let d = h0 - h1;
     let mut c = Matrix6::zeros();

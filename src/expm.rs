@@ -73,7 +73,6 @@ const B9: [f64; 10] = [
 ];
 
 /// The matrix 1-norm (largest column sum), the norm Higham's θ_m bound.
-#[inline(always)]
 pub(crate) fn norm1<const D: usize>(a: &SMatrix<f64, D, D>) -> f64 {
     (0..D)
         .map(|j| a.column(j).iter().map(|v| v.abs()).sum::<f64>())

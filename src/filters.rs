@@ -35,7 +35,6 @@ use crate::error::{ensure, CoreError, Result};
 use crate::integration::{flow_dop853, flow_taylor, Tolerances};
 use crate::limits::ensure_covariance;
 use crate::sensing::noise::NoiseModel;
-use crate::simd::{add, mul, scale};
 // The channels of one sample: a body is used when flagged visible and its three measurement
 // components are finite (the one policy of every estimator).
 pub(crate) use crate::sensing::measured_bodies as channels;
@@ -105,13 +104,11 @@ impl FilterRun {
     }
 }
 
-#[inline(always)]
 fn sym(p: &Matrix6<f64>) -> Matrix6<f64> {
-    scale(&add(p, &p.transpose()), 0.5)
+    (p + p.transpose()) * 0.5
 }
 
 impl FilterModel {
-    #[inline(always)]
     pub(crate) fn q_at(&self, x: &Vector6<f64>, dt: f64) -> Matrix6<f64> {
         match self.q {
             Some(q) => q,
@@ -119,7 +116,6 @@ impl FilterModel {
         }
     }
 
-    #[inline(always)]
     pub(crate) fn r_at(&self, x: &Vector6<f64>) -> Result<Matrix6<f64>> {
         if let Some(r) = self.r {
             return Ok(r);
@@ -164,7 +160,6 @@ fn flow(m: &FilterModel, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
 }
 
 /// One Taylor step exact to rounding ([`flow_taylor`]), DOP853 at `tol` where it declines.
-#[inline(always)]
 fn flow_of(sys: &Cr3bp, tol: &Tolerances, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
     match flow_taylor(sys, x, &Vector3::zeros(), 0.0, dt, tol.max_step) {
         Some(y) => Ok(y),
@@ -203,7 +198,6 @@ impl crate::options::Choice for StmMethod {
 }
 
 /// The EKF's state prediction over `dt` with F = Φ(t + dt, t).
-#[inline(always)]
 pub fn predict_with_stm(
     sys: &Cr3bp,
     tol: &Tolerances,
@@ -251,7 +245,6 @@ pub(crate) struct Innovation<const M: usize>(crate::cholesky::Cholesky<M>);
 
 impl<const M: usize> Innovation<M> {
     /// The factor of S, or the refusal of [`check_innovation`].
-    #[inline(always)]
     pub(crate) fn new(s: &SMatrix<f64, M, M>) -> Result<Self> {
         // S = H P Hᵀ + R is symmetric positive definite in exact arithmetic; when it is not so
         // numerically, or its Cholesky pivots span more than 1/ε (a lower bound of its
@@ -273,7 +266,6 @@ impl<const M: usize> Innovation<M> {
     }
 
     /// The Cholesky factor of (S + Sᵀ)/2 without the conditioning test (None when it fails).
-    #[inline(always)]
     pub(crate) fn factor(s: &SMatrix<f64, M, M>) -> Option<Self> {
         crate::cholesky::Cholesky::new(&((s + s.transpose()) * 0.5)).map(Self)
     }
@@ -284,13 +276,11 @@ impl<const M: usize> Innovation<M> {
     }
 
     /// K = P_xz S⁻¹, row by row (S symmetric).
-    #[inline(always)]
     pub(crate) fn gain<const N: usize>(&self, pxz: &SMatrix<f64, N, M>) -> SMatrix<f64, N, M> {
         self.0.solve_rows(pxz)
     }
 
     /// The NIS νᵀ S⁻¹ ν = |L⁻¹ ν|².
-    #[inline(always)]
     pub(crate) fn nis(&self, nu: &SVector<f64, M>) -> f64 {
         self.0.quadratic_form(nu)
     }
@@ -302,7 +292,6 @@ pub fn check_innovation<const M: usize>(s: &SMatrix<f64, M, M>) -> Result<()> {
     Innovation::new(s).map(|_| ())
 }
 
-#[inline(always)]
 fn gather<const M: usize>(v: &Vector6<f64>, idx: &[usize; M]) -> SVector<f64, M> {
     SVector::<f64, M>::from_fn(|i, _| v[idx[i]])
 }
@@ -322,12 +311,11 @@ macro_rules! dispatch {
 /// P H ᵀ for H = [H_p 0] (the bearings depend on the position only): the product over the
 /// three position columns; the skipped terms are exact zeros, so each entry is the full
 /// product's to the bit.
-#[inline(always)]
 pub(crate) fn p_ht<const N: usize, const M: usize>(
     p: &SMatrix<f64, N, N>,
     hp: &SMatrix<f64, M, 3>,
 ) -> SMatrix<f64, N, M> {
-    mul(&p.fixed_columns::<3>(0), &hp.transpose())
+    p.fixed_columns::<3>(0) * hp.transpose()
 }
 
 /// The Joseph form (I − K H) P (I − K H)ᵀ + K R Kᵀ for H = [H_p 0], not yet symmetrized.
@@ -337,14 +325,13 @@ pub(crate) fn p_ht<const N: usize, const M: usize>(
 /// product adds it; K R Kᵀ scales K's columns when R is diagonal (the range model's R). Every
 /// entry is rounded as in the full 6 × 6 (9 × 9) products, to the bit
 /// (`joseph_form_is_the_full_products_to_the_bit`), at about half their cost.
-#[inline(always)]
 pub(crate) fn joseph<const N: usize, const M: usize>(
     p: &SMatrix<f64, N, N>,
     k: &SMatrix<f64, N, M>,
     hp: &SMatrix<f64, M, 3>,
     r: &SMatrix<f64, M, M>,
 ) -> SMatrix<f64, N, N> {
-    let kh = mul(k, hp);
+    let kh = k * hp;
     let l = SMatrix::<f64, N, 3>::from_fn(|i, j| {
         if i == j {
             1.0 - kh[(i, j)]
@@ -352,13 +339,13 @@ pub(crate) fn joseph<const N: usize, const M: usize>(
             -kh[(i, j)]
         }
     });
-    let mut a = mul(&l, &p.fixed_rows::<3>(0));
+    let mut a = l * p.fixed_rows::<3>(0);
     for i in 3..N {
         for j in 0..N {
             a[(i, j)] += p[(i, j)];
         }
     }
-    let mut out = mul(&a.fixed_columns::<3>(0), &l.transpose());
+    let mut out = a.fixed_columns::<3>(0) * l.transpose();
     for i in 0..N {
         for j in 3..N {
             out[(i, j)] += a[(i, j)];
@@ -368,13 +355,12 @@ pub(crate) fn joseph<const N: usize, const M: usize>(
     let kr = if diagonal {
         SMatrix::<f64, N, M>::from_fn(|i, j| k[(i, j)] * r[(j, j)])
     } else {
-        mul(k, r)
+        k * r
     };
-    add(&out, &mul(&kr, &k.transpose()))
+    out + kr * k.transpose()
 }
 
 /// filterpy's EKF update on the channels `idx`, Joseph form. Returns the NIS.
-#[inline(always)]
 fn ekf_update<const M: usize>(
     m: &FilterModel,
     x: &mut Vector6<f64>,
@@ -388,10 +374,10 @@ fn ekf_update<const M: usize>(
     let r = SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])]);
     let hp = SMatrix::<f64, M, 3>::from_fn(|i, j| h6[(idx[i], j)]);
     let pht = p_ht(p, &hp);
-    let s = Innovation::new(&add(&mul(&hp, &pht.fixed_rows::<3>(0)), &r))?;
+    let s = Innovation::new(&(hp * pht.fixed_rows::<3>(0) + r))?;
     let k = s.gain(&pht);
     let y = gather(z, idx) - gather(&hx6, idx);
-    *x = add(x, &mul(&k, &y));
+    *x += k * y;
     *p = sym(&joseph(p, &k, &hp, &r));
     Ok(s.nis(&y))
 }
@@ -446,62 +432,21 @@ impl Ekf {
         t: &[f64],
         ys: &[Vector6<f64>],
         visible: &[(bool, bool)],
-        visit: impl FnMut(&Vector6<f64>, &Matrix6<f64>, f64, (bool, bool)),
+        mut visit: impl FnMut(&Vector6<f64>, &Matrix6<f64>, f64, (bool, bool)),
     ) -> Result<()> {
         let m = &self.model;
         m.check()?;
         check_run(&m.sys, x0, p0, t, ys, visible)?;
-        crate::simd::run(EkfLoop {
-            ekf: self,
-            x0,
-            p0,
-            t,
-            ys,
-            visible,
-            visit,
-        })
-    }
-}
-
-/// The EKF's loop over the samples of a checked run, compiled for the baseline target and for
-/// AVX2 (`crate::simd`; its per-sample helpers are `#[inline(always)]` to be compiled into
-/// each copy).
-struct EkfLoop<'a, V> {
-    ekf: &'a Ekf,
-    x0: &'a Vector6<f64>,
-    p0: &'a Matrix6<f64>,
-    t: &'a [f64],
-    ys: &'a [Vector6<f64>],
-    visible: &'a [(bool, bool)],
-    visit: V,
-}
-
-impl<V: FnMut(&Vector6<f64>, &Matrix6<f64>, f64, (bool, bool))> crate::simd::Kernel
-    for EkfLoop<'_, V>
-{
-    type Output = Result<()>;
-
-    #[inline(always)]
-    fn run(self) -> Result<()> {
-        let EkfLoop {
-            ekf,
-            x0,
-            p0,
-            t,
-            ys,
-            visible,
-            mut visit,
-        } = self;
-        let m = &ekf.model;
+        let n = t.len();
         let (mut x, mut p) = (*x0, *p0);
-        for k in 0..t.len() {
+        for k in 0..n {
             crate::cancel::check()?;
             if k > 0 {
                 let dt = t[k] - t[k - 1];
                 let q = m.q_at(&x, dt);
-                let (xn, f) = predict_with_stm(&m.sys, &m.tol, &x, dt, ekf.stm)?;
+                let (xn, f) = predict_with_stm(&m.sys, &m.tol, &x, dt, self.stm)?;
                 x = xn;
-                p = sym(&add(&mul(&mul(&f, &p), &f.transpose()), &q));
+                p = sym(&(f * p * f.transpose() + q));
             }
             let used = channels(&ys[k], visible[k]);
             let nis = dispatch!(used, ekf_update, m, &mut x, &mut p, &ys[k]).transpose()?;
@@ -711,64 +656,6 @@ mod tests {
                 ..Default::default()
             },
         }
-    }
-
-    /// The EKF's loop gives the same bits in its AVX2 copy and its baseline copy
-    /// (`crate::simd`): 400 samples from near perilune, where the Magnus Φ and Q vary
-    /// fastest, with Earth, Moon and both channels hidden in turn (the 6- and both 3-channel
-    /// updates), for the range model's diagonal R and Q from the Jacobian, and for a given
-    /// full R and Q. On a CPU without AVX2 both runs take the baseline copy.
-    #[test]
-    fn the_ekf_is_the_same_bits_on_both_code_paths() {
-        let mut m = model();
-        let dt = 10.0 / 375_699.0;
-        let n = 400;
-        let x0 = Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0);
-        // 0.8 TU: the perilune pass of the paper's orbit (DOMAIN: y = 0 at t ≈ 0.805).
-        let mut xt = flow_dop853(&m.sys, 0.0, &x0, 0.79, &m.tol, &m.sys).unwrap();
-        let (mut t, mut ys, mut vis) = (Vec::new(), Vec::new(), Vec::new());
-        for k in 0..n {
-            if k > 0 {
-                xt = flow(&m, &xt, dt).unwrap();
-            }
-            t.push(k as f64 * dt);
-            let y = measurement_unchecked(&m.sys, &xt);
-            ys.push(y.map_with_location(|i, _, v| v + 1e-5 * (k as f64 * 0.7 + i as f64).sin()));
-            vis.push((k % 7 != 3 && k % 13 != 5, k % 11 != 4 && k % 13 != 5));
-        }
-        let e0 = Vector6::<f64>::new(1e-5, -1e-5, 1e-5, 1e-4, 1e-4, -1e-4);
-        let p0 = Matrix6::from_fn(|i, j| {
-            let c = if i == j { 1.0 } else { 0.1 };
-            c * e0[i].abs() * e0[j].abs()
-        });
-        let x_hat = xt - e0;
-        let bits = |r: &FilterRun| {
-            let mut v: Vec<u64> = r.x.iter().flat_map(|x| x.iter().map(|e| e.to_bits())).collect();
-            v.extend(r.p.iter().flat_map(|p| p.iter().map(|e| e.to_bits())));
-            v.extend(r.nis.iter().map(|e| e.to_bits()));
-            v.extend(r.used.iter().map(|&(a, b)| u64::from(a) + 2 * u64::from(b)));
-            v
-        };
-        let full_r = Matrix6::from_fn(|i, j| if i == j { 2e-10 } else { 3e-11 / (1 + i + j) as f64 });
-        for (q, r) in [(None, None), (Some(m.q_at(&x_hat, dt)), Some(full_r))] {
-            (m.q, m.r) = (q, r);
-            let ekf = Ekf {
-                model: m,
-                stm: StmMethod::Magnus,
-            };
-            let run = || ekf.run(&x_hat, &p0, &t, &ys, &vis).unwrap();
-            let (best, base) = (run(), crate::simd::baseline(run));
-            assert!(base.nis.iter().any(|v| v.is_nan()) && base.nis.iter().any(|&v| v > 0.0));
-            assert!(
-                bits(&best) == bits(&base),
-                "the AVX2 copy (used: {}) differs from the baseline",
-                crate::simd::avx2_available()
-            );
-        }
-        eprintln!(
-            "compared the AVX2 copy with the baseline: {}",
-            crate::simd::avx2_available()
-        );
     }
 
     #[test]

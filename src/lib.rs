@@ -47,7 +47,6 @@ pub mod scheduled_lmis;
 pub mod scheduled_synthesis;
 pub mod sensing;
 pub mod sensing_precision;
-mod simd;
 pub mod simulation;
 pub mod small_expm;
 pub mod synthesis;

@@ -12,7 +12,6 @@
 use nalgebra::SMatrix;
 
 use crate::expm::norm1;
-use crate::simd::{add, mul, scale};
 
 /// θ₄, θ₆, θ₈: the remainder bound of the module notes equals u = 2⁻⁵³ there (bisection on
 /// the bound, to 16 digits, rounded down).
@@ -34,13 +33,12 @@ const INV_FACT: [f64; 9] = [
 ];
 
 /// c₀ I + c₁ A + c₂ A² (A² given).
-#[inline(always)]
 fn quadratic<const D: usize>(
     a: &SMatrix<f64, D, D>,
     a2: &SMatrix<f64, D, D>,
     c: [f64; 3],
 ) -> SMatrix<f64, D, D> {
-    let mut out = add(&scale(a, c[1]), &scale(a2, c[2]));
+    let mut out = a * c[1] + a2 * c[2];
     for i in 0..D {
         out[(i, i)] += c[0];
     }
@@ -49,17 +47,16 @@ fn quadratic<const D: usize>(
 
 /// e^A: the Taylor polynomial of the lowest degree whose θ bounds ‖A‖₁ (module notes), else
 /// `crate::expm::expm`. `None` when A is not finite (or the Padé fallback fails).
-#[inline(always)]
 pub fn expm_small<const D: usize>(a: &SMatrix<f64, D, D>) -> Option<SMatrix<f64, D, D>> {
     if !a.iter().all(|v| v.is_finite()) {
         return None;
     }
     let n = norm1(a);
     let f = &INV_FACT;
-    let a2 = mul(a, a);
+    let a2 = a * a;
     if n <= THETA_4 {
         // I + A + A² (I/2 + A/6 + A²/24).
-        let mut t = add(a, &mul(&a2, &quadratic(a, &a2, [f[2], f[3], f[4]])));
+        let mut t = a + a2 * quadratic(a, &a2, [f[2], f[3], f[4]]);
         for i in 0..D {
             t[(i, i)] += 1.0;
         }
@@ -70,14 +67,13 @@ pub fn expm_small<const D: usize>(a: &SMatrix<f64, D, D>) -> Option<SMatrix<f64,
     }
     // B₀ + A³ (B₁ + A³ B₂) with Bⱼ the quadratics in A of the coefficients 3j … 3j + 2
     // (B₂ = I/720 for degree 6).
-    let a3 = mul(&a2, a);
+    let a3 = a2 * a;
     let inner = if n <= THETA_6 {
-        add(&quadratic(a, &a2, [f[3], f[4], f[5]]), &scale(&a3, f[6]))
+        quadratic(a, &a2, [f[3], f[4], f[5]]) + a3 * f[6]
     } else {
-        let b2 = quadratic(a, &a2, [f[6], f[7], f[8]]);
-        add(&quadratic(a, &a2, [f[3], f[4], f[5]]), &mul(&a3, &b2))
+        quadratic(a, &a2, [f[3], f[4], f[5]]) + a3 * quadratic(a, &a2, [f[6], f[7], f[8]])
     };
-    Some(add(&quadratic(a, &a2, [f[0], f[1], f[2]]), &mul(&a3, &inner)))
+    Some(quadratic(a, &a2, [f[0], f[1], f[2]]) + a3 * inner)
 }
 
 #[cfg(test)]

@@ -64,7 +64,7 @@ pub fn check_samples(t: &[f64], ys: &[Vector6<f64>], visible: &[(bool, bool)]) -
 /// Line-of-sight unit vectors (ê₁ to the Earth, ê₂ to the Moon) at a state, paper eq.
 /// `unit_vectors`: ê₁ = −r₁/r₁, ê₂ = −r₂/r₂ with r_k the vector from the body to the spacecraft.
 /// Unchecked: at a primary's centre the result is not finite (see [`Cr3bp::check_state`]).
-#[inline(always)]
+#[inline]
 pub fn line_of_sight_unchecked(sys: &Cr3bp, x: &Vector6<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let mu = sys.mu();
     let (r1, r2) = sys.ranges(x);
@@ -80,7 +80,7 @@ pub fn line_of_sight(sys: &Cr3bp, x: &Vector6<f64>) -> Result<(Vector3<f64>, Vec
 }
 
 /// The measurement y_m = (ê₁, ê₂) as a 6-vector (eq. `sensor` without noise).
-#[inline(always)]
+#[inline]
 pub fn measurement_unchecked(sys: &Cr3bp, x: &Vector6<f64>) -> Vector6<f64> {
     let (e1, e2) = line_of_sight_unchecked(sys, x);
     Vector6::new(e1[0], e1[1], e1[2], e2[0], e2[1], e2[2])
@@ -92,7 +92,7 @@ pub fn measurement_unchecked(sys: &Cr3bp, x: &Vector6<f64>) -> Vector6<f64> {
 /// flagged visible is a missing measurement of that body, exactly as if it were hidden (the
 /// convention of state-space tools where NaN marks a missing observation). The Python
 /// estimators count such samples in ``info["nonfinite"]``.
-#[inline(always)]
+#[inline]
 pub fn measured_bodies(y: &Vector6<f64>, visible: (bool, bool)) -> (bool, bool) {
     let fin = |a: usize| (a..a + 3).all(|i| y[i].is_finite());
     (visible.0 && fin(0), visible.1 && fin(3))
@@ -134,7 +134,6 @@ pub fn measurement(sys: &Cr3bp, x: &Vector6<f64>) -> Result<Vector6<f64>> {
 }
 
 /// The analytic Jacobian ∂h/∂x of the LOS measurement: ∂ê_k/∂r = (u_k u_kᵀ − I)/|r_k|.
-#[inline(always)]
 pub fn measurement_jacobian(sys: &Cr3bp, x: &Vector6<f64>) -> Matrix6<f64> {
     let mu = sys.mu();
     let mut h = Matrix6::zeros();

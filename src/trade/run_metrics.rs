@@ -62,7 +62,7 @@ impl MetricsAccumulator {
     }
 
     /// Adds the error e = x − x̂ of one sample, with the filter's P there (if it has one).
-    #[inline(always)]
+    #[inline]
     pub fn add(&mut self, e: &Vector6<f64>, p: Option<&Matrix6<f64>>) {
         self.n += 1;
         for i in 0..6 {
@@ -110,7 +110,7 @@ impl MetricsAccumulator {
 
 /// The NEES eᵀ P⁻¹ e: by P's Cholesky factor (a covariance), else (P not positive definite
 /// numerically) by its LU decomposition; NaN when P is singular.
-#[inline(always)]
+#[inline]
 fn nees(p: &Matrix6<f64>, e: &Vector6<f64>) -> f64 {
     match crate::cholesky::Cholesky::new(p) {
         Some(c) => c.quadratic_form(e),
