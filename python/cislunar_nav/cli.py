@@ -30,6 +30,7 @@ from ._core import (
     SynthesisError,
 )
 from ._outputs import output_dir
+from .filters import kalman
 
 #: What `main` reports as "error: ..." with exit code 2 instead of a traceback: bad input
 #: (InputError is a ValueError), files, an int too large for the core (OverflowError), and
@@ -297,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument(
         "--backend",
-        choices=("rust", "filterpy"),
+        choices=kalman.BACKENDS,
         default="rust",
         help="the EKF's and UKF's implementation: native (default) or filterpy's reference "
         "(the same numbers to rounding, minutes slower)",

@@ -28,13 +28,14 @@ from .filter_model import (
 )
 from .filterpy_reference import _BatchUKF, _MerwePoints, _run, _StmEKF, check_filterpy_input
 
-_BACKENDS = ("filterpy", "rust")
+# The Kalman filters' implementations: the native core (the default) and filterpy's reference.
+BACKENDS = ("rust", "filterpy")
 
 
 def check_backend(backend: str) -> None:
-    """An InputError unless `backend` is "filterpy" or "rust" (the Kalman filters' backends)."""
-    if backend not in _BACKENDS:
-        raise InputError(f'backend must be "filterpy" or "rust", got {backend!r}')
+    """An InputError unless `backend` is one of `BACKENDS`."""
+    if backend not in BACKENDS:
+        raise InputError(f"backend must be one of {BACKENDS}, got {backend!r}")
 
 
 def _native_run(
