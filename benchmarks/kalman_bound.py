@@ -1,0 +1,84 @@
+"""The certified bound on the EKF's covariance over the paper scenario, against the EKF as it
+runs (issue 14; ``python -m benchmarks.kalman_bound [runs]``, about 5 minutes of synthesis
+and 1 minute per 10 runs).
+
+`kalman_bound.certify_kalman` bounds the Kalman–Bucy covariance along the reference orbit by
+P̄(t) (Riccati comparison, module notes). This script certifies the paper scenario's 3 TU,
+prints `verify` (every LMI re-checked, relative to P̄), then runs the native EKF on `runs`
+runs of the scenario (seed 0, runs 0 … runs − 1, with process noise) and reports per run:
+
+- the EKF's RMS position error, and √(time mean of tr P_pos), its own covariance's figure;
+- ``check_run``: max over the samples of λ_max(P̄^{-½} P_k P̄^{-½}), ≤ 1 when the EKF's P is
+  under the bound at every sample;
+- the share of samples (every 25th) where (1) evaluated at the run's own estimate is
+  positive (`KalmanBound.lmi_along`): where the run has left the tube the certificate
+  covers.
+
+Nothing is asserted; the tables are printed.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+
+from cislunar_nav import kalman_bound as kb
+from cislunar_nav._core import Cr3bp
+from cislunar_nav.filters import kalman
+from cislunar_nav.guaranteed_cost import DU_KM
+from cislunar_nav.simulation import Scenario, simulate
+
+#: Phase-uniform segments over 3 TU (then split to at most 0.05 TU): 82 nodes.
+SEGMENTS = 36
+
+
+def main(runs: int = 20) -> None:
+    sc = Scenario.paper()
+    start = time.perf_counter()
+    bound = kb.certify_kalman(sc, SEGMENTS)
+    print(
+        f"certified over {bound.horizon:.3f} TU: bound {bound.bound_km:.2f} km "
+        f"(time mean of tr P̄_pos), {bound.nodes.size} nodes, {bound.status}, "
+        f"{time.perf_counter() - start:.0f} s"
+    )
+    ref = simulate(sc.replace(process_noise="none"))
+    fine = kb.lmi_points(sc, ref, bound.nodes, 37, 0.0, ends_only=False)
+    print(bound.verify(fine).to_string(index=False))
+    system = Cr3bp(sc.mu)
+    rows = []
+    sq = []
+    for run in range(runs):
+        truth = simulate(sc, run=run)
+        est = kalman.ekf(truth, backend="rust")
+        e = est.x[:, :3] - truth.states[:, :3]
+        sq.append((e**2).sum(axis=1))
+        k = np.arange(0, truth.t.size, 25)
+        along = [bound.lmi_along(system, sc, truth.t[i : i + 1], est.x[i : i + 1]) for i in k]
+        rows.append(
+            {
+                "run": run,
+                "EKF RMS km": np.sqrt(sq[-1].mean()) * DU_KM,
+                "EKF √mean tr P_pos km": np.sqrt(
+                    np.trace(est.P[:, :3, :3], axis1=1, axis2=2).mean()
+                )
+                * DU_KM,
+                "check_run": bound.check_run(truth.t, est.P),
+                "(1) > 0 along the estimate": float(np.mean(np.asarray(along) > 0)),
+            }
+        )
+    table = pd.DataFrame(rows)
+    print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    pooled = np.sqrt(np.mean(np.concatenate(sq))) * DU_KM
+    print(
+        f"pooled EKF RMS over {runs} runs: {pooled:.2f} km against the bound "
+        f"{bound.bound_km:.2f} km ({bound.bound_km / pooled:.2f} ×); check_run max "
+        f"{table['check_run'].max():.5f}; runs leaving the tube somewhere: "
+        f"{int((table['(1) > 0 along the estimate'] > 0).sum())} of {runs}"
+    )
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 20)

@@ -1,0 +1,183 @@
+"""The certified bound on the Kalman filter's covariance (`kalman_bound`): the LMI layer
+against scipy's Riccati solution and against SCS, the bound against the Riccati flow
+integrated by scipy and against the native EKF's own covariance, and the input errors."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+from cislunar_nav import kalman_bound as kb
+from cislunar_nav._core import Cr3bp, InputError
+from cislunar_nav.filters import kalman
+from cislunar_nav.filters.filter_model import default_P0
+from cislunar_nav.simulation import Scenario, simulate
+
+SC = Scenario.paper(duration=0.5)
+
+
+@pytest.fixture(scope="module")
+def bound():
+    return kb.certify_kalman(SC, 8)
+
+
+@pytest.fixture(scope="module")
+def chained():
+    """The same bound solved in two pieces cut at 0.25 TU (`certify_kalman`'s ``cuts``)."""
+    return kb.certify_kalman(SC, 8, cuts=[0.25])
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return simulate(SC.replace(process_noise="none"))
+
+
+def test_time_invariant_optimum_is_the_riccati_solution():
+    """With one (A, M) everywhere and P(0) = P∞, the stabilizing solution of the algebraic
+    Riccati equation A P + P Aᵀ − P M P + Q_c = 0 (scipy), the Kalman–Bucy covariance stays at
+    P∞, so the least bound is P̄ ≡ P∞: the optimum is tr P∞_pos (to the solver's 1e-6)."""
+    sys_ = Cr3bp(SC.mu)
+    x = np.asarray(SC.x0, dtype=float)
+    A = np.asarray(sys_.jacobian(x))
+    M = kb._information_rate(sys_, SC, x, SC.dt)
+    q_c = SC.process_sigma**2 * SC.dt * np.diag([0, 0, 0, 1, 1, 1.0])
+    # M = Hᵀ H with H its symmetric square root (rank 3 + rounding: clip the null space).
+    w, v = np.linalg.eigh(M)
+    H = (v * np.sqrt(np.clip(w, 0, None))) @ v.T
+    p_inf = scipy.linalg.solve_continuous_are(A.T, H, q_c + 1e-30 * np.eye(6), np.eye(6))
+    res = A @ p_inf + p_inf @ A.T - p_inf @ M @ p_inf + q_c
+    assert np.abs(res).max() < 1e-9 * np.abs(A @ p_inf).max()
+    nodes = np.array([0.0, 0.05, 0.1])
+    pts = [(j, u, A, M) for j in (0, 1) for u in (0.0, 1.0)]
+    b = kb.solve_bound(nodes, pts, SC.process_sigma, SC.dt, p_inf)
+    exact = np.trace(p_inf[:3, :3])
+    assert b.bound == pytest.approx(exact, rel=1e-5)
+    # Not vacuous: a looser start (2 P∞) raises the optimum above tr P∞_pos.
+    loose = kb.solve_bound(nodes, pts, SC.process_sigma, SC.dt, 2 * p_inf)
+    assert loose.bound > 1.01 * exact
+
+
+def test_clarabel_and_scs_agree(reference):
+    """The same LMIs (0.1 TU, 2 segments) solved by Clarabel and by SCS (first order, a
+    different method): the optima agree to 1e-3 relative, the issue's cross-check tolerance."""
+    nodes = np.array([0.0, 0.05, 0.1])
+    pts = kb.lmi_points(SC, reference, nodes, 3, 0.0)
+    a = kb.solve_bound(nodes, pts, SC.process_sigma, SC.dt, default_P0(SC))
+    b = kb.solve_bound(nodes, pts, SC.process_sigma, SC.dt, default_P0(SC), solver="SCS")
+    assert a.bound == pytest.approx(b.bound, rel=1e-3)
+
+
+def test_verify_passes_on_the_synthesis_and_a_finer_grid(bound, reference):
+    fine = kb.lmi_points(SC, reference, bound.nodes, 37, 0.0, ends_only=False)
+    table = bound.verify(fine)
+    assert table["ok"].all(), table
+    assert 1.0 < bound.bound_km < 50.0
+
+
+def test_the_riccati_flow_stays_under_the_bound(bound, reference):
+    """Ṗ = A P + P Aᵀ − P M P + Q_c integrated by scipy (LSODA, rtol 1e-7) along the
+    reference from P0 over the first 0.2 TU (a minute of Python right-hand sides for all 0.5):
+    P(t) ≼ P̄(t) at every output time (the comparison theorem the certificate rests on; 1e-5
+    above 1 is the integration's error, far below what a wrong bound would show)."""
+    sys_ = Cr3bp(SC.mu)
+    t_ref = reference.t
+
+    def state(t):
+        return reference.states[min(int(np.searchsorted(t_ref, t)), t_ref.size - 1)]
+
+    def rhs(t, p):
+        P = p.reshape(6, 6)
+        x = state(t)
+        A = np.asarray(sys_.jacobian(x))
+        M = kb._information_rate(sys_, SC, x, SC.dt)
+        return (A @ P + P @ A.T - P @ M @ P + bound.q_c).ravel()
+
+    t_out = np.linspace(0, bound.horizon, 200)
+    sol = scipy.integrate.solve_ivp(
+        rhs,
+        (0, bound.horizon),
+        default_P0(SC).ravel(),
+        t_eval=t_out,
+        rtol=1e-8,
+        atol=1e-20,
+        method="LSODA",
+    )
+    assert sol.success
+    P = sol.y.T.reshape(-1, 6, 6)
+    worst = bound.check_run(t_out, P)
+    assert worst <= 1.0 + 1e-5, worst
+    # Not vacuous: the flow comes close to the bound somewhere (within a factor of 10).
+    assert worst > 0.1
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_ekf_covariance_stays_under_the_bound(bound, seed):
+    """The native EKF on runs with process noise (their orbit drifts from the reference's):
+    its covariance lies under P̄ at every sample, and its RMS under `bound_km`."""
+    truth = simulate(SC.replace(seed=seed))
+    est = kalman.ekf(truth, backend="rust")
+    assert bound.check_run(truth.t, est.P) <= 1.0
+    e = est.x[:, :3] - truth.states[:, :3]
+    rms_km = np.sqrt((e**2).sum(axis=1).mean()) * kb.DU_KM
+    assert rms_km < bound.bound_km
+
+
+def test_a_chained_bound_is_continuous_verified_and_near_the_joint_one(bound, chained, reference):
+    """The second piece starts from the first's last Y (a constant of its LMIs), so the
+    stitched Y is one piecewise-linear function on the joint problem's nodes; its LMIs hold
+    strictly on both grids; and since the chain fixes the first piece before solving the
+    second, it is (up to the margins' scaling) a restriction of the joint problem: its bound
+    is not below the joint optimum beyond the solvers' tolerance, and costs little above it."""
+    assert chained.status.count(",") == 1  # two solves
+    np.testing.assert_array_equal(chained.nodes, bound.nodes)
+    fine = kb.lmi_points(SC, reference, chained.nodes, 37, 0.0, ends_only=False)
+    table = chained.verify(fine)
+    assert table["ok"].all(), table
+    assert chained.bound >= bound.bound * (1 - 1e-3)
+    assert chained.bound <= 1.25 * bound.bound
+    truth = simulate(SC)
+    assert chained.check_run(truth.t, kalman.ekf(truth, backend="rust").P) <= 1.0
+
+
+def test_the_lmi_along_a_run_flags_a_bound_that_is_too_tight(bound, reference):
+    """`lmi_along` evaluates (1) at a run's own geometry: ≤ 0 along the reference (inside the
+    hull the synthesis covered), and positive for P̄ / 10 (Y × 10), which no longer dominates
+    the Riccati flow (−P̄ M P̄ / 10 cannot absorb Q_c near the start)."""
+    sys_ = Cr3bp(SC.mu)
+    k = np.arange(0, reference.t.size, 97)
+    assert bound.lmi_along(sys_, SC, reference.t[k], reference.states[k]) < 0.0
+    tight = dataclasses.replace(bound, Y=10.0 * bound.Y)
+    assert tight.lmi_along(sys_, SC, reference.t[k], reference.states[k]) > 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"points": 1}, "points"),
+        ({"phase_margin_s": -1.0}, "phase_margin_s"),
+        ({"phase_margin_s": float("nan")}, "phase_margin_s"),
+        ({"horizon": 0.0}, "horizon"),
+        ({"horizon": 1.0}, "horizon"),
+        ({"sigma0": -np.eye(6)}, "sigma0"),
+        ({"sigma0": np.ones((5, 5))}, "sigma0"),
+        ({"max_segment": 0.0}, "max_segment"),
+        ({"cuts": "perilune"}, "cuts"),
+        ({"cuts": [0.6]}, "cuts"),
+    ],
+)
+def test_bad_inputs_are_named(kwargs, field):
+    with pytest.raises(InputError, match=field):
+        kb.certify_kalman(SC, 2, **kwargs)
+
+
+def test_times_outside_the_horizon_are_refused(bound):
+    with pytest.raises(InputError, match="horizon"):
+        bound.P_at(np.array([bound.horizon + 0.1]))
+
+
+def test_a_scenario_that_loses_sight_of_a_body_is_refused():
+    """M assumes both bodies seen at every sample; dropped samples would make it too large."""
+    with pytest.raises(InputError, match="sight"):
+        kb.certify_kalman(SC.replace(dropout_probability=0.2), 2)
