@@ -50,10 +50,46 @@ from .filters.filter_model import default_P0
 from .guaranteed_cost import h2_options
 from .periodic_h2 import PeriodicDesign, assemble, clock_nodes, segment_data
 
-__all__ = ["FiniteHorizonDesign", "horizon_nodes", "synthesize_finite_horizon"]
+__all__ = [
+    "FiniteHorizonDesign",
+    "horizon_and_sigma0",
+    "horizon_nodes",
+    "synthesize_finite_horizon",
+]
 
 #: Most halvings of the first segment (its length falls by 2^early).
 MAX_EARLY = 16
+
+
+def horizon_and_sigma0(
+    scenario: Any, horizon: float | None, sigma0: np.ndarray | None
+) -> tuple[float, np.ndarray]:
+    """The checked horizon t_f (TU; default the scenario's duration, at most it) and initial
+    covariance (default `filters.default_P0`, symmetrized) of a design from P0.
+
+    Raises
+    ------
+    InputError
+        A horizon not in (0, duration], or a sigma0 not a finite symmetric positive definite
+        6 × 6 matrix (symmetric to 1e-12 of its largest entry: P0's entries are ~1e-10 DU²).
+    """
+    tf = float(scenario.duration) if horizon is None else horizon
+    if not (isinstance(tf, int | float | np.floating) and math.isfinite(tf) and tf > 0):
+        raise InputError(f"horizon must be positive and finite, got {horizon!r}")
+    if tf > scenario.duration + 1e-12:
+        raise InputError(
+            f"horizon must be at most the scenario's duration {scenario.duration}, got {tf!r}"
+        )
+    s0 = default_P0(scenario) if sigma0 is None else np.asarray(sigma0, dtype=float)
+    if s0.shape != (6, 6) or not np.isfinite(s0).all():
+        raise InputError(f"sigma0 must be a finite symmetric 6 x 6 matrix, got {sigma0!r}")
+    if not np.allclose(s0, s0.T, rtol=0, atol=1e-12 * float(np.abs(s0).max())):
+        raise InputError(f"sigma0 must be a finite symmetric 6 x 6 matrix, got {sigma0!r}")
+    if np.linalg.eigvalsh(s0).min() <= 0:
+        raise InputError(
+            f"sigma0 must be positive definite, got eigenvalues {np.linalg.eigvalsh(s0)}"
+        )
+    return float(tf), 0.5 * (s0 + s0.T)
 
 
 def horizon_nodes(k: int, horizon: float, reference: dict[str, Any], early: int = 2) -> np.ndarray:
@@ -241,21 +277,7 @@ def synthesize_finite_horizon(
 
     start = time.perf_counter()
     check_tube(margin, range_margin, stride, noise)
-    tf = float(scenario.duration) if horizon is None else horizon
-    if not (isinstance(tf, int | float | np.floating) and math.isfinite(tf) and tf > 0):
-        raise InputError(f"horizon must be positive and finite, got {horizon!r}")
-    if tf > scenario.duration + 1e-12:
-        raise InputError(
-            f"horizon must be at most the scenario's duration {scenario.duration}, got {tf!r}"
-        )
-    s0 = default_P0(scenario) if sigma0 is None else np.asarray(sigma0, dtype=float)
-    if s0.shape != (6, 6) or not np.isfinite(s0).all() or not np.allclose(s0, s0.T, rtol=0):
-        raise InputError(f"sigma0 must be a finite symmetric 6 x 6 matrix, got {sigma0!r}")
-    if np.linalg.eigvalsh(s0).min() <= 0:
-        raise InputError(
-            f"sigma0 must be positive definite, got eigenvalues {np.linalg.eigvalsh(s0)}"
-        )
-    s0 = 0.5 * (s0 + s0.T)
+    tf, s0 = horizon_and_sigma0(scenario, horizon, sigma0)
     opts = h2_options(options)
     truth = simulate(scenario)
     mu = float(scenario.mu)

@@ -83,8 +83,8 @@ import pandas as pd
 
 from ._core import Cr3bp, InputError, SynthesisError
 from .arc_scheduled import orbit_phase
-from .filters.filter_model import default_P0, measurement_jacobian
-from .finite_horizon_h2 import horizon_nodes
+from .filters.filter_model import measurement_jacobian
+from .finite_horizon_h2 import horizon_and_sigma0, horizon_nodes
 from .guaranteed_cost import DU_KM
 
 __all__ = ["KalmanBound", "certify_kalman", "lmi_points", "solve_bound"]
@@ -374,18 +374,7 @@ def certify_kalman(
     pm = phase_margin_s
     if not (isinstance(pm, int | float | np.floating) and math.isfinite(pm) and pm >= 0):
         raise InputError(f"phase_margin_s must be finite and >= 0, got {phase_margin_s!r}")
-    tf = float(scenario.duration) if horizon is None else horizon
-    if not (isinstance(tf, int | float | np.floating) and math.isfinite(tf) and tf > 0):
-        raise InputError(f"horizon must be positive and finite, got {horizon!r}")
-    if tf > scenario.duration + 1e-12:
-        raise InputError(
-            f"horizon must be at most the scenario's duration {scenario.duration}, got {tf!r}"
-        )
-    s0 = default_P0(scenario) if sigma0 is None else np.asarray(sigma0, dtype=float)
-    if s0.shape != (6, 6) or not np.isfinite(s0).all() or not np.allclose(s0, s0.T, rtol=0):
-        raise InputError(f"sigma0 must be a finite symmetric 6 x 6 matrix, got {sigma0!r}")
-    if np.linalg.eigvalsh(s0).min() <= 0:
-        raise InputError(f"sigma0 must be positive definite, got {sigma0!r}")
+    tf, s0 = horizon_and_sigma0(scenario, horizon, sigma0)
     ref = simulate(scenario.replace(process_noise="none"))
     seen = np.asarray(ref.visible, dtype=bool)
     if not seen.all():
