@@ -76,3 +76,20 @@ def test_the_filterpy_backend_gives_the_native_filters_numbers():
 def test_an_unknown_backend_is_refused_before_any_synthesis():
     with pytest.raises(reproduce.InputError, match="backend.*'matlab'"):
         reproduce.reproduce(SHORT, backend="matlab", progress=False)
+
+
+def test_the_bounded_ekf_row_is_the_ekf_with_its_certified_bound():
+    """"ekf:bounded" runs the same EKF as "ekf" (the same numbers to the bit) and adds the
+    certified bound on its covariance (`kalman_bound`) and its synthesis time; the bound is
+    above the RMS it bounds (a bound on the time mean of tr P_pos, the EKF consistent)."""
+    sc = Scenario.paper(duration=0.2)
+    res = reproduce.reproduce(sc, progress=False, filters_to_run=("ekf", "ekf:bounded"))
+    table = res.metrics
+    assert list(table["label"]) == ["EKF", "EKF (bounded)"]
+    np.testing.assert_array_equal(res.estimates["ekf:bounded"].x, res.estimates["ekf"].x)
+    row = table.loc["ekf:bounded"]
+    assert row["rms_position_km"] == table.loc["ekf", "rms_position_km"]
+    assert row["bound_km"] == res.kalman_bound.bound_km
+    assert row["rms_position_km"] < row["bound_km"] < 10 * row["rms_position_km"]
+    assert row["synthesis_s"] == res.timings["Kalman bound"] > 0
+    assert np.isnan(table.loc["ekf", "bound_km"])

@@ -308,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="comma-separated filter keys (default: hinf:paper,hinf:noise,ekf,ukf,h2:certified,"
         "h2:arcs; "
-        "also h2:periodic and h2:scheduled, whose syntheses take minutes)",
+        "also h2:periodic, h2:scheduled and ekf:bounded, whose syntheses take minutes)",
     )
     r.set_defaults(func=_reproduce_cmd)
     w = sub.add_parser(

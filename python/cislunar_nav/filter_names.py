@@ -38,6 +38,8 @@ LABELS: dict[str, str] = {
     "h2:arcs": "H2 (4 arcs)",
     # The gain continuous along the orbit, on its clock (`periodic_h2`, `reproduce`).
     "h2:periodic": "H2 (periodic)",
+    # The EKF with the certified bound on its covariance (`kalman_bound`, `reproduce`).
+    "ekf:bounded": "EKF (bounded)",
 }
 
 #: Older spellings a user may still pass, and the key each stands for: `reproduce`'s names

@@ -10,6 +10,7 @@ Writes the figure of the paper's Fig. ``errors``, the metrics as CSV and the sce
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,6 +65,8 @@ class ReproduceResult:
         The "H2 (4 arcs)" design, when run.
     periodic : periodic_h2.PeriodicDesign or None
         The "H2 (periodic)" design, when run.
+    kalman_bound : kalman_bound.KalmanBound or None
+        The certified bound of the "EKF (bounded)" row, when run.
     """
 
     scenario: Scenario
@@ -77,6 +80,7 @@ class ReproduceResult:
     scheduled: Any = None
     arcs: Any = None
     periodic: Any = None
+    kalman_bound: Any = None
 
 
 def empirical_l2_ratio(truth: Truth, estimate: filters.Estimate, design: Any) -> float:
@@ -167,7 +171,7 @@ def plot_errors(result: ReproduceResult, *, every: int = 10):  # type: ignore[no
 
 #: The rows `reproduce` runs by default, and those it runs only when asked (minutes of synthesis).
 DEFAULT_FILTERS = ("hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified", "h2:arcs")
-OPT_IN_FILTERS = ("h2:periodic", "h2:scheduled")
+OPT_IN_FILTERS = ("h2:periodic", "h2:scheduled", "ekf:bounded")
 
 
 def reproduce(
@@ -201,7 +205,10 @@ def reproduce(
         "h2:scheduled" (the gain scheduled on the lines of sight of
         `scheduled.synthesize_scheduled`, θ from the measured bearings, its bound in
         ``bound_km``; not run by default: its synthesis takes minutes and, run after the other
-        syntheses of one process, Clarabel has ended it in a NumericalError).
+        syntheses of one process, Clarabel has ended it in a NumericalError),
+        "ekf:bounded" (the EKF again, with the certified bound on its covariance of
+        `kalman_bound.certify_kalman` over the scenario's horizon in ``bound_km``; not run
+        by default: 2–3 minutes of synthesis for 3 TU).
     out : path, optional
         Directory for errors.png, metrics.csv and scenario.toml.
     progress : bool
@@ -234,9 +241,11 @@ def reproduce(
     with_sched = "h2:scheduled" in filters_to_run
     with_arcs = "h2:arcs" in filters_to_run
     with_periodic = "h2:periodic" in filters_to_run
+    with_kb = "ekf:bounded" in filters_to_run
     steps = ["synthesis paper", "synthesis noise", *(["H2 synthesis"] if with_h2 else [])]
     steps += ["arc synthesis"] if with_arcs else []
     steps += ["periodic synthesis"] if with_periodic else []
+    steps += ["Kalman bound"] if with_kb else []
     steps += [*(["scheduled synthesis"] if with_sched else []), "truth", *filters_to_run]
     steps.append("metrics")
     bar = Progress(len(steps), "reproduce", "step", enabled=bool(progress))
@@ -267,6 +276,7 @@ def reproduce(
     certified = timed("H2 synthesis", _certified_design, sc) if with_h2 else None
     arcs = timed("arc synthesis", _arc_design, sc) if with_arcs else None
     periodic = timed("periodic synthesis", _periodic_design, sc) if with_periodic else None
+    kb = timed("Kalman bound", _kalman_bound, sc) if with_kb else None
     truth = timed("truth", simulate, sc)
     estimates: dict[str, filters.Estimate] = {}
 
@@ -288,6 +298,10 @@ def reproduce(
         "h2:arcs": lambda: run_design(arcs, "h2:arcs"),
         "h2:periodic": lambda: run_design(periodic, "h2:periodic"),
         "h2:scheduled": lambda: run_design(sched, "h2:scheduled"),
+        # The same EKF as "ekf", named for its row: the bound is what this row adds.
+        "ekf:bounded": lambda: dataclasses.replace(
+            filters.ekf(truth, backend=backend), name=label("ekf:bounded")
+        ),
     }
     sched = None
     for name in filters_to_run:
@@ -309,16 +323,20 @@ def reproduce(
         designs[n[5:]].gamma if n.startswith("hinf:") else np.nan for n in metrics.index
     ]
     metrics["l2_ratio"] = [ratios.get(n, np.nan) for n in metrics.index]
-    if with_h2 or with_sched or with_arcs or with_periodic:
+    if with_h2 or with_sched or with_arcs or with_periodic or with_kb:
         bounds = {
-            "h2:certified": certified,
-            "h2:arcs": arcs,
-            "h2:periodic": periodic,
-            "h2:scheduled": sched,
+            n: d.rms_bound_km
+            for n, d in (
+                ("h2:certified", certified),
+                ("h2:arcs", arcs),
+                ("h2:periodic", periodic),
+                ("h2:scheduled", sched),
+            )
+            if d is not None
         }
-        metrics["bound_km"] = [
-            bounds[n].rms_bound_km if bounds.get(n) is not None else np.nan for n in metrics.index
-        ]
+        if kb is not None:
+            bounds["ekf:bounded"] = kb.bound_km
+        metrics["bound_km"] = [bounds.get(n, np.nan) for n in metrics.index]
     # Wall time of each design's synthesis (the whole call: noise bounds, arcs, solves), s.
     synth = {
         "hinf:paper": "synthesis paper",
@@ -327,14 +345,35 @@ def reproduce(
         "h2:arcs": "arc synthesis",
         "h2:periodic": "periodic synthesis",
         "h2:scheduled": "scheduled synthesis",
+        "ekf:bounded": "Kalman bound",
     }
     metrics["synthesis_s"] = [timings.get(synth.get(n, ""), np.nan) for n in metrics.index]
     result = ReproduceResult(
-        sc, truth, designs, estimates, metrics, timings, ratios, certified, sched, arcs, periodic
+        sc,
+        truth,
+        designs,
+        estimates,
+        metrics,
+        timings,
+        ratios,
+        certified,
+        sched,
+        arcs,
+        periodic,
+        kb,
     )
     if out is not None:
         write_outputs(result, out)
     return result
+
+
+def _kalman_bound(sc: Scenario) -> Any:
+    """The certified bound on the EKF's covariance over the scenario's horizon: 12
+    phase-uniform segments per TU (36 over the paper's 3 TU, split to 0.05 TU: 82 nodes,
+    11.97 km; `benchmarks.kalman_bound`)."""
+    from .kalman_bound import certify_kalman
+
+    return certify_kalman(sc, max(2, round(12 * float(sc.duration))))
 
 
 def _certified_design(sc: Scenario) -> Any:
