@@ -49,6 +49,7 @@ linear function. Solved whole, 2 TU ended with a Y violating (1) and 3 TU "infea
 (cvxpy + Clarabel; the tests solve the same problem with SCS).
 
 **What it covers, what it does not.**
+
 - It covers the Kalman–Bucy covariance of the linearized bearing-only model along any path
   whose (A, M) at each time lies in the hull of the reference's samples. That is the
   reference orbit with its timing shifted by up to `phase_margin_s`, with both bodies seen
