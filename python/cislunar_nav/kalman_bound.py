@@ -119,7 +119,8 @@ class KalmanBound:
         Time mean of tr P̄_pos over the horizon (DU², from Y): the certified bound on the
         time mean of the filter's position variance tr P_pos.
     scale : ndarray (6,)
-        The state scaling of the LMIs (√diag P0).
+        The state scaling of the first piece's LMIs (√diag P0; a later piece is scaled by
+        the covariance it starts from).
     points : list of (j, u, A, M)
         Where the synthesis imposed (1) (`lmi_points`), original units.
     q_c : ndarray (6, 6)
