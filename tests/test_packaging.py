@@ -199,3 +199,51 @@ def test_sdist_holds_every_tracked_source_file():
     missing = sorted(required - names)
     assert not missing, missing
     assert len(tracked) > 50  # the listing worked (a git error would leave it empty)
+
+
+def _cargo(*args: str) -> str:
+    run = subprocess.run(["cargo", *args, "--locked"], cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    return run.stdout
+
+
+def _resolved_features(*features: str) -> dict[str, set[str]]:
+    """Package (name and version) → the feature sets cargo resolves for it, one per build of
+    it (a dependency of host code, such as a proc macro's, is resolved apart)."""
+    out = _cargo("tree", *features, "--prefix", "none", "--no-dedupe", "-f", "{p}|{f}")
+    resolved: dict[str, set[str]] = {}
+    for line in out.splitlines():
+        package, _, enabled = line.partition("|")
+        # The package itself differs by `python` on purpose.
+        if package and not package.startswith("cislunar_nav "):
+            resolved.setdefault(package.removesuffix(" (proc-macro)"), set()).add(enabled)
+    return resolved
+
+
+@pytest.mark.skipif(shutil.which("cargo") is None, reason="needs cargo (the Rust toolchain)")
+def test_cargo_test_reuses_the_dependencies_of_the_extension_build():
+    """`make test` builds the Rust tests (`cargo test`, no `python` feature) after the
+    extension (maturin, `python` on): cargo compiles each dependency once per feature set and
+    LTO mode, so the tests reuse the extension's dependencies only if every dependency the two
+    share resolves to the same features (Cargo.toml declares the ones the `python` build adds)
+    and the library is an rlib alone, whose dependencies maturin's cdylib build compiles alike
+    (bitcode only under LTO; with a cdylib listed, cargo test would want object code too)."""
+    tests, extension = _resolved_features(), _resolved_features("--features", "python")
+    assert "nalgebra v0.35.0" in tests, sorted(tests)  # the listing worked
+    # Every build of a shared dependency that the tests need is one the extension made (the
+    # extension may build more: host copies for pyo3's build scripts).
+    differ = {
+        p: (tests[p], extension[p])
+        for p in tests.keys() & extension
+        if not tests[p] <= extension[p]
+    }
+    assert not differ, f"features without / with `python`: {differ}"
+
+    manifest = json.loads(_cargo("metadata", "--format-version", "1", "--no-deps"))
+    (lib,) = [
+        t
+        for p in manifest["packages"]
+        for t in p["targets"]
+        if "lib" in t["kind"] or "rlib" in t["kind"]
+    ]
+    assert lib["crate_types"] == ["rlib"], lib["crate_types"]
