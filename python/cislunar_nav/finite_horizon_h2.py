@@ -67,6 +67,19 @@ def horizon_and_sigma0(
     """The checked horizon t_f (TU; default the scenario's duration, at most it) and initial
     covariance (default `filters.default_P0`, symmetrized) of a design from P0.
 
+    Parameters
+    ----------
+    scenario : simulation.Scenario
+    horizon : float or None
+        TU; None for the scenario's duration.
+    sigma0 : ndarray (6, 6) or None
+        None for `filters.default_P0`.
+
+    Returns
+    -------
+    (float, ndarray (6, 6))
+        t_f and the symmetrized initial covariance.
+
     Raises
     ------
     InputError

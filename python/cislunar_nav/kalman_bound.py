@@ -155,7 +155,22 @@ class KalmanBound:
         return math.sqrt(self.bound) * DU_KM
 
     def Y_at(self, t: np.ndarray) -> np.ndarray:
-        """Y(t) (N, 6, 6), linear between the nodes; InputError outside [0, horizon]."""
+        """Y(t), linear between the nodes.
+
+        Parameters
+        ----------
+        t : array_like (N,)
+            Times (TU) inside the certified horizon.
+
+        Returns
+        -------
+        ndarray (N, 6, 6)
+
+        Raises
+        ------
+        InputError
+            A time outside the horizon.
+        """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         # 1e-9 TU: a run's last sample time equals the horizon up to rounding.
         t0 = float(self.nodes[0])
@@ -169,11 +184,31 @@ class KalmanBound:
         return (1 - s)[:, None, None] * self.Y[j] + s[:, None, None] * self.Y[j + 1]
 
     def P_at(self, t: np.ndarray) -> np.ndarray:
-        """P̄(t) = Y(t)⁻¹ (N, 6, 6)."""
+        """P̄(t) = Y(t)⁻¹.
+
+        Parameters
+        ----------
+        t : array_like (N,)
+            Times (TU) inside the certified horizon.
+
+        Returns
+        -------
+        ndarray (N, 6, 6)
+        """
         return np.linalg.inv(self.Y_at(t))
 
     def position_bound_km(self, t: np.ndarray) -> np.ndarray:
-        """√tr P̄_pos(t) in km (N,)."""
+        """√tr P̄_pos(t) in km.
+
+        Parameters
+        ----------
+        t : array_like (N,)
+            Times (TU) inside the certified horizon.
+
+        Returns
+        -------
+        ndarray (N,)
+        """
         p = self.P_at(t)
         return np.sqrt(np.trace(p[:, :3, :3], axis1=1, axis2=2)) * DU_KM
 
@@ -182,7 +217,18 @@ class KalmanBound:
         M), relative to P̄ there: (1) after the congruence blkdiag(C⁻¹, I) with Y = C Cᵀ, i.e.
         [C⁻¹(Ẏ + Y A + Aᵀ Y − M)C⁻ᵀ, Cᵀ G; Gᵀ C, −I], which has the sign of (1) and is of
         order one at every time whatever the size of P̄ (a value of −1e-3 is a margin of 1e-3
-        of P̄'s own rate)."""
+        of P̄'s own rate).
+
+        Parameters
+        ----------
+        points : list of (int, float, ndarray (6, 6), ndarray (6, 6))
+            (segment, u, A, M), as `lmi_points` gives them.
+
+        Returns
+        -------
+        float
+            ≤ 0 where (1) holds at every point.
+        """
         g = _B * math.sqrt(self.q_c[3, 3])  # Q_c = G Gᵀ, G = σ√Δt B
         worst = -np.inf
         for j, u, A, M in points:
@@ -200,7 +246,23 @@ class KalmanBound:
     def lmi_along(self, system: Cr3bp, scenario: Any, t: np.ndarray, states: np.ndarray) -> float:
         """`lmi_max_eig` at a run's own geometry: (A, M) at `states` (N, 6) at times `t`, for
         instance an EKF's estimates. ≤ 0 means the comparison holds at those samples for the
-        run as it ran, not only inside the reference's hull."""
+        run as it ran, not only inside the reference's hull.
+
+        Parameters
+        ----------
+        system : Cr3bp
+        scenario : simulation.Scenario
+            Its noise model and Δt give M.
+        t : ndarray (N,)
+            Times (TU) inside the certified horizon.
+        states : ndarray (N, 6)
+            The run's states at `t` (estimates or truth).
+
+        Returns
+        -------
+        float
+            The largest eigenvalue over the samples (`lmi_max_eig`).
+        """
         tt = np.asarray(t, dtype=float)
         j = np.clip(np.searchsorted(self.nodes, tt, side="right") - 1, 0, self.nodes.size - 2)
         u = np.clip((tt - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j]), 0.0, 1.0)
@@ -216,8 +278,20 @@ class KalmanBound:
         return self.lmi_max_eig(pts)
 
     def check_run(self, t: np.ndarray, P: np.ndarray) -> float:
-        """max over samples of λ_max(P̄(t)^{-½} P_k P̄(t)^{-½}): ≤ 1 when the run's covariances
-        P (N, 6, 6) at times t lie under the bound (an EKF's ``Estimate.P``)."""
+        """max over samples of λ_max(P̄(t)^{-½} P_k P̄(t)^{-½}).
+
+        Parameters
+        ----------
+        t : ndarray (N,)
+            Times (TU) inside the certified horizon.
+        P : ndarray (N, 6, 6)
+            A run's covariances at `t` (an EKF's ``Estimate.P``).
+
+        Returns
+        -------
+        float
+            ≤ 1 when every P_k lies under the bound.
+        """
         y = self.Y_at(t)
         c = np.linalg.cholesky(y)  # Y = C Cᵀ: Cᵀ P C has the eigenvalues of P̄^{-½} P P̄^{-½}
         s = np.einsum("kji,kjl,klm->kim", c, np.asarray(P, dtype=float), c)
@@ -230,6 +304,11 @@ class KalmanBound:
         synthesis' samples need not contain exactly),
         and P̄(0) ≽ P0. (The node LMIs [Z_k, E; Eᵀ, Y_k] ≽ 0 only shape the objective:
         `bound` is computed from Y itself.)
+
+        Parameters
+        ----------
+        fine : list of (int, float, ndarray (6, 6), ndarray (6, 6))
+            A check grid (segment, u, A, M).
 
         Returns
         -------
