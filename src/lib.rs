@@ -29,6 +29,7 @@ pub mod hinf_filter;
 pub mod imm;
 pub mod injection_certificate;
 pub mod integration;
+pub mod kalman_bound;
 pub mod limits;
 pub mod lmi;
 pub mod model;

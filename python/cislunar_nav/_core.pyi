@@ -416,6 +416,26 @@ def _synthesize_precision(
     """Sensor-precision design: L, P, Z, bound, sigma (rad), vertices, status, iterations,
     solve_time, scaling (with h2_scale)."""
 
+class _KalmanBoundSpec(TypedDict):
+    nodes: list[float]
+    segment: list[int]
+    u: list[float]
+    a: npt.NDArray[np.float64]
+    m: npt.NDArray[np.float64]
+    balance: npt.NDArray[np.float64]
+    g: npt.NDArray[np.float64]
+    e: npt.NDArray[np.float64]
+    start: npt.NDArray[np.float64]
+    start_fixed: bool
+    margin: float
+    z_margin: float
+    max_iter: int
+    tol: float
+
+def _kalman_bound_lmis(spec: _KalmanBoundSpec) -> dict[str, Any]:
+    """The Kalman bound's LMIs on one scaled piece (src/kalman_bound.rs): Y (K + 1, 6, 6),
+    Z (K + 1, 3, 3), objective, status, solved, iterations, solve_time."""
+
 # --- saturated injection's certificate (src/python/injection.rs) ---
 
 def _sector_certificate(

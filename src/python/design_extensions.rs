@@ -1,15 +1,22 @@
-//! Bindings of the sampled-data H2 design (`cislunar_nav.discrete_synthesis`) and the
-//! sensor-precision design (`cislunar_nav.sensing_precision`). Results cross as dicts.
+//! Bindings of the sampled-data H2 design (`cislunar_nav.discrete_synthesis`), the
+//! sensor-precision design (`cislunar_nav.sensing_precision`) and the LMIs of the Kalman
+//! bound (`cislunar_nav.kalman_bound`). Results cross as dicts.
 
-use numpy::IntoPyArray;
+use numpy::{IntoPyArray, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use super::convert::mats6_out;
+use super::errors::input_error;
 use super::interrupt::interruptible;
+use super::scenario::matrix6;
+use super::scheduled::matrices6;
 use super::synthesis::{
     dmat_out, h2_dict, problem, scaling_dict, stack_out, ModelSpec, SynthesisSpec,
 };
 use crate::discrete_synthesis::{synthesize_sampled_h2, SampledProblem};
+use crate::kalman_bound::{solve_kalman_bound, BoundPoint, BoundStart, KalmanBoundLmis};
+use crate::lmi::SolveSettings;
 use crate::sensing_precision::{synthesize_precision, PrecisionSpec};
 
 /// What a precision design must meet: `sensing_precision.design_precision`'s
@@ -89,10 +96,106 @@ pub fn synthesize_precision_py<'py>(
     Ok(d)
 }
 
+/// One scaled piece of the Kalman bound, as `kalman_bound._scaled_lmis` builds it: nodes
+/// (K + 1,), per point its segment, u, A and M (P,), (P, 6, 6); balance (K, 6, 6); G (6, 3);
+/// E (3, 6); start (6, 6), fixed or an upper bound; the two margins; Clarabel's settings.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct KalmanBoundSpec<'py> {
+    pub nodes: Vec<f64>,
+    pub segment: Vec<usize>,
+    pub u: Vec<f64>,
+    pub a: PyReadonlyArray3<'py, f64>,
+    pub m: PyReadonlyArray3<'py, f64>,
+    pub balance: PyReadonlyArray3<'py, f64>,
+    pub g: PyReadonlyArray2<'py, f64>,
+    pub e: PyReadonlyArray2<'py, f64>,
+    pub start: PyReadonlyArray2<'py, f64>,
+    pub start_fixed: bool,
+    pub margin: f64,
+    pub z_margin: f64,
+    pub max_iter: u32,
+    pub tol: f64,
+}
+
+fn fixed_shape<const R: usize, const C: usize>(
+    a: &PyReadonlyArray2<'_, f64>,
+    what: &str,
+) -> PyResult<nalgebra::SMatrix<f64, R, C>> {
+    let v = a.as_array();
+    if v.shape() != [R, C] {
+        return Err(input_error(format!(
+            "{what} must have shape ({R}, {C}), got {:?}",
+            v.shape()
+        )));
+    }
+    Ok(nalgebra::SMatrix::from_fn(|i, j| v[(i, j)]))
+}
+
+/// The Kalman bound's LMIs on one piece, solved by the core's LMI layer; see
+/// `cislunar_nav.kalman_bound.solve_bound`.
+#[pyfunction(name = "_kalman_bound_lmis")]
+pub fn kalman_bound_lmis_py<'py>(
+    py: Python<'py>,
+    spec: KalmanBoundSpec<'py>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let a = matrices6(&spec.a, "A")?;
+    let m = matrices6(&spec.m, "M")?;
+    let n = spec.segment.len();
+    if spec.u.len() != n || a.len() != n || m.len() != n {
+        return Err(input_error(format!(
+            "segment, u, A and M must have one entry per point, got {n}, {}, {} and {}",
+            spec.u.len(),
+            a.len(),
+            m.len()
+        )));
+    }
+    let points = (0..n)
+        .map(|i| BoundPoint {
+            segment: spec.segment[i],
+            u: spec.u[i],
+            a: a[i],
+            m: m[i],
+        })
+        .collect();
+    let start = matrix6(&spec.start, "start")?;
+    let lmis = KalmanBoundLmis {
+        nodes: spec.nodes,
+        points,
+        balance: matrices6(&spec.balance, "balance")?,
+        g: fixed_shape::<6, 3>(&spec.g, "G")?,
+        e: fixed_shape::<3, 6>(&spec.e, "E")?,
+        start: if spec.start_fixed {
+            BoundStart::Fixed(start)
+        } else {
+            BoundStart::Below(start)
+        },
+        margin: spec.margin,
+        z_margin: spec.z_margin,
+    };
+    let settings = SolveSettings {
+        max_iter: spec.max_iter,
+        tol: spec.tol,
+    };
+    let sol = interruptible(py, || solve_kalman_bound(&lmis, &settings))?;
+    let d = PyDict::new(py);
+    d.set_item("Y", mats6_out(py, &sol.y))?;
+    let z =
+        numpy::ndarray::Array3::from_shape_fn((sol.z.len(), 3, 3), |(k, i, j)| sol.z[k][(i, j)]);
+    d.set_item("Z", z.into_pyarray(py))?;
+    d.set_item("objective", sol.objective)?;
+    d.set_item("status", sol.status)?;
+    d.set_item("solved", sol.solved)?;
+    d.set_item("iterations", sol.iterations)?;
+    d.set_item("solve_time", sol.solve_time)?;
+    Ok(d)
+}
+
 /// Adds the bindings to the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(synthesize_sampled_h2_py, m)?)?;
     m.add_function(wrap_pyfunction!(sampled_problem_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesize_precision_py, m)?)?;
+    m.add_function(wrap_pyfunction!(kalman_bound_lmis_py, m)?)?;
     Ok(())
 }
