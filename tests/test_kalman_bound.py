@@ -1,5 +1,6 @@
 """The certified bound on the Kalman filter's covariance (`kalman_bound`): the LMI layer
-against scipy's Riccati solution and against SCS, the bound against the Riccati flow
+(the core's, in Rust) against scipy's Riccati solution and against cvxpy with Clarabel and
+with SCS, the bound against the Riccati flow
 integrated by scipy and against the native EKF's own covariance, and the input errors."""
 
 import dataclasses
@@ -59,14 +60,40 @@ def test_time_invariant_optimum_is_the_riccati_solution():
     assert loose.bound > 1.01 * exact
 
 
-def test_clarabel_and_scs_agree(reference):
-    """The same LMIs (0.1 TU, 2 segments) solved by Clarabel and by SCS (first order, a
-    different method): the optima agree to 1e-3 relative, the issue's cross-check tolerance."""
+def test_the_core_cvxpy_clarabel_and_scs_agree(reference):
+    """The same scaled LMIs (0.1 TU, 2 segments) solved by the core (Clarabel in Rust), by
+    cvxpy with Clarabel and by cvxpy with SCS (first order, a different method): the optima
+    agree to 1e-3 relative, the issue's cross-check tolerance (measured: 3e-8 core against
+    cvxpy's Clarabel, 3e-5 against SCS)."""
     nodes = np.array([0.0, 0.05, 0.1])
     pts = kb.lmi_points(SC, reference, nodes, 3, 0.0)
-    a = kb.solve_bound(nodes, pts, SC.process_sigma, SC.dt, default_P0(SC))
-    b = kb.solve_bound(nodes, pts, SC.process_sigma, SC.dt, default_P0(SC), solver="SCS")
-    assert a.bound == pytest.approx(b.bound, rel=1e-3)
+    args = (nodes, pts, SC.process_sigma, SC.dt, default_P0(SC))
+    core = kb.solve_bound(*args)
+    assert core.status == "Solved"
+    for solver in ("CLARABEL", "SCS"):
+        other = kb.solve_bound(*args, solver=solver)
+        assert other.status == "optimal"
+        assert core.bound == pytest.approx(other.bound, rel=1e-3), solver
+
+
+def test_a_chained_bound_from_cvxpy_equals_the_cores(chained):
+    """The two-piece bound of 0.5 TU (its second piece from a fixed start, the other branch
+    of the core's start) posed in cvxpy and solved by Clarabel: the same bound to 1e-3 (measured
+    2e-7) and Y at the cut, which carries the first piece into the second, to 1e-3 of its
+    size."""
+    other = kb.certify_kalman(SC, 8, cuts=[0.25], solver="CLARABEL")
+    assert chained.bound == pytest.approx(other.bound, rel=1e-3)
+    np.testing.assert_array_equal(chained.nodes, other.nodes)
+    cut = int(np.argmin(np.abs(chained.nodes - 0.25)))
+    # Y in the state scaling of the start, where its entries are of order one.
+    s = np.outer(chained.scale, chained.scale)
+    y_a, y_b = chained.Y[cut] * s, other.Y[cut] * s
+    assert np.abs(y_a - y_b).max() <= 1e-3 * np.abs(y_b).max()
+
+
+def test_an_unknown_solver_is_named():
+    with pytest.raises(InputError, match="solver"):
+        kb.solve_bound(np.array([0.0, 0.1]), [], SC.process_sigma, SC.dt, np.eye(6), "MOSEK")
 
 
 def test_verify_passes_on_the_synthesis_and_a_finer_grid(bound, reference):

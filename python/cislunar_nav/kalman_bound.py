@@ -46,7 +46,11 @@ perilune, where P̄ is 1e-4 of P0 in position. The horizon is solved in pieces c
 reference's apolunes (``cuts``), each piece starting from the previous one's last Y, held
 as a constant. The comparison theorem chains, and the stitched Y is one continuous piecewise
 linear function. Solved whole, 2 TU ended with a Y violating (1) and 3 TU "infeasible"
-(cvxpy + Clarabel; the tests solve the same problem with SCS).
+(cvxpy + Clarabel).
+
+**Solvers.** The LMIs are stated once, scaled (`_scaled_lmis`), and solved by the core's LMI
+layer (src/kalman_bound.rs, Clarabel in Rust, the default) or from cvxpy (Clarabel or SCS,
+``solver=``) on the same data: the tests check that the three optima agree.
 
 **What it covers, what it does not.**
 
@@ -128,9 +132,13 @@ class KalmanBound:
     sigma0 : ndarray (6, 6)
         The initial covariance bounded (P̄(0) ≽ sigma0).
     status : str
-        cvxpy's status.
+        The solver's status per piece (the core's Clarabel: "Solved" or "AlmostSolved"; or
+        cvxpy's).
     solve_time : float
         Wall time of the whole call (s).
+    lmi_time : float
+        Of which posing and solving the LMIs (s, summed over the pieces): the core's call, or
+        cvxpy's problem build and solve; the same scaled data for both (`solve_bound`).
     """
 
     nodes: np.ndarray
@@ -143,6 +151,7 @@ class KalmanBound:
     sigma0: np.ndarray
     status: str
     solve_time: float
+    lmi_time: float
 
     @property
     def horizon(self) -> float:
@@ -400,7 +409,7 @@ def certify_kalman(
     points: int = 12,
     phase_margin_s: float = 400.0,
     sigma0: np.ndarray | None = None,
-    solver: str = "CLARABEL",
+    solver: str = "rust",
     cuts: str | Sequence[float] = "apolune",
     max_segment: float = 0.05,
 ) -> KalmanBound:
@@ -424,7 +433,8 @@ def certify_kalman(
     sigma0 : ndarray (6, 6), optional
         The filter's initial covariance; default `filters.default_P0`.
     solver : str
-        cvxpy solver ("CLARABEL"; "SCS" for the cross-check).
+        "rust" (the core's LMI layer) or a cvxpy solver ("CLARABEL", "SCS") for the
+        cross-check (`solve_bound`).
     cuts : "apolune" or sequence of float
         Where the horizon is cut into pieces solved one after the other (module notes): at
         the nodes nearest the reference's apolunes, or nearest the given times (TU, inside
@@ -562,6 +572,7 @@ def _stitch(pieces: list[KalmanBound], start: float) -> KalmanBound:
         points=points,
         status=",".join(p.status for p in pieces),
         solve_time=time.perf_counter() - start,
+        lmi_time=sum(p.lmi_time for p in pieces),
     )
     return dataclasses.replace(whole, bound=_time_mean_bound(whole))
 
@@ -572,7 +583,7 @@ def solve_bound(
     process_sigma: float,
     dt: float,
     sigma0: np.ndarray,
-    solver: str = "CLARABEL",
+    solver: str = "rust",
     start: float | None = None,
     balance: np.ndarray | None = None,
     y_start: np.ndarray | None = None,
@@ -591,7 +602,9 @@ def solve_bound(
     sigma0 : ndarray (6, 6)
         Symmetric positive definite.
     solver : str
-        cvxpy solver.
+        "rust": the core's LMI layer (Clarabel in Rust, src/kalman_bound.rs); or a cvxpy
+        solver ("CLARABEL", "SCS"), which solves the same scaled problem (`_scaled_lmis`)
+        from cvxpy: the cross-check.
     start : float, optional
         `time.perf_counter()` at the start of the caller (for ``solve_time``).
     balance : ndarray (K, 6, 6), optional
@@ -606,48 +619,130 @@ def solve_bound(
     Returns
     -------
     KalmanBound
-    """
-    import cvxpy as cp
 
+    Raises
+    ------
+    InputError
+        An unknown solver.
+    SynthesisError
+        The solver did not reach an optimal or near-optimal solution.
+    """
     start = time.perf_counter() if start is None else start
     s0 = 0.5 * (sigma0 + sigma0.T)
     # The state scaled by the covariance at the start: P0's, or the previous piece's P̄.
     scale = np.sqrt(np.diag(s0 if y_start is None else np.linalg.inv(y_start)))
+    lmis = _scaled_lmis(nodes, points, process_sigma, dt, scale, s0, balance, y_start)
+    lmi_start = time.perf_counter()
+    if solver == "rust":
+        from . import _core
+
+        out = _core._kalman_bound_lmis(lmis)
+        if not out["solved"]:
+            raise SynthesisError(
+                f"the Kalman bound's LMIs: the core's Clarabel ended {out['status']}"
+            )
+        y_s, z_km, status = out["Y"], out["Z"], str(out["status"])
+    elif isinstance(solver, str) and solver.upper() in ("CLARABEL", "SCS"):
+        y_s, z_km, status = _solve_cvxpy(lmis, solver.upper())
+    else:
+        raise InputError(f'solver must be "rust", "CLARABEL" or "SCS", got {solver!r}')
+    lmi_time = time.perf_counter() - lmi_start
+    S = np.outer(1.0 / scale, 1.0 / scale)
+    Yv = np.array([0.5 * (y + y.T) for y in y_s]) * S
+    if y_start is not None:
+        Yv[0] = y_start
+    Zv = np.array([0.5 * (z + z.T) for z in z_km]) / DU_KM**2
+    out = KalmanBound(
+        nodes=np.asarray(nodes, dtype=float),
+        Y=Yv,
+        Z=Zv,
+        bound=float("nan"),
+        scale=scale,
+        points=points,
+        q_c=process_sigma**2 * dt * (_B @ _B.T),
+        sigma0=s0,
+        status=status,
+        solve_time=time.perf_counter() - start,
+        lmi_time=lmi_time,
+    )
+    return dataclasses.replace(out, bound=_time_mean_bound(out))
+
+
+def _scaled_lmis(
+    nodes: np.ndarray,
+    points: list[Point],
+    process_sigma: float,
+    dt: float,
+    scale: np.ndarray,
+    sigma0: np.ndarray,
+    balance: np.ndarray | None,
+    y_start: np.ndarray | None,
+) -> dict[str, Any]:
+    """The scaled data of one piece's LMIs, the same for both solvers (`solve_bound`): the
+    state in units of `scale`, the balancing roots S_j, G, the km rows E, the start, the
+    margins and Clarabel's settings (its defaults as cvxpy passes them: 200 iterations,
+    1e-8 on the gap and feasibility)."""
     d = 1.0 / scale
-    q_c = process_sigma**2 * dt * (_B @ _B.T)
-    gs = (_B * (process_sigma * math.sqrt(dt))) * d[:, None]
     n = nodes.size
     if balance is None:
-        sqrt_balance = [np.eye(6)] * (n - 1)
+        sqrt_balance = np.repeat(np.eye(6)[None], n - 1, axis=0)
     else:
-        sqrt_balance = []
-        for b in np.asarray(balance, dtype=float):
+        sqrt_balance = np.empty((n - 1, 6, 6))
+        for i, b in enumerate(np.asarray(balance, dtype=float)):
             w_, v_ = np.linalg.eigh(np.diag(d) @ (0.5 * (b + b.T)) @ np.diag(d))
-            sqrt_balance.append((v_ * np.sqrt(np.clip(w_, 1e-300, None))) @ v_.T)
-    Y: list[Any] = [cp.Variable((6, 6), symmetric=True) for _ in range(n)]
-    if y_start is not None:
-        # A constant, not an equality: the chained bound is then continuous to the bit.
-        Y[0] = cp.Constant(0.5 * (y_start + y_start.T) * np.outer(scale, scale))
-    Z = [cp.Variable((3, 3), symmetric=True) for _ in range(n)]
-    # Position rows from scaled units to km: Z in km², an objective of order 10–100 (in DU²,
-    # ~1e-9, it would sit below the solver's tolerances and stop it at the first feasible Y).
-    E = np.hstack([np.diag(scale[:3] * DU_KM), np.zeros((3, 3))])
-    # Every LMI with the margin `_MARGIN` (they are of order one), so that the returned Y
-    # satisfies them strictly and `verify` can demand it.
-    eps = _MARGIN
-    cons = []
+            sqrt_balance[i] = (v_ * np.sqrt(np.clip(w_, 1e-300, None))) @ v_.T
     if y_start is None:
-        cons.append(Y[0] << np.linalg.inv(np.diag(d) @ s0 @ np.diag(d)) - eps * np.eye(6))
-    cons += [cp.bmat([[Z[i], E], [E.T, Y[i]]]) >> _Z_MARGIN * np.eye(9) for i in range(n)]
-    for j, u, A, M in points:
+        start = np.linalg.inv(np.diag(d) @ sigma0 @ np.diag(d))
+    else:
+        start = 0.5 * (y_start + y_start.T) * np.outer(scale, scale)
+    return {
+        "nodes": [float(t) for t in nodes],
+        "segment": [int(p[0]) for p in points],
+        "u": [float(p[1]) for p in points],
+        "a": np.array([p[2] * np.outer(d, scale) for p in points]).reshape(-1, 6, 6),
+        "m": np.array([p[3] * np.outer(scale, scale) for p in points]).reshape(-1, 6, 6),
+        "balance": sqrt_balance,
+        "g": (_B * (process_sigma * math.sqrt(dt))) * d[:, None],
+        # Position rows from scaled units to km: Z in km², an objective of order 10–100 (in
+        # DU², ~1e-9, it would sit below the solver's tolerances and stop it at the first
+        # feasible Y).
+        "e": np.hstack([np.diag(scale[:3] * DU_KM), np.zeros((3, 3))]),
+        "start": start,
+        "start_fixed": y_start is not None,
+        # Every LMI with the margin `_MARGIN` (they are of order one), so that the returned
+        # Y satisfies them strictly and `verify` can demand it.
+        "margin": _MARGIN,
+        "z_margin": _Z_MARGIN,
+        "max_iter": 200,
+        "tol": 1e-8,
+    }
+
+
+def _solve_cvxpy(lmis: dict[str, Any], solver: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """`_scaled_lmis`'s problem posed in cvxpy: Y (scaled) and Z (km²) at the nodes and
+    cvxpy's status."""
+    import cvxpy as cp
+
+    nodes = np.asarray(lmis["nodes"])
+    n = nodes.size
+    eps = lmis["margin"]
+    Y: list[Any] = [cp.Variable((6, 6), symmetric=True) for _ in range(n)]
+    if lmis["start_fixed"]:
+        # A constant, not an equality: the chained bound is then continuous to the bit.
+        Y[0] = cp.Constant(lmis["start"])
+    Z = [cp.Variable((3, 3), symmetric=True) for _ in range(n)]
+    E, gs = lmis["e"], lmis["g"]
+    cons = []
+    if not lmis["start_fixed"]:
+        cons.append(Y[0] << lmis["start"] - eps * np.eye(6))
+    cons += [cp.bmat([[Z[i], E], [E.T, Y[i]]]) >> lmis["z_margin"] * np.eye(9) for i in range(n)]
+    for j, u, a, m in zip(lmis["segment"], lmis["u"], lmis["a"], lmis["m"], strict=True):
         h = nodes[j + 1] - nodes[j]
         yj = (1 - u) * Y[j] + u * Y[j + 1]
         yd = (Y[j + 1] - Y[j]) / h
-        a = A * np.outer(d, scale)
-        m = M * np.outer(scale, scale)
         # The congruence blkdiag(S, I) (`balance`): near perilune P̄ is 1e-4 of P0 in position
         # and the unbalanced blocks stall the interior-point method.
-        sq = sqrt_balance[j]
+        sq = lmis["balance"][j]
         T = np.block([[sq, np.zeros((6, 3))], [np.zeros((3, 6)), np.eye(3)]])
         blk = cp.bmat([[yd + yj @ a + a.T @ yj - m, yj @ gs], [gs.T @ yj, -np.eye(3)]])
         blk = T @ blk @ T
@@ -669,26 +764,12 @@ def solve_bound(
             raise SynthesisError(
                 f"the Kalman bound's LMIs: solver {solver} failed ({err})"
             ) from err
-    if prob.status not in ("optimal", "optimal_inaccurate") or Y[0].value is None:
+    if prob.status not in ("optimal", "optimal_inaccurate") or Y[-1].value is None:
         raise SynthesisError(f"the Kalman bound's LMIs: solver {solver} ended {prob.status}")
-    S = np.outer(d, d)
-    Yv = np.array([0.5 * (y.value + y.value.T) for y in Y]) * S
-    if y_start is not None:
-        Yv[0] = y_start
-    Zv = np.array([0.5 * (z.value + z.value.T) for z in Z]) / DU_KM**2
-    out = KalmanBound(
-        nodes=np.asarray(nodes, dtype=float),
-        Y=Yv,
-        Z=Zv,
-        bound=float("nan"),
-        scale=scale,
-        points=points,
-        q_c=q_c,
-        sigma0=s0,
-        status=str(prob.status),
-        solve_time=time.perf_counter() - start,
+    y_s = np.array(
+        [lmis["start"] if i == 0 and lmis["start_fixed"] else y.value for i, y in enumerate(Y)]
     )
-    return dataclasses.replace(out, bound=_time_mean_bound(out))
+    return y_s, np.array([z.value for z in Z]), str(prob.status)
 
 
 def _time_mean_bound(b: KalmanBound) -> float:
