@@ -1,14 +1,22 @@
-"""Speed of the sampled-data H2 design and of the sensor-precision design, for ``make bench``:
-the Rust solve (Clarabel, decoupled blocks) against the same LMIs (full 6-state) in cvxpy +
-Clarabel, best of 3 each, on the paper scenario with the loop's noise (48-vertex surface
-polytope); the precision design for a required 10 km bound."""
+"""Speed of the sampled-data H2 design, of the sensor-precision design and of the Kalman
+bound's LMIs, for ``make bench``: the Rust solve (Clarabel, decoupled blocks) against the same
+LMIs (full 6-state) in cvxpy + Clarabel, best of 3 each, on the paper scenario with the loop's
+noise (48-vertex surface polytope); the precision design for a required 10 km bound; the
+Kalman bound over the paper scenario's first TU, one run each (a minute in cvxpy), the LMIs'
+own time (`KalmanBound.lmi_time`: the same scaled data posed and solved)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from cislunar_nav import discrete_synthesis, guaranteed_cost, model, sensing_precision
-from cislunar_nav.simulation import Scenario
+from cislunar_nav import (
+    discrete_synthesis,
+    guaranteed_cost,
+    kalman_bound,
+    model,
+    sensing_precision,
+)
+from cislunar_nav.simulation import Scenario, simulate
 
 from .timing import best_time
 
@@ -57,4 +65,34 @@ def rows(sc: Scenario) -> list[dict[str, object]]:
         }
     )
     out.append({"name": "precision speed-up (cvxpy / Rust)", "seconds": t_cvx / t_rust})
+    out += kalman_bound_rows(sc)
+    return out
+
+
+def kalman_bound_rows(sc: Scenario) -> list[dict[str, object]]:
+    """Rows "Kalman bound 1 TU …": the LMIs' time and the bound, Rust and cvxpy + Clarabel."""
+    one = sc.replace(duration=1.0)
+    ref = simulate(one.replace(process_noise="none"))
+    out: list[dict[str, object]] = []
+    times = {}
+    for solver, label in (("rust", "Rust"), ("CLARABEL", "cvxpy + Clarabel")):
+        b = kalman_bound.certify_kalman(one, 12, solver=solver)
+        times[solver] = b.lmi_time
+        # Every LMI re-checked on the finer grid (≤ 0: the Y is a certificate either way).
+        fine = kalman_bound.lmi_points(one, ref, b.nodes, 37, 0.0, ends_only=False)
+        out.append(
+            {
+                "name": f"Kalman bound 1 TU ({b.nodes.size} nodes), {label}",
+                "seconds": b.lmi_time,
+                "bound [km]": b.bound_km,
+                "status": b.status,
+                "verify max eig": float(b.verify(fine)["value"].iloc[1]),
+            }
+        )
+    out.append(
+        {
+            "name": "Kalman bound speed-up (cvxpy / Rust)",
+            "seconds": times["CLARABEL"] / times["rust"],
+        }
+    )
     return out

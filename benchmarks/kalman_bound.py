@@ -1,5 +1,5 @@
 """The certified bound on the EKF's covariance over the paper scenario, against the EKF as it
-runs (issue 14; ``python -m benchmarks.kalman_bound [runs]``, about 5 minutes of synthesis
+runs (issue 14; ``python -m benchmarks.kalman_bound [runs]``, about a minute of synthesis
 and 1 minute per 10 runs).
 
 `kalman_bound.certify_kalman` bounds the Kalman–Bucy covariance along the reference orbit by

@@ -63,8 +63,9 @@ def test_time_invariant_optimum_is_the_riccati_solution():
 def test_the_core_cvxpy_clarabel_and_scs_agree(reference):
     """The same scaled LMIs (0.1 TU, 2 segments) solved by the core (Clarabel in Rust), by
     cvxpy with Clarabel and by cvxpy with SCS (first order, a different method): the optima
-    agree to 1e-3 relative, the issue's cross-check tolerance (measured: 3e-8 core against
-    cvxpy's Clarabel, 3e-5 against SCS)."""
+    agree to 1e-3 relative, the issue's cross-check tolerance. All three end "solved" here;
+    over longer horizons Clarabel ends "almost solved" and the optima drift apart (1.4e-2
+    over 1 TU, docs/estimation.md)."""
     nodes = np.array([0.0, 0.05, 0.1])
     pts = kb.lmi_points(SC, reference, nodes, 3, 0.0)
     args = (nodes, pts, SC.process_sigma, SC.dt, default_P0(SC))
@@ -79,8 +80,8 @@ def test_the_core_cvxpy_clarabel_and_scs_agree(reference):
 def test_a_chained_bound_from_cvxpy_equals_the_cores(chained):
     """The two-piece bound of 0.5 TU (its second piece from a fixed start, the other branch
     of the core's start) posed in cvxpy and solved by Clarabel: the same bound to 1e-3 (measured
-    2e-7) and Y at the cut, which carries the first piece into the second, to 1e-3 of its
-    size."""
+    4e-7, though both end "almost solved") and Y at the cut, which carries the first piece
+    into the second, to 1e-3 of its size."""
     other = kb.certify_kalman(SC, 8, cuts=[0.25], solver="CLARABEL")
     assert chained.bound == pytest.approx(other.bound, rel=1e-3)
     np.testing.assert_array_equal(chained.nodes, other.nodes)
