@@ -81,11 +81,14 @@ def test_an_unknown_backend_is_refused_before_any_synthesis():
 def test_the_bounded_ekf_row_is_the_ekf_with_its_certified_bound():
     """"ekf:bounded" runs the same EKF as "ekf" (the same numbers to the bit) and adds the
     certified bound on its covariance (`kalman_bound`) and its synthesis time; the bound is
-    above the RMS it bounds (a bound on the time mean of tr P_pos, the EKF consistent)."""
+    above the RMS it bounds (a bound on the time mean of tr P_pos, the EKF consistent).
+    Asked first, the bounded row runs its own EKF (after "ekf" it reuses that run), so the
+    bit-for-bit comparison is of two runs."""
     sc = Scenario.paper(duration=0.2)
-    res = reproduce.reproduce(sc, progress=False, filters_to_run=("ekf", "ekf:bounded"))
+    res = reproduce.reproduce(sc, progress=False, filters_to_run=("ekf:bounded", "ekf"))
     table = res.metrics
-    assert list(table["label"]) == ["EKF", "EKF (bounded)"]
+    assert list(table["label"]) == ["EKF (bounded)", "EKF"]
+    assert res.estimates["ekf:bounded"].x is not res.estimates["ekf"].x
     np.testing.assert_array_equal(res.estimates["ekf:bounded"].x, res.estimates["ekf"].x)
     row = table.loc["ekf:bounded"]
     assert row["rms_position_km"] == table.loc["ekf", "rms_position_km"]

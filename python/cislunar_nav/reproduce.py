@@ -298,9 +298,11 @@ def reproduce(
         "h2:arcs": lambda: run_design(arcs, "h2:arcs"),
         "h2:periodic": lambda: run_design(periodic, "h2:periodic"),
         "h2:scheduled": lambda: run_design(sched, "h2:scheduled"),
-        # The same EKF as "ekf", named for its row: the bound is what this row adds.
+        # The same EKF as "ekf", named for its row (the "ekf" row's run when there is one):
+        # the bound is what this row adds.
         "ekf:bounded": lambda: dataclasses.replace(
-            filters.ekf(truth, backend=backend), name=label("ekf:bounded")
+            estimates["ekf"] if "ekf" in estimates else filters.ekf(truth, backend=backend),
+            name=label("ekf:bounded"),
         ),
     }
     sched = None
