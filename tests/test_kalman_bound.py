@@ -209,3 +209,28 @@ def test_a_scenario_that_loses_sight_of_a_body_is_refused():
     """M assumes both bodies seen at every sample; dropped samples would make it too large."""
     with pytest.raises(InputError, match="sight"):
         kb.certify_kalman(SC.replace(dropout_probability=0.2), 2)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("u", [2.0, 0.0], "u must lie"),
+        ("segment", [5, 0], "segment must be below"),
+        ("nodes", [0.0, 0.0, 0.1], "increase strictly"),
+        ("margin", float("nan"), "margin"),
+        ("g", np.zeros((3, 6)), "G must have shape"),
+    ],
+)
+def test_the_cores_lmis_name_bad_data(field, value, match):
+    """The core checks what it is handed (it never panics on user data): each bad field of
+    the scaled problem is an InputError naming it."""
+    from cislunar_nav import _core
+
+    A = np.zeros((6, 6))
+    pts = [(0, 0.0, A, np.eye(6)), (1, 1.0, A, np.eye(6))]
+    lmis = kb._scaled_lmis(
+        np.array([0.0, 0.05, 0.1]), pts, 1e-3, 1e-3, np.ones(6), np.eye(6), None, None
+    )
+    lmis[field] = value
+    with pytest.raises(InputError, match=match):
+        _core._kalman_bound_lmis(lmis)
