@@ -24,8 +24,8 @@ use crate::dmc::{Compensated, GaussMarkovAccel};
 use crate::dynamics::{magnus_stm, Cr3bp};
 use crate::error::{ensure, CoreError, Result};
 use crate::filters::{
-    channels, check_run, flow_stm, joseph, p_ht, predict_with_stm, FilterModel, FilterRun,
-    Innovation, StmMethod,
+    channels, check_run, flow_stm, is_diagonal, joseph, p_ht, predict_with_stm, sequential_update,
+    FilterModel, FilterRun, Innovation, StmMethod,
 };
 use crate::hinf_filter::{correct, HinfSettings, OnInfeasible};
 use crate::imm::ImmSettings;
@@ -649,12 +649,41 @@ impl Estimator {
         let nu = SVector::<f64, M>::from_fn(|i, _| z[idx[i]]) - lin.zp;
         let blocks: &[usize] = if M == 6 { &[0, 3] } else { &[0] };
         let r_eff = effective_r(self.settings.update, &nu, &lin.pzz, &r, blocks)?;
+        // The EKF with a diagonal effective R (the range model's, and the robust rules'
+        // scalings of it) makes the scalar updates in sequence, the same update to rounding
+        // (`filters::sequential_update`); a full R, a step that refuses, and the UKF's sigma
+        // points take the batch form.
+        let scalar = lin
+            .h
+            .filter(|_| is_diagonal(&r_eff))
+            .and_then(|hp| sequential_update(p, &hp, &r_eff, &nu));
+        let (dx, p_new, nis, log_det) = match scalar {
+            Some(u) => (u.dx, u.p, u.nis, u.log_det()),
+            None => Self::batch_update(p, &lin, &nu, &r_eff)?,
+        };
+        let log_likelihood = -0.5 * (nis + log_det + M as f64 * (2.0 * std::f64::consts::PI).ln());
+        Ok(Updated {
+            dx,
+            p: sym(&p_new),
+            nis,
+            log_likelihood,
+        })
+    }
+
+    /// The Kalman update with the factor of S = P_zz + R_eff: Δx, P⁺ (Joseph form for the EKF,
+    /// P − K S Kᵀ for the UKF; not yet symmetrized), the NIS and ln det S.
+    fn batch_update<const N: usize, const M: usize>(
+        p: &SMatrix<f64, N, N>,
+        lin: &Linearized<N, M>,
+        nu: &SVector<f64, M>,
+        r_eff: &SMatrix<f64, M, M>,
+    ) -> Result<(SVector<f64, N>, SMatrix<f64, N, N>, f64, f64)> {
         let s = lin.pzz + r_eff;
         // One Cholesky factor gives K, the NIS and ln det S (S is symmetric positive definite
         // here: the rule's R is); an S that is not so numerically falls back to its inverse,
         // with a NaN likelihood.
         let (k, nis, log_det) = match Innovation::factor(&s) {
-            Some(f) => (f.gain(&lin.pxz), f.nis(&nu), f.log_det()),
+            Some(f) => (f.gain(&lin.pxz), f.nis(nu), f.log_det()),
             None => {
                 let si = s.try_inverse().ok_or_else(|| {
                     CoreError::InvalidInput(
@@ -664,17 +693,10 @@ impl Estimator {
                 (lin.pxz * si, (nu.transpose() * si * nu)[(0, 0)], f64::NAN)
             }
         };
-        let dx = k * nu;
         let p_new = match lin.h {
-            Some(hp) => joseph(p, &k, &hp, &r_eff),
+            Some(hp) => joseph(p, &k, &hp, r_eff),
             None => p - k * s * k.transpose(),
         };
-        let log_likelihood = -0.5 * (nis + log_det + M as f64 * (2.0 * std::f64::consts::PI).ln());
-        Ok(Updated {
-            dx,
-            p: sym(&p_new),
-            nis,
-            log_likelihood,
-        })
+        Ok((k * nu, p_new, nis, log_det))
     }
 }

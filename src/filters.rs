@@ -351,8 +351,7 @@ pub(crate) fn joseph<const N: usize, const M: usize>(
             out[(i, j)] += a[(i, j)];
         }
     }
-    let diagonal = (0..M).all(|i| (0..M).all(|j| i == j || r[(i, j)] == 0.0));
-    let kr = if diagonal {
+    let kr = if is_diagonal(r) {
         SMatrix::<f64, N, M>::from_fn(|i, j| k[(i, j)] * r[(j, j)])
     } else {
         k * r
@@ -360,7 +359,98 @@ pub(crate) fn joseph<const N: usize, const M: usize>(
     out + kr * k.transpose()
 }
 
+/// Whether every off-diagonal entry of `r` is an exact zero (the range model's R; a constant
+/// R given by the user may be full).
+pub(crate) fn is_diagonal<const M: usize>(r: &SMatrix<f64, M, M>) -> bool {
+    (0..M).all(|i| (0..M).all(|j| i == j || r[(i, j)] == 0.0))
+}
+
+/// The EKF update of [`sequential_update`]: the correction Δx = x⁺ − x⁻, P⁺ and the NIS, with
+/// the innovation variances s_i of the scalar steps (the squared Cholesky pivots of S).
+pub(crate) struct ScalarSteps<const N: usize, const M: usize> {
+    pub dx: SVector<f64, N>,
+    pub p: SMatrix<f64, N, N>,
+    pub nis: f64,
+    pub s: SVector<f64, M>,
+}
+
+impl<const N: usize, const M: usize> ScalarSteps<N, M> {
+    /// ln det S = Σ ln s_i (det S = Π s_i, the pivots of S's LDLᵀ in channel order), by one
+    /// logarithm of the product when that is a normal number.
+    pub(crate) fn log_det(&self) -> f64 {
+        let prod = self.s.product();
+        if prod.is_normal() {
+            prod.ln()
+        } else {
+            self.s.map(f64::ln).sum()
+        }
+    }
+}
+
+/// The EKF's Joseph-form update with a diagonal R as M scalar updates, one channel after the
+/// other (the sequential processing of uncorrelated measurements; Bar-Shalom, Li &
+/// Kirubarajan 2001, §3.4; Simon 2006, §7.1): the same posterior and NIS as the batch update
+/// ([`joseph`], [`Innovation`]) in exact arithmetic, without the M × M factor, its triangular
+/// solves and the M-column products. Returns None when a step's s_i is not positive or the
+/// s_i span more than 1/ε (the refusal of [`Innovation::new`]; the caller then runs the batch
+/// update, which decides).
+///
+/// With H = [H_p 0] and ν = z − h(x⁻) linearized once at the prior (an EKF, not an iterated
+/// one: H, h(x⁻) and R are the batch update's), step i with row h_i, the covariance P_{i−1}
+/// and the correction so far δ_{i−1} (δ₀ = 0) is
+///
+///   u = P_{i−1} h_iᵀ,  s_i = h_i u + r_i,  k = u / s_i,
+///   ν_i = ν_i⁰ − h_i δ_{i−1}    (= z_i − h_i(x⁻) − h_i (x_{i−1} − x⁻)),
+///   δ_i = δ_{i−1} + k ν_i,  NIS += ν_i² / s_i,
+///   P_i = (I − k h_i) P_{i−1} (I − k h_i)ᵀ + r_i k kᵀ = P_{i−1} − k uᵀ − u kᵀ + s_i k kᵀ
+///
+/// (expand the product: k h_i P_{i−1} = k uᵀ as P_{i−1} is symmetric, and
+/// k h_i P_{i−1} h_iᵀ kᵀ + r_i k kᵀ = s_i k kᵀ). Step i is the Kalman update of channel i
+/// given channels 1 … i − 1, whose noise is independent of it (R diagonal), so the steps
+/// compose to the batch update, and ν_i, s_i are the conditional innovation and its variance:
+/// the NIS is νᵀ S⁻¹ ν = Σ ν_i² / s_i and det S = Π s_i by the chain rule of the Gaussian
+/// likelihood (s_i are the squared pivots of the Cholesky factor of S in channel order).
+///
+/// Each entry of P_i is P − (k_a u_b + u_a k_b) + (k_a k_b) s_i, symmetric in (a, b) to the
+/// bit, so P stays exactly symmetric; k = u · (1/s_i), one rounding more than a division.
+pub(crate) fn sequential_update<const N: usize, const M: usize>(
+    p: &SMatrix<f64, N, N>,
+    hp: &SMatrix<f64, M, 3>,
+    r: &SMatrix<f64, M, M>,
+    nu: &SVector<f64, M>,
+) -> Option<ScalarSteps<N, M>> {
+    let mut p = *p;
+    let mut dx = SVector::<f64, N>::zeros();
+    let mut nis = 0.0;
+    let mut s = SVector::<f64, M>::zeros();
+    for i in 0..M {
+        let h = hp.fixed_rows::<1>(i).transpose();
+        let u: SVector<f64, N> = p.fixed_columns::<3>(0) * h;
+        let si = h.dot(&u.fixed_rows::<3>(0)) + r[(i, i)];
+        // NaN fails too.
+        if !(si > 0.0) {
+            return None;
+        }
+        s[i] = si;
+        let inv = 1.0 / si;
+        let k = u * inv;
+        let nui = nu[i] - h.dot(&dx.fixed_rows::<3>(0));
+        nis += nui * nui * inv;
+        dx += k * nui;
+        for b in 0..N {
+            for a in 0..N {
+                p[(a, b)] = p[(a, b)] - (k[a] * u[b] + u[a] * k[b]) + k[a] * k[b] * si;
+            }
+        }
+    }
+    (s.min() > s.max() * f64::EPSILON).then_some(ScalarSteps { dx, p, nis, s })
+}
+
 /// filterpy's EKF update on the channels `idx`, Joseph form. Returns the NIS.
+///
+/// With a diagonal R (the range model's, or a diagonal constant one) it is computed as
+/// [`sequential_update`]: the same update to rounding, faster (docs/performance.md,
+/// "The sequential scalar update"); a full R, or a step it refuses, takes the batch form.
 fn ekf_update<const M: usize>(
     m: &FilterModel,
     x: &mut Vector6<f64>,
@@ -373,10 +463,19 @@ fn ekf_update<const M: usize>(
     let hx6 = measurement_unchecked(&m.sys, x);
     let r = SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])]);
     let hp = SMatrix::<f64, M, 3>::from_fn(|i, j| h6[(idx[i], j)]);
+    let y = gather(z, idx) - gather(&hx6, idx);
+    if is_diagonal(&r) {
+        if let Some(u) = sequential_update(p, &hp, &r, &y) {
+            *x += u.dx;
+            // A no-op on the bits for the symmetric P of every step after a prediction; a P0
+            // given unsymmetric is averaged as the batch form averages it.
+            *p = sym(&u.p);
+            return Ok(u.nis);
+        }
+    }
     let pht = p_ht(p, &hp);
     let s = Innovation::new(&(hp * pht.fixed_rows::<3>(0) + r))?;
     let k = s.gain(&pht);
-    let y = gather(z, idx) - gather(&hx6, idx);
     *x += k * y;
     *p = sym(&joseph(p, &k, &hp, &r));
     Ok(s.nis(&y))
@@ -642,6 +741,7 @@ impl Ukf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::random::Rng;
 
     fn model() -> FilterModel {
         FilterModel {
@@ -707,6 +807,89 @@ mod tests {
             check::<9, 6>(seed);
             check::<9, 3>(seed);
         }
+    }
+
+    /// The sequential scalar update against the batch Joseph update (the M × M Cholesky
+    /// factor of S, its gain, `joseph`, symmetrized) on random cases: P = A Aᵀ with A's rows
+    /// graded over two orders of magnitude (position against velocity), H_p with rows of
+    /// size 1 … 100 (the Moon's 1/r₂ near perilune), R diagonal with variances spread over
+    /// two orders of magnitude; the 6- and 9-state, 6 and 3 channels. The two round
+    /// differently (different operations). Each difference is measured in the posterior's
+    /// own scale: |Δ(δx)_a| / √P⁺_aa, |ΔP_ab| / √(P⁺_aa P⁺_bb), |ΔNIS| / NIS and
+    /// |Δ ln det S| / |ln det S|, and must stay within C ε max(κ(S), ρ): κ(S) the ratio of S's
+    /// extreme eigenvalues (how much the gain's solve can amplify a rounding) and
+    /// ρ = maxₐ P⁻_aa / P⁺_aa (how many digits P⁻ − K S Kᵀ cancels); C = 32 against a
+    /// measured largest 3.5 over these 2 000 cases, max(κ(S), ρ) up to 2e5. Not vacuous: the batch
+    /// update with R changed by 1e-6 relative is outside the bound in every case.
+    #[test]
+    fn sequential_update_is_the_batch_joseph_update_to_rounding() {
+        // The largest scaled difference of (δx, P, NIS, ln det S) between `q` and the batch
+        // update with R, and the bound's ε max(κ(S), ρ).
+        fn difference<const N: usize, const M: usize>(
+            q: &ScalarSteps<N, M>,
+            p: &SMatrix<f64, N, N>,
+            hp: &SMatrix<f64, M, 3>,
+            r: &SMatrix<f64, M, M>,
+            nu: &SVector<f64, M>,
+        ) -> (f64, f64) {
+            let pht = p_ht(p, hp);
+            let s = hp * pht.fixed_rows::<3>(0) + r;
+            let f = Innovation::new(&s).unwrap();
+            let k = f.gain(&pht);
+            let pj = joseph(p, &k, hp, r);
+            let pb = (pj + pj.transpose()) * 0.5;
+            let dx = k * nu;
+            let sd = pb.diagonal().map(f64::sqrt);
+            let mut err = 0.0f64;
+            for a in 0..N {
+                err = err.max((q.dx[a] - dx[a]).abs() / sd[a]);
+                for b in 0..N {
+                    err = err.max((q.p[(a, b)] - pb[(a, b)]).abs() / (sd[a] * sd[b]));
+                }
+            }
+            err = err.max((q.nis - f.nis(nu)).abs() / f.nis(nu));
+            err = err.max((q.log_det() - f.log_det()).abs() / f.log_det().abs());
+            let e = nalgebra::DMatrix::from_fn(M, M, |i, j| s[(i, j)]).symmetric_eigenvalues();
+            let kappa = e.max() / e.min();
+            let rho = (0..N).map(|a| p[(a, a)] / pb[(a, a)]).fold(1.0, f64::max);
+            (err, f64::EPSILON * kappa.max(rho))
+        }
+        fn check<const N: usize, const M: usize>(rng: &mut Rng, worst: &mut f64) {
+            let a = SMatrix::<f64, N, N>::from_fn(|i, _| {
+                let scale = if i < 3 { 1e-5 } else { 1e-3 };
+                scale * rng.normal()
+            });
+            let a = a * SMatrix::<f64, N, N>::from_fn(|_, _| rng.normal());
+            let p = a * a.transpose() + SMatrix::<f64, N, N>::identity() * 1e-14;
+            let p = (p + p.transpose()) * 0.5;
+            let hp = SMatrix::<f64, M, 3>::from_fn(|i, _| {
+                let size = 10f64.powf(2.0 * ((i * 7 % M) as f64) / M as f64);
+                size * rng.normal()
+            });
+            let r = SMatrix::<f64, M, M>::from_diagonal(&SVector::<f64, M>::from_fn(|_, _| {
+                1e-9 * 10f64.powf(2.0 * rng.uniform())
+            }));
+            let nu = SVector::<f64, M>::from_fn(|_, _| 3e-4 * rng.normal());
+            let q = sequential_update(&p, &hp, &r, &nu).unwrap();
+            assert!(q.p == q.p.transpose());
+            let (err, unit) = difference(&q, &p, &hp, &r, &nu);
+            *worst = worst.max(err / unit);
+            assert!(err <= 32.0 * unit, "N {N} M {M}: {err:e} against {unit:e}");
+            let (moved, _) = difference(&q, &p, &hp, &(r * (1.0 + 1e-6)), &nu);
+            assert!(
+                moved > 32.0 * unit,
+                "N {N} M {M}: {moved:e} against {unit:e}"
+            );
+        }
+        let mut rng = Rng::new(17);
+        let mut worst = 0.0f64;
+        for _ in 0..500 {
+            check::<6, 6>(&mut rng, &mut worst);
+            check::<6, 3>(&mut rng, &mut worst);
+            check::<9, 6>(&mut rng, &mut worst);
+            check::<9, 3>(&mut rng, &mut worst);
+        }
+        eprintln!("largest difference / (ε max(κ(S), ρ)): {worst}");
     }
 
     #[test]
