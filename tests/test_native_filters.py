@@ -5,9 +5,14 @@ Both sides use the same model (one `_setup`: x0, P0, Q, R), the same DOP853 inte
 the same tolerances, the same sigma points and weights, the same update forms and the same
 order of operations per sample, so they should agree to rounding. Sources of difference:
 floating-point order (nalgebra's fixed-size products against BLAS, LU inverses of S, the
-order of the unscented sums) and, through those, the integrator's accepted-step decisions.
+order of the unscented sums), the native EKF's update with a diagonal R made as six scalar
+updates in sequence (filterpy's is the batch Joseph form: the same posterior in exact
+arithmetic) and, through those, the integrator's accepted-step decisions.
 The UKF's sums over sigma points x ± √6 σ with σ ~ 1e-5 DU cancel about five digits of |x|,
-so its differences sit near 1e-14 relative, the EKF's near 1e-18. The bounds below (1e-9 of
+so its differences sit near 1e-14 relative, the EKF's near 1e-18 (measured with the
+sequential update: 8e-19 of the state scale, P 1e-14 of √(P_ii P_jj) and the NIS 2e-15
+relative on `paper_truth`; 5e-17, 6e-15 and 5e-14 with the constant Q and R below; the batch
+update gave 2e-19, 8e-15 and 8e-16, 3e-17, 4e-15 and 1e-15). The bounds below (1e-9 of
 the state scale, 1e-9 of √(P_ii P_jj) for P) leave orders of magnitude for that and would
 still catch any change of model: a different Q, R, weight or update form moves the estimate
 (a 1e-6 relative change of R alone moves it by 3.5e-9 of the state scale).
@@ -108,6 +113,11 @@ def test_native_with_constant_Q_R_and_other_sigma_parameters(paper_truth):
     Q = np.diag([1e-16, 1e-16, 1e-16, 1e-12, 1e-12, 1e-12])
     R = np.diag([1e-10] * 3 + [4e-10] * 3)
     _assert_agree(ekf(truth, Q=Q, R=R), ekf(truth, Q=Q, R=R, backend="rust"))
+    # A correlated R (correlation 0.3 between every pair of channels) takes the native EKF's
+    # batch update instead of the sequential scalar one.
+    d = np.sqrt(np.diag(R))
+    R_full = np.outer(d, d) * (0.7 * np.eye(6) + 0.3)
+    _assert_agree(ekf(truth, Q=Q, R=R_full), ekf(truth, Q=Q, R=R_full, backend="rust"))
     # With this R the UKF's P − K S Kᵀ (no Joseph form) shrinks P by ~1e2 per axis and
     # cancels as many digits each update: P then agrees to ~5e-9 of its own scale (the state
     # still to ~1e-11), so P is held to 1e-7 here.
