@@ -411,8 +411,12 @@ impl<const N: usize, const M: usize> ScalarSteps<N, M> {
 /// the NIS is νᵀ S⁻¹ ν = Σ ν_i² / s_i and det S = Π s_i by the chain rule of the Gaussian
 /// likelihood (s_i are the squared pivots of the Cholesky factor of S in channel order).
 ///
-/// Each entry of P_i is P − (k_a u_b + u_a k_b) + (k_a k_b) s_i, symmetric in (a, b) to the
-/// bit, so P stays exactly symmetric; k = u · (1/s_i), one rounding more than a division.
+/// The rank-2 term is formed as g kᵀ + k gᵀ with g = s_i k / 2 − u (the same matrix: expand
+/// it), two products an entry instead of four, and each entry P_ab + (g_a k_b + k_a g_b) is
+/// symmetric in (a, b) to the bit, so a symmetric P stays exactly symmetric. It keeps the
+/// Joseph form's first-order insensitivity to an error δk of the gain (with k = u/s_i + δk
+/// the term is −u uᵀ/s_i + s_i δk δkᵀ for any δk). k = u · (1/s_i): one rounding more than a
+/// division.
 pub(crate) fn sequential_update<const N: usize, const M: usize>(
     p: &SMatrix<f64, N, N>,
     hp: &SMatrix<f64, M, 3>,
@@ -437,9 +441,11 @@ pub(crate) fn sequential_update<const N: usize, const M: usize>(
         let nui = nu[i] - h.dot(&dx.fixed_rows::<3>(0));
         nis += nui * nui * inv;
         dx += k * nui;
+        // −k uᵀ − u kᵀ + s k kᵀ = g kᵀ + k gᵀ with g = s k / 2 − u: two products a entry.
+        let g = k * (0.5 * si) - u;
         for b in 0..N {
             for a in 0..N {
-                p[(a, b)] = p[(a, b)] - (k[a] * u[b] + u[a] * k[b]) + k[a] * k[b] * si;
+                p[(a, b)] += g[a] * k[b] + k[a] * g[b];
             }
         }
     }
@@ -819,7 +825,7 @@ mod tests {
     /// |Δ ln det S| / |ln det S|, and must stay within C ε max(κ(S), ρ): κ(S) the ratio of S's
     /// extreme eigenvalues (how much the gain's solve can amplify a rounding) and
     /// ρ = maxₐ P⁻_aa / P⁺_aa (how many digits P⁻ − K S Kᵀ cancels); C = 32 against a
-    /// measured largest 3.5 over these 2 000 cases, max(κ(S), ρ) up to 2e5. Not vacuous: the batch
+    /// measured largest 1.9 over these 2 000 cases, max(κ(S), ρ) up to 2e5. Not vacuous: the batch
     /// update with R changed by 1e-6 relative is outside the bound in every case.
     #[test]
     fn sequential_update_is_the_batch_joseph_update_to_rounding() {
