@@ -10,9 +10,9 @@ updates in sequence (filterpy's is the batch Joseph form: the same posterior in 
 arithmetic) and, through those, the integrator's accepted-step decisions.
 The UKF's sums over sigma points x ± √6 σ with σ ~ 1e-5 DU cancel about five digits of |x|,
 so its differences sit near 1e-14 relative, the EKF's near 1e-18 (measured with the
-sequential update: 8e-19 of the state scale, P 1e-14 of √(P_ii P_jj) and the NIS 2e-15
-relative on `paper_truth`; 5e-17, 6e-15 and 5e-14 with the constant Q and R below; the batch
-update gave 2e-19, 8e-15 and 8e-16, 3e-17, 4e-15 and 1e-15). The bounds below (1e-9 of
+sequential update: 2e-19 of the state scale, P 1e-14 of √(P_ii P_jj) and the NIS 5e-16
+relative on `paper_truth`; 1e-17, 6e-15 and 9e-16 with the constant Q and R below; the batch
+update gave 2e-19, 8e-15 and 8e-16, and 3e-17, 4e-15 and 1e-15). The bounds below (1e-9 of
 the state scale, 1e-9 of √(P_ii P_jj) for P) leave orders of magnitude for that and would
 still catch any change of model: a different Q, R, weight or update form moves the estimate
 (a 1e-6 relative change of R alone moves it by 3.5e-9 of the state scale).
