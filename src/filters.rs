@@ -431,8 +431,7 @@ pub(crate) fn sequential_update<const N: usize, const M: usize>(
         let h = hp.fixed_rows::<1>(i).transpose();
         let u: SVector<f64, N> = p.fixed_columns::<3>(0) * h;
         let si = h.dot(&u.fixed_rows::<3>(0)) + r[(i, i)];
-        // NaN fails too.
-        if !(si > 0.0) {
+        if si.is_nan() || si <= 0.0 {
             return None;
         }
         s[i] = si;
