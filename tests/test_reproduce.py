@@ -79,7 +79,7 @@ def test_an_unknown_backend_is_refused_before_any_synthesis():
 
 
 def test_the_bounded_ekf_row_is_the_ekf_with_its_certified_bound():
-    """"ekf:bounded" runs the same EKF as "ekf" (the same numbers to the bit) and adds the
+    """The row "ekf:bounded" runs the same EKF as "ekf" (the same numbers to the bit) and adds the
     certified bound on its covariance (`kalman_bound`) and its synthesis time; the bound is
     above the RMS it bounds (a bound on the time mean of tr P_pos, the EKF consistent).
     Asked first, the bounded row runs its own EKF (after "ekf" it reuses that run), so the
