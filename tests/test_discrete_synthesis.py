@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -12,7 +14,8 @@ from cislunar_nav import trade
 from cislunar_nav.discrete_synthesis import cvxpy_sampled, sampled_matrices, synthesize_sampled
 from cislunar_nav.filters import HinfObserver
 from cislunar_nav.model import LpvModel
-from cislunar_nav.simulation import Scenario
+from cislunar_nav._core import InputError
+from cislunar_nav.simulation import Scenario, simulate
 
 
 @pytest.fixture(scope="module")
@@ -109,10 +112,38 @@ def test_sampled_step_is_flow_minus_gain_times_innovation(design):
     assert np.abs(out - (flow - design.L @ nu)).max() < 1e-12
 
 
-def test_rms_in_simulation_is_below_the_certified_bound(paper):
-    scenario, _, design = paper
-    # 0.5 TU, 3 runs with the gain run per sample; the 3 TU, 20-run figure is in the README.
-    obs = HinfObserver(design, discretization="sampled")
-    df = trade.monte_carlo(scenario, ["hinf:d"], 3, designs={"d": obs})
-    rms = gc.pooled_rms_km(df, "hinf:d")
-    assert rms < design.rms_bound_km, (rms, design.rms_bound_km)
+def test_rms_in_simulation_is_below_the_certified_bound():
+    # The paper scenario whole (3 TU, 20 runs, initial errors drawn), where the bound is not
+    # vacuous (module test of guaranteed_cost): measured 37.7 km against 69.4.
+    sc = Scenario.paper()
+    d = synthesize_sampled(LpvModel(mu=sc.mu), sc.box, noise=gc.loop_noise(sc))
+    row = gc.bound_against_simulation(d, sc, 20).iloc[0]
+    assert row["rms_km"] < row["bound_km"], row
+    # It runs the gain per sample: the same runs through an explicit "sampled" observer give
+    # the same table (it once ran L_d as a continuous gain: 72.9 km, over the bound).
+    obs = HinfObserver(d, discretization="sampled")
+    df = trade.monte_carlo(sc, ["h2:d"], 20, designs={"d": obs}, initial_error="drawn")
+    assert gc.pooled_rms_km(df, "h2:d") == row["rms_km"]
+    # Without feedback the same runs exceed the bound (79.4 km).
+    zero = gc.bound_against_simulation(dataclasses.replace(d, L=0 * d.L), sc, 20).iloc[0]
+    assert zero["rms_km"] > row["bound_km"], (zero, row)
+
+
+def test_a_per_sample_gain_runs_only_per_sample_at_its_interval(paper):
+    # L_d is per sample at the design's Δt: run as a continuous gain, or at another Δt, it is
+    # not the certified loop, so the observer and the studies refuse it, naming the field.
+    scenario, noise, design = paper
+    assert HinfObserver(design).discretization == "sampled"
+    for disc in ("predictor", "zoh"):
+        with pytest.raises(InputError, match=r'discretization must be "sampled".*' + disc):
+            HinfObserver(design, discretization=disc)
+    continuous = gc.synthesize_h2(LpvModel(mu=scenario.mu), scenario.box, noise=noise)
+    with pytest.raises(InputError, match=r"continuous gain, got 'sampled'"):
+        HinfObserver(continuous, discretization="sampled")
+    other = Scenario.paper(duration=0.01, dt_seconds=20.0)
+    with pytest.raises(InputError, match=r"gain is for dt = .* got dt ="):
+        HinfObserver(design).run(simulate(other))
+    with pytest.raises(InputError, match=r"designs\['d'\]: its per-sample gain is for dt"):
+        trade.monte_carlo(other, ["h2:d"], 1, designs={"d": HinfObserver(design)})
+    with pytest.raises(InputError, match=r"got dt = "):
+        HinfObserver(design).step(np.zeros(6), np.ones(6), 2 * design.dt)

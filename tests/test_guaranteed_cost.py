@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -265,11 +266,18 @@ def test_verify_and_frozen_grid(design):
     assert g["trace"].max() <= design.bound
 
 
-def test_rms_in_simulation_is_below_the_certified_bound(scenario, design):
-    # 0.5 TU, 3 runs; the 3 TU, 20-run figure is in the README.
-    df = trade.monte_carlo(scenario, ["hinf:h2"], 3, designs={"h2": HinfObserver(design)})
-    rms = gc.pooled_rms_km(df, "hinf:h2")
-    assert rms < design.rms_bound_km, (rms, design.rms_bound_km)
+def test_rms_in_simulation_is_below_the_certified_bound():
+    # The paper scenario whole (3 TU, 20 runs, initial errors drawn from the prior), where the
+    # bound means something: over 0.5 TU even no feedback stays under it (19.8 km against
+    # 43.5). Measured: 37.7 km against 69.3.
+    sc = Scenario.paper()
+    d = gc.synthesize_h2(LpvModel(mu=sc.mu), sc.box, noise=gc.loop_noise(sc))
+    row = gc.bound_against_simulation(d, sc, 20).iloc[0]
+    assert row["covered"] and row["rms_km"] < row["bound_km"], row
+    # Not vacuous: the same runs without feedback (L = 0, the prediction alone) exceed the
+    # bound (79.4 km), so a gain that did nothing would fail the test above.
+    zero = gc.bound_against_simulation(dataclasses.replace(d, L=0 * d.L), sc, 20).iloc[0]
+    assert zero["rms_km"] > row["bound_km"], (zero, row)
 
 
 def test_trade_curve_and_figure():

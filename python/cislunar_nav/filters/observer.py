@@ -83,7 +83,10 @@ class HinfObserver:
         Conditioning threshold on 1 − c².
     clamp_to_box : bool
         Clamp ρ to ``design.box``.
-    discretization : {"predictor", "zoh", "sampled"}
+    discretization : {"predictor", "zoh", "sampled"}, optional
+        Default "sampled" for a per-sample gain (a design with a sample interval ``dt``,
+        `discrete_synthesis.SampledH2Design`), which runs with no other; "predictor" for a
+        continuous one, which does not run "sampled" (its L is per TU, not per sample).
     saturation : float, optional
         δ of a saturated ("stubborn") injection: each body's innovation is capped at δ times
         the design's noise weight W_b(r_b) (the gain's columns of that body scaled by
@@ -115,16 +118,25 @@ class HinfObserver:
         *,
         range_threshold: float = 1e-3,
         clamp_to_box: bool = True,
-        discretization: str = "predictor",
+        discretization: str | None = None,
         one_body: str = "predict",
         saturation: float | None = None,
         range_policy: str = "clamp",
         range_tolerance: float = 0.05,
         name: str = "H∞",
     ) -> None:
+        self.sample_dt = per_sample_dt(design)
+        if discretization is None:
+            discretization = "predictor" if self.sample_dt is None else "sampled"
         if discretization not in ("predictor", "zoh", "sampled"):
             raise InputError(
                 f'discretization must be "predictor", "zoh" or "sampled", got {discretization!r}'
+            )
+        if (discretization == "sampled") != (self.sample_dt is not None):
+            kind = "continuous" if self.sample_dt is None else f"per-sample (Δt = {self.sample_dt})"
+            want = '"predictor" or "zoh"' if self.sample_dt is None else '"sampled"'
+            raise InputError(
+                f"discretization must be {want} for a {kind} gain, got {discretization!r}"
             )
         if one_body not in ("predict", "partial"):
             raise InputError(f'one_body must be "predict" or "partial", got {one_body!r}')
@@ -214,6 +226,7 @@ class HinfObserver:
         ndarray (6,), or (9,) with the accelerations
             The estimate at the end of the interval.
         """
+        check_sample_interval(self.sample_dt, as_number(dt, "dt"), self.name)
         x = np.ascontiguousarray(as_real(x_hat, "x_hat"))
         y = np.ascontiguousarray(as_real(y_m, "y_m"))
         n = 6 if self.dmc is None else 9
@@ -265,6 +278,7 @@ class HinfObserver:
             the acceleration estimates (DU/TU²).
         """
         check_truth(truth)
+        check_sample_interval(self.sample_dt, float(truth.scenario.dt), self.name)
         if rho not in ("measured", "truth"):
             raise InputError(f'rho must be "measured" or "truth", got {rho!r}')
         if los not in ("measured", "truth"):
@@ -291,6 +305,23 @@ class HinfObserver:
             info["accel"] = out["accel"]
         info["nonfinite"] = nonfinite_measurements(truth)
         return Estimate(self.name, truth.t.copy(), out["x"], None, info)
+
+
+def per_sample_dt(design: Any) -> float | None:
+    """The sample interval (TU) a per-sample gain is for (`discrete_synthesis.SampledH2Design`),
+    None for a continuous gain."""
+    dt = getattr(design, "dt", None)
+    return float(dt) if isinstance(dt, int | float) and np.isfinite(dt) else None
+
+
+def check_sample_interval(sample_dt: float | None, dt: float, name: str) -> None:
+    """A per-sample gain runs only at the Δt it was designed for: L_d = f(e^(AΔt), Δt) is not a
+    gain at another interval (a continuous gain, `sample_dt` None, runs at any)."""
+    if sample_dt is not None and abs(dt - sample_dt) > 1e-12 * sample_dt:
+        raise InputError(
+            f"{name}: its per-sample gain is for dt = {sample_dt!r} TU, got dt = {dt!r} TU "
+            "(synthesize it at the scenario's dt)"
+        )
 
 
 def _true_los(truth: Truth) -> np.ndarray:

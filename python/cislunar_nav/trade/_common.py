@@ -15,6 +15,7 @@ from .._core import InputError
 from ..analysis import AXES
 from ..filter_names import filter_key
 from ..filters import HinfObserver, observer_core
+from ..filters.observer import check_sample_interval
 from ..filters.estimator import PRESETS, EstimatorSettings
 from ..simulation import Scenario
 from ..synthesis import ObserverDesign
@@ -57,6 +58,8 @@ class _ObserverSpec(NamedTuple):
     L: np.ndarray
     settings: dict[str, Any]
     dmc: Any = None
+    #: The Δt of a per-sample gain (`filters.observer.per_sample_dt`), None for a continuous one.
+    sample_dt: float | None = None
 
     @classmethod
     def of(cls, d: Any, key: str) -> _ObserverSpec:
@@ -65,25 +68,31 @@ class _ObserverSpec(NamedTuple):
             return d
         if not isinstance(d, (ObserverDesign, HinfObserver)):
             raise InputError(
-                f"designs[{key!r}] must be an ObserverDesign or a HinfObserver, got {d!r}"
+                f"designs[{key!r}] must be an ObserverDesign or a HinfObserver, got a "
+                f"{type(d).__name__} (an H2-type design runs as filters.HinfObserver(design))"
             )
         obs = d if isinstance(d, HinfObserver) else HinfObserver(d)
-        return cls(obs.design.model, obs.L, obs.settings, obs.dmc)
+        return cls(obs.design.model, obs.L, obs.settings, obs.dmc, obs.sample_dt)
 
     def core(self) -> Any:
         """The core's observer (`_core.HinfObserverCore`) with these settings."""
-        return observer_core(*self)
+        return observer_core(self.model, self.L, self.settings, self.dmc)
 
 
-def _observer_args(name: str, designs: Mapping[str, Any] | None) -> Any:
+def _observer_args(name: str, designs: Mapping[str, Any] | None, dt: float | None) -> Any:
     key = name.split(":", 1)[1]
     if designs is None or key not in designs:
         known = sorted(designs) if designs else []
         raise InputError(f"filters: {name!r} names no design in `designs` (known: {known})")
     d = designs[key]
     if isinstance(d, HinfObserver):
+        if dt is not None:
+            check_sample_interval(d.sample_dt, dt, f"designs[{key!r}]")
         return d._core
-    return _ObserverSpec.of(d, key).core()
+    spec = _ObserverSpec.of(d, key)
+    if dt is not None:
+        check_sample_interval(spec.sample_dt, dt, f"designs[{key!r}]")
+    return spec.core()
 
 
 def _estimator_spec(name: str, estimators: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -105,8 +114,10 @@ def _filter_kinds(
     names: list[str],
     designs: Mapping[str, Any] | None,
     estimators: Mapping[str, Any] | None = None,
+    dt: float | None = None,
 ) -> tuple[list[str], list[Any], list[dict[str, Any]]]:
-    """The core's filter kinds, observers and estimator specs for filter `names` (checked)."""
+    """The core's filter kinds, observers and estimator specs for filter `names` (checked; a
+    per-sample gain against the scenario's `dt` when given)."""
     if not names:
         raise InputError("filters is empty")
     if len(set(names)) != len(names):
@@ -120,7 +131,7 @@ def _filter_kinds(
         elif name.startswith(("hinf:", "h2:")):
             # An H2-type design is run by the same observer (`filters.HinfObserver`).
             kinds.append("hinf")
-            observers.append(_observer_args(name, designs))
+            observers.append(_observer_args(name, designs, dt))
         elif name.startswith("est:"):
             kinds.append("estimator")
             specs.append(_estimator_spec(name, estimators))

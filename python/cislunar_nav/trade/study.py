@@ -126,7 +126,7 @@ def monte_carlo(
     _count(errors_every, "errors_every", minimum=1)
     if as_xarray and not keep_errors:
         raise InputError("as_xarray=True needs keep_errors=True")
-    kinds, observers, specs = _filter_kinds(names, designs, estimators)
+    kinds, observers, specs = _filter_kinds(names, designs, estimators, float(scenario.dt))
     _check_prior(scenario, names, initial_error)
     if progress is None:
         steps = n_runs * scenario.n_samples * len(names)
@@ -267,7 +267,7 @@ def _phase_times(
         divergence_threshold=1e-2,
         initial_error="fixed",
     )
-    kinds, observers, specs = _filter_kinds(names, designs, None)
+    kinds, observers, specs = _filter_kinds(names, designs, None, float(scenario.dt))
     study = _study_spec(scenario, int(seed), 0, n_runs, kinds, observers, specs)
     out: dict[str, Any] = _core._time_study(Cr3bp(scenario.mu), _truth_spec(scenario), study)
     return out

@@ -160,7 +160,7 @@ def sweep(
     # (synthesized on this machine) and the seeds.
     resolved = [_resolve_designs(names, designs, p.scenario) for p in points]
     for p, r in zip(points, resolved, strict=True):
-        _filter_kinds(names, r)
+        _filter_kinds(names, r, None, float(p.scenario.dt))
         try:
             _check_prior(p.scenario, names, initial_error)
         except ValueError as e:
