@@ -11,10 +11,10 @@ from scipy.integrate import solve_ivp
 
 from cislunar_nav import guaranteed_cost as gc
 from cislunar_nav import trade
+from cislunar_nav._core import InputError
 from cislunar_nav.discrete_synthesis import cvxpy_sampled, sampled_matrices, synthesize_sampled
 from cislunar_nav.filters import HinfObserver
 from cislunar_nav.model import LpvModel
-from cislunar_nav._core import InputError
 from cislunar_nav.simulation import Scenario, simulate
 
 

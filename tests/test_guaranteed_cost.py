@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cislunar_nav import guaranteed_cost as gc
-from cislunar_nav import sensing, trade
+from cislunar_nav import sensing
 from cislunar_nav.filters import HinfObserver
 from cislunar_nav.model import LpvModel
 from cislunar_nav.sensing import range_noise as rn

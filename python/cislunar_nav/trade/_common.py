@@ -15,8 +15,8 @@ from .._core import InputError
 from ..analysis import AXES
 from ..filter_names import filter_key
 from ..filters import HinfObserver, observer_core
-from ..filters.observer import check_sample_interval
 from ..filters.estimator import PRESETS, EstimatorSettings
+from ..filters.observer import check_sample_interval
 from ..simulation import Scenario
 from ..synthesis import ObserverDesign
 
