@@ -102,6 +102,21 @@ def test_design_verifies_and_its_arcs_cover_the_orbit(design):
     assert ((sw["to"] - sw["from"]) % 4 == 1).all()
 
 
+def test_each_arc_design_matches_cvxpy(design):
+    # Each arc's H2 LMIs with its decay rate (10 per TU) posed again in cvxpy on the full
+    # 6-state problem (`synthesis_crosscheck.cvxpy_h2`, the decay LMI as the core's
+    # `add_pole_regions` states it): the optimum to 1e-3 (measured within 5e-9 on these four
+    # arcs). Without the decay LMI two arcs' bounds come out 14 % and 74 % lower, so the
+    # check sees whether the decay LMI is posed.
+    from cislunar_nav.synthesis_crosscheck import cvxpy_h2
+
+    for k, arc in enumerate(design.arcs):
+        assert arc.options["decay_rate"] == 10.0
+        ref = cvxpy_h2(arc)
+        assert ref["status"] in ("optimal", "optimal_inaccurate"), (k, ref["status"])
+        assert abs(ref["bound"] / arc.bound - 1) < 1e-3, (k, ref["bound"], arc.bound)
+
+
 def test_switching_constants_match_cvxpy(design):
     # α: the largest α with He(P A_cl) + 2αP ≼ 0 at every vertex; c: the least c with
     # X_a ≼ c X_b; each a one-variable SDP (cvxpy + Clarabel), against scipy's generalized

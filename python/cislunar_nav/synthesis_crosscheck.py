@@ -133,12 +133,7 @@ def cvxpy_synthesis(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -
             ]
         )
         cons.append(0.5 * (M + M.T) << -eps * np.eye(n + nw + 3))
-        if data["decay_rate"] is not None:
-            cons.append(X + X.T + 2 * data["decay_rate"] * P << -eps * np.eye(n))
-        if data["disk_radius"] is not None:
-            r = data["disk_radius"]
-            D2 = cp.bmat([[-P, X.T / r], [X / r, -P]])
-            cons.append(0.5 * (D2 + D2.T) << -(eps / r) * np.eye(2 * n))
+        cons += _pole_regions(data, P, X, eps)
     if bounded:
         k = data["gain_bound"]
         G = cp.bmat([[k * beta * np.eye(6), Y.T], [Y, k * beta * np.eye(n)]])
@@ -221,14 +216,32 @@ def frozen_grid(design: Any, n: int = 41, *, norms: bool = True) -> pd.DataFrame
     return pd.DataFrame(rows)
 
 
+def _pole_regions(data: dict[str, Any], P: Any, X: Any, eps: float) -> list[Any]:
+    """The pole-region LMIs of one vertex, as the core's `add_pole_regions` (src/synthesis.rs)
+    states them on the balanced data, X = P A + Y C: the decay rate He(X) + 2αP ≺ 0 and the
+    disk [−rP, Xᵀ; X, −rP] ≺ 0 (here divided by r)."""
+    import cvxpy as cp
+
+    n = P.shape[0]
+    cons = []
+    if data["decay_rate"] is not None:
+        cons.append(X + X.T + 2 * data["decay_rate"] * P << -eps * np.eye(n))
+    if data["disk_radius"] is not None:
+        r = data["disk_radius"]
+        D2 = cp.bmat([[-P, X.T / r], [X / r, -P]])
+        cons.append(0.5 * (D2 + D2.T) << -(eps / r) * np.eye(2 * n))
+    return cons
+
+
 def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[str, Any]:
     """Solve an H2 (or mixed) design's LMIs again with cvxpy and `solver`.
 
     The LMIs of ``src/guaranteed_cost.rs`` on the full problem (the core solves the decoupled
     one; 9 states for a design with ``dmc``, ``src/dmc_design.rs``): per vertex
-    [He(P Ā + Y C̄) + m C̄_zᵀC̄_z, (√ω/h)(P B̄_w + Y D̄_w); ·, −I] ≺ 0, [Z, C̄_z; C̄_zᵀ, P] ≻ 0,
-    minimize tr Z, on the core's balanced data (`_synthesis_problem`) and the design's H2
-    scale h; the bound is p² h² tr Z.
+    [He(P Ā + Y C̄) + m C̄_zᵀC̄_z, (√ω/h)(P B̄_w + Y D̄_w); ·, −I] ≺ 0 and the design's pole
+    regions (decay rate, disk: `_pole_regions`), [Z, C̄_z; C̄_zᵀ, P] ≻ 0, minimize tr Z, on the
+    core's balanced data (`_synthesis_problem`) and the design's H2 scale h; the bound is
+    p² h² tr Z.
 
     Parameters
     ----------
@@ -273,7 +286,13 @@ def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[
         B = root * (P @ Bw + Y @ D)
         M = cp.bmat([[X + X.T + mixed, B], [B.T, -np.eye(nw)]])
         cons.append(0.5 * (M + M.T) << -eps * np.eye(n + nw))
+        cons += _pole_regions(data, P, X, eps)
     prob = cp.Problem(cp.Minimize(cp.trace(Z)), cons)
+    if solver.upper() == "CLARABEL" and data["decay_rate"] is not None:
+        # With a decay rate, Clarabel's chordal decomposition of these full 6-state LMIs
+        # stalls (InsufficientProgress at α = 10 and 20 per TU on the paper's box); whole, it
+        # ends "optimal" at the core's bound to 7e-8.
+        solver_opts = {"chordal_decomposition_enable": False, **solver_opts}
     out = _bound_solve(prob, solver, solver_opts, start)
     out["L"] = None
     if P.value is None or Y.value is None or Z.value is None:
