@@ -199,9 +199,9 @@ def reproduce(
         "h2:arcs" (one H2 gain on each of 4 arcs of the orbit,
         switched from the estimate, `arc_scheduled.synthesize_arcs(sc, 4, offset=-1/4)`, its
         switched bound along the reference orbit in ``bound_km``),
-        "h2:periodic" (the best certified design: the gain continuous along the orbit on its
-        clock, `periodic_h2.synthesize_periodic(sc, 16)`, its bound from P0 in ``bound_km``;
-        not run by default: about a minute of synthesis),
+        "h2:periodic" (the best certified gain among these rows: the gain continuous along the
+        orbit on its clock, `periodic_h2.synthesize_periodic(sc, 16)`, its bound from P0 in
+        ``bound_km``; not run by default: about a minute of synthesis),
         "h2:scheduled" (the gain scheduled on the lines of sight of
         `scheduled.synthesize_scheduled`, θ from the measured bearings, its bound in
         ``bound_km``; not run by default: its synthesis takes minutes and, run after the other
@@ -398,8 +398,9 @@ def _arc_design(sc: Scenario) -> Any:
 
 def _periodic_design(sc: Scenario) -> Any:
     """16 segments uniform in the orbit's phase, isotropic noise (`periodic_h2`): the lowest
-    RMS of the certified designs (15.1 km over 20 runs, bound 24.2 km). Its reference orbit is
-    cut as the arcs' is, on at least 3 TU of the truth."""
+    RMS of the certified gains that `reproduce` runs (15.1 km over 20 runs, bound 24.2 km; the
+    finite-horizon design of `finite_horizon_h2`, 8 minutes of synthesis, reaches 14.8 km).
+    Its reference orbit is cut as the arcs' is, on at least 3 TU of the truth."""
     from .periodic_h2 import synthesize_periodic
 
     return synthesize_periodic(sc.replace(duration=max(sc.duration, 3.0)), 16)
