@@ -93,8 +93,11 @@ def test_a_chained_bound_from_cvxpy_equals_the_cores(chained):
 
 
 def test_an_unknown_solver_is_named():
-    with pytest.raises(InputError, match="solver"):
+    with pytest.raises(InputError, match="solver .*'MOSEK'"):
         kb.solve_bound(np.array([0.0, 0.1]), [], SC.process_sigma, SC.dt, np.eye(6), "MOSEK")
+    # Before the reference run and its EKF, not after them.
+    with pytest.raises(InputError, match="solver .*None"):
+        kb.certify_kalman(SC, 2, solver=None)
 
 
 def test_verify_passes_on_the_synthesis_and_a_finer_grid(bound, reference):

@@ -457,6 +457,7 @@ def certify_kalman(
     from .simulation import simulate
 
     start = time.perf_counter()
+    _check_solver(solver)
     if not (isinstance(points, int | np.integer) and points >= 2):
         raise InputError(f"points must be an integer >= 2, got {points!r}")
     ms = max_segment
@@ -628,6 +629,7 @@ def solve_bound(
         The solver did not reach an optimal or near-optimal solution.
     """
     start = time.perf_counter() if start is None else start
+    _check_solver(solver)
     s0 = 0.5 * (sigma0 + sigma0.T)
     # The state scaled by the covariance at the start: P0's, or the previous piece's P̄.
     scale = np.sqrt(np.diag(s0 if y_start is None else np.linalg.inv(y_start)))
@@ -642,10 +644,8 @@ def solve_bound(
                 f"the Kalman bound's LMIs: the core's Clarabel ended {out['status']}"
             )
         y_s, z_km, status = out["Y"], out["Z"], str(out["status"])
-    elif isinstance(solver, str) and solver.upper() in ("CLARABEL", "SCS"):
-        y_s, z_km, status = _solve_cvxpy(lmis, solver.upper())
     else:
-        raise InputError(f'solver must be "rust", "CLARABEL" or "SCS", got {solver!r}')
+        y_s, z_km, status = _solve_cvxpy(lmis, solver.upper())
     lmi_time = time.perf_counter() - lmi_start
     S = np.outer(1.0 / scale, 1.0 / scale)
     Yv = np.array([0.5 * (y + y.T) for y in y_s]) * S
@@ -666,6 +666,13 @@ def solve_bound(
         lmi_time=lmi_time,
     )
     return dataclasses.replace(out, bound=_time_mean_bound(out))
+
+
+def _check_solver(solver: Any) -> None:
+    if not (
+        solver == "rust" or (isinstance(solver, str) and solver.upper() in ("CLARABEL", "SCS"))
+    ):
+        raise InputError(f'solver must be "rust", "CLARABEL" or "SCS", got {solver!r}')
 
 
 def _scaled_lmis(
@@ -766,9 +773,8 @@ def _solve_cvxpy(lmis: dict[str, Any], solver: str) -> tuple[np.ndarray, np.ndar
             ) from err
     if prob.status not in ("optimal", "optimal_inaccurate") or Y[-1].value is None:
         raise SynthesisError(f"the Kalman bound's LMIs: solver {solver} ended {prob.status}")
-    y_s = np.array(
-        [lmis["start"] if i == 0 and lmis["start_fixed"] else y.value for i, y in enumerate(Y)]
-    )
+    # Y[0] of a chained piece is the constant start (`solve_bound` puts back its original units).
+    y_s = np.array([np.asarray(y.value) for y in Y])
     return y_s, np.array([z.value for z in Z]), str(prob.status)
 
 
