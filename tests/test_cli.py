@@ -14,6 +14,9 @@ def test_cli(tmp_path, capsys):
     assert cli.main(["reproduce", "--duration", "0.01", "--out", str(tmp_path), "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "gamma" in text and "EKF" in text and (tmp_path / "errors.png").exists()
+    # The certified H2 row prints its bound (the H∞ rows have none: "-").
+    h2 = next(line for line in text.splitlines() if line.startswith("H2 (certified)"))
+    assert "bound [km]" in text and float(h2.split()[-1]) > 0, h2
     bad = tmp_path / "bad.toml"
     bad.write_text("[scenario]\nduration = -1.0\n")
     assert cli.main(["reproduce", "--config", str(bad), "--out", str(tmp_path)]) == 2

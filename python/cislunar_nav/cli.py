@@ -84,6 +84,8 @@ def _reproduce_cmd(args: argparse.Namespace) -> int:
         "nees_inside": "NEES in 95%",
         "gamma": "gamma",
         "l2_ratio": "|z|2/|w|2",
+        # The certified designs' bounds (RMS position, or √ mean tr P̄_pos for the bounded EKF).
+        "bound_km": "bound [km]",
     }
     # People read the labels ("H∞ (paper)"); metrics.csv keeps the keys beside them.
     shown = res.metrics.set_index("label").rename_axis("filter")
