@@ -96,3 +96,29 @@ def test_the_bounded_ekf_row_is_the_ekf_with_its_certified_bound():
     assert row["rms_position_km"] < row["bound_km"] < 10 * row["rms_position_km"]
     assert row["synthesis_s"] == res.timings["Kalman bound"] > 0
     assert np.isnan(table.loc["ekf", "bound_km"])
+
+
+def test_the_mixed_and_sampled_rows_carry_their_certificates():
+    """The opt-in rows "h2:mixed" (γ ≤ 2 γ*) and "h2:sampled" (the per-sample gain): each row is
+    its design's observer on the truth, with its bound, the mixed design's γ bound in the γ
+    column, and its synthesis time; the sampled gain runs per sample at the scenario's Δt
+    (as an explicit "sampled" HinfObserver gives it, to the bit)."""
+    from cislunar_nav.filters import HinfObserver
+
+    res = reproduce.reproduce(SHORT, progress=False, filters_to_run=("h2:mixed", "h2:sampled"))
+    table = res.metrics
+    assert list(table["label"]) == ["H2/H∞ (mixed)", "H2 (sampled)"]
+    mixed, sampled = res.h2_designs["h2:mixed"], res.h2_designs["h2:sampled"]
+    assert table.loc["h2:mixed", "gamma"] == mixed.gamma_bound > 0
+    assert np.isnan(table.loc["h2:sampled", "gamma"])
+    for key, d in res.h2_designs.items():
+        assert table.loc[key, "bound_km"] == d.rms_bound_km
+        assert table.loc[key, "synthesis_s"] > 0
+    assert sampled.dt == SHORT.dt
+    obs = HinfObserver(
+        sampled,
+        discretization="sampled",
+        range_threshold=SHORT.range_threshold,
+        clamp_to_box=SHORT.clamp_to_box,
+    )
+    np.testing.assert_array_equal(res.estimates["h2:sampled"].x, obs.run(res.truth).x)

@@ -38,6 +38,12 @@ LABELS: dict[str, str] = {
     "h2:arcs": "H2 (4 arcs)",
     # The gain continuous along the orbit, on its clock (`periodic_h2`, `reproduce`).
     "h2:periodic": "H2 (periodic)",
+    # The H2 bound under γ ≤ 2 γ* (`guaranteed_cost.synthesize_mixed`, `reproduce`).
+    "h2:mixed": "H2/H∞ (mixed)",
+    # The per-sample gain at the scenario's Δt (`discrete_synthesis`, `reproduce`).
+    "h2:sampled": "H2 (sampled)",
+    # The gain over the run's own horizon from P0 (`finite_horizon_h2`, `reproduce`).
+    "h2:finite": "H2 (finite horizon)",
     # The EKF with the certified bound on its covariance (`kalman_bound`, `reproduce`).
     "ekf:bounded": "EKF (bounded)",
 }

@@ -67,6 +67,9 @@ class ReproduceResult:
         The "H2 (periodic)" design, when run.
     kalman_bound : kalman_bound.KalmanBound or None
         The certified bound of the "EKF (bounded)" row, when run.
+    h2_designs : dict of str to design
+        Every certified H2-type design run, by filter key (``"h2:certified"``, ``"h2:mixed"``,
+        ``"h2:sampled"``, ``"h2:finite"``, …; the named fields above are the same objects).
     """
 
     scenario: Scenario
@@ -81,6 +84,7 @@ class ReproduceResult:
     arcs: Any = None
     periodic: Any = None
     kalman_bound: Any = None
+    h2_designs: dict[str, Any] = field(default_factory=dict)
 
 
 def empirical_l2_ratio(truth: Truth, estimate: filters.Estimate, design: Any) -> float:
@@ -171,7 +175,14 @@ def plot_errors(result: ReproduceResult, *, every: int = 10):  # type: ignore[no
 
 #: The rows `reproduce` runs by default, and those it runs only when asked (minutes of synthesis).
 DEFAULT_FILTERS = ("hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified", "h2:arcs")
-OPT_IN_FILTERS = ("h2:periodic", "h2:scheduled", "ekf:bounded")
+OPT_IN_FILTERS = (
+    "h2:periodic",
+    "h2:mixed",
+    "h2:sampled",
+    "h2:finite",
+    "h2:scheduled",
+    "ekf:bounded",
+)
 
 
 def reproduce(
@@ -202,6 +213,12 @@ def reproduce(
         "h2:periodic" (the best certified gain among these rows: the gain continuous along the
         orbit on its clock, `periodic_h2.synthesize_periodic(sc, 16)`, its bound from P0 in
         ``bound_km``; not run by default: about a minute of synthesis),
+        "h2:mixed" (the H2 bound minimized with γ ≤ 2 γ*, `guaranteed_cost.synthesize_mixed`;
+        its γ bound, in the loop-noise weights, in the ``gamma`` column),
+        "h2:sampled" (the per-sample gain at the scenario's Δt,
+        `discrete_synthesis.synthesize_sampled`, run per sample),
+        "h2:finite" (the finite-horizon gain over the run's own horizon from P0, 32 segments,
+        `finite_horizon_h2.synthesize_finite_horizon`; about 8 minutes of synthesis),
         "h2:scheduled" (the gain scheduled on the lines of sight of
         `scheduled.synthesize_scheduled`, θ from the measured bearings, its bound in
         ``bound_km``; not run by default: its synthesis takes minutes and, run after the other
@@ -237,14 +254,10 @@ def reproduce(
     unknown = set(filters_to_run) - set(known)
     if unknown:
         raise InputError(f"unknown filter(s): {sorted(unknown)}; the keys are {list(known)}")
-    with_h2 = "h2:certified" in filters_to_run
     with_sched = "h2:scheduled" in filters_to_run
-    with_arcs = "h2:arcs" in filters_to_run
-    with_periodic = "h2:periodic" in filters_to_run
     with_kb = "ekf:bounded" in filters_to_run
-    steps = ["synthesis paper", "synthesis noise", *(["H2 synthesis"] if with_h2 else [])]
-    steps += ["arc synthesis"] if with_arcs else []
-    steps += ["periodic synthesis"] if with_periodic else []
+    h2_rows = [k for k in _H2_ROWS if k in filters_to_run]
+    steps = ["synthesis paper", "synthesis noise", *(_H2_ROWS[k][0] for k in h2_rows)]
     steps += ["Kalman bound"] if with_kb else []
     steps += [*(["scheduled synthesis"] if with_sched else []), "truth", *filters_to_run]
     steps.append("metrics")
@@ -273,9 +286,7 @@ def reproduce(
         )
         for w in ("paper", "noise")
     }
-    certified = timed("H2 synthesis", _certified_design, sc) if with_h2 else None
-    arcs = timed("arc synthesis", _arc_design, sc) if with_arcs else None
-    periodic = timed("periodic synthesis", _periodic_design, sc) if with_periodic else None
+    h2 = {k: timed(_H2_ROWS[k][0], _H2_ROWS[k][1], sc) for k in h2_rows}
     kb = timed("Kalman bound", _kalman_bound, sc) if with_kb else None
     truth = timed("truth", simulate, sc)
     estimates: dict[str, filters.Estimate] = {}
@@ -294,10 +305,8 @@ def reproduce(
         "hinf:noise": lambda: run_design(designs["noise"], "hinf:noise"),
         "ekf": lambda: filters.ekf(truth, backend=backend),
         "ukf": lambda: filters.ukf(truth, backend=backend),
-        "h2:certified": lambda: run_design(certified, "h2:certified"),
-        "h2:arcs": lambda: run_design(arcs, "h2:arcs"),
-        "h2:periodic": lambda: run_design(periodic, "h2:periodic"),
-        "h2:scheduled": lambda: run_design(sched, "h2:scheduled"),
+        **{k: (lambda k=k: run_design(h2[k], k)) for k in h2_rows},
+        "h2:scheduled": lambda: run_design(h2["h2:scheduled"], "h2:scheduled"),
         # The same EKF as "ekf", named for its row (the "ekf" row's run when there is one):
         # the bound is what this row adds.
         "ekf:bounded": lambda: dataclasses.replace(
@@ -305,13 +314,12 @@ def reproduce(
             name=label("ekf:bounded"),
         ),
     }
-    sched = None
     for name in filters_to_run:
         if name == "h2:scheduled":
             # Synthesized only when its row is asked for, after the filters before it.
             from .scheduled import synthesize_scheduled
 
-            sched = timed("scheduled synthesis", synthesize_scheduled, sc)
+            h2[name] = timed("scheduled synthesis", synthesize_scheduled, sc)
         estimates[name] = timed(name, runners[name])
     metrics = timed("metrics", analysis.compare, truth, list(estimates.values()))
     bar.close()
@@ -321,21 +329,16 @@ def reproduce(
         if name.startswith("hinf:")
     }
     metrics = metrics.copy()
+    # γ of the H∞ designs; a mixed design's certified γ bound (in its loop-noise weights).
     metrics["gamma"] = [
-        designs[n[5:]].gamma if n.startswith("hinf:") else np.nan for n in metrics.index
+        designs[n[5:]].gamma
+        if n.startswith("hinf:")
+        else (getattr(h2[n], "gamma_bound", None) if n in h2 else None) or np.nan
+        for n in metrics.index
     ]
     metrics["l2_ratio"] = [ratios.get(n, np.nan) for n in metrics.index]
-    if with_h2 or with_sched or with_arcs or with_periodic or with_kb:
-        bounds = {
-            n: d.rms_bound_km
-            for n, d in (
-                ("h2:certified", certified),
-                ("h2:arcs", arcs),
-                ("h2:periodic", periodic),
-                ("h2:scheduled", sched),
-            )
-            if d is not None
-        }
+    if h2 or with_kb:
+        bounds = {n: d.rms_bound_km for n, d in h2.items()}
         if kb is not None:
             bounds["ekf:bounded"] = kb.bound_km
         metrics["bound_km"] = [bounds.get(n, np.nan) for n in metrics.index]
@@ -343,9 +346,7 @@ def reproduce(
     synth = {
         "hinf:paper": "synthesis paper",
         "hinf:noise": "synthesis noise",
-        "h2:certified": "H2 synthesis",
-        "h2:arcs": "arc synthesis",
-        "h2:periodic": "periodic synthesis",
+        **{k: step for k, (step, _) in _H2_ROWS.items()},
         "h2:scheduled": "scheduled synthesis",
         "ekf:bounded": "Kalman bound",
     }
@@ -358,11 +359,12 @@ def reproduce(
         metrics,
         timings,
         ratios,
-        certified,
-        sched,
-        arcs,
-        periodic,
+        h2.get("h2:certified"),
+        h2.get("h2:scheduled"),
+        h2.get("h2:arcs"),
+        h2.get("h2:periodic"),
         kb,
+        h2,
     )
     if out is not None:
         write_outputs(result, out)
@@ -404,6 +406,45 @@ def _periodic_design(sc: Scenario) -> Any:
     from .periodic_h2 import synthesize_periodic
 
     return synthesize_periodic(sc.replace(duration=max(sc.duration, 3.0)), 16)
+
+
+def _mixed_design(sc: Scenario) -> Any:
+    """`_certified_design`'s problem with γ ≤ 2 γ* (`guaranteed_cost.synthesize_mixed`: at
+    k ≥ 2 it matches the pure H2 bound, at 1.2 it costs 28 %, docs/estimation.md)."""
+    from . import guaranteed_cost
+
+    lpv = model.LpvModel(mu=sc.mu)
+    return guaranteed_cost.synthesize_mixed(lpv, sc.box, 2.0, noise=guaranteed_cost.loop_noise(sc))
+
+
+def _sampled_design(sc: Scenario) -> Any:
+    """`_certified_design`'s problem for the sampled observer at the scenario's Δt
+    (`discrete_synthesis`: no disk needed for the sample rate)."""
+    from . import guaranteed_cost
+    from .discrete_synthesis import synthesize_sampled
+
+    lpv = model.LpvModel(mu=sc.mu)
+    return synthesize_sampled(lpv, sc.box, noise=guaranteed_cost.loop_noise(sc))
+
+
+def _finite_design(sc: Scenario) -> Any:
+    """32 phase-uniform segments over the scenario's horizon from P0, isotropic noise
+    (`finite_horizon_h2`): the lowest certified bound and RMS of the certified gains (21.1 km,
+    14.8 km over 20 runs on the paper's 3 TU), at about 8 minutes of synthesis."""
+    from .finite_horizon_h2 import synthesize_finite_horizon
+
+    return synthesize_finite_horizon(sc, 32)
+
+
+#: The certified H2-type rows synthesized before the truth: key → (step name, synthesis).
+_H2_ROWS: dict[str, tuple[str, Any]] = {
+    "h2:certified": ("H2 synthesis", _certified_design),
+    "h2:arcs": ("arc synthesis", _arc_design),
+    "h2:periodic": ("periodic synthesis", _periodic_design),
+    "h2:mixed": ("mixed synthesis", _mixed_design),
+    "h2:sampled": ("sampled synthesis", _sampled_design),
+    "h2:finite": ("finite-horizon synthesis", _finite_design),
+}
 
 
 def write_outputs(result: ReproduceResult, out: str | Path) -> dict[str, Path]:
