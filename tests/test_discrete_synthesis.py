@@ -119,6 +119,12 @@ def test_rms_in_simulation_is_below_the_certified_bound():
     d = synthesize_sampled(LpvModel(mu=sc.mu), sc.box, noise=gc.loop_noise(sc))
     row = gc.bound_against_simulation(d, sc, 20).iloc[0]
     assert row["rms_km"] < row["bound_km"], row
+    sim = d.verify(3, scenario=sc, runs=20).set_index("lmi")["value"]
+    assert (
+        sim["simulated MS error / bound - 1 (20 runs)"]
+        == (row["rms_km"] / row["bound_km"]) ** 2 - 1
+        < 0
+    )
     # It runs the gain per sample: the same runs through an explicit "sampled" observer give
     # the same table (it once ran L_d as a continuous gain: 72.9 km, over the bound).
     obs = HinfObserver(d, discretization="sampled")

@@ -274,6 +274,12 @@ def test_rms_in_simulation_is_below_the_certified_bound():
     d = gc.synthesize_h2(LpvModel(mu=sc.mu), sc.box, noise=gc.loop_noise(sc))
     row = gc.bound_against_simulation(d, sc, 20).iloc[0]
     assert row["covered"] and row["rms_km"] < row["bound_km"], row
+    # verify() with the grid and the simulation: every row ≤ 0, the simulation's the same runs.
+    v = d.verify(grid=5, scenario=sc, runs=20).set_index("lmi")["max_eig"]
+    assert (v <= 0).all(), v[v > 0]
+    assert (
+        v["simulated MS error / bound - 1 (20 runs)"] == (row["rms_km"] / row["bound_km"]) ** 2 - 1
+    )
     # Not vacuous: the same runs without feedback (L = 0, the prediction alone) exceed the
     # bound (79.4 km), so a gain that did nothing would fail the test above.
     zero = gc.bound_against_simulation(dataclasses.replace(d, L=0 * d.L), sc, 20).iloc[0]

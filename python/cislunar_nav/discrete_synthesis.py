@@ -93,7 +93,7 @@ class SampledH2Design(H2Design):
             return False, np.full((6, 6), np.nan)
         return True, solve_discrete_lyapunov(Acl, Bcl @ Bcl.T)
 
-    def verify(self, n: int = 11) -> pd.DataFrame:
+    def verify(self, n: int = 11, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """The certificate checked with NumPy and scipy, independently of the core's expm.
 
         Rows "vertex k": the smallest eigenvalue of the shift-form LMI
@@ -102,12 +102,19 @@ class SampledH2Design(H2Design):
         at every vertex (must be > 0). Rows "grid": the same LMI at the exact frozen matrices
         on an n × n grid of the box (the ZOH matrices are not affine in θ, so the vertices
         alone do not prove it there), its smallest eigenvalue over the grid; and the spectral
-        radius of A_cl (< 1). "C_z P^-1 C_z' - Z" must be ≤ 0 (relative to tr Z).
+        radius of A_cl (< 1). "C_z P^-1 C_z' - Z" must be ≤ 0 (relative to tr Z). With
+        `scenario`: the mean square position error of `runs` Monte Carlo runs of the loop run
+        per sample (`guaranteed_cost.bound_against_simulation`) relative to the bound's square,
+        minus 1 (must be ≤ 0).
 
         Parameters
         ----------
         n : int
             Grid points per range.
+        scenario : simulation.Scenario, optional
+            The scenario to simulate (none by default), at the design's Δt.
+        runs : int
+            Monte Carlo runs with `scenario`.
 
         Returns
         -------
@@ -158,6 +165,16 @@ class SampledH2Design(H2Design):
                 "value": float(np.linalg.eigvalsh(cost).max()) / self.bound,
             }
         )
+        if scenario is not None:
+            from .guaranteed_cost import bound_against_simulation
+
+            sim = bound_against_simulation(self, scenario, int(runs)).iloc[0]
+            rows.append(
+                {
+                    "lmi": f"simulated MS error / bound - 1 ({int(runs)} runs)",
+                    "value": float((sim["rms_km"] / sim["bound_km"]) ** 2 - 1),
+                }
+            )
         return pd.DataFrame(rows)
 
 

@@ -135,21 +135,37 @@ class H2Design:
         """√(tr Z) in km: the certified bound on the RMS position error."""
         return math.sqrt(self.bound) * DU_KM
 
-    def verify(self) -> pd.DataFrame:
-        """Every LMI of the design recomputed with NumPy from the model's formulas.
+    def verify(self, grid: int = 0, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
+        """Every LMI of the design recomputed with NumPy from the model's formulas; with
+        `grid`, the frozen covariances on a grid of the box; with `scenario`, the bound against
+        a simulation of the loop as it runs.
 
         At each vertex, [He(P̃ Ā_cl) + m C̄_zᵀC̄_z, P̃ B̃_cl; ·, −I] in the balanced units the
         core solved in (P̃ = h² T P T, Ā_cl = T⁻¹(A + L C_y)T/ω, B̃_cl = T⁻¹(B_w + L D_w)/(h√ω),
         m the mixed term), which must be negative definite; then C_z P⁻¹ C_zᵀ − Z (must be
         negative semidefinite, relative to tr Z) and −P. With ``dmc`` on the compensated
         matrices of `compensated_matrices` (the accelerations scaled by T_v ω, T_v the velocity
-        scale). What the certificate covers, and how it compares with a simulated run, is
-        `bound_against_simulation`.
+        scale). With ``grid = n`` (`frozen_grid` on n × n points): the largest excess of a
+        frozen steady covariance over P⁻¹, the largest frozen position trace relative to the
+        bound minus 1, and the count of frozen systems that are not stable. With `scenario`:
+        the mean square position error of `runs` Monte Carlo runs (`bound_against_simulation`,
+        initial errors drawn) relative to the bound's square, minus 1; what that simulation
+        covers and does not is said there.
+
+        Parameters
+        ----------
+        grid : int
+            Points per range of the frozen grid (0: none).
+        scenario : simulation.Scenario, optional
+            The scenario to simulate (none by default).
+        runs : int
+            Monte Carlo runs with `scenario`.
 
         Returns
         -------
         DataFrame
-            One row per LMI (``lmi``, ``max_eig``): negative everywhere for a valid certificate.
+            One row per check (``lmi``, ``max_eig``): negative everywhere for a valid
+            certificate (≤ 0 for the grid's and the simulation's rows).
         """
         T = np.asarray(self.scaling["T"], dtype=float)
         omega, p_len = float(self.scaling["omega"]), float(self.scaling["p"])
@@ -185,6 +201,7 @@ class H2Design:
             }
         )
         rows.append({"lmi": "-P", "max_eig": float(-np.linalg.eigvalsh(Pt).min())})
+        rows += _grid_and_simulation_rows(self, grid, scenario, runs)
         return pd.DataFrame(rows)
 
     def frozen_grid(self, n: int = 21) -> pd.DataFrame:
@@ -479,6 +496,35 @@ def loop_noise(scenario: Any, *, stride: int = 50) -> NoiseSpec:
     rho = simulate(scenario).true_ranges[:: max(int(stride), 1)]
     eff = effective_noise(scenario.noise_model, scenario.box, mu=scenario.mu, rho=rho)
     return NoiseSpec(scenario.process_sigma, eff.noise_model(), scenario.dt)
+
+
+def _grid_and_simulation_rows(
+    design: H2Design, grid: int, scenario: Any, runs: int
+) -> list[dict[str, Any]]:
+    """`H2Design.verify`'s rows beyond the LMIs (``lmi``, ``max_eig``; ≤ 0 when they hold)."""
+    rows: list[dict[str, Any]] = []
+    if grid:
+        g = design.frozen_grid(int(grid))
+        rows += [
+            {"lmi": f"frozen grid {grid}x{grid}: X - P^-1", "max_eig": float(g["excess"].max())},
+            {
+                "lmi": f"frozen grid {grid}x{grid}: trace / bound - 1",
+                "max_eig": float(g["trace"].max() / design.bound - 1),
+            },
+            {
+                "lmi": f"frozen grid {grid}x{grid}: points not stable",
+                "max_eig": float((~g["hurwitz"].astype(bool)).sum()),
+            },
+        ]
+    if scenario is not None:
+        sim = bound_against_simulation(design, scenario, int(runs)).iloc[0]
+        rows.append(
+            {
+                "lmi": f"simulated MS error / bound - 1 ({int(runs)} runs)",
+                "max_eig": float((sim["rms_km"] / sim["bound_km"]) ** 2 - 1),
+            }
+        )
+    return rows
 
 
 def bound_against_simulation(
