@@ -3,6 +3,7 @@ design at the precision it returns, and a simulation at that precision."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -75,6 +76,10 @@ def test_simulation_at_the_returned_precision_meets_the_required_bound(scenario,
     df = trade.monte_carlo(sc, ["hinf:p"], 3, designs={"p": HinfObserver(design)})
     rms = gc.pooled_rms_km(df, "hinf:p")
     assert rms < 10.0, (rms, design.sigma_arcsec)
+    # Not vacuous: the same runs without feedback (L = 0) miss the 10 km (about 20 km).
+    zero = HinfObserver(dataclasses.replace(design, L=0 * design.L))
+    df0 = trade.monte_carlo(sc, ["hinf:p"], 3, designs={"p": zero})
+    assert gc.pooled_rms_km(df0, "hinf:p") > 10.0
 
 
 def test_bad_input(scenario):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
@@ -70,6 +70,8 @@ class SampledH2Design(H2Design):
     """
 
     dt: float = math.nan
+    #: L is a per-sample gain (at ``dt``): `filters.HinfObserver` runs it "sampled" only.
+    per_sample: ClassVar[bool] = True
 
     def _closed_loop(self, A: np.ndarray, C: np.ndarray, D: np.ndarray) -> tuple[Any, Any]:
         """(A_cl, B_cl) of the sampled error system for continuous (A, C_y, D_w) at Δt."""

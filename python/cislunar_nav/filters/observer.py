@@ -308,10 +308,15 @@ class HinfObserver:
 
 
 def per_sample_dt(design: Any) -> float | None:
-    """The sample interval (TU) a per-sample gain is for (`discrete_synthesis.SampledH2Design`),
-    None for a continuous gain."""
-    dt = getattr(design, "dt", None)
-    return float(dt) if isinstance(dt, int | float) and np.isfinite(dt) else None
+    """The sample interval (TU) a per-sample gain is for (a design marked ``per_sample``,
+    `discrete_synthesis.SampledH2Design`), None for a continuous gain (whose design may carry
+    a ``dt`` of its noise model, as `sensing_precision`'s does)."""
+    if not getattr(design, "per_sample", False):
+        return None
+    dt = float(design.dt)
+    if not (np.isfinite(dt) and dt > 0):
+        raise InputError(f"a per-sample design needs a positive dt, got {design.dt!r}")
+    return dt
 
 
 def check_sample_interval(sample_dt: float | None, dt: float, name: str) -> None:
