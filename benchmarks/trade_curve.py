@@ -23,6 +23,7 @@ def main(n_runs: int = 20, out: str = "docs/trade_curve.png") -> None:
     print(curve.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     fig = gc.plot_trade_curve(curve)
     fig.axes[0].set_title(f"Mixed H2/H∞ on the paper scenario, 3 TU, {n_runs} runs")
+    fig.tight_layout()
     fig.savefig(Path(out), dpi=120)
     print(f"wrote {out}")
 
