@@ -89,9 +89,12 @@ def test_bad_arguments_are_input_errors(scenario):
         arcs.bound_along(np.zeros(2), np.zeros(2), np.ones(1), np.ones(1), np.ones((1, 1)), -1)
 
 
-def test_design_verifies_and_its_arcs_cover_the_orbit(design):
-    v = design.verify()
+def test_design_verifies_and_its_arcs_cover_the_orbit(design, scenario):
+    # With the simulation row (arc "all"): 20 runs of the 3-TU scenario, initial errors drawn,
+    # the switched loop's RMS under the switched bound (measured 0.46 of it).
+    v = design.verify(scenario, runs=20)
     assert v["ok"].all(), v[~v["ok"]]
+    assert v["arc"].iloc[-1] == "all" and 0.3 < v["value"].iloc[-1] < 1, v.iloc[-1]
     # The decay LMI imposed on every arc (decay_rate = 10 per TU) holds a posteriori, with
     # the solver's margin (epsilon 1e-7 in balanced units) only.
     assert (design.alpha >= 10.0 * (1 - 1e-6)).all(), design.alpha

@@ -106,9 +106,12 @@ def test_lmis_match_cvxpy(design):
     assert abs(bound / design.bound - 1) < 1e-3, (bound, design.bound)
 
 
-def test_design_verifies_and_core_gain_is_p_inverse_y(design):
-    v = design.verify()
+def test_design_verifies_and_core_gain_is_p_inverse_y(design, scenario):
+    # With the simulation row: 20 runs of the 3-TU scenario from drawn initial errors, the
+    # loop's RMS under the bound (measured 0.49 of it).
+    v = design.verify(scenario, runs=20)
     assert v["ok"].all(), v[~v["ok"]]
+    assert 0.3 < v["value"].iloc[-1] < 1, v.iloc[-1]
     # The core's L(t) = P(t)⁻¹Y(t) against NumPy's interpolation, at times spread over two
     # periods (the clock wraps) and at the nodes; 1e-12 relative (a 6 × 6 solve).
     t = np.concatenate([np.linspace(-0.3, 3.3, 97), design.nodes])

@@ -441,9 +441,18 @@ class ArcDesign:
         start = np.concatenate([[0], k[:-1]])
         return pd.DataFrame({"k": k, "from": arcs[k - 1], "to": arcs[k], "dwell": t[k] - t[start]})
 
-    def verify(self) -> pd.DataFrame:
+    def verify(self, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """Every arc's LMIs re-checked (`H2Design.verify`), and the switching facts: each
-        αⱼ > 0 and each arc's box holding the reference orbit's samples of its widened arc.
+        αⱼ > 0 and each arc's box holding the reference orbit's samples of its widened arc;
+        with `scenario`, the switched loop's RMS over `runs` simulated runs against the
+        switched bound (`guaranteed_cost.simulation_check`; arc "all").
+
+        Parameters
+        ----------
+        scenario : simulation.Scenario, optional
+            The scenario to simulate (none by default).
+        runs : int
+            Monte Carlo runs with `scenario`.
 
         Returns
         -------
@@ -466,6 +475,10 @@ class ArcDesign:
             )
             rows.append({"arc": j, "check": "orbit samples outside box", "value": float(out)})
             rows[-1]["ok"] = out == 0
+        if scenario is not None:
+            from .guaranteed_cost import simulation_check
+
+            rows.append({"arc": "all", **simulation_check(self, scenario, runs)})
         return pd.DataFrame(rows)
 
 

@@ -217,16 +217,21 @@ class FiniteHorizonDesign(PeriodicDesign):
         Σ₀ ≼ ``sigma0``."""
         return super().steady_bound_km
 
-    def verify(self) -> pd.DataFrame:
-        """`periodic_h2.PeriodicDesign.verify` plus the initial condition P(0) ≼ Σ₀⁻¹:
-        λ_max(Σ₀^{½} P(0) Σ₀^{½}) ≤ 1.
+    def verify(self, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
+        """`periodic_h2.PeriodicDesign.verify` (with its simulation row when `scenario` is
+        given) plus the initial condition P(0) ≼ Σ₀⁻¹: λ_max(Σ₀^{½} P(0) Σ₀^{½}) ≤ 1.
+
+        Parameters
+        ----------
+        scenario : simulation.Scenario, optional
+        runs : int
 
         Returns
         -------
         DataFrame
             check, value, ok.
         """
-        rows = super().verify()
+        rows = super().verify(scenario, runs)
         c = np.linalg.cholesky(np.asarray(self.sigma0, dtype=float))
         top = float(np.linalg.eigvalsh(c.T @ self.P[0] @ c).max())
         extra = pd.DataFrame(

@@ -527,8 +527,17 @@ def _grid_and_simulation_rows(
     return rows
 
 
+def simulation_check(design: Any, scenario: Any, runs: int) -> dict[str, Any]:
+    """A `verify` row of the clock and arc designs: the RMS position error of `runs` Monte
+    Carlo runs (`bound_against_simulation`) over the certified RMS bound (check, value, ok:
+    value < 1)."""
+    sim = bound_against_simulation(design, scenario, int(runs)).iloc[0]
+    value = float(sim["rms_km"] / sim["bound_km"])
+    return {"check": f"simulated RMS / bound ({int(runs)} runs)", "value": value, "ok": value < 1}
+
+
 def bound_against_simulation(
-    design: H2Design,
+    design: Any,
     scenario: Any,
     n_runs: int = 20,
     *,
@@ -550,7 +559,8 @@ def bound_against_simulation(
 
     Parameters
     ----------
-    design : H2Design
+    design : H2Design, or any certified design with ``rms_bound_km`` that
+        `filters.HinfObserver` runs (arcs, periodic, finite horizon)
     scenario : simulation.Scenario
     n_runs : int
         Monte Carlo runs.

@@ -364,10 +364,19 @@ class PeriodicDesign:
                     )
         return pd.DataFrame(rows)
 
-    def verify(self) -> pd.DataFrame:
+    def verify(self, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """The certificate re-checked: every H2 LMI (`lmi_eigenvalues`), P_k ≻ 0, the cost
         LMIs (C_z P_k⁻¹ C_zᵀ ≼ Z_k), α > 0, the reference samples of each segment's window
-        inside its box, and (full noise) R_k R_kᵀ/Δt above their innovation covariances.
+        inside its box, and (full noise) R_k R_kᵀ/Δt above their innovation covariances; with
+        `scenario`, the RMS of `runs` simulated runs against the bound
+        (`guaranteed_cost.simulation_check`).
+
+        Parameters
+        ----------
+        scenario : simulation.Scenario, optional
+            The scenario to simulate (none by default).
+        runs : int
+            Monte Carlo runs with `scenario`.
 
         Returns
         -------
@@ -416,6 +425,10 @@ class PeriodicDesign:
         if cov is not None:
             rows.append({"check": "noise cover deficit (relative)", "value": cover})
             rows[-1]["ok"] = cover <= 1e-12
+        if scenario is not None:
+            from .guaranteed_cost import simulation_check
+
+            rows.append(simulation_check(self, scenario, runs))
         return pd.DataFrame(rows)
 
     def _window(self, j: int) -> np.ndarray:
