@@ -23,12 +23,8 @@ import sys
 import time
 
 import numpy as np
-import pandas as pd
 
 from cislunar_nav import kalman_bound as kb
-from cislunar_nav._core import Cr3bp
-from cislunar_nav.filters import kalman
-from cislunar_nav.guaranteed_cost import DU_KM
 from cislunar_nav.simulation import Scenario, simulate
 
 #: Phase-uniform segments over 3 TU (then split to at most 0.05 TU): 82 nodes.
@@ -47,36 +43,14 @@ def main(runs: int = 20) -> None:
     ref = simulate(sc.replace(process_noise="none"))
     fine = kb.lmi_points(sc, ref, bound.nodes, 37, 0.0, ends_only=False)
     print(bound.verify(fine).to_string(index=False))
-    system = Cr3bp(sc.mu)
-    rows = []
-    sq = []
-    for run in range(runs):
-        truth = simulate(sc, run=run)
-        est = kalman.ekf(truth, backend="rust")
-        e = est.x[:, :3] - truth.states[:, :3]
-        sq.append((e**2).sum(axis=1))
-        k = np.arange(0, truth.t.size, 25)
-        along = [bound.lmi_along(system, sc, truth.t[i : i + 1], est.x[i : i + 1]) for i in k]
-        rows.append(
-            {
-                "run": run,
-                "EKF RMS km": np.sqrt(sq[-1].mean()) * DU_KM,
-                "EKF √mean tr P_pos km": np.sqrt(
-                    np.trace(est.P[:, :3, :3], axis1=1, axis2=2).mean()
-                )
-                * DU_KM,
-                "check_run": bound.check_run(truth.t, est.P),
-                "(1) > 0 along the estimate": float(np.mean(np.asarray(along) > 0)),
-            }
-        )
-    table = pd.DataFrame(rows)
+    table = bound.against_runs(sc, runs)
     print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    pooled = np.sqrt(np.mean(np.concatenate(sq))) * DU_KM
+    pooled = float(np.sqrt(np.mean(table["rms_km"] ** 2)))
     print(
         f"pooled EKF RMS over {runs} runs: {pooled:.2f} km against the bound "
         f"{bound.bound_km:.2f} km ({bound.bound_km / pooled:.2f} ×); check_run max "
         f"{table['check_run'].max():.5f}; runs leaving the tube somewhere: "
-        f"{int((table['(1) > 0 along the estimate'] > 0).sum())} of {runs}"
+        f"{int((table['outside_tube'] > 0).sum())} of {runs}"
     )
 
 

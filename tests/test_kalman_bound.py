@@ -155,6 +155,29 @@ def test_the_ekf_covariance_stays_under_the_bound(bound, seed):
     assert rms_km < bound.bound_km
 
 
+def test_verify_with_runs_is_the_ekf_against_the_bound(bound, reference):
+    """`verify(fine, scenario, runs)` adds the EKF on simulated runs (`against_runs`): per run
+    the same figures as an EKF run by hand (seed 0's run 1 below), the largest check_run ≤ 1
+    and the pooled RMS under the bound."""
+    fine = kb.lmi_points(SC, reference, bound.nodes, 5, 0.0, ends_only=False)
+    table = bound.verify(fine, SC, runs=3).set_index("check")
+    assert table["ok"].all(), table
+    runs = bound.against_runs(SC, 3)
+    truth = simulate(SC, run=1)
+    est = kalman.ekf(truth, backend="rust")
+    assert runs["check_run"][1] == bound.check_run(truth.t, est.P)
+    e = (est.x[:, :3] - truth.states[:, :3]) * kb.DU_KM
+    assert runs["rms_km"][1] == np.sqrt((e**2).sum(axis=1).mean())
+    assert table.loc["simulated EKF: max check_run (3 runs)", "value"] == runs["check_run"].max()
+    pooled = np.sqrt(np.mean(runs["rms_km"] ** 2)) / bound.bound_km
+    assert table.loc["simulated EKF: pooled RMS / bound (3 runs)", "value"] == pooled < 1
+    # The tube share: (1) at the run's own estimate, every 25th sample.
+    system = Cr3bp(SC.mu)
+    k = np.arange(0, truth.t.size, 25)
+    along = [bound.lmi_along(system, SC, truth.t[i : i + 1], est.x[i : i + 1]) for i in k]
+    assert runs["outside_tube"][1] == np.mean(np.asarray(along) > 0)
+
+
 def test_a_chained_bound_is_continuous_verified_and_near_the_joint_one(bound, chained, reference):
     """The second piece starts from the first's last Y (a constant of its LMIs), so the
     stitched Y is one piecewise-linear function on the joint problem's nodes; its LMIs hold

@@ -306,18 +306,72 @@ class KalmanBound:
         s = np.einsum("kji,kjl,klm->kim", c, np.asarray(P, dtype=float), c)
         return float(np.linalg.eigvalsh(0.5 * (s + np.swapaxes(s, 1, 2))).max())
 
-    def verify(self, fine: list[Point]) -> pd.DataFrame:
+    def against_runs(self, scenario: Any, runs: int = 20, stride: int = 25) -> pd.DataFrame:
+        """The bound against the EKF as it runs: runs 0 … `runs` − 1 of `scenario` (its
+        process noise and initial error), each with the native EKF from the scenario's x̂(0)
+        and P0.
+
+        Parameters
+        ----------
+        scenario : simulation.Scenario
+            The scenario the bound was certified for (its horizon at most the bound's).
+        runs : int
+            Monte Carlo runs.
+        stride : int
+            Every `stride`-th sample is checked against the tube.
+
+        Returns
+        -------
+        DataFrame
+            One row per run: ``rms_km`` (the EKF's RMS position error), ``trace_km``
+            (√ time mean of its tr P_pos, what `bound_km` bounds), ``check_run`` (≤ 1 when its
+            P lies under P̄ at every sample) and ``outside_tube`` (the share of the checked
+            samples where (1) at the EKF's own estimate is positive, `lmi_along`: there the
+            run has left the geometry the certificate covers).
+        """
+        from .filters import kalman
+        from .simulation import simulate
+
+        system = Cr3bp(scenario.mu)
+        rows = []
+        for run in range(int(runs)):
+            truth = simulate(scenario, run=run)
+            est = kalman.ekf(truth, backend="rust")
+            e = (est.x[:, :3] - truth.states[:, :3]) * DU_KM
+            k = np.arange(0, truth.t.size, int(stride))
+            along = [
+                self.lmi_along(system, scenario, truth.t[i : i + 1], est.x[i : i + 1]) for i in k
+            ]
+            trace = np.trace(est.P[:, :3, :3], axis1=1, axis2=2).mean()
+            rows.append(
+                {
+                    "run": run,
+                    "rms_km": float(np.sqrt((e**2).sum(axis=1).mean())),
+                    "trace_km": float(np.sqrt(trace) * DU_KM),
+                    "check_run": self.check_run(truth.t, est.P),
+                    "outside_tube": float(np.mean(np.asarray(along) > 0)),
+                }
+            )
+        return pd.DataFrame(rows)
+
+    def verify(self, fine: list[Point], scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """The LMIs re-checked in NumPy: (1) at the synthesis' points and at `fine` (for
         instance ``lmi_points(..., ends_only=False)`` on a finer grid: the geometry at its own
         time inside the segment, which the solver never saw and which the hull of the
         synthesis' samples need not contain exactly),
         and P̄(0) ≽ P0. (The node LMIs [Z_k, E; Eᵀ, Y_k] ≽ 0 only shape the objective:
-        `bound` is computed from Y itself.)
+        `bound` is computed from Y itself.) With `scenario`, the EKF on `runs` simulated runs
+        (`against_runs`): the largest `check_run` (≤ 1) and the pooled RMS over the bound (< 1;
+        the bound is of the covariance, the error follows through the EKF's consistency).
 
         Parameters
         ----------
         fine : list of (int, float, ndarray (6, 6), ndarray (6, 6))
             A check grid (segment, u, A, M).
+        scenario : simulation.Scenario, optional
+            The scenario to simulate (none by default).
+        runs : int
+            Monte Carlo runs with `scenario`.
 
         Returns
         -------
@@ -333,6 +387,19 @@ class KalmanBound:
         p0 = np.linalg.cholesky(self.sigma0)
         top = float(np.linalg.eigvalsh(p0.T @ self.Y[0] @ p0).max())
         rows.append(("initial condition: max eig of P0^1/2 Y(0) P0^1/2", top, 1.0))
+        if scenario is not None:
+            sim = self.against_runs(scenario, runs)
+            pooled = float(np.sqrt(np.mean(sim["rms_km"] ** 2)))
+            rows.append(
+                (f"simulated EKF: max check_run ({int(runs)} runs)", sim["check_run"].max(), 1.0)
+            )
+            rows.append(
+                (
+                    f"simulated EKF: pooled RMS / bound ({int(runs)} runs)",
+                    pooled / self.bound_km,
+                    1.0,
+                )
+            )
         out = pd.DataFrame(rows, columns=["check", "value", "limit"])
         out["ok"] = out["value"] <= out["limit"]
         return out
