@@ -307,17 +307,24 @@ impl OdeSystem<STM_DIM> for Variational<'_> {
 /// sample rate, perilune included) passes with at most 1.0e-12. Callers then integrate the
 /// variational equations. e^Ω is its Taylor polynomial of degree 4, 6 or 8 (`small_expm`:
 /// ‖Ω‖₁ ~ 1e-3 over a 10-s sample, accurate to rounding there, no linear solve).
+///
+/// `a0` is A₀ = [`Cr3bp::jacobian`] at x₀, given by the caller because the EKF's Q over the
+/// same interval is formed from it too (`filters::FilterModel::q_at`): one Hessian less per
+/// sample, the same numbers.
 pub fn magnus_stm(
     sys: &Cr3bp,
     x0: &Vector6<f64>,
+    a0: &Matrix6<f64>,
     x1: &Vector6<f64>,
     h: f64,
 ) -> Option<Matrix6<f64>> {
     let f0 = sys.eom(x0);
     let f1 = sys.eom(x1);
     let xm = (x0 + x1) * 0.5 + (f0 - f1) * (h / 8.0);
-    // One Hessian per node serves both the arc-length test and the Jacobians.
-    let [h0, h1, hm] = [x0, x1, &xm].map(|x| sys.potential_hessian(x));
+    // One Hessian per node serves both the arc-length test and the Jacobians; x₀'s is A₀'s
+    // lower-left block.
+    let h0: Matrix3<f64> = a0.fixed_view::<3, 3>(3, 0).into_owned();
+    let [h1, hm] = [x1, &xm].map(|x| sys.potential_hessian(x));
     let rate = [&h0, &h1, &hm]
         .iter()
         .map(|g| g.norm().sqrt())
@@ -326,7 +333,6 @@ pub fn magnus_stm(
     if phase.is_nan() || phase > MAGNUS_MAX_PHASE {
         return None;
     }
-    let a0 = Cr3bp::jacobian_of_hessian(&h0);
     let a1 = Cr3bp::jacobian_of_hessian(&h1);
     let am = Cr3bp::jacobian_of_hessian(&hm);
     let omega2 = (a0 + a1) * (h / 2.0);
@@ -461,7 +467,7 @@ mod tests {
                 let y0 = augment_with_identity(&x);
                 let s = solve_dop853(&Variational(&sys), 0.0, y0, h, &tol, None, &[], &sys);
                 let (x1, phi) = split_augmented(s.unwrap().y.last().unwrap());
-                match magnus_stm(&sys, &x, &x1, h) {
+                match magnus_stm(&sys, &x, &sys.jacobian(&x), &x1, h) {
                     Some(m) => {
                         let err = (m - phi).norm() / phi.norm();
                         let bound = if dt_s == 10.0 { 1.5e-12 } else { 3e-11 };
@@ -483,7 +489,8 @@ mod tests {
             let y0 = augment_with_identity(&x);
             let s = solve_dop853(&Variational(&sys), 0.0, y0, h, &tol, None, &[], &sys).unwrap();
             let (x1, _) = split_augmented(s.y.last().unwrap());
-            assert!(magnus_stm(&sys, &x, &x1, h).is_none(), "h = {h}");
+            let a0 = sys.jacobian(&x);
+            assert!(magnus_stm(&sys, &x, &a0, &x1, h).is_none(), "h = {h}");
         }
     }
 

@@ -403,21 +403,18 @@ impl Estimator {
         flow_dop853(&ode, 0.0, x, dt, &self.model.tol, sys)
     }
 
-    /// Q of the N-state: the held-disturbance Q (6-state) plus the Gauss–Markov part.
+    /// Q of the N-state: the held-disturbance Q (6-state) plus the Gauss–Markov part, both
+    /// from the Jacobian `a` at the interval's start.
     fn q_n<const N: usize>(
         &self,
-        x6: &Vector6<f64>,
+        a: &Matrix6<f64>,
         dt: f64,
     ) -> (SMatrix<f64, N, N>, Option<crate::dmc::Discrete>) {
-        let q6 = self.model.q_at(x6, dt);
+        let q6 = self.model.q_at(a, dt);
         let mut q =
             SMatrix::<f64, N, N>::from_fn(|i, j| if i < 6 && j < 6 { q6[(i, j)] } else { 0.0 });
         if N > 6 {
-            let d = self
-                .settings
-                .dmc
-                .unwrap_or_default()
-                .discretize(&self.model.sys.jacobian(x6), dt);
+            let d = self.settings.dmc.unwrap_or_default().discretize(a, dt);
             q += SMatrix::<f64, N, N>::from_fn(|i, j| d.q[(i, j)]);
             return (q, Some(d));
         }
@@ -435,10 +432,12 @@ impl Estimator {
         };
         let m = &self.model;
         let x6 = head(x);
-        let (q, disc) = self.q_n::<N>(&x6, dt);
+        // One Jacobian at x for Q, the compensation's Ψ and Q_gm, and the Magnus Φ.
+        let jac = m.sys.jacobian(&x6);
+        let (q, disc) = self.q_n::<N>(&jac, dt);
         let (x1, phi, disc) = match disc {
             None => {
-                let (x1, phi) = predict_with_stm(&m.sys, &m.tol, &x6, dt, stm)?;
+                let (x1, phi) = predict_with_stm(&m.sys, &m.tol, &x6, &jac, dt, stm)?;
                 (x1, phi, None)
             }
             Some(d) => {
@@ -447,7 +446,7 @@ impl Estimator {
                 // Φ of the CR3BP on the arc: the compensation acceleration does not change the
                 // Jacobian (it moves the arc by ~a Δt², 3e-12 DU at σ_a and 10 s).
                 let phi = match stm {
-                    StmMethod::Magnus => magnus_stm(&m.sys, &x6, &x1, dt),
+                    StmMethod::Magnus => magnus_stm(&m.sys, &x6, &jac, &x1, dt),
                     StmMethod::Variational => None,
                 };
                 let phi = match phi {
@@ -486,7 +485,7 @@ impl Estimator {
         sigmas: &mut [SVector<f64, N>],
         fb: &mut usize,
     ) -> Result<()> {
-        let (q, disc) = self.q_n::<N>(&head(x), dt);
+        let (q, disc) = self.q_n::<N>(&self.model.sys.jacobian(&head(x)), dt);
         w.draw(x, p, fb, sigmas);
         for s in sigmas.iter_mut() {
             let a = if N > 6 {

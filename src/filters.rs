@@ -109,10 +109,12 @@ fn sym(p: &Matrix6<f64>) -> Matrix6<f64> {
 }
 
 impl FilterModel {
-    pub(crate) fn q_at(&self, x: &Vector6<f64>, dt: f64) -> Matrix6<f64> {
+    /// Q over `dt` from the interval's start, where the dynamics' Jacobian is `a` (the
+    /// EKF's prediction passes the Magnus A₀ it computes anyway).
+    pub(crate) fn q_at(&self, a: &Matrix6<f64>, dt: f64) -> Matrix6<f64> {
         match self.q {
             Some(q) => q,
-            None => process_noise_matrix(&self.sys.jacobian(x), dt, self.process_sigma),
+            None => process_noise_matrix(a, dt, self.process_sigma),
         }
     }
 
@@ -197,17 +199,19 @@ impl crate::options::Choice for StmMethod {
     ];
 }
 
-/// The EKF's state prediction over `dt` with F = Φ(t + dt, t).
+/// The EKF's state prediction over `dt` with F = Φ(t + dt, t); `a` is the Jacobian at `x`
+/// (`Cr3bp::jacobian`, shared with Q).
 pub fn predict_with_stm(
     sys: &Cr3bp,
     tol: &Tolerances,
     x: &Vector6<f64>,
+    a: &Matrix6<f64>,
     dt: f64,
     stm: StmMethod,
 ) -> Result<(Vector6<f64>, Matrix6<f64>)> {
     if stm == StmMethod::Magnus {
         let x1 = flow_of(sys, tol, x, dt)?;
-        if let Some(phi) = magnus_stm(sys, x, &x1, dt) {
+        if let Some(phi) = magnus_stm(sys, x, a, &x1, dt) {
             return Ok((x1, phi));
         }
     }
@@ -547,8 +551,10 @@ impl Ekf {
             crate::cancel::check()?;
             if k > 0 {
                 let dt = t[k] - t[k - 1];
-                let q = m.q_at(&x, dt);
-                let (xn, f) = predict_with_stm(&m.sys, &m.tol, &x, dt, self.stm)?;
+                // One Jacobian at x for Q and the Magnus Φ.
+                let a = m.sys.jacobian(&x);
+                let q = m.q_at(&a, dt);
+                let (xn, f) = predict_with_stm(&m.sys, &m.tol, &x, &a, dt, self.stm)?;
                 x = xn;
                 p = sym(&(f * p * f.transpose() + q));
             }
@@ -714,7 +720,7 @@ impl Ukf {
             crate::cancel::check()?;
             if k > 0 {
                 let dt = t[k] - t[k - 1];
-                let q = m.q_at(&x, dt);
+                let q = m.q_at(&m.sys.jacobian(&x), dt);
                 let mut f = w.sigma_points(&x, &p, &mut fb);
                 for s in f.iter_mut() {
                     *s = flow(m, s, dt)?;

@@ -150,7 +150,9 @@ pub fn ekf_predict_py<'py>(
             "dt must be positive and finite, got {dt}"
         )));
     }
-    let (x1, phi) = interruptible_here(py, || predict_with_stm(&system.inner, &tol, &x, dt, stm))?;
+    let (x1, phi) = interruptible_here(py, || {
+        predict_with_stm(&system.inner, &tol, &x, &system.inner.jacobian(&x), dt, stm)
+    })?;
     Ok((
         Array1::from_iter(x1.iter().copied()).into_pyarray(py),
         Array2::from_shape_fn((6, 6), |(i, j)| phi[(i, j)]).into_pyarray(py),
