@@ -218,13 +218,45 @@ pub(crate) fn head<const N: usize>(x: &SVector<f64, N>) -> Vector6<f64> {
     Vector6::from_fn(|i, _| x[i])
 }
 
-/// The linearized measurement of channels `idx`: ẑ, P_zz, P_xz and (EKF) H.
+/// The linearized measurement of channels `idx`: ẑ, and P_zz, P_xz from the sigma points or
+/// (EKF) H's position columns (the others are zero), from which [`Linearized::moments`] forms
+/// them only when they are used: the EKF's sequential update with the linear rule needs
+/// neither.
 struct Linearized<const N: usize, const M: usize> {
     zp: SVector<f64, M>,
-    pzz: SMatrix<f64, M, M>,
-    pxz: SMatrix<f64, N, M>,
-    /// H's position columns (the others are zero).
-    h: Option<SMatrix<f64, M, 3>>,
+    spread: Spread<N, M>,
+}
+
+/// How the measurement's spread is known (see [`Linearized`]).
+enum Spread<const N: usize, const M: usize> {
+    /// The UKF's P_zz and P_xz.
+    Sigma {
+        pzz: SMatrix<f64, M, M>,
+        pxz: SMatrix<f64, N, M>,
+    },
+    /// The EKF's H_p.
+    Jacobian(SMatrix<f64, M, 3>),
+}
+
+impl<const N: usize, const M: usize> Linearized<N, M> {
+    /// H's position columns (EKF).
+    fn h(&self) -> Option<SMatrix<f64, M, 3>> {
+        match self.spread {
+            Spread::Jacobian(hp) => Some(hp),
+            Spread::Sigma { .. } => None,
+        }
+    }
+
+    /// (P_zz, P_xz): the sigma points', or H P Hᵀ and P Hᵀ at the prior P.
+    fn moments(&self, p: &SMatrix<f64, N, N>) -> (SMatrix<f64, M, M>, SMatrix<f64, N, M>) {
+        match self.spread {
+            Spread::Sigma { pzz, pxz } => (pzz, pxz),
+            Spread::Jacobian(hp) => {
+                let pxz = p_ht(p, &hp);
+                (hp * pxz.fixed_rows::<3>(0), pxz)
+            }
+        }
+    }
 }
 
 impl Estimator {
@@ -523,7 +555,6 @@ impl Estimator {
     fn linearize<const N: usize, const M: usize>(
         &self,
         x: &SVector<f64, N>,
-        p: &SMatrix<f64, N, N>,
         sig: Option<(&Points, &[SVector<f64, N>])>,
         idx: &[usize; M],
     ) -> Linearized<N, M> {
@@ -534,12 +565,9 @@ impl Estimator {
                 let x6 = head(x);
                 let h6 = measurement_jacobian(sys, &x6);
                 let hp = SMatrix::<f64, M, 3>::from_fn(|i, j| h6[(idx[i], j)]);
-                let pxz = p_ht(p, &hp);
                 Linearized {
                     zp: pick(&measurement_unchecked(sys, &x6)),
-                    pzz: hp * pxz.fixed_rows::<3>(0),
-                    pxz,
-                    h: Some(hp),
+                    spread: Spread::Jacobian(hp),
                 }
             }
             Some((w, sigmas)) => {
@@ -561,9 +589,7 @@ impl Estimator {
                 }
                 Linearized {
                     zp,
-                    pzz,
-                    pxz,
-                    h: None,
+                    spread: Spread::Sigma { pzz, pxz },
                 }
             }
         }
@@ -596,10 +622,10 @@ impl Estimator {
                 continue;
             }
             let idx = [3 * b, 3 * b + 1, 3 * b + 2];
-            let lin = self.linearize::<N, 3>(x, p, sig, &idx);
+            let lin = self.linearize::<N, 3>(x, sig, &idx);
             let r = self.r_sub(&head(x), &idx)?;
             let nu = Vector3::new(z[idx[0]], z[idx[1]], z[idx[2]]) - lin.zp;
-            *k = gate_passes(&nu, &(lin.pzz + r), g)?;
+            *k = gate_passes(&nu, &(lin.moments(p).0 + r), g)?;
         }
         Ok((keep[0], keep[1]))
     }
@@ -643,22 +669,31 @@ impl Estimator {
         z: &Vector6<f64>,
         idx: &[usize; M],
     ) -> Result<Updated<N>> {
-        let lin = self.linearize::<N, M>(x, p, sig, idx);
+        let lin = self.linearize::<N, M>(x, sig, idx);
         let r = self.r_sub(&head(x), idx)?;
         let nu = SVector::<f64, M>::from_fn(|i, _| z[idx[i]]) - lin.zp;
         let blocks: &[usize] = if M == 6 { &[0, 3] } else { &[0] };
-        let r_eff = effective_r(self.settings.update, &nu, &lin.pzz, &r, blocks)?;
+        // The robust rules weigh ν against P_zz; the linear rule's R_eff is R.
+        let rule = self.settings.update;
+        let moments = (rule != UpdateRule::Linear).then(|| lin.moments(p));
+        let r_eff = match &moments {
+            Some((pzz, _)) => effective_r(rule, &nu, pzz, &r, blocks)?,
+            None => r,
+        };
         // The EKF with a diagonal effective R (the range model's, and the robust rules'
         // scalings of it) makes the scalar updates in sequence, the same update to rounding
         // (`filters::sequential_update`); a full R, a step that refuses, and the UKF's sigma
         // points take the batch form.
         let scalar = lin
-            .h
+            .h()
             .filter(|_| is_diagonal(&r_eff))
             .and_then(|hp| sequential_update(p, &hp, &r_eff, &nu));
         let (dx, p_new, nis, log_det) = match scalar {
             Some(u) => (u.dx, u.p, u.nis, u.log_det()),
-            None => Self::batch_update(p, &lin, &nu, &r_eff)?,
+            None => {
+                let moments = moments.unwrap_or_else(|| lin.moments(p));
+                Self::batch_update(p, &lin, moments, &nu, &r_eff)?
+            }
         };
         let log_likelihood = -0.5 * (nis + log_det + M as f64 * (2.0 * std::f64::consts::PI).ln());
         Ok(Updated {
@@ -674,25 +709,26 @@ impl Estimator {
     fn batch_update<const N: usize, const M: usize>(
         p: &SMatrix<f64, N, N>,
         lin: &Linearized<N, M>,
+        (pzz, pxz): (SMatrix<f64, M, M>, SMatrix<f64, N, M>),
         nu: &SVector<f64, M>,
         r_eff: &SMatrix<f64, M, M>,
     ) -> Result<(SVector<f64, N>, SMatrix<f64, N, N>, f64, f64)> {
-        let s = lin.pzz + r_eff;
+        let s = pzz + r_eff;
         // One Cholesky factor gives K, the NIS and ln det S (S is symmetric positive definite
         // here: the rule's R is); an S that is not so numerically falls back to its inverse,
         // with a NaN likelihood.
         let (k, nis, log_det) = match Innovation::factor(&s) {
-            Some(f) => (f.gain(&lin.pxz), f.nis(nu), f.log_det()),
+            Some(f) => (f.gain(&pxz), f.nis(nu), f.log_det()),
             None => {
                 let si = s.try_inverse().ok_or_else(|| {
                     CoreError::InvalidInput(
                         "the innovation covariance S is singular; check R".into(),
                     )
                 })?;
-                (lin.pxz * si, (nu.transpose() * si * nu)[(0, 0)], f64::NAN)
+                (pxz * si, (nu.transpose() * si * nu)[(0, 0)], f64::NAN)
             }
         };
-        let p_new = match lin.h {
+        let p_new = match lin.h() {
             Some(hp) => joseph(p, &k, &hp, r_eff),
             None => p - k * s * k.transpose(),
         };
