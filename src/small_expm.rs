@@ -48,7 +48,9 @@ fn quadratic<const D: usize>(
 /// e^A: the Taylor polynomial of the lowest degree whose θ bounds ‖A‖₁ (module notes), else
 /// `crate::expm::expm`. `None` when A is not finite (or the Padé fallback fails).
 pub fn expm_small<const D: usize>(a: &SMatrix<f64, D, D>) -> Option<SMatrix<f64, D, D>> {
-    if !a.iter().all(|v| v.is_finite()) {
+    // Over the slice: nalgebra's matrix iterator (strides, column jumps) cost a quarter of
+    // the Magnus Φ's own time in a profile of the EKF.
+    if !a.as_slice().iter().all(|v| v.is_finite()) {
         return None;
     }
     let n = norm1(a);
