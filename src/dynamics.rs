@@ -325,47 +325,88 @@ pub fn magnus_stm(
     // lower-left block.
     let h0: Matrix3<f64> = a0.fixed_view::<3, 3>(3, 0).into_owned();
     let [h1, hm] = [x1, &xm].map(|x| sys.potential_hessian(x));
+    // max √‖G‖ = √(max ‖G‖): the square root is monotone and correctly rounded.
     let rate = [&h0, &h1, &hm]
         .iter()
-        .map(|g| g.norm().sqrt())
-        .fold(2.0f64, f64::max);
+        .map(|g| g.norm())
+        .fold(0.0f64, f64::max)
+        .sqrt()
+        .max(2.0);
     let phase = h.abs() * rate;
     if phase.is_nan() || phase > MAGNUS_MAX_PHASE {
         return None;
     }
-    let a1 = Cr3bp::jacobian_of_hessian(&h1);
-    let am = Cr3bp::jacobian_of_hessian(&hm);
-    let omega2 = (a0 + a1) * (h / 2.0);
-    let omega = (a0 + am * 4.0 + a1) * (h / 6.0) + jacobian_commutator(&h1, &h0) * (h * h / 12.0);
-    let n = omega.norm();
-    if !n.is_finite() || (omega - omega2).norm() > MAGNUS_ACCEPT * n {
+    let (omega, n2, d2) = magnus_omega(&h0, &hm, &h1, h);
+    let n = n2.sqrt();
+    if !n.is_finite() || d2.sqrt() > MAGNUS_ACCEPT * n {
         return None;
     }
     crate::small_expm::expm_small(&omega)
 }
 
-/// The commutator [A₁, A₀] = A₁A₀ − A₀A₁ of two Jacobians Aₖ = [[0, I], [Hₖ, 2Ω]] from their
-/// Hessians, in closed form: [[H₀ − H₁, 0], [2Ω (H₀ − H₁), (H₁ + 4Ω²) − (H₀ + 4Ω²)]]. The
-/// identity and 2Ω blocks multiply exactly, so each entry is rounded as in the two 6 × 6
-/// products (the same bits: `jacobian_commutator_is_the_products_to_the_bit`) at a small
-/// fraction of their cost; H + 4Ω² is rounded before the difference, as the products round it.
-fn jacobian_commutator(h1: &Matrix3<f64>, h0: &Matrix3<f64>) -> Matrix6<f64> {
-    let d = h0 - h1;
-    let mut c = Matrix6::zeros();
+/// The fourth-order Magnus Ω = h/6 (A₀ + 4 A_m + A₁) + h²/12 [A₁, A₀] of [`magnus_stm`] from
+/// the three Hessians Hₖ of Aₖ = [[0, I], [Hₖ, 2Ω]], block by block, with ‖Ω‖²_F and
+/// ‖Ω − Ω₂‖²_F (Ω₂ = h/2 (A₀ + A₁)) for its acceptance test.
+///
+/// Here 2Ω = [[0, 2, 0], [−2, 0, 0], [0, 0, 0]] is the Coriolis block of each Aₖ. With
+/// D = H₀ − H₁ the commutator is [[D, 0], [2Ω D, (H₁ + 4Ω²) − (H₀ + 4Ω²)]] (the identity and
+/// 2Ω blocks multiply exactly; 4Ω² = −4 diag(1, 1, 0)), so the Magnus Ω's position rows are
+/// [h²/12 D, 6 (h/6) I] and its velocity rows [h/6 (H₀ + 4 H_m + H₁) + h²/12 · 2Ω D,
+/// 6 (h/6) · 2Ω + h²/12 (the commutator's last block)]. Each entry is rounded as in that 6 × 6
+/// expression evaluated with the Jacobians (sums, scalings and both products: the same
+/// numbers, `magnus_omega_is_the_matrix_expression_to_the_bit`), without forming the three
+/// Jacobians, the commutator and Ω₂ as matrices and a dozen element-wise passes over them.
+/// The two norms only decide whether Φ is taken; they are summed in another order than
+/// nalgebra's `norm`.
+fn magnus_omega(
+    h0: &Matrix3<f64>,
+    hm: &Matrix3<f64>,
+    h1: &Matrix3<f64>,
+    h: f64,
+) -> (Matrix6<f64>, f64, f64) {
+    let (c6, c12, c2) = (h / 6.0, h * h / 12.0, h / 2.0);
+    let mut om = Matrix6::zeros();
+    let (mut n2, mut d2) = (0.0, 0.0);
     for j in 0..3 {
         for i in 0..3 {
-            c[(i, j)] = d[(i, j)];
-            c[(3 + i, 3 + j)] = if i == j && i < 2 {
+            let d = h0[(i, j)] - h1[(i, j)];
+            // The position block: the commutator's D alone (A's block is zero).
+            let ul = d * c12;
+            // The commutator's lower-left 2Ω D has the rows (2 D₁ⱼ, −2 D₀ⱼ, 0).
+            let cl = match i {
+                0 => 2.0 * (h0[(1, j)] - h1[(1, j)]),
+                1 => -2.0 * (h0[(0, j)] - h1[(0, j)]),
+                _ => 0.0,
+            };
+            let ll = ((h0[(i, j)] + hm[(i, j)] * 4.0) + h1[(i, j)]) * c6 + cl * c12;
+            let cr = if i == j && i < 2 {
                 (h1[(i, i)] - 4.0) - (h0[(i, i)] - 4.0)
             } else {
                 h1[(i, j)] - h0[(i, j)]
             };
+            // 2Ω's entry of every Aₖ's velocity block.
+            let w = match (i, j) {
+                (0, 1) => 2.0,
+                (1, 0) => -2.0,
+                _ => 0.0,
+            };
+            let lr = ((w + w * 4.0) + w) * c6 + cr * c12;
+            om[(i, j)] = ul;
+            om[(3 + i, j)] = ll;
+            om[(3 + i, 3 + j)] = lr;
+            let ll2 = ll - (h0[(i, j)] + h1[(i, j)]) * c2;
+            let lr2 = lr - (w + w) * c2;
+            n2 += ul * ul + ll * ll + lr * lr;
+            d2 += ul * ul + ll2 * ll2 + lr2 * lr2;
         }
-        // 2Ω = [[0, 2, 0], [−2, 0, 0], [0, 0, 0]] (the rows of `jacobian_of_hessian`).
-        c[(3, j)] = 2.0 * d[(1, j)];
-        c[(4, j)] = -2.0 * d[(0, j)];
+        // The identity block: ((1 + 4) + 1) h/6, and Ω₂'s (1 + 1) h/2.
+        let ur = 6.0 * c6;
+        om[(j, 3 + j)] = ur;
+        let ur2 = ur - 2.0 * c2;
+        n2 += ur * ur;
+        d2 += ur2 * ur2;
     }
-    c
+    (om, n2, d2)
 }
 
 /// Relative difference of the second- and fourth-order Magnus Ω above which [`magnus_stm`]
@@ -411,10 +452,13 @@ mod tests {
         assert!(Cr3bp::new(0.5).is_ok());
     }
 
-    /// The closed-form commutator equals the two 6 × 6 products to the bit, near the Earth,
-    /// the Moon and between them (Hessians over six orders of magnitude).
+    /// The block-by-block Ω equals the 6 × 6 expression with the Jacobians and their two
+    /// products, as numbers (a structural zero may carry either sign), and its norms are
+    /// nalgebra's to the rounding of the summation order; near the Earth, the Moon and
+    /// between them (Hessians over six orders of magnitude), for h of 10 s to an hour and a
+    /// negative h.
     #[test]
-    fn jacobian_commutator_is_the_products_to_the_bit() {
+    fn magnus_omega_is_the_matrix_expression_to_the_bit() {
         let sys = Cr3bp::new(0.01215).unwrap();
         let states = [
             paper_state(),
@@ -424,16 +468,22 @@ mod tests {
             Vector6::new(0.02, 0.05, -0.01, 0.0, 0.0, 0.0),
         ];
         let mut n = 0;
-        for x0 in &states {
-            for x1 in &states {
-                let (h0, h1) = (sys.potential_hessian(x0), sys.potential_hessian(x1));
-                let (a0, a1) = (sys.jacobian(x0), sys.jacobian(x1));
-                let c = jacobian_commutator(&h1, &h0);
-                let products = a1 * a0 - a0 * a1;
-                // Equal as numbers: the bits, except that a structural zero may carry
-                // either sign (it only ever meets nonzero terms in Ω).
-                assert_eq!(c, products, "{x0} {x1}");
-                n += usize::from(x0 != x1);
+        for (k, x0) in states.iter().enumerate() {
+            let x1 = &states[(k + 1) % states.len()];
+            let xm = &states[(k + 2) % states.len()];
+            let [g0, g1, gm] = [x0, x1, xm].map(|x| sys.potential_hessian(x));
+            let [a0, a1, am] = [x0, x1, xm].map(|x| sys.jacobian(x));
+            for h in [2.66e-5, 1e-3, 9.6e-3, -2.66e-5] {
+                let (om, n2, d2) = magnus_omega(&g0, &gm, &g1, h);
+                let expected =
+                    (a0 + am * 4.0 + a1) * (h / 6.0) + (a1 * a0 - a0 * a1) * (h * h / 12.0);
+                assert_eq!(om, expected, "{x0} {h}");
+                let diff = expected - (a0 + a1) * (h / 2.0);
+                // The same entries squared and summed in two orders: within 36 u.
+                let rel = |a: f64, b: f64| (a - b).abs() / b;
+                assert!(rel(n2.sqrt(), expected.norm()) < 36.0 * f64::EPSILON / 2.0);
+                assert!(rel(d2.sqrt(), diff.norm()) < 36.0 * f64::EPSILON / 2.0);
+                n += 1;
             }
         }
         assert_eq!(n, 20);
