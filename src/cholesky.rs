@@ -121,6 +121,48 @@ impl<const M: usize> Cholesky<M> {
     }
 }
 
+/// bᵀ A⁻¹ b for a symmetric positive definite A by its square-root-free factor A = L D Lᵀ (L
+/// unit lower triangular; Golub & Van Loan 2013, Alg. 4.1.2), with the forward substitution
+/// L y = b made row by row alongside: bᵀ A⁻¹ b = Σ y_i² / d_i. It is the study's NEES per
+/// sample, where [`Cholesky::new`] and its forward substitution take six square roots and 21
+/// divisions on the factor's critical path: here six reciprocals 1/d_i. `None` when a pivot
+/// d_i is not positive (NaN included), where [`Cholesky::new`] refuses (d_i = L_ii² in exact
+/// arithmetic). Only the lower triangle of A is read.
+#[inline]
+pub fn inverse_quadratic_form<const M: usize>(
+    a: &SMatrix<f64, M, M>,
+    b: &SVector<f64, M>,
+) -> Option<f64> {
+    let mut l = SMatrix::<f64, M, M>::zeros();
+    let mut inv_d = SVector::<f64, M>::zeros();
+    let mut y = SVector::<f64, M>::zeros();
+    let mut q = 0.0;
+    for i in 0..M {
+        // Row i of L by Crout's recurrence on w_j = L_ij d_j, then d_i and y_i.
+        let mut w = SVector::<f64, M>::zeros();
+        let mut d = a[(i, i)];
+        let mut yi = b[i];
+        for j in 0..i {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= w[k] * l[(j, k)];
+            }
+            w[j] = s;
+            let lij = s * inv_d[j];
+            l[(i, j)] = lij;
+            d -= s * lij;
+            yi -= lij * y[j];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        inv_d[i] = 1.0 / d;
+        y[i] = yi;
+        q += yi * yi * inv_d[i];
+    }
+    Some(q)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,5 +206,52 @@ mod tests {
         let mut nan = a;
         nan[(2, 2)] = f64::NAN;
         assert!(Cholesky::new(&nan).is_none());
+    }
+
+    /// The square-root-free bᵀ A⁻¹ b against LU's solve (an independent factorization) on the
+    /// graded matrix above (κ ~ 1e8) and on EKF-like covariances (position variances 1e-12,
+    /// velocity 1e-8, correlations up to 0.99), within the 1e-12 relative of the Cholesky
+    /// test above (the forward error of a quadratic form is about κ u); it refuses what
+    /// the Cholesky factor refuses.
+    #[test]
+    fn inverse_quadratic_form_matches_lu_and_refuses_what_cholesky_refuses() {
+        let v = |i: usize, j: usize| ((i * 13 + j * 7) as f64 * 0.61).sin();
+        let b = SMatrix::<f64, 6, 6>::from_fn(v);
+        let grade = |e: [i32; 6]| {
+            SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_fn(|i, _| {
+                10f64.powi(e[i])
+            }))
+        };
+        let mut n = 0;
+        for (scale, ridge) in [
+            ([0, -1, -3, -4, -6, -7], 0.1),
+            ([-6, -6, -6, -4, -4, -4], 0.01),
+            ([-6, -6, -6, -4, -4, -4], 1e-4),
+        ] {
+            let d = grade(scale);
+            let a = d * (b * b.transpose() + SMatrix::identity() * ridge) * d;
+            for c in 0..6 {
+                let rhs = SVector::<f64, 6>::from_fn(|i, _| v(i, c) * 10f64.powi(scale[i]));
+                let reference = rhs.dot(&a.lu().solve(&rhs).unwrap());
+                let q = inverse_quadratic_form(&a, &rhs).unwrap();
+                assert!(
+                    (q - reference).abs() <= 1e-12 * reference,
+                    "{q:e} {reference:e}"
+                );
+                let chol = Cholesky::new(&a).unwrap().quadratic_form(&rhs);
+                assert!((q - chol).abs() <= 1e-12 * reference);
+                n += 1;
+            }
+        }
+        assert_eq!(n, 18);
+        let a = b * b.transpose() + SMatrix::identity() * 0.1;
+        let rhs = SVector::<f64, 6>::repeat(1.0);
+        let mut indefinite = a;
+        indefinite[(4, 4)] = -1e-3;
+        assert!(Cholesky::new(&indefinite).is_none());
+        assert!(inverse_quadratic_form(&indefinite, &rhs).is_none());
+        let mut nan = a;
+        nan[(2, 2)] = f64::NAN;
+        assert!(inverse_quadratic_form(&nan, &rhs).is_none());
     }
 }

@@ -108,12 +108,13 @@ impl MetricsAccumulator {
     }
 }
 
-/// The NEES eᵀ P⁻¹ e: by P's Cholesky factor (a covariance), else (P not positive definite
-/// numerically) by its LU decomposition; NaN when P is singular.
+/// The NEES eᵀ P⁻¹ e: by P's square-root-free L D Lᵀ factor (a covariance;
+/// `cholesky::inverse_quadratic_form`), else (P not positive definite numerically) by its LU
+/// decomposition; NaN when P is singular.
 #[inline]
 fn nees(p: &Matrix6<f64>, e: &Vector6<f64>) -> f64 {
-    match crate::cholesky::Cholesky::new(p) {
-        Some(c) => c.quadratic_form(e),
+    match crate::cholesky::inverse_quadratic_form(p, e) {
+        Some(v) => v,
         None => p.lu().solve(e).map_or(f64::NAN, |s| e.dot(&s)),
     }
 }
