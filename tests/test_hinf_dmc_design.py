@@ -150,3 +150,7 @@ def test_gain_of_the_loop_as_it_runs(comp, plain):
         covered = empirical_gain(d, truth, rho="truth")
         assert 0 < covered["ratio"] < d.gamma, covered
         assert np.isfinite(empirical_gain(d, truth)["ratio"])
+    # verify(truth) carries the covered ratio as its last row (≤ 0 when the certificate holds).
+    v = plain.verify(truth)
+    ratio = empirical_gain(plain, truth, rho="truth")["ratio"] / plain.gamma - 1
+    assert v["lmi"].iloc[-1].startswith("empirical L2 gain") and v["max_eig"].iloc[-1] == ratio < 0

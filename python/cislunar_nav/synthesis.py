@@ -109,8 +109,9 @@ class ObserverDesign:
         """T and ω of the balanced units, to evaluate the LMIs where they are well scaled."""
         return np.asarray(self.scaling["T"], dtype=float), float(self.scaling["omega"])
 
-    def verify(self) -> pd.DataFrame:
-        """Largest eigenvalue of every LMI at the design, recomputed with NumPy.
+    def verify(self, truth: Any = None) -> pd.DataFrame:
+        """Largest eigenvalue of every LMI at the design, recomputed with NumPy; with `truth`,
+        the L2 gain the observer shows on that run against γ.
 
         The bounded real lemma at each vertex, [He(P A_cl), P B_cl, C_zᵀ; ·, −γI, 0; ·, 0, −γI]
         with A_cl = A + L C_y, B_cl = B_w + L D_w, is evaluated after the congruence
@@ -119,7 +120,16 @@ class ObserverDesign:
         of magnitude). With ``dmc`` on the compensated matrices of
         `guaranteed_cost.compensated_matrices` (9 states, 12 inputs; the accelerations scaled
         by T_v ω, T_v the velocity scale). Negative margins certify the design; the last row
-        is −λ_min(P).
+        is −λ_min(P). The frozen grid of the γ certificate is `synthesis_crosscheck.crosscheck`.
+
+        Parameters
+        ----------
+        truth : simulation.Truth, optional
+            A run to simulate the loop on: the row "empirical L2 gain / gamma - 1 (rho true)"
+            (`synthesis_crosscheck.empirical_gain` with the true ranges, where the loop is the
+            certified LPV error system up to the sampling; ≤ 0 when the certificate holds).
+            With the measured ranges the range solver's error is not an input of w, so that
+            ratio is a measurement, not a check (`empirical_gain`).
 
         Returns
         -------
@@ -163,6 +173,17 @@ class ObserverDesign:
                 "norm": float(np.linalg.norm(Pbar, 2)),
             }
         )
+        if truth is not None:
+            from .synthesis_crosscheck import empirical_gain
+
+            g = empirical_gain(self, truth, rho="truth")
+            rows.append(
+                {
+                    "lmi": "empirical L2 gain / gamma - 1 (rho true)",
+                    "max_eig": g["ratio"] / g["gamma"] - 1,
+                    "norm": 1.0,
+                }
+            )
         return pd.DataFrame(rows)
 
     def _matrices(
