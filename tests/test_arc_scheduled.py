@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm, solve_continuous_lyapunov
 
-from cislunar_nav import _core
+from cislunar_nav import _core, trade
 from cislunar_nav import arc_scheduled as arcs
 from cislunar_nav._core import InputError
 from cislunar_nav.filters import HinfObserver
@@ -236,3 +236,15 @@ def test_full_noise_arcs_cover_their_samples_and_verify():
         mi = np.linalg.inv(st.mean(axis=0))
         ia, ib = rn.isotropic_bound(st[::10])
         assert np.trace(mi @ bar) < 0.5 * np.trace(mi @ np.diag([ia] * 3 + [ib] * 3))
+
+
+def test_a_sweep_runs_the_switched_gains_as_monte_carlo_does(design):
+    # `trade.sweep` ships each design as a spec (`_ObserverSpec`) and rebuilt it as a constant
+    # gain, dropping the design's wrap of the core: the arcs ran with design.L alone (22.06 km
+    # against 9.03 km through monte_carlo). The same runs now give the same table.
+    sc = Scenario.paper(duration=0.05)
+    obs = HinfObserver(design)
+    mc = trade.monte_carlo(sc, ["h2:a"], 2, designs={"a": obs})
+    sw = trade.sweep(sc, {"dt_seconds": [sc.dt_seconds]}, ["h2:a"], 2, designs={"a": obs})
+    cols = ["rms_x", "rms_y", "rms_z", "max_x", "max_y", "max_z"]
+    np.testing.assert_array_equal(sw[cols].to_numpy(), mc[cols].to_numpy())

@@ -151,5 +151,14 @@ def test_a_per_sample_gain_runs_only_per_sample_at_its_interval(paper):
         HinfObserver(design).run(simulate(other))
     with pytest.raises(InputError, match=r"designs\['d'\]: its per-sample gain is for dt"):
         trade.monte_carlo(other, ["h2:d"], 1, designs={"d": HinfObserver(design)})
+    # A pickle from before the distinction (no sample_dt) loads with it derived, and one that
+    # saved the per-sample gain with a continuous step is refused rather than run.
+    state = HinfObserver(design).__getstate__()
+    del state["sample_dt"]
+    restored = HinfObserver.__new__(HinfObserver)
+    restored.__setstate__(dict(state))
+    assert restored.sample_dt == design.dt and restored.discretization == "sampled"
+    with pytest.raises(InputError, match="must be \"sampled\".*got 'predictor'"):
+        HinfObserver.__new__(HinfObserver).__setstate__(dict(state, discretization="predictor"))
     with pytest.raises(InputError, match=r"got dt = "):
         HinfObserver(design).step(np.zeros(6), np.ones(6), 2 * design.dt)

@@ -27,7 +27,11 @@ def _pair(v: Any, name: str, what: str) -> tuple[Any, Any]:
 
 
 def observer_core(
-    model: Any, L: np.ndarray, settings: dict[str, Any], dmc: Any | None = None
+    model: Any,
+    L: np.ndarray,
+    settings: dict[str, Any],
+    dmc: Any | None = None,
+    wrap: Any | None = None,
 ) -> Any:
     """The core's H∞ observer (`_core.HinfObserverCore`) with these settings.
 
@@ -44,13 +48,17 @@ def observer_core(
     dmc : filters.Dmc, optional
         The acceleration states of a compensated design (`guaranteed_cost.synthesize_h2`'s
         ``dmc``; ``src/observer/compensated.rs``).
+    wrap : callable, optional
+        A scheduled design's ``wrap_core`` (`scheduled.ScheduledDesign`, the arc and clock
+        designs), which makes the core evaluate the design's gain at each sample.
 
     Returns
     -------
-    _core.HinfObserverCore
+    _core.HinfObserverCore, or the design's scheduled core around it
     """
     spec = None if dmc is None else (float(dmc.tau), float(dmc.sigma))
-    return _core.HinfObserverCore(model._spec(), L, settings, spec)
+    core = _core.HinfObserverCore(model._spec(), L, settings, spec)
+    return core if wrap is None else wrap(core)
 
 
 class HinfObserver:
@@ -62,7 +70,8 @@ class HinfObserver:
     hidden body's channel is not used; a visible body with a non-finite measurement is a
     missing measurement and treated as hidden (`nonfinite_measurements`).
 
-    Discretizations (``src/observer.rs``): "predictor" (default) advances the estimate with the
+    Discretizations (``src/observer.rs``): "predictor" (the default for a continuous gain)
+    advances the estimate with the
     CR3BP and corrects it with the exact solution of the frozen linear error dynamics driven
     by the held innovation, so with no noise it tracks the truth to integration accuracy;
     "zoh" is eq. ``obs`` with the measurement and ρ held over the interval, solved exactly,
@@ -84,9 +93,10 @@ class HinfObserver:
     clamp_to_box : bool
         Clamp ρ to ``design.box``.
     discretization : {"predictor", "zoh", "sampled"}, optional
-        Default "sampled" for a per-sample gain (a design with a sample interval ``dt``,
-        `discrete_synthesis.SampledH2Design`), which runs with no other; "predictor" for a
-        continuous one, which does not run "sampled" (its L is per TU, not per sample).
+        Default "sampled" for a per-sample gain (a design marked ``per_sample``,
+        `discrete_synthesis.SampledH2Design`, at its ``dt``), which runs with no other;
+        "predictor" for a continuous one, which does not run "sampled" (its L is per TU, not
+        per sample).
     saturation : float, optional
         δ of a saturated ("stubborn") injection: each body's innovation is capped at δ times
         the design's noise weight W_b(r_b) (the gain's columns of that body scaled by
@@ -128,16 +138,7 @@ class HinfObserver:
         self.sample_dt = per_sample_dt(design)
         if discretization is None:
             discretization = "predictor" if self.sample_dt is None else "sampled"
-        if discretization not in ("predictor", "zoh", "sampled"):
-            raise InputError(
-                f'discretization must be "predictor", "zoh" or "sampled", got {discretization!r}'
-            )
-        if (discretization == "sampled") != (self.sample_dt is not None):
-            kind = "continuous" if self.sample_dt is None else f"per-sample (Δt = {self.sample_dt})"
-            want = '"predictor" or "zoh"' if self.sample_dt is None else '"sampled"'
-            raise InputError(
-                f"discretization must be {want} for a {kind} gain, got {discretization!r}"
-            )
+        _check_discretization(discretization, self.sample_dt)
         if one_body not in ("predict", "partial"):
             raise InputError(f'one_body must be "predict" or "partial", got {one_body!r}')
         self.discretization = discretization
@@ -182,16 +183,19 @@ class HinfObserver:
 
     def _build_core(self) -> Any:
         # Built once: run() and step() use the same core observer (and `trade` passes it on).
-        core = observer_core(self.design.model, self.L, self.settings, self.dmc)
-        # A scheduled design (`scheduled.ScheduledDesign`) evaluates L(θ) at each sample.
+        # A scheduled design (L(θ), L(t), the arcs' gains) wraps it to pick its gain per sample.
         wrap = getattr(self.design, "wrap_core", None)
-        return core if wrap is None else wrap(core)
+        return observer_core(self.design.model, self.L, self.settings, self.dmc, wrap)
 
     def __getstate__(self) -> dict[str, Any]:
         # The core object is not picklable; it is rebuilt from the settings.
         return {k: v for k, v in self.__dict__.items() if k != "_core"}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        # A state pickled before per-sample gains were told apart has no sample_dt: derive it,
+        # and refuse a per-sample gain saved with a continuous step (it ran as L_d per TU).
+        state.setdefault("sample_dt", per_sample_dt(state["design"]))
+        _check_discretization(state["discretization"], state["sample_dt"])
         self.__dict__.update(state)
         self._core = self._build_core()
 
@@ -305,6 +309,18 @@ class HinfObserver:
             info["accel"] = out["accel"]
         info["nonfinite"] = nonfinite_measurements(truth)
         return Estimate(self.name, truth.t.copy(), out["x"], None, info)
+
+
+def _check_discretization(discretization: Any, sample_dt: float | None) -> None:
+    """A per-sample gain runs "sampled" only, a continuous gain anything but."""
+    if discretization not in ("predictor", "zoh", "sampled"):
+        raise InputError(
+            f'discretization must be "predictor", "zoh" or "sampled", got {discretization!r}'
+        )
+    if (discretization == "sampled") != (sample_dt is not None):
+        kind = "continuous" if sample_dt is None else f"per-sample (Δt = {sample_dt})"
+        want = '"predictor" or "zoh"' if sample_dt is None else '"sampled"'
+        raise InputError(f"discretization must be {want} for a {kind} gain, got {discretization!r}")
 
 
 def per_sample_dt(design: Any) -> float | None:

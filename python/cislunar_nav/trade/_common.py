@@ -60,6 +60,9 @@ class _ObserverSpec(NamedTuple):
     dmc: Any = None
     #: The Δt of a per-sample gain (`filters.observer.per_sample_dt`), None for a continuous one.
     sample_dt: float | None = None
+    #: A scheduled design's wrap of the core observer (its ``wrap_core``: L(θ), L(t) or the
+    #: arcs' gains at each sample), None for a constant gain.
+    wrap: Any = None
 
     @classmethod
     def of(cls, d: Any, key: str) -> _ObserverSpec:
@@ -72,11 +75,13 @@ class _ObserverSpec(NamedTuple):
                 f"{type(d).__name__} (an H2-type design runs as filters.HinfObserver(design))"
             )
         obs = d if isinstance(d, HinfObserver) else HinfObserver(d)
-        return cls(obs.design.model, obs.L, obs.settings, obs.dmc, obs.sample_dt)
+        wrap = getattr(obs.design, "wrap_core", None)
+        return cls(obs.design.model, obs.L, obs.settings, obs.dmc, obs.sample_dt, wrap)
 
     def core(self) -> Any:
-        """The core's observer (`_core.HinfObserverCore`) with these settings."""
-        return observer_core(self.model, self.L, self.settings, self.dmc)
+        """The core's observer (`_core.HinfObserverCore`) with these settings, scheduled as
+        the design schedules it (the same core `filters.HinfObserver` builds)."""
+        return observer_core(self.model, self.L, self.settings, self.dmc, self.wrap)
 
 
 def _observer_args(name: str, designs: Mapping[str, Any] | None, dt: float | None) -> Any:
@@ -85,14 +90,11 @@ def _observer_args(name: str, designs: Mapping[str, Any] | None, dt: float | Non
         known = sorted(designs) if designs else []
         raise InputError(f"filters: {name!r} names no design in `designs` (known: {known})")
     d = designs[key]
-    if isinstance(d, HinfObserver):
-        if dt is not None:
-            check_sample_interval(d.sample_dt, dt, f"designs[{key!r}]")
-        return d._core
-    spec = _ObserverSpec.of(d, key)
+    spec = None if isinstance(d, HinfObserver) else _ObserverSpec.of(d, key)
     if dt is not None:
-        check_sample_interval(spec.sample_dt, dt, f"designs[{key!r}]")
-    return spec.core()
+        sample_dt = d.sample_dt if spec is None else spec.sample_dt
+        check_sample_interval(sample_dt, dt, f"designs[{key!r}]")
+    return d._core if spec is None else spec.core()
 
 
 def _estimator_spec(name: str, estimators: Mapping[str, Any] | None) -> dict[str, Any]:
