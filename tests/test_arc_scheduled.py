@@ -92,7 +92,7 @@ def test_bad_arguments_are_input_errors(scenario):
 def test_design_verifies_and_its_arcs_cover_the_orbit(design, scenario):
     # With the simulation row (arc "all"): 20 runs of the 3-TU scenario, initial errors drawn,
     # the switched loop's RMS under the switched bound (measured 0.46 of it).
-    v = design.verify(scenario, runs=20)
+    v = design.verify(scenario=scenario, runs=20)
     assert v["ok"].all(), v[~v["ok"]]
     assert v["arc"].iloc[-1] == "all" and 0.3 < v["value"].iloc[-1] < 1, v.iloc[-1]
     # The decay LMI imposed on every arc (decay_rate = 10 per TU) holds a posteriori, with

@@ -126,8 +126,21 @@ def test_step_is_the_run_and_bad_settings_raise(comp, scenario, noise):
         np.testing.assert_array_equal(x9[6:], est.info["accel"][k + 1])
     with pytest.raises(InputError, match=r"\(9,\)"):
         obs.step(truth.scenario.x0_hat, truth.measurements[0], 1e-4)
-    with pytest.raises(InputError, match="sampled"):
-        HinfObserver(comp, discretization="sampled").run(truth)
+    # A continuous gain is refused "sampled" by HinfObserver; the core refuses a compensated
+    # observer run "sampled" on its own (its 9-state step has no per-sample form).
+    with pytest.raises(InputError, match="continuous gain, got 'sampled'"):
+        HinfObserver(comp, discretization="sampled")
+    core = observer_core(
+        comp.model, comp.L, {**obs.settings, "discretization": "sampled"}, comp.dmc
+    )
+    with pytest.raises(InputError, match='"sampled" has no compensated form'):
+        core.run(
+            np.ascontiguousarray(truth.t),
+            np.ascontiguousarray(truth.measurements),
+            np.ascontiguousarray(truth.visible),
+            np.ascontiguousarray(truth.scenario.x0_hat),
+            rho=None,
+        )
     lpv, box = LpvModel(mu=scenario.mu), scenario.box
     bads = [(Dmc(tau=0.0), "tau"), (Dmc(sigma=-1e-3), "sigma"), (Dmc(tau=np.nan), "tau")]
     for bad, field in bads:

@@ -160,7 +160,7 @@ def test_verify_with_runs_is_the_ekf_against_the_bound(bound, reference):
     the same figures as an EKF run by hand (seed 0's run 1 below), the largest check_run ≤ 1
     and the pooled RMS under the bound."""
     fine = kb.lmi_points(SC, reference, bound.nodes, 5, 0.0, ends_only=False)
-    table = bound.verify(fine, SC, runs=3).set_index("check")
+    table = bound.verify(fine, scenario=SC, runs=3).set_index("check")
     assert table["ok"].all(), table
     runs = bound.against_runs(SC, 3)
     truth = simulate(SC, run=1)

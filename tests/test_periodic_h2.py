@@ -109,7 +109,7 @@ def test_lmis_match_cvxpy(design):
 def test_design_verifies_and_core_gain_is_p_inverse_y(design, scenario):
     # With the simulation row: 20 runs of the 3-TU scenario from drawn initial errors, the
     # loop's RMS under the bound (measured 0.49 of it).
-    v = design.verify(scenario, runs=20)
+    v = design.verify(scenario=scenario, runs=20)
     assert v["ok"].all(), v[~v["ok"]]
     assert 0.3 < v["value"].iloc[-1] < 1, v.iloc[-1]
     # The core's L(t) = P(t)⁻¹Y(t) against NumPy's interpolation, at times spread over two

@@ -441,7 +441,7 @@ class ArcDesign:
         start = np.concatenate([[0], k[:-1]])
         return pd.DataFrame({"k": k, "from": arcs[k - 1], "to": arcs[k], "dwell": t[k] - t[start]})
 
-    def verify(self, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
+    def verify(self, *, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """Every arc's LMIs re-checked (`H2Design.verify`), and the switching facts: each
         αⱼ > 0 and each arc's box holding the reference orbit's samples of its widened arc;
         with `scenario`, the switched loop's RMS over `runs` simulated runs against the

@@ -95,7 +95,7 @@ class SampledH2Design(H2Design):
             return False, np.full((6, 6), np.nan)
         return True, solve_discrete_lyapunov(Acl, Bcl @ Bcl.T)
 
-    def verify(self, n: int = 11, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
+    def verify(self, n: int = 11, *, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """The certificate checked with NumPy and scipy, independently of the core's expm.
 
         Rows "vertex k": the smallest eigenvalue of the shift-form LMI
@@ -168,13 +168,12 @@ class SampledH2Design(H2Design):
             }
         )
         if scenario is not None:
-            from .guaranteed_cost import bound_against_simulation
+            from .guaranteed_cost import simulated_ratio
 
-            sim = bound_against_simulation(self, scenario, int(runs)).iloc[0]
             rows.append(
                 {
                     "lmi": f"simulated MS error / bound - 1 ({int(runs)} runs)",
-                    "value": float((sim["rms_km"] / sim["bound_km"]) ** 2 - 1),
+                    "value": simulated_ratio(self, scenario, runs) ** 2 - 1,
                 }
             )
         return pd.DataFrame(rows)

@@ -217,7 +217,7 @@ class FiniteHorizonDesign(PeriodicDesign):
         Σ₀ ≼ ``sigma0``."""
         return super().steady_bound_km
 
-    def verify(self, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
+    def verify(self, *, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """`periodic_h2.PeriodicDesign.verify` (with its simulation row when `scenario` is
         given) plus the initial condition P(0) ≼ Σ₀⁻¹: λ_max(Σ₀^{½} P(0) Σ₀^{½}) ≤ 1.
 
@@ -231,7 +231,7 @@ class FiniteHorizonDesign(PeriodicDesign):
         DataFrame
             check, value, ok.
         """
-        rows = super().verify(scenario, runs)
+        rows = super().verify(scenario=scenario, runs=runs)
         c = np.linalg.cholesky(np.asarray(self.sigma0, dtype=float))
         top = float(np.linalg.eigvalsh(c.T @ self.P[0] @ c).max())
         extra = pd.DataFrame(

@@ -135,7 +135,7 @@ class H2Design:
         """√(tr Z) in km: the certified bound on the RMS position error."""
         return math.sqrt(self.bound) * DU_KM
 
-    def verify(self, grid: int = 0, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
+    def verify(self, grid: int = 0, *, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """Every LMI of the design recomputed with NumPy from the model's formulas; with
         `grid`, the frozen covariances on a grid of the box; with `scenario`, the bound against
         a simulation of the loop as it runs.
@@ -517,22 +517,26 @@ def _grid_and_simulation_rows(
             },
         ]
     if scenario is not None:
-        sim = bound_against_simulation(design, scenario, int(runs)).iloc[0]
         rows.append(
             {
                 "lmi": f"simulated MS error / bound - 1 ({int(runs)} runs)",
-                "max_eig": float((sim["rms_km"] / sim["bound_km"]) ** 2 - 1),
+                "max_eig": simulated_ratio(design, scenario, runs) ** 2 - 1,
             }
         )
     return rows
 
 
-def simulation_check(design: Any, scenario: Any, runs: int) -> dict[str, Any]:
-    """A `verify` row of the clock and arc designs: the RMS position error of `runs` Monte
-    Carlo runs (`bound_against_simulation`) over the certified RMS bound (check, value, ok:
-    value < 1)."""
+def simulated_ratio(design: Any, scenario: Any, runs: int) -> float:
+    """The RMS position error of `runs` Monte Carlo runs (`bound_against_simulation`) over
+    the design's certified RMS bound: what every design's `verify` reports of the loop."""
     sim = bound_against_simulation(design, scenario, int(runs)).iloc[0]
-    value = float(sim["rms_km"] / sim["bound_km"])
+    return float(sim["rms_km"] / sim["bound_km"])
+
+
+def simulation_check(design: Any, scenario: Any, runs: int) -> dict[str, Any]:
+    """A `verify` row of the clock and arc designs (check, value, ok): `simulated_ratio`,
+    which must be below 1."""
+    value = simulated_ratio(design, scenario, runs)
     return {"check": f"simulated RMS / bound ({int(runs)} runs)", "value": value, "ok": value < 1}
 
 

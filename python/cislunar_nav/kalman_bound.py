@@ -332,6 +332,8 @@ class KalmanBound:
         from .filters import kalman
         from .simulation import simulate
 
+        if not (isinstance(stride, int | np.integer) and stride >= 1):
+            raise InputError(f"stride must be an integer >= 1, got {stride!r}")
         system = Cr3bp(scenario.mu)
         rows = []
         for run in range(int(runs)):
@@ -354,14 +356,14 @@ class KalmanBound:
             )
         return pd.DataFrame(rows)
 
-    def verify(self, fine: list[Point], scenario: Any = None, runs: int = 20) -> pd.DataFrame:
+    def verify(self, fine: list[Point], *, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """The LMIs re-checked in NumPy: (1) at the synthesis' points and at `fine` (for
         instance ``lmi_points(..., ends_only=False)`` on a finer grid: the geometry at its own
         time inside the segment, which the solver never saw and which the hull of the
         synthesis' samples need not contain exactly),
         and P̄(0) ≽ P0. (The node LMIs [Z_k, E; Eᵀ, Y_k] ≽ 0 only shape the objective:
         `bound` is computed from Y itself.) With `scenario`, the EKF on `runs` simulated runs
-        (`against_runs`): the largest `check_run` (≤ 1) and the pooled RMS over the bound (< 1;
+        (`against_runs`): the largest `check_run` (≤ 1) and the pooled RMS over the bound (≤ 1;
         the bound is of the covariance, the error follows through the EKF's consistency).
 
         Parameters

@@ -364,7 +364,7 @@ class PeriodicDesign:
                     )
         return pd.DataFrame(rows)
 
-    def verify(self, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
+    def verify(self, *, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
         """The certificate re-checked: every H2 LMI (`lmi_eigenvalues`), P_k ≻ 0, the cost
         LMIs (C_z P_k⁻¹ C_zᵀ ≼ Z_k), α > 0, the reference samples of each segment's window
         inside its box, and (full noise) R_k R_kᵀ/Δt above their innovation covariances; with

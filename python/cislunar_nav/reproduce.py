@@ -210,15 +210,16 @@ def reproduce(
         "h2:arcs" (one H2 gain on each of 4 arcs of the orbit,
         switched from the estimate, `arc_scheduled.synthesize_arcs(sc, 4, offset=-1/4)`, its
         switched bound along the reference orbit in ``bound_km``),
-        "h2:periodic" (the best certified gain among these rows: the gain continuous along the
+        "h2:periodic" (the gain continuous along the
         orbit on its clock, `periodic_h2.synthesize_periodic(sc, 16)`, its bound from P0 in
-        ``bound_km``; not run by default: about a minute of synthesis),
+        ``bound_km``; not run by default: one to two minutes of synthesis),
         "h2:mixed" (the H2 bound minimized with γ ≤ 2 γ*, `guaranteed_cost.synthesize_mixed`;
         its γ bound, in the loop-noise weights, in the ``gamma`` column),
         "h2:sampled" (the per-sample gain at the scenario's Δt,
         `discrete_synthesis.synthesize_sampled`, run per sample),
         "h2:finite" (the finite-horizon gain over the run's own horizon from P0, 32 segments,
-        `finite_horizon_h2.synthesize_finite_horizon`; about 8 minutes of synthesis),
+        `finite_horizon_h2.synthesize_finite_horizon`, the lowest bound and RMS of these rows;
+        5 to 8 minutes of synthesis),
         "h2:scheduled" (the gain scheduled on the lines of sight of
         `scheduled.synthesize_scheduled`, θ from the measured bearings, its bound in
         ``bound_km``; not run by default: its synthesis takes minutes and, run after the other
@@ -399,18 +400,18 @@ def _arc_design(sc: Scenario) -> Any:
 
 
 def _periodic_design(sc: Scenario) -> Any:
-    """16 segments uniform in the orbit's phase, isotropic noise (`periodic_h2`): the lowest
-    RMS of the certified gains that `reproduce` runs (15.1 km over 20 runs, bound 24.2 km; the
-    finite-horizon design of `finite_horizon_h2`, 8 minutes of synthesis, reaches 14.8 km).
-    Its reference orbit is cut as the arcs' is, on at least 3 TU of the truth."""
+    """16 segments uniform in the orbit's phase, isotropic noise (`periodic_h2`): 15.1 km over
+    20 runs, bound 24.2 km (the finite-horizon row, `_finite_design`, reaches 14.8 km). Its
+    reference orbit is cut as the arcs' is, on at least 3 TU of the truth."""
     from .periodic_h2 import synthesize_periodic
 
     return synthesize_periodic(sc.replace(duration=max(sc.duration, 3.0)), 16)
 
 
 def _mixed_design(sc: Scenario) -> Any:
-    """`_certified_design`'s problem with γ ≤ 2 γ* (`guaranteed_cost.synthesize_mixed`: at
-    k ≥ 2 it matches the pure H2 bound, at 1.2 it costs 28 %, docs/estimation.md)."""
+    """`_certified_design`'s problem with γ ≤ 2 γ* (`guaranteed_cost.synthesize_mixed`; on the
+    paper scenario its bound is 12 % above the pure H2 design's and its RMS 8 %, the trade
+    curve of docs/estimation.md)."""
     from . import guaranteed_cost
 
     lpv = model.LpvModel(mu=sc.mu)
@@ -430,7 +431,7 @@ def _sampled_design(sc: Scenario) -> Any:
 def _finite_design(sc: Scenario) -> Any:
     """32 phase-uniform segments over the scenario's horizon from P0, isotropic noise
     (`finite_horizon_h2`): the lowest certified bound and RMS of the certified gains (21.1 km,
-    14.8 km over 20 runs on the paper's 3 TU), at about 8 minutes of synthesis."""
+    14.8 km over 20 runs on the paper's 3 TU), at 5 to 8 minutes of synthesis."""
     from .finite_horizon_h2 import synthesize_finite_horizon
 
     return synthesize_finite_horizon(sc, 32)

@@ -102,7 +102,9 @@ def sweep(
         ``designs[<name>]`` for ``"hinf:<name>"``. An `synthesis.ObserverDesign` or
         `filters.HinfObserver` is used unchanged at every point, even where the grid moves
         η, the box or Δt away from what it was synthesized for (a fixed gain under changed
-        conditions: often what a trade study asks). A callable ``scenario -> design`` is
+        conditions: often what a trade study asks), except a per-sample gain
+        (`discrete_synthesis.SampledH2Design`), which a point with another Δt refuses, naming
+        the point and the design. A callable ``scenario -> design`` is
         called with each point's scenario on this machine before any run starts;
         `synthesize_per_point` is one, re-synthesizing where the point changes the design's
         inputs.
@@ -160,8 +162,8 @@ def sweep(
     # (synthesized on this machine) and the seeds.
     resolved = [_resolve_designs(names, designs, p.scenario) for p in points]
     for p, r in zip(points, resolved, strict=True):
-        _filter_kinds(names, r, None, float(p.scenario.dt))
         try:
+            _filter_kinds(names, r, None, float(p.scenario.dt))
             _check_prior(p.scenario, names, initial_error)
         except ValueError as e:
             raise InputError(f"grid point {p.values}: {e}") from None
