@@ -70,9 +70,13 @@ class _ObserverSpec(NamedTuple):
         if isinstance(d, _ObserverSpec):
             return d
         if not isinstance(d, (ObserverDesign, HinfObserver)):
+            # The value itself when it is short (None, a number, a name); a design's repr runs
+            # to pages of arrays, so its type instead.
+            short = d is None or isinstance(d, str | int | float)
+            got = repr(d) if short else f"a {type(d).__name__}"
             raise InputError(
-                f"designs[{key!r}] must be an ObserverDesign or a HinfObserver, got a "
-                f"{type(d).__name__} (an H2-type design runs as filters.HinfObserver(design))"
+                f"designs[{key!r}] must be an ObserverDesign or a HinfObserver, got {got} "
+                "(an H2-type design runs as filters.HinfObserver(design))"
             )
         obs = d if isinstance(d, HinfObserver) else HinfObserver(d)
         wrap = getattr(obs.design, "wrap_core", None)
