@@ -12,7 +12,14 @@ from scipy.integrate import solve_ivp
 from cislunar_nav import guaranteed_cost as gc
 from cislunar_nav import trade
 from cislunar_nav._core import InputError
-from cislunar_nav.discrete_synthesis import cvxpy_sampled, sampled_matrices, synthesize_sampled
+from cislunar_nav.discrete_synthesis import (
+    cvxpy_sampled,
+    cvxpy_sampled_hinf,
+    sampled_matrices,
+    synthesize_sampled,
+    synthesize_sampled_hinf,
+    synthesize_sampled_mixed,
+)
 from cislunar_nav.filters import HinfObserver
 from cislunar_nav.model import LpvModel
 from cislunar_nav.simulation import Scenario, simulate
@@ -133,6 +140,11 @@ def test_rms_in_simulation_is_below_the_certified_bound():
     # Without feedback the same runs exceed the bound (79.4 km).
     zero = gc.bound_against_simulation(dataclasses.replace(d, L=0 * d.L), sc, 20).iloc[0]
     assert zero["rms_km"] > row["bound_km"], (zero, row)
+    # The mixed design at the sensor rate (k = 2) on the same runs: its bound holds too, but
+    # it is only 2 % under the no-feedback runs' RMS, so this check barely discriminates.
+    mixed = synthesize_sampled_mixed(LpvModel(mu=sc.mu), sc.box, 2.0, noise=gc.loop_noise(sc))
+    mrow = gc.bound_against_simulation(mixed, sc, 20).iloc[0]
+    assert mrow["rms_km"] < mrow["bound_km"] < zero["rms_km"], (mrow, zero)
 
 
 def test_a_per_sample_gain_runs_only_per_sample_at_its_interval(paper):
@@ -162,3 +174,82 @@ def test_a_per_sample_gain_runs_only_per_sample_at_its_interval(paper):
         HinfObserver.__new__(HinfObserver).__setstate__(dict(state, discretization="predictor"))
     with pytest.raises(InputError, match=r"got dt = "):
         HinfObserver(design).step(np.zeros(6), np.ones(6), 2 * design.dt)
+
+
+@pytest.fixture(scope="module")
+def hinf(paper):
+    """The sampled H∞ design on the loop noise, and the mixed design at k = 2 over it."""
+    sc, noise, _ = paper
+    lpv = LpvModel(mu=sc.mu)
+    return (
+        synthesize_sampled_hinf(lpv, sc.box, noise=noise),
+        synthesize_sampled_mixed(lpv, sc.box, 2.0, noise=noise),
+    )
+
+
+def test_sampled_hinf_matches_cvxpy_and_its_frozen_norms(paper, hinf):
+    d, _ = hinf
+    # The same δ-form bounded real lemma on the full 6-state problem: measured 4e-8.
+    ref = cvxpy_sampled_hinf(d)
+    assert ref["status"] in ("optimal", "optimal_inaccurate"), ref["status"]
+    assert abs(ref["gamma"] / d.gamma - 1) < 1e-3, (ref["gamma"], d.gamma)
+    assert HinfObserver(d).discretization == "sampled"
+    truth = simulate(paper[0])
+    v = d.verify(7, truth=truth).set_index("lmi")["value"]
+    vertices = v[v.index.str.startswith("vertex")]
+    assert (vertices > 0).all(), vertices[vertices <= 0]
+    assert v["grid: min eigenvalue"] > 0 and v["grid: spectral radius"] < 1, v
+    # python-control's discrete H∞ norm (slycot) of every frozen loop is under γ (measured
+    # 2.4e-5 under on a 5 × 5 grid), and so is the ℓ2 gain of the loop as it runs with the
+    # true ranges (the certified LPV loop but for θ held over each sample).
+    assert v["grid: frozen Hinf norm / gamma - 1"] <= 0, v
+    assert v["empirical l2 gain / gamma - 1 (rho true)"] < 0, v
+    # A γ 1 % under the certified one fails the frozen-norm check: the row can fail.
+    low = dataclasses.replace(d, gamma=0.99 * d.gamma).verify(3)
+    assert low.set_index("lmi")["value"]["grid: frozen Hinf norm / gamma - 1"] > 0
+
+
+def test_sampled_hinf_is_the_continuous_optimum_as_dt_goes_to_zero(paper, hinf):
+    # No disk: γ(Δt) tends to the unbounded-bandwidth continuous optimum from above (Rust
+    # test for the rates); at the sensor's 10 s it is within 1 % of it.
+    sc, noise, _ = paper
+    from cislunar_nav.synthesis import synthesize
+
+    c = synthesize(LpvModel(mu=sc.mu), sc.box, weights="noise", noise=noise,
+                   polytope="surface", segments=(4, 6), max_speed=None)  # fmt: skip
+    assert 0 < hinf[0].gamma / c.gamma - 1 < 1e-2, (hinf[0].gamma, c.gamma)
+
+
+def test_sampled_mixed_design(paper, hinf):
+    _, _, h2 = paper
+    d, mixed = hinf
+    assert mixed.gamma_star == d.gamma and mixed.gamma_bound == 2 * d.gamma
+    # The γ constraint costs bound (measured 77.8 km against 69.4 km over 3 TU's box).
+    assert mixed.bound > h2.bound
+    ref = cvxpy_sampled(mixed)
+    assert ref["status"] in ("optimal", "optimal_inaccurate"), ref["status"]
+    assert abs(ref["bound"] / mixed.bound - 1) < 1e-3, (ref["bound"], mixed.bound)
+    v = mixed.verify(5).set_index("lmi")["value"]
+    vertices = v[v.index.str.startswith("vertex")]
+    assert (vertices > 0).all(), vertices[vertices <= 0]
+    assert v["grid: min eigenvalue"] > 0 and v["C_z P^-1 C_z' - Z"] < 1e-6, v
+    assert v["grid: frozen Hinf norm / gamma_bound - 1"] <= 0, v
+    # The output border is checked: the same P and L against half the γ fail at a vertex.
+    half = dataclasses.replace(mixed, gamma_bound=0.5 * mixed.gamma_bound).verify(3)
+    assert (half[half["lmi"].str.startswith("vertex")]["value"] < 0).any()
+
+
+def test_sampled_hinf_and_mixed_refuse_bad_input(paper):
+    sc, noise, _ = paper
+    lpv = LpvModel(mu=sc.mu)
+    with pytest.raises(InputError, match="dt is needed"):
+        synthesize_sampled_hinf(lpv, sc.box)
+    with pytest.raises(InputError, match="k must be finite and > 1, got 1.0"):
+        synthesize_sampled_mixed(lpv, sc.box, 1.0, noise=noise)
+    with pytest.raises(InputError, match="give k only"):
+        synthesize_sampled_mixed(lpv, sc.box, 2.0, noise=noise, gamma_bound=1.0)
+    for g in (0.0, -1.0, float("inf")):
+        with pytest.raises(InputError, match="gamma_bound"):
+            synthesize_sampled(lpv, sc.box, noise=noise, gamma_bound=g)
+    with pytest.raises(InputError, match="unknown option"):
+        synthesize_sampled_hinf(lpv, sc.box, noise=noise, max_speed=10.0)

@@ -388,9 +388,20 @@ def _synthesize_sampled_h2(
     box_: tuple[float, float, float, float],
     options: _SynthesisOptions,
     dt: float,
+    gamma_bound: float | None = None,
 ) -> dict[str, Any]:
-    """Sampled-data H2 synthesis at interval dt: L (per sample), P, Z, bound, dt, vertices,
-    status, iterations, solve_time, scaling (with h2_scale)."""
+    """Sampled-data H2 synthesis at interval dt (mixed H2/H∞ with gamma_bound): L (per
+    sample), P, Z, bound, gamma_bound, dt, vertices, status, iterations, solve_time, scaling
+    (with h2_scale)."""
+
+def _synthesize_sampled_hinf(
+    model: _ModelSpec,
+    box_: tuple[float, float, float, float],
+    options: _SynthesisOptions,
+    dt: float,
+) -> dict[str, Any]:
+    """Sampled-data H∞ synthesis at interval dt: L (per sample), P, gamma, dt, vertices,
+    status, iterations, solve_time, scaling."""
 
 def _sampled_problem(
     model: _ModelSpec,

@@ -6,15 +6,15 @@ use numpy::{IntoPyArray, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::mats6_out;
+use super::convert::{mat_out, mats6_out};
 use super::errors::input_error;
 use super::interrupt::interruptible;
 use super::scenario::matrix6;
 use super::scheduled::matrices6;
 use super::synthesis::{
-    dmat_out, h2_dict, problem, scaling_dict, stack_out, ModelSpec, SynthesisSpec,
+    dmat_out, h2_dict, problem, scaling_dict, stack_out, thetas_out, ModelSpec, SynthesisSpec,
 };
-use crate::discrete_synthesis::{synthesize_sampled_h2, SampledProblem};
+use crate::discrete_synthesis::{synthesize_sampled_h2, synthesize_sampled_hinf, SampledProblem};
 use crate::kalman_bound::{solve_kalman_bound, BoundPoint, BoundStart, KalmanBoundLmis};
 use crate::lmi::SolveSettings;
 use crate::sensing_precision::{synthesize_precision, PrecisionSpec};
@@ -30,9 +30,30 @@ pub struct PrecisionSpecPy {
     pub dt: f64,
 }
 
-/// Sampled-data H2 synthesis; see `cislunar_nav.discrete_synthesis.synthesize_sampled`.
+/// Sampled-data H2 (or, with `gamma_bound`, mixed H2/H∞) synthesis; see
+/// `cislunar_nav.discrete_synthesis.synthesize_sampled`.
 #[pyfunction(name = "_synthesize_sampled_h2")]
+#[pyo3(signature = (model, box_, options, dt, gamma_bound=None))]
 pub fn synthesize_sampled_h2_py<'py>(
+    py: Python<'py>,
+    model: ModelSpec,
+    box_: (f64, f64, f64, f64),
+    options: SynthesisSpec<'py>,
+    dt: f64,
+    gamma_bound: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (m, bx, opts) = problem(&model, box_, &options)?;
+    let design = interruptible(py, || {
+        synthesize_sampled_h2(&m, &bx, &opts, dt, gamma_bound)
+    })?;
+    let d = h2_dict(py, &design.design)?;
+    d.set_item("dt", design.dt)?;
+    Ok(d)
+}
+
+/// Sampled-data H∞ synthesis; see `cislunar_nav.discrete_synthesis.synthesize_sampled_hinf`.
+#[pyfunction(name = "_synthesize_sampled_hinf")]
+pub fn synthesize_sampled_hinf_py<'py>(
     py: Python<'py>,
     model: ModelSpec,
     box_: (f64, f64, f64, f64),
@@ -40,9 +61,18 @@ pub fn synthesize_sampled_h2_py<'py>(
     dt: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (m, bx, opts) = problem(&model, box_, &options)?;
-    let design = interruptible(py, || synthesize_sampled_h2(&m, &bx, &opts, dt))?;
-    let d = h2_dict(py, &design.design)?;
-    d.set_item("dt", design.dt)?;
+    let s = interruptible(py, || synthesize_sampled_hinf(&m, &bx, &opts, dt))?;
+    let design = s.design;
+    let d = PyDict::new(py);
+    d.set_item("L", mat_out(py, &design.l))?;
+    d.set_item("P", mat_out(py, &design.p))?;
+    d.set_item("gamma", design.gamma)?;
+    d.set_item("vertices", thetas_out(py, &design.vertices))?;
+    d.set_item("status", design.status)?;
+    d.set_item("iterations", design.iterations)?;
+    d.set_item("solve_time", design.solve_time)?;
+    d.set_item("scaling", scaling_dict(py, &design.scaling)?)?;
+    d.set_item("dt", s.dt)?;
     Ok(d)
 }
 
@@ -194,6 +224,7 @@ pub fn kalman_bound_lmis_py<'py>(
 /// Adds the bindings to the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(synthesize_sampled_h2_py, m)?)?;
+    m.add_function(wrap_pyfunction!(synthesize_sampled_hinf_py, m)?)?;
     m.add_function(wrap_pyfunction!(sampled_problem_py, m)?)?;
     m.add_function(wrap_pyfunction!(synthesize_precision_py, m)?)?;
     m.add_function(wrap_pyfunction!(kalman_bound_lmis_py, m)?)?;
