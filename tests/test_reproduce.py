@@ -122,3 +122,17 @@ def test_the_mixed_and_sampled_rows_carry_their_certificates():
         clamp_to_box=SHORT.clamp_to_box,
     )
     np.testing.assert_array_equal(res.estimates["h2:sampled"].x, obs.run(res.truth).x)
+
+
+def test_the_sampled_hinf_row():
+    """The opt-in row "hinf:sampled": the paper-weighted H∞ design at the scenario's Δt (box
+    polytope, no disk), run per sample, with its γ, the run's ℓ2 ratio under it, and its
+    synthesis time."""
+    from cislunar_nav.discrete_synthesis import SampledHinfDesign
+
+    res = reproduce.reproduce(SHORT, progress=False, filters_to_run=("hinf:sampled",))
+    row = res.metrics.loc["hinf:sampled"]
+    d = res.designs["sampled"]
+    assert isinstance(d, SampledHinfDesign) and d.dt == SHORT.dt and len(d.vertices) == 32
+    assert row["label"] == "H∞ (sampled)" and row["gamma"] == d.gamma
+    assert 0 < row["l2_ratio"] < row["gamma"] and row["synthesis_s"] > 0

@@ -309,8 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--filters",
         default=None,
         help="comma-separated filter keys (default: hinf:paper,hinf:noise,ekf,ukf,h2:certified,"
-        "h2:arcs; also h2:mixed and h2:sampled, and h2:periodic, h2:finite, h2:scheduled and "
-        "ekf:bounded, whose syntheses take minutes)",
+        "h2:arcs; also hinf:sampled, h2:mixed and h2:sampled, and h2:periodic, h2:finite, "
+        "h2:scheduled and ekf:bounded, whose syntheses take minutes)",
     )
     r.set_defaults(func=_reproduce_cmd)
     w = sub.add_parser(

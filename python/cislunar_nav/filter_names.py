@@ -28,6 +28,8 @@ LABELS: dict[str, str] = {
     "hinf": "H∞",
     "hinf:paper": "H∞ (paper)",
     "hinf:noise": "H∞ (noise)",
+    # The paper-weighted design at the sensor rate, no disk (`discrete_synthesis`, `reproduce`).
+    "hinf:sampled": "H∞ (sampled)",
     # The paper-weighted design with three Gauss–Markov acceleration states (`synthesis`).
     "hinf:paper+dmc": "H∞ (paper)+DMC",
     "h2:certified": "H2 (certified)",

@@ -46,7 +46,8 @@ class ReproduceResult:
     scenario : Scenario
     truth : Truth
     designs : dict of str to ObserverDesign
-        The "paper" and "noise" weight presets.
+        The "paper" and "noise" weight presets, and "sampled" (the paper-weighted design at
+        the sensor rate, `discrete_synthesis.SampledHinfDesign`) when its row is run.
     estimates : dict of str to Estimate
         One per filter run, by filter key (``"hinf:paper"``, ``"ekf"``, …; `filter_names`).
     metrics : DataFrame
@@ -176,6 +177,7 @@ def plot_errors(result: ReproduceResult, *, every: int = 10):  # type: ignore[no
 #: The rows `reproduce` runs by default, and those it runs only when asked (minutes of synthesis).
 DEFAULT_FILTERS = ("hinf:paper", "hinf:noise", "ekf", "ukf", "h2:certified", "h2:arcs")
 OPT_IN_FILTERS = (
+    "hinf:sampled",
     "h2:periodic",
     "h2:mixed",
     "h2:sampled",
@@ -258,7 +260,9 @@ def reproduce(
     with_sched = "h2:scheduled" in filters_to_run
     with_kb = "ekf:bounded" in filters_to_run
     h2_rows = [k for k in _H2_ROWS if k in filters_to_run]
-    steps = ["synthesis paper", "synthesis noise", *(_H2_ROWS[k][0] for k in h2_rows)]
+    with_sampled = "hinf:sampled" in filters_to_run
+    steps = ["synthesis paper", "synthesis noise", *(["synthesis sampled"] if with_sampled else [])]
+    steps += [_H2_ROWS[k][0] for k in h2_rows]
     steps += ["Kalman bound"] if with_kb else []
     steps += [*(["scheduled synthesis"] if with_sched else []), "truth", *filters_to_run]
     steps.append("metrics")
@@ -287,6 +291,20 @@ def reproduce(
         )
         for w in ("paper", "noise")
     }
+    if with_sampled:
+        # The paper-weighted H∞ design made for the sampled loop (`discrete_synthesis`): the
+        # paper's box polytope and weights at the scenario's Δt, no disk.
+        from .discrete_synthesis import synthesize_sampled_hinf
+
+        designs["sampled"] = timed(
+            "synthesis sampled",
+            synthesize_sampled_hinf,
+            lpv,
+            sc.box,
+            dt=sc.dt,
+            weights="paper",
+            polytope="box",
+        )
     h2 = {k: timed(_H2_ROWS[k][0], _H2_ROWS[k][1], sc) for k in h2_rows}
     kb = timed("Kalman bound", _kalman_bound, sc) if with_kb else None
     truth = timed("truth", simulate, sc)
@@ -304,6 +322,7 @@ def reproduce(
     runners = {
         "hinf:paper": lambda: run_design(designs["paper"], "hinf:paper"),
         "hinf:noise": lambda: run_design(designs["noise"], "hinf:noise"),
+        "hinf:sampled": lambda: run_design(designs["sampled"], "hinf:sampled"),
         "ekf": lambda: filters.ekf(truth, backend=backend),
         "ukf": lambda: filters.ukf(truth, backend=backend),
         **{k: (lambda k=k: run_design(h2[k], k)) for k in h2_rows},
@@ -347,6 +366,7 @@ def reproduce(
     synth = {
         "hinf:paper": "synthesis paper",
         "hinf:noise": "synthesis noise",
+        "hinf:sampled": "synthesis sampled",
         **{k: step for k, (step, _) in _H2_ROWS.items()},
         "h2:scheduled": "scheduled synthesis",
         "ekf:bounded": "Kalman bound",
