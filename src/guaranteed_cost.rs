@@ -184,7 +184,32 @@ pub fn synthesize_h2_noise(
     gamma_bound: Option<f64>,
     noise_root: Option<&Matrix6<f64>>,
 ) -> Result<H2Design> {
+    synthesize_h2_weighted(model, bx, opts, gamma_bound, noise_root, None)
+}
+
+/// [`synthesize_h2_noise`] minimizing a weighted trace tr(W Z) of the position bound (W ≻ 0,
+/// 3 × 3): the cost output becomes W^½ C_z, so tr Z̃ ≥ tr(W C_z X C_zᵀ). The design's Z is then
+/// mapped back, Z = W^-½ Z̃ W^-½ ≽ C_z X C_zᵀ, so `z` and `bound` keep their meaning (a bound
+/// on the position covariance and its trace) and tr(W Z) is the objective. A W that couples
+/// the axes leaves the problem undecoupled (`decoupled` sees the structure). Not with
+/// `gamma_bound` (the mixed term would weight the L2 gain's output too).
+pub fn synthesize_h2_weighted(
+    model: &LpvModel,
+    bx: &RangeBox,
+    opts: &SynthesisOptions,
+    gamma_bound: Option<f64>,
+    noise_root: Option<&Matrix6<f64>>,
+    position_weight: Option<&Matrix3<f64>>,
+) -> Result<H2Design> {
     let mut sp = ScaledProblem::new(model, bx, opts)?;
+    let roots = position_weight.map(weight_roots).transpose()?;
+    if let Some((root, _)) = &roots {
+        ensure(gamma_bound.is_none(), || {
+            "position_weight is not available with gamma_bound".to_string()
+        })?;
+        let r = DMatrix::from_iterator(3, 3, root.iter().copied());
+        sp.c_z = &r * &sp.c_z;
+    }
     if let Some(r) = noise_root {
         ensure(r.iter().all(|v| v.is_finite()), || {
             "noise_root must be finite".to_string()
@@ -202,7 +227,32 @@ pub fn synthesize_h2_noise(
     let structured = decoupled(&sp, opts.decouple);
     let blocks = problem_blocks(structured);
     let (solved, h) = solve_scaled_h2(&sp, &blocks, &opts.settings, gamma_bound)?;
-    Ok(into_design(sp, solved, h, gamma_bound))
+    let mut design = into_design(sp, solved, h, gamma_bound);
+    if let Some((_, inv_root)) = roots {
+        let z = inv_root * design.z * inv_root;
+        design.z = (z + z.transpose()) * 0.5;
+        design.bound = design.z.trace();
+    }
+    Ok(design)
+}
+
+/// (W^½, W^-½) of a position weight, refused unless finite, symmetric and positive definite.
+fn weight_roots(w: &Matrix3<f64>) -> Result<(Matrix3<f64>, Matrix3<f64>)> {
+    ensure(w.iter().all(|v| v.is_finite()), || {
+        format!("position_weight must be finite, got {:?}", w.as_slice())
+    })?;
+    ensure((w - w.transpose()).amax() <= 1e-12 * w.amax(), || {
+        format!("position_weight must be symmetric, got {:?}", w.as_slice())
+    })?;
+    let e = nalgebra::SymmetricEigen::new(*w);
+    let (lo, hi) = (e.eigenvalues.min(), e.eigenvalues.max());
+    ensure(lo > 1e-12 * hi && hi > 0.0, || {
+        format!("position_weight must be positive definite, got eigenvalues {lo:e} … {hi:e}")
+    })?;
+    let q = e.eigenvectors;
+    let root = q * Matrix3::from_diagonal(&e.eigenvalues.map(f64::sqrt)) * q.transpose();
+    let inv = q * Matrix3::from_diagonal(&e.eigenvalues.map(|v| 1.0 / v.sqrt())) * q.transpose();
+    Ok((root, inv))
 }
 
 /// The certified H2 solve of a scaled problem on its blocks (H2_SCALE of the module notes):
@@ -441,6 +491,49 @@ mod tests {
     /// The mixed design at 10 γ* is close to the H2 design (its extra term is 1 % of the
     /// H∞-optimal one's); at 1.2 γ* it is certified with a larger H2 bound, and the bound
     /// grows as γ is pressed.
+    /// The weighted trace: W = I is the plain design to the bit; W = diag(1, 10, 1) trades x
+    /// for y (its tr(W Z) is the least of the two designs', its unweighted trace the larger),
+    /// and a bad W is refused. The trade is small (measured 5.6e-5 of tr(W Z)): the optimal
+    /// X is nearly the least in the matrix order, as a Kalman filter's covariance is, so every
+    /// weight nearly agrees on it. (A weight on z alone changes nothing: the out-of-plane block
+    /// is a problem of its own.)
+    #[test]
+    fn weighted_trace_is_minimized() {
+        let m = noise_model();
+        let opts = SynthesisOptions {
+            polytope: Polytope::Surface { r1: 2, r2: 3 },
+            ..Default::default()
+        };
+        let plain = synthesize_h2(&m, &RangeBox::PAPER, &opts, None).unwrap();
+        let eye = Matrix3::identity();
+        let same =
+            synthesize_h2_weighted(&m, &RangeBox::PAPER, &opts, None, None, Some(&eye)).unwrap();
+        assert_eq!(same.l, plain.l);
+        assert_eq!(same.bound, plain.bound);
+        let w = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 10.0, 1.0));
+        let d = synthesize_h2_weighted(&m, &RangeBox::PAPER, &opts, None, None, Some(&w)).unwrap();
+        let wtr = |z: &Matrix3<f64>| (w * z).trace();
+        assert!(
+            wtr(&d.z) < wtr(&plain.z) * (1.0 - 1e-5),
+            "{} {}",
+            wtr(&d.z),
+            wtr(&plain.z)
+        );
+        assert!(d.z[(1, 1)] < plain.z[(1, 1)] && d.bound > plain.bound);
+        for bad in [
+            -w,
+            w * f64::NAN,
+            Matrix3::new(1.0, 2.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        ] {
+            let e = synthesize_h2_weighted(&m, &RangeBox::PAPER, &opts, None, None, Some(&bad))
+                .unwrap_err();
+            assert!(e.to_string().contains("position_weight"), "{e}");
+        }
+        let e = synthesize_h2_weighted(&m, &RangeBox::PAPER, &opts, Some(1.0), None, Some(&w))
+            .unwrap_err();
+        assert!(e.to_string().contains("gamma_bound"), "{e}");
+    }
+
     #[test]
     fn mixed_design_trades_bound_for_gamma() {
         let m = noise_model();

@@ -11,6 +11,7 @@ import pytest
 
 from cislunar_nav import guaranteed_cost as gc
 from cislunar_nav import sensing
+from cislunar_nav._core import InputError
 from cislunar_nav.filters import HinfObserver
 from cislunar_nav.model import LpvModel
 from cislunar_nav.sensing import range_noise as rn
@@ -228,6 +229,34 @@ def test_h2_design_matches_cvxpy(design):
     # cvxpy reports "optimal_inaccurate" (Clarabel's AlmostSolved) on these LMIs at 1e-8.
     assert ref["status"] in ("optimal", "optimal_inaccurate"), ref["status"]
     assert abs(ref["bound"] / design.bound - 1) < 1e-3, (ref["bound"], design.bound)
+
+
+def test_weighted_trace_design_matches_cvxpy(scenario, noise, design):
+    # tr(W Z) minimized with W = diag(1, 10, 1): cvxpy poses the cost output W^½ C̄_z on the
+    # full problem and agrees on the objective; the weighted optimum is no worse than the
+    # plain design's tr(W Z) (measured 5.6e-5 better in the core's test), Z still bounds the
+    # position covariance (verify's cost row), and W = I is the plain design to the bit.
+    lpv = LpvModel(mu=scenario.mu)
+    d = gc.synthesize_h2(lpv, scenario.box, noise=noise, position_weight=[1.0, 10.0, 1.0])
+    np.testing.assert_array_equal(d.position_weight, np.diag([1.0, 10.0, 1.0]))
+    ref = cvxpy_h2(d)
+    assert ref["status"] in ("optimal", "optimal_inaccurate"), ref["status"]
+    assert abs(ref["bound"] / d.weighted_bound - 1) < 1e-3, (ref["bound"], d.weighted_bound)
+    plain_w = float(np.trace(d.position_weight @ design.Z))
+    assert d.weighted_bound < plain_w and d.bound > design.bound
+    v = d.verify().set_index("lmi")
+    assert (v["max_eig"] < 0).all(), v[v["max_eig"] >= 0]
+    same = gc.synthesize_h2(lpv, scenario.box, noise=noise, position_weight=np.eye(3))
+    np.testing.assert_array_equal(same.L, design.L)
+    for bad, msg in (
+        ([1.0, -1.0, 1.0], "positive definite"),
+        ([[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "symmetric"),
+        ([1.0, 2.0], r"shape \(3,\) or \(3, 3\), got \(2,\)"),
+    ):
+        with pytest.raises(InputError, match="position_weight.*" + msg):
+            gc.synthesize_h2(lpv, scenario.box, noise=noise, position_weight=bad)
+    with pytest.raises(InputError, match="gamma_bound"):
+        gc.synthesize_h2(lpv, scenario.box, noise=noise, position_weight=[1, 2, 1], gamma_bound=1.0)
 
 
 def test_mixed_design_matches_cvxpy_and_certifies_gamma(scenario, noise):

@@ -379,9 +379,11 @@ def _synthesize_h2(
     options: _SynthesisOptions,
     gamma_bound: float | None,
     noise_root: npt.NDArray[np.float64] | None = None,
+    position_weight: npt.NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
     """H2 (guaranteed-cost) or mixed H2/H∞ synthesis: L, P, Z, bound, gamma_bound, vertices,
-    status, iterations, solve_time, scaling (with h2_scale). `noise_root` (6, 6): D_w = [0, R]."""
+    status, iterations, solve_time, scaling (with h2_scale). `noise_root` (6, 6): D_w = [0, R];
+    `position_weight` (3, 3): minimize tr(W Z), Z still the position covariance bound."""
 
 def _synthesize_sampled_h2(
     model: _ModelSpec,

@@ -92,6 +92,10 @@ class H2Design:
     noise_root : ndarray (6, 6) or None
         The full measurement noise R (D_w = [0, R], R Rᵀ the innovation noise's intensity) the
         design was made with, None for the model's per-channel weights.
+    position_weight : ndarray (3, 3) or None
+        The weight W of the objective tr(W Z) the design minimized (`synthesize_h2`), None for
+        the plain trace. ``Z`` and ``bound`` are the position covariance's bound and its trace
+        either way; `weighted_bound` is tr(W Z).
     """
 
     L: np.ndarray
@@ -110,6 +114,7 @@ class H2Design:
     gamma_star: float | None = None
     dmc: Dmc | None = None
     noise_root: np.ndarray | None = None
+    position_weight: np.ndarray | None = None
 
     def d_w(self, D: np.ndarray) -> np.ndarray:
         """The design model's D_w from the weighted one: with a full `noise_root` R its
@@ -129,6 +134,14 @@ class H2Design:
         out = np.array(D, dtype=float)
         out[:, 3:] = self.noise_root
         return out
+
+    @property
+    def weighted_bound(self) -> float:
+        """tr(W Z) with the design's `position_weight` W (DU²; tr Z without one): the
+        certified bound on E[e_posᵀ W e_pos] that the synthesis minimized."""
+        if self.position_weight is None:
+            return float(np.trace(self.Z))
+        return float(np.trace(self.position_weight @ self.Z))
 
     @property
     def rms_bound_km(self) -> float:
@@ -360,6 +373,7 @@ def synthesize_h2(
     dmc: Dmc | None = None,
     decay_rate: float | None = None,
     noise_root: np.ndarray | None = None,
+    position_weight: Any = None,
 ) -> H2Design:
     """Synthesize the constant gain that minimizes the certified bound on the steady mean
     square position error over the polytope (module notes), on the plain model or, with
@@ -402,6 +416,14 @@ def synthesize_h2(
         intensity (rad² TU, e.g. the Cholesky factor of `sensing.range_noise.full_bound` times
         √Δt), in place of the weights (which then set only the measurement scale). It couples
         the axes, so the problem is solved undecoupled. Plain model only.
+    position_weight : array_like (3,) or (3, 3), optional
+        Minimize the weighted trace tr(W Z) (W the diagonal of a 3-vector, or a symmetric
+        positive definite 3 × 3 matrix; DU² after weighting) instead of tr Z: the cost output is
+        W^½ C_z (``src/guaranteed_cost.rs``, `synthesize_h2_weighted`). ``Z`` and ``bound`` stay
+        the position covariance's bound and its trace. The optimum moves little (5.6e-5 of
+        tr(W Z) for W = diag(1, 10, 1) on the paper box): the certified X is nearly the least
+        in the matrix order, as a Kalman covariance is; a weight on z alone changes nothing
+        (the out-of-plane block is its own problem). Plain model, no `gamma_bound`.
 
     Returns
     -------
@@ -429,12 +451,26 @@ def synthesize_h2(
         root = np.ascontiguousarray(noise_root, dtype=float)
         if dmc is not None:
             raise InputError("noise_root is for the plain model: give dmc=None")
+    weight = None
+    if position_weight is not None:
+        if dmc is not None:
+            raise InputError("position_weight is for the plain model: give dmc=None")
+        weight = np.asarray(position_weight, dtype=float)
+        if weight.shape == (3,):
+            weight = np.diag(weight)
+        if weight.shape != (3, 3):
+            raise InputError(
+                f"position_weight must have shape (3,) or (3, 3), got {np.shape(position_weight)}"
+            )
+        weight = np.ascontiguousarray(weight)
     if dmc is None:
-        out = _core._synthesize_h2(m._spec(), bx, opts, g, root)
+        out = _core._synthesize_h2(m._spec(), bx, opts, g, root, weight)
     else:
         out = _core._synthesize_h2_dmc(m._spec(), bx, opts, g, _dmc_spec(dmc))
     out["L"] = np.asarray(out["L"])
-    return H2Design(model=m, box=bx, options=opts, dmc=dmc, noise_root=root, **out)
+    return H2Design(
+        model=m, box=bx, options=opts, dmc=dmc, noise_root=root, position_weight=weight, **out
+    )
 
 
 def synthesize_mixed(model: LpvModel, box: object, k: float, **kwargs: Any) -> H2Design:

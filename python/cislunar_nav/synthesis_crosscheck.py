@@ -241,7 +241,8 @@ def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[
     [He(P Ā + Y C̄) + m C̄_zᵀC̄_z, (√ω/h)(P B̄_w + Y D̄_w); ·, −I] ≺ 0 and the design's pole
     regions (decay rate, disk: `_pole_regions`), [Z, C̄_z; C̄_zᵀ, P] ≻ 0, minimize tr Z, on the
     core's balanced data (`_synthesis_problem`) and the design's H2 scale h; the bound is
-    p² h² tr Z.
+    p² h² tr Z. With a ``position_weight`` W the cost output is W^½ C̄_z and the bound is the
+    weighted one, to compare with ``design.weighted_bound``.
 
     Parameters
     ----------
@@ -267,6 +268,11 @@ def cvxpy_h2(design: Any, solver: str = "CLARABEL", **solver_opts: Any) -> dict[
     h = float(design.scaling["h2_scale"])
     root = np.sqrt(sc["omega"]) / h
     Bw, Cz = data["B_w"], data["C_z"]
+    weight = getattr(design, "position_weight", None)
+    if weight is not None:
+        # The weighted trace: the cost output W^½ C̄_z; the objective is then tr(W Z).
+        lam, q = np.linalg.eigh(weight)
+        Cz = q @ np.diag(np.sqrt(lam)) @ q.T @ Cz
     n, nw = Bw.shape
     P = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((n, 6))

@@ -337,7 +337,7 @@ fn h2_fields<'py>(
 /// `cislunar_nav.guaranteed_cost.synthesize_h2`.
 /// `noise_root` (6, 6): the full measurement noise R of `synthesize_h2_noise`.
 #[pyfunction(name = "_synthesize_h2")]
-#[pyo3(signature = (model, box_, options, gamma_bound, noise_root=None))]
+#[pyo3(signature = (model, box_, options, gamma_bound, noise_root=None, position_weight=None))]
 pub fn synthesize_h2_py<'py>(
     py: Python<'py>,
     model: ModelSpec,
@@ -345,6 +345,7 @@ pub fn synthesize_h2_py<'py>(
     options: SynthesisSpec<'py>,
     gamma_bound: Option<f64>,
     noise_root: Option<PyReadonlyArray2<'py, f64>>,
+    position_weight: Option<PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (m, bx, opts) = problem(&model, box_, &options)?;
     let root = noise_root
@@ -359,8 +360,27 @@ pub fn synthesize_h2_py<'py>(
             Ok(Matrix6::from_fn(|i, j| a[(i, j)]))
         })
         .transpose()?;
+    let weight = position_weight
+        .map(|w| {
+            let a = w.as_array();
+            if a.shape() != [3, 3] {
+                return Err(input_error(format!(
+                    "position_weight must have shape (3, 3), got {:?}",
+                    a.shape()
+                )));
+            }
+            Ok(nalgebra::Matrix3::from_fn(|i, j| a[(i, j)]))
+        })
+        .transpose()?;
     let design = interruptible(py, || {
-        crate::guaranteed_cost::synthesize_h2_noise(&m, &bx, &opts, gamma_bound, root.as_ref())
+        crate::guaranteed_cost::synthesize_h2_weighted(
+            &m,
+            &bx,
+            &opts,
+            gamma_bound,
+            root.as_ref(),
+            weight.as_ref(),
+        )
     })?;
     h2_dict(py, &design)
 }
