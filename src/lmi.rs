@@ -462,6 +462,26 @@ impl LmiProblem {
         Ok(())
     }
 
+    /// Adds tr(C X) to the objective (for a symmetric variable X and a symmetric C).
+    pub fn minimize_inner(&mut self, var: Var, c: &DMatrix<f64>) -> Result<()> {
+        let VarKind::Symmetric(n) = var.kind else {
+            return Err(CoreError::InvalidInput(
+                "minimize_inner() needs a symmetric variable".into(),
+            ));
+        };
+        ensure(c.shape() == (n, n) && is_symmetric(c), || {
+            format!("minimize_inner() needs a symmetric {n}x{n} weight")
+        })?;
+        // Scalar (i, j), i ≤ j, at j(j+1)/2 + i; an off-diagonal one appears twice in tr(C X).
+        for j in 0..n {
+            for i in 0..=j {
+                let w = if i == j { c[(i, j)] } else { 2.0 * c[(i, j)] };
+                self.objective.push((var.offset + j * (j + 1) / 2 + i, w));
+            }
+        }
+        Ok(())
+    }
+
     /// The constraints, for verification by the caller.
     pub fn lmis(&self) -> &[Lmi] {
         &self.lmis
@@ -600,6 +620,26 @@ fn blas_on_one_thread() {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// min tr(C X) subject to X ≽ A is attained at X = A (C ≻ 0), value tr(C A): checks the
+    /// weights of the off-diagonal scalars (counted twice) against a closed form.
+    #[test]
+    fn weighted_trace_objective() {
+        let c = DMatrix::from_row_slice(3, 3, &[2.0, 0.5, -0.3, 0.5, 1.0, 0.2, -0.3, 0.2, 3.0]);
+        let a = DMatrix::from_row_slice(3, 3, &[1.0, 0.4, 0.1, 0.4, 2.0, -0.5, 0.1, -0.5, 1.5]);
+        let mut pb = LmiProblem::new();
+        let x = pb.symmetric(3);
+        let mut e = BlockExpr::new(&[3]);
+        e.symmetric_var(0, x, 1.0).unwrap();
+        e.constant(0, 0, &(-&a)).unwrap();
+        pb.constrain("X >= A", e, Sense::PositiveDefinite, 0.0)
+            .unwrap();
+        pb.minimize_inner(x, &c).unwrap();
+        let sol = pb.solve(&SolveSettings::default()).unwrap();
+        let xv = x.value(&sol.x);
+        assert!((&xv - &a).amax() < 1e-7, "{xv}");
+        assert!(pb.minimize_inner(x, &DMatrix::zeros(2, 2)).is_err());
+    }
 
     /// Lyapunov: for A Hurwitz, min tr-free feasibility of AᵀP + PA ≺ 0, P ≻ I has a solution
     /// whose margins the independent eigenvalue check confirms.

@@ -37,6 +37,13 @@
 //! RMS the loop reports. That is what is minimized; max over the corners of tr Z(θ) is the
 //! instantaneous worst case (`worst_bound`).
 //!
+//! THE INFORMATION FIT ([`fit_information`]). N(θ) is the affine information below the loop's
+//! at the orbit's samples: maximize Σ_k tr(S̃_k N(θ_k)) (each sample's fraction of information
+//! kept, S̃_k its innovation intensity) subject to N(θ_k) ≼ S̃_k⁻¹ at every sample and
+//! N(c) ≽ N_base at the box's corners c (so N ≽ N_base ≻ 0 on the box and the scheduled bound
+//! is at most the constant design's). Linear in (N₀, …, Nₘ); `schedule_geometry` balances the
+//! data and re-checks the result.
+//!
 //! Posed in the units of `guaranteed_cost` (H2_SCALE): P̃ = h² T P T, time by ω (so Ṗ enters
 //! as Σ (θ̇ᵢ/ω) P̃ᵢ), Ñ = h²η²N/ω; and back Pᵢ = T⁻¹P̃ᵢT⁻¹/h², Yᵢ = (ω/η) T⁻¹Ỹᵢ/h² (so that
 //! P(θ)⁻¹Y(θ) = (ω/η) T P̃(θ)⁻¹ Ỹ(θ)), Lᵢ = (ω/η) T P̃⁻¹ Ỹᵢ for a constant P.
@@ -45,11 +52,103 @@ use nalgebra::{DMatrix, DVector, Matrix3, Matrix6};
 
 use crate::error::{ensure, CoreError, Result};
 use crate::guaranteed_cost::{over_scales, prior_h2_scale};
-use crate::lmi::SolveSettings;
+use crate::lmi::{BlockExpr, LmiProblem, Sense, SolveSettings};
 use crate::model::{LpvModel, RangeBox, Theta};
 use crate::scheduled_gain::{check_terms, Schedule, ScheduledGain};
 use crate::scheduled_lmis::{rate_box_corners, solve, Parameters};
 use crate::synthesis::{ScaledProblem, Scaling, SynthesisOptions};
+
+/// The information fit of the module notes on balanced data: θ at the samples, their
+/// intensity S̃_k, the box's corners and the constant information the corners must exceed. Returns N₀, …, Nₘ and Clarabel's status; an error when the solve
+/// fails (the caller falls back to the constant information).
+pub fn fit_information(
+    theta: &[Vec<f64>],
+    intensity: &[Matrix6<f64>],
+    corners: &[Vec<f64>],
+    base: &Matrix6<f64>,
+    settings: &SolveSettings,
+) -> Result<(Vec<Matrix6<f64>>, String)> {
+    let k = theta.len();
+    ensure(k > 0 && intensity.len() == k, || {
+        format!(
+            "fit_information needs as many θ as intensity samples, got {k} and {}",
+            intensity.len()
+        )
+    })?;
+    let m = theta[0].len();
+    ensure(
+        theta
+            .iter()
+            .chain(corners)
+            .all(|t| t.len() == m && t.iter().all(|v| v.is_finite())),
+        || format!("every θ and corner must have {m} finite entries"),
+    )?;
+    let finite = |a: &Matrix6<f64>| a.iter().all(|v| v.is_finite());
+    ensure(intensity.iter().all(finite) && finite(base), || {
+        "the intensities and base must be finite".to_string()
+    })?;
+    let d = |a: &Matrix6<f64>| DMatrix::from_iterator(6, 6, a.iter().copied());
+    let mut pb = LmiProblem::new();
+    let n: Vec<_> = (0..=m).map(|_| pb.symmetric(6)).collect();
+    // N(w) with sign s: s (N₀ + Σ wᵢ Nᵢ) added to an expression's only block.
+    let affine = |e: &mut BlockExpr, w: &[f64], s: f64| -> Result<()> {
+        e.symmetric_var(0, n[0], s)?;
+        for (i, wi) in w.iter().enumerate() {
+            if *wi != 0.0 {
+                e.symmetric_var(0, n[i + 1], s * wi)?;
+            }
+        }
+        Ok(())
+    };
+    for (j, (th, s)) in theta.iter().zip(intensity).enumerate() {
+        // N(θ_k) ≼ S̃_k⁻¹ posed as I − Lᵀ N(θ_k) L ≽ 0 with S̃_k = L Lᵀ: every sample's
+        // constraint is then of order one, where S̃_k⁻¹ − N(θ_k) spans the samples' seven
+        // decades of information (both solvers ended 2–3 % outside it, measured).
+        let l = nalgebra::Cholesky::new((s + s.transpose()) * 0.5)
+            .ok_or_else(|| {
+                CoreError::InvalidInput(format!("intensity {j} is not positive definite"))
+            })?
+            .l();
+        let (lt, ld) = (d(&l.transpose()), d(&l));
+        let mut e = BlockExpr::new(&[6]);
+        e.constant(0, 0, &DMatrix::identity(6, 6))?;
+        // He(½ Lᵀ N L) = Lᵀ N L for a symmetric N.
+        e.product(0, 0, &(&lt * -0.5), n[0], &ld)?;
+        for (i, wi) in th.iter().enumerate() {
+            if *wi != 0.0 {
+                e.product(0, 0, &(&lt * (-0.5 * wi)), n[i + 1], &ld)?;
+            }
+        }
+        pb.constrain(&format!("sample {j}"), e, Sense::PositiveDefinite, 0.0)?;
+    }
+    for (j, c) in corners.iter().enumerate() {
+        let mut e = BlockExpr::new(&[6]);
+        e.constant(0, 0, &(-d(&((base + base.transpose()) * 0.5))))?;
+        affine(&mut e, c, 1.0)?;
+        pb.constrain(&format!("corner {j}"), e, Sense::PositiveDefinite, 0.0)?;
+    }
+    // Σ_k tr(S̃_k N(θ_k)) = tr((Σ S̃_k) N₀) + Σᵢ tr((Σ θ_ki S̃_k) Nᵢ), maximized.
+    for i in 0..=m {
+        let mut c = Matrix6::<f64>::zeros();
+        for (th, s) in theta.iter().zip(intensity) {
+            let w = if i == 0 { 1.0 } else { th[i - 1] };
+            c += s * w;
+        }
+        pb.minimize_inner(n[i], &(-d(&((c + c.transpose()) * 0.5))))?;
+    }
+    let sol = pb.solve(settings)?;
+    if !(sol.solved || sol.status == "AlmostSolved" || sol.stalled) {
+        return Err(CoreError::Synthesis(format!(
+            "the information fit finished with status {} after {} iterations",
+            sol.status, sol.iterations
+        )));
+    }
+    let out = n
+        .iter()
+        .map(|v| Matrix6::from_iterator(v.value(&sol.x).iter().copied()))
+        .collect();
+    Ok((out, sol.status))
+}
 
 /// A scheduled H2 design (module notes).
 #[derive(Debug, Clone)]

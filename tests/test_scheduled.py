@@ -203,3 +203,32 @@ def test_rate_bounds_and_bad_margin():
     for bad in (-0.1, float("nan")):
         with pytest.raises(InputError, match="rate_margin"):
             scheduled.rate_bounds(r, bad)
+
+
+def test_information_fit_matches_cvxpy(design):
+    # N(θ) fitted by the core's LMI layer and by cvxpy + Clarabel on the same balanced data,
+    # as `synthesize_scheduled` poses it: the fraction of the loop's information kept agrees
+    # within 1e-3 (measured 5e-6), and each fit lies below the loop's information at every
+    # sample (λ ≤ 1 after the re-check) and above the constant design's information at the
+    # box's corners.
+    from cislunar_nav import schedule_geometry as sg
+    from cislunar_nav.guaranteed_cost import loop_noise
+
+    every = simulate(SC).states
+    stride = len(every) // 300
+    states = every[::stride]
+    sch = design.schedule
+    theta, _ = sch.theta(sg.line_of_sight(states, SC.mu)[0])
+    intensity = sg.innovation_intensity(SC, states)
+    iso = loop_noise(SC, stride=stride).measurement.weights(np.ones((1, 2)))[0] ** 2
+    base = np.diag(1.0 / (np.repeat(iso, 3) * SC.dt))
+    fits = {s: sg.fit_information(sch, theta, intensity, base, solver=s) for s in ("rust", "cvxpy")}
+    (info, kept), (_, ref) = fits["rust"], fits["cvxpy"]
+    assert 0 < kept < 1 and abs(kept / ref - 1) < 1e-3, (kept, ref)
+    lam, _ = sg._information_excess(info, theta, intensity)
+    assert lam <= 1 + 1e-12, lam
+    for c in sch.corners():
+        n = info[0] + np.tensordot(c, info[1:], axes=1)
+        assert np.linalg.eigvalsh(n - base).min() >= -1e-6 * np.abs(base).max()
+    with pytest.raises(InputError, match="solver must be"):
+        sg.fit_information(sch, theta, intensity, base, solver="scs")

@@ -494,6 +494,17 @@ def _synthesize_scheduled(
     P(θ)⁻¹Y(θ) with an orbit), P, P_theta (m or 0, 6, 6), Z, Z_theta (m or 0 of 3 × 3),
     bound, worst_bound, vertices, status, iterations, solve_time, scale_solve, scaling."""
 
+def _fit_information(
+    theta: npt.NDArray[np.float64],
+    intensity: npt.NDArray[np.float64],
+    corners: npt.NDArray[np.float64],
+    base: npt.NDArray[np.float64],
+    max_iter: int = 500,
+    tol: float = 1e-8,
+) -> tuple[npt.NDArray[np.float64], str]:
+    """The information fit N(θ) of the scheduled design on balanced data: (N (m + 1, 6, 6),
+    Clarabel's status); SynthesisError when the solve fails."""
+
 def _schedule_theta(
     schedule: _ScheduleSpec, los: npt.NDArray[np.float64]
 ) -> tuple[npt.NDArray[np.float64], list[bool]]:

@@ -230,14 +230,21 @@ def innovation_intensity(scenario: Any, states: np.ndarray) -> np.ndarray:
 
 
 def fit_information(
-    schedule: Schedule, theta: np.ndarray, intensity: np.ndarray, base: np.ndarray
+    schedule: Schedule,
+    theta: np.ndarray,
+    intensity: np.ndarray,
+    base: np.ndarray,
+    *,
+    solver: str = "rust",
 ) -> tuple[np.ndarray, float]:
     """The affine information N(θ) = N₀ + Σ θᵢ Nᵢ below the loop's at the orbit's samples.
 
     Maximizes Σ_k tr(S̃_k N(θ_k)) (S̃_k the intensity, so each sample counts the fraction of
-    its information kept) subject to N(θ_k) ≼ S̃_k⁻¹ and N ≽ 0 at the box's corners (cvxpy,
-    Clarabel); then N is divided by λ = max_k λ_max(S̃_k^½ N(θ_k) S̃_k^½) when the solver's
-    tolerance leaves λ > 1, so that the bound holds exactly at every sample.
+    its information kept) subject to N(θ_k) ≼ S̃_k⁻¹ and N ≽ `base` at the box's corners
+    (``src/scheduled_synthesis.rs``, `fit_information`: Clarabel in the core; or the same
+    problem from cvxpy, the cross-check); then N is divided by
+    λ = max_k λ_max(S̃_k^½ N(θ_k) S̃_k^½) when the solver's tolerance leaves λ > 1, so that the
+    bound holds exactly at every sample.
 
     Parameters
     ----------
@@ -250,6 +257,8 @@ def fit_information(
         A constant information valid at every sample (the constant H2 design's isotropic
         bound): N(θ) ≽ `base` is imposed at the corners, hence on the whole box, so the
         scheduled design's bound is at most the constant one's.
+    solver : {"rust", "cvxpy"}
+        The core's LMI layer (default) or cvxpy + Clarabel on the same balanced data.
 
     Returns
     -------
@@ -258,43 +267,38 @@ def fit_information(
     kept : float
         Mean over the samples of tr(S̃_k N(θ_k)) / 6: the fraction of the information kept.
     """
-    import cvxpy as cp
-
+    if solver not in ("rust", "cvxpy"):
+        raise InputError(f'solver must be "rust" or "cvxpy", got {solver!r}')
     m = theta.shape[1]
-    # Balanced: N = Q Ñ Q, Q² the median diagonal of the samples' information, so that the
-    # constraints Q⁻¹ S̃⁻¹ Q⁻¹ − Ñ ≽ 0 have O(1) entries.
+    # Balanced: N = Q Ñ Q, Q² the median diagonal of the samples' information, so that Ñ
+    # has O(1) entries.
     inv = np.linalg.inv(intensity)
     q = np.sqrt(np.median(np.diagonal(inv, axis1=1, axis2=2), axis=0))
-    inv = inv / np.outer(q, q)
     intensity = intensity * np.outer(q, q)
-    n_vars = [cp.Variable((6, 6), symmetric=True) for _ in range(m + 1)]
-
-    def at(w: np.ndarray) -> Any:
-        return n_vars[0] + sum(w[i] * n_vars[i + 1] for i in range(m))
-
-    cons = [s_inv - at(th) >> 0 for th, s_inv in zip(theta, inv, strict=True)]
-    # Σ_k tr(S̃_k N(θ_k)) = tr((Σ S̃_k) N₀) + Σᵢ tr((Σ θ_ki S̃_k) Nᵢ).
-    w = np.concatenate([np.ones((len(theta), 1)), theta], axis=1)
-    sums = np.tensordot(w.T, intensity, axes=1)
-    obj = sum(cp.trace(sums[i] @ n_vars[i]) for i in range(m + 1))
-    # N ≽ base ≻ 0 on the box (the LMI's last block must be definite).
     base_q = base / np.outer(q, q)
-    cons += [at(c) >> base_q for c in schedule.corners()]
-    # The samples' information spans 7 decades, and Clarabel often ends "inaccurate": the
-    # result is not trusted but checked (λ below), so the warning says nothing more.
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+    corners = np.asarray(schedule.corners(), dtype=float)
+    if solver == "rust":
+        from ._core import SynthesisError, _fit_information
+
         try:
-            cp.Problem(cp.Maximize(obj), cons).solve(solver="CLARABEL", max_iter=500)
-        except cp.error.SolverError:
-            pass
-    if any(v.value is None for v in n_vars):
+            fitted, _ = _fit_information(
+                np.ascontiguousarray(theta, dtype=float),
+                np.ascontiguousarray(intensity),
+                np.ascontiguousarray(corners),
+                np.ascontiguousarray(base_q),
+            )
+            values: np.ndarray | None = np.asarray(fitted)
+        except SynthesisError:
+            values = None
+    else:
+        values = _cvxpy_information(theta, intensity, corners, base_q)
+    if values is None:
         # No fit: the constant information (valid at every sample, checked below), which
         # makes the scheduled design the constant one.
         info = np.zeros((m + 1, 6, 6))
         info[0] = base
     else:
-        info = np.array([v.value for v in n_vars]) * np.outer(q, q)
+        info = values * np.outer(q, q)
     intensity = intensity / np.outer(q, q)
     info = (info + np.transpose(info, (0, 2, 1))) / 2
     lam, kept = _information_excess(info, theta, intensity)
@@ -302,6 +306,46 @@ def fit_information(
         info /= lam
         kept /= lam
     return info, kept
+
+
+def _cvxpy_information(
+    theta: np.ndarray,
+    intensity: np.ndarray,
+    corners: np.ndarray,
+    base: np.ndarray,
+) -> np.ndarray | None:
+    """`fit_information`'s problem on balanced data, from cvxpy + Clarabel (None when the
+    solver gives no point)."""
+    import cvxpy as cp
+
+    m = theta.shape[1]
+    n_vars = [cp.Variable((6, 6), symmetric=True) for _ in range(m + 1)]
+
+    def at(w: np.ndarray) -> Any:
+        return n_vars[0] + sum(w[i] * n_vars[i + 1] for i in range(m))
+
+    # N(θ_k) ≼ S̃_k⁻¹ as I − Lᵀ N(θ_k) L ≽ 0 with S̃_k = L Lᵀ, as the core poses it: each
+    # constraint of order one (posed as S̃_k⁻¹ − N(θ_k) ≽ 0, Clarabel ended 1.8 % outside).
+    chol = np.linalg.cholesky(intensity)
+    cons = [np.eye(6) - c.T @ at(th) @ c >> 0 for th, c in zip(theta, chol, strict=True)]
+    # Σ_k tr(S̃_k N(θ_k)) = tr((Σ S̃_k) N₀) + Σᵢ tr((Σ θ_ki S̃_k) Nᵢ).
+    w = np.concatenate([np.ones((len(theta), 1)), theta], axis=1)
+    sums = np.tensordot(w.T, intensity, axes=1)
+    obj = sum(cp.trace(sums[i] @ n_vars[i]) for i in range(m + 1))
+    # N ≽ base ≻ 0 on the box (the LMI's last block must be definite).
+    cons += [at(c) >> base for c in corners]
+    # The samples' information spans 7 decades, and Clarabel often ends "inaccurate": the
+    # result is not trusted but checked (λ in `fit_information`), so the warning says
+    # nothing more.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+        try:
+            cp.Problem(cp.Maximize(obj), cons).solve(solver="CLARABEL", max_iter=500)
+        except cp.error.SolverError:
+            return None
+    if any(v.value is None for v in n_vars):
+        return None
+    return np.array([v.value for v in n_vars])
 
 
 def _information_excess(

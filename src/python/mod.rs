@@ -59,6 +59,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(injection::sector_certificate_py, m)?)?;
     m.add_function(wrap_pyfunction!(injection::smallest_certified_alpha_py, m)?)?;
     m.add_function(wrap_pyfunction!(scheduled::synthesize_scheduled_py, m)?)?;
+    m.add_function(wrap_pyfunction!(scheduled::fit_information_py, m)?)?;
     m.add_function(wrap_pyfunction!(scheduled::schedule_theta_py, m)?)?;
     m.add_function(wrap_pyfunction!(scheduled::schedule_observer_py, m)?)?;
     m.add_function(wrap_pyfunction!(scheduled::run_with_los_py, m)?)?;

@@ -11,8 +11,9 @@ use super::errors::input_error;
 use super::interrupt::interruptible;
 use super::simulation::{run_observer, PyHinfObserver};
 use super::synthesis::{problem, scaling_dict, thetas_out, ModelSpec, SynthesisSpec};
+use crate::lmi::SolveSettings;
 use crate::scheduled_gain::{Schedule, ScheduledGain};
-use crate::scheduled_synthesis::{synthesize_scheduled, OrbitRates};
+use crate::scheduled_synthesis::{fit_information, synthesize_scheduled, OrbitRates};
 
 /// θ = B (φ − φ₀) as `scheduled.Schedule._spec()` describes it: φ₀ (12,) and B (m, 12).
 #[derive(FromPyObject)]
@@ -117,6 +118,42 @@ pub fn synthesize_scheduled_py<'py>(
     sc.set_item("h2_scale", design.h2_scale)?;
     d.set_item("scaling", sc)?;
     Ok(d)
+}
+
+/// The information fit N(θ) on balanced data (`schedule_geometry.fit_information`): θ (K, m),
+/// the intensities (K, 6, 6), the corners (C, m), the base (6, 6). Returns
+/// (N (m + 1, 6, 6), status).
+#[pyfunction(name = "_fit_information")]
+#[pyo3(signature = (theta, intensity, corners, base, max_iter=500, tol=1e-8))]
+pub fn fit_information_py<'py>(
+    py: Python<'py>,
+    theta: PyReadonlyArray2<'py, f64>,
+    intensity: PyReadonlyArray3<'py, f64>,
+    corners: PyReadonlyArray2<'py, f64>,
+    base: PyReadonlyArray2<'py, f64>,
+    max_iter: u32,
+    tol: f64,
+) -> PyResult<(Bound<'py, numpy::PyArray3<f64>>, String)> {
+    let rows = |a: &PyReadonlyArray2<'py, f64>| -> Vec<Vec<f64>> {
+        a.as_array()
+            .rows()
+            .into_iter()
+            .map(|r| r.to_vec())
+            .collect()
+    };
+    let (th, cs) = (rows(&theta), rows(&corners));
+    let inten = matrices6(&intensity, "intensity")?;
+    let b = base.as_array();
+    if b.shape() != [6, 6] {
+        return Err(input_error(format!(
+            "base must have shape (6, 6), got {:?}",
+            b.shape()
+        )));
+    }
+    let base = Matrix6::from_fn(|i, j| b[(i, j)]);
+    let settings = SolveSettings { max_iter, tol };
+    let (n, status) = interruptible(py, || fit_information(&th, &inten, &cs, &base, &settings))?;
+    Ok((mats6_out(py, &n), status))
 }
 
 /// θ (N, m) at lines of sight `los` (N, 6) (Earth, Moon), clamped onto the box as the
