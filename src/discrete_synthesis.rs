@@ -82,8 +82,8 @@ use crate::guaranteed_cost::{
 use crate::lmi::{BlockExpr, LmiProblem, Sense, SolveSettings, Var};
 use crate::model::{LpvModel, RangeBox};
 use crate::synthesis::{
-    assemble, decoupled, lyapunov_positive, problem_blocks, recheck, solve_certified, sub,
-    BlockIndex, ObserverDesign, ScaledProblem, SynthesisOptions,
+    decoupled, lyapunov_positive, problem_blocks, recheck, solve_min_gamma, sub, BlockIndex,
+    ObserverDesign, ScaledProblem, SynthesisOptions,
 };
 
 /// A sampled-data H2 observer design: an [`H2Design`] whose gain is the per-sample L_d of
@@ -354,21 +354,10 @@ pub fn synthesize_sampled_hinf(
 ) -> Result<SampledHinfDesign> {
     let dp = SampledProblem::new(model, bx, opts, dt)?;
     let blocks = problem_blocks(decoupled(&dp.sp, opts.decouple));
-    let mut pb = LmiProblem::new();
-    let gamma = pb.scalar();
-    let mut vars = Vec::new();
-    for (i, idx) in blocks.iter().enumerate() {
-        let tag = if blocks.len() > 1 {
-            ["(xy)", "(z)"][i]
-        } else {
-            ""
-        };
-        vars.push(add_sampled_hinf_block(&mut pb, &dp, *idx, gamma, tag)?);
-    }
-    pb.minimize(gamma, 1.0)?;
-    let sol = solve_certified(&pb, &opts.settings)?;
-    let (p_bar, l_bar) = assemble(&blocks, &vars, &sol.x)?;
-    let gamma_bar = gamma.value(&sol.x)[(0, 0)];
+    let s = solve_min_gamma(&blocks, &opts.settings, |pb, idx, gamma, tag| {
+        add_sampled_hinf_block(pb, &dp, idx, gamma, tag)
+    })?;
+    let (sol, p_bar, l_bar, gamma_bar) = (s.sol, s.p_bar, s.l_bar, s.gamma_bar);
     let sp = dp.sp;
     let (l, p, gamma) = sp.unscale(&p_bar, &l_bar, gamma_bar);
     Ok(SampledHinfDesign {

@@ -768,6 +768,27 @@ pub(crate) fn solve_scaled_hinf(
     blocks: &[BlockIndex],
     settings: &SolveSettings,
 ) -> Result<HinfSolve> {
+    solve_min_gamma(blocks, settings, |pb, idx, gamma, tag| {
+        add_block(pb, sp, idx, gamma, tag)
+    })
+}
+
+/// Minimizes one γ shared by the blocks, `add` posing one block's LMIs (named by its tag) and
+/// returning its (P, Y): the certified solve, P̄ and L̄ = P̄⁻¹Ȳ assembled, and γ̄. Shared by the
+/// continuous design and the sampled one (`discrete_synthesis`).
+pub(crate) fn solve_min_gamma<F>(
+    blocks: &[BlockIndex],
+    settings: &SolveSettings,
+    mut add: F,
+) -> Result<HinfSolve>
+where
+    F: FnMut(
+        &mut LmiProblem,
+        BlockIndex,
+        crate::lmi::Var,
+        &str,
+    ) -> Result<(crate::lmi::Var, crate::lmi::Var)>,
+{
     let mut pb = LmiProblem::new();
     let gamma = pb.scalar();
     let mut vars = Vec::new();
@@ -777,7 +798,7 @@ pub(crate) fn solve_scaled_hinf(
         } else {
             ""
         };
-        vars.push(add_block(&mut pb, sp, *idx, gamma, tag)?);
+        vars.push(add(&mut pb, *idx, gamma, tag)?);
     }
     pb.minimize(gamma, 1.0)?;
     let sol = solve_certified(&pb, settings)?;

@@ -34,7 +34,7 @@ import pandas as pd
 from . import _core
 from ._arrays import as_number
 from ._core import InputError
-from .guaranteed_cost import H2Design, h2_options
+from .guaranteed_cost import H2Design, h2_options, mixed_factor
 from .model import LpvModel
 from .parameter_box import as_box
 from .synthesis import NoiseSpec, ObserverDesign, vertex_matrices, weighted_model
@@ -252,6 +252,23 @@ class SampledH2Design(H2Design):
         return pd.DataFrame(rows)
 
 
+def _sampled_problem_inputs(
+    model: LpvModel,
+    box: object,
+    dt: float | None,
+    weights: str,
+    noise: NoiseSpec | None,
+    options: dict[str, Any],
+) -> tuple[LpvModel, Any, dict[str, Any], float]:
+    """(weighted model, box, options, Δt) of a sampled design; Δt defaults to ``noise.dt``."""
+    if dt is None:
+        if noise is None:
+            raise InputError("dt is needed (or noise=NoiseSpec(..., dt))")
+        dt = noise.dt
+    bx = as_box(box)
+    return weighted_model(model, bx, weights, noise), bx, h2_options(options), float(dt)
+
+
 def synthesize_sampled(
     model: LpvModel,
     box: object,
@@ -295,14 +312,7 @@ def synthesize_sampled(
     SynthesisError
         Infeasible or failed solve, or a solution that fails its own LMI re-check.
     """
-    if dt is None:
-        if noise is None:
-            raise InputError("dt is needed (or noise=NoiseSpec(..., dt))")
-        dt = noise.dt
-    dt = float(dt)
-    bx = as_box(box)
-    m = weighted_model(model, bx, weights, noise)
-    opts = h2_options(options)
+    m, bx, opts, dt = _sampled_problem_inputs(model, box, dt, weights, noise, options)
     g = None if gamma_bound is None else as_number(gamma_bound, "gamma_bound")
     out = _core._synthesize_sampled_h2(m._spec(), bx, opts, dt, g)
     return SampledH2Design(model=m, box=bx, options=opts, **out)
@@ -334,9 +344,7 @@ def synthesize_sampled_mixed(
     InputError
         k not finite or not above 1, or what `synthesize_sampled` refuses.
     """
-    k = as_number(k, "k")
-    if not k > 1.0:
-        raise InputError(f"k must be finite and > 1, got {k!r}")
+    k = mixed_factor(k)
     if "gamma_bound" in kwargs:
         raise InputError("synthesize_sampled_mixed sets gamma_bound = k gamma*: give k only")
     star = synthesize_sampled_hinf(model, box, **kwargs)
@@ -507,14 +515,7 @@ def synthesize_sampled_hinf(
     SynthesisError
         Infeasible or failed solve, or a solution that fails its own LMI re-check.
     """
-    if dt is None:
-        if noise is None:
-            raise InputError("dt is needed (or noise=NoiseSpec(..., dt))")
-        dt = noise.dt
-    dt = float(dt)
-    bx = as_box(box)
-    m = weighted_model(model, bx, weights, noise)
-    opts = h2_options(options)
+    m, bx, opts, dt = _sampled_problem_inputs(model, box, dt, weights, noise, options)
     out = _core._synthesize_sampled_hinf(m._spec(), bx, opts, dt)
     return SampledHinfDesign(model=m, box=bx, options=opts, **out)
 

@@ -49,6 +49,7 @@ __all__ = [
     "compensated_matrices",
     "h2_options",
     "loop_noise",
+    "mixed_factor",
     "plot_trade_curve",
     "pooled_rms_km",
     "synthesize_h2",
@@ -473,6 +474,31 @@ def synthesize_h2(
     )
 
 
+def mixed_factor(k: Any) -> float:
+    """A mixed design's factor k of γ ≤ k γ*, checked: a finite number above 1.
+
+    Parameters
+    ----------
+    k : float
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InputError
+        k not a finite number above 1.
+    """
+    from ._arrays import as_number
+    from ._core import InputError
+
+    k = as_number(k, "k")
+    if not (math.isfinite(k) and k > 1.0):
+        raise InputError(f"k must be finite and > 1, got {k!r}")
+    return k
+
+
 def synthesize_mixed(model: LpvModel, box: object, k: float, **kwargs: Any) -> H2Design:
     """The H2 bound minimized subject to γ ≤ k γ*, γ* the H∞ optimum on the same model and
     polytope (`synthesis.synthesize`, no pole region).
@@ -491,10 +517,7 @@ def synthesize_mixed(model: LpvModel, box: object, k: float, **kwargs: Any) -> H
     H2Design
         With ``gamma_bound = k γ*`` and ``gamma_star``.
     """
-    from ._core import InputError
-
-    if not (math.isfinite(k) and k > 1.0):
-        raise InputError(f"k must be finite and > 1, got {k!r}")
+    k = mixed_factor(k)
     star = synthesize(
         model,
         box,
