@@ -47,7 +47,8 @@
 //! ⎣   *       *            *          −γ² I    ⎦
 //! ```
 //!
-//! (A_cl X A_clᵀ − X + B_cl B_clᵀ/Δt, A_cl X C_zᵀ; ·, Δt C_z X C_zᵀ − γ² I scaled), whose
+//! ([A_cl X A_clᵀ − X + B_cl B_clᵀ/Δt, √Δt A_cl X C_zᵀ; ·, Δt C_z X C_zᵀ − γ² I] ≺ 0 with
+//! X = P⁻¹, congruent to P, and the first block row divided by √Δt), whose
 //! leading block is the H2 LMI: one LMI certifies both (as the continuous mixed design does
 //! with its C_zᵀC_z/γ² term, which this tends to as Δt → 0). In the balanced units with the
 //! H2 scale h, γ² becomes ω γ̄²/h² (γ̄ = γ/p).

@@ -488,9 +488,6 @@ mod tests {
         assert!((a.z - pos).symmetric_eigenvalues().min() > -1e-9 * a.bound);
     }
 
-    /// The mixed design at 10 γ* is close to the H2 design (its extra term is 1 % of the
-    /// H∞-optimal one's); at 1.2 γ* it is certified with a larger H2 bound, and the bound
-    /// grows as γ is pressed.
     /// The weighted trace: W = I is the plain design to the bit; W = diag(1, 10, 1) trades x
     /// for y (its tr(W Z) is the least of the two designs', its unweighted trace the larger),
     /// and a bad W is refused. The trade is small (measured 5.6e-5 of tr(W Z)): the optimal
@@ -534,6 +531,9 @@ mod tests {
         assert!(e.to_string().contains("gamma_bound"), "{e}");
     }
 
+    /// The mixed design at 10 γ* is close to the H2 design (its extra term is 1 % of the
+    /// H∞-optimal one's); at 1.2 γ* it is certified with a larger H2 bound, and the bound
+    /// grows as γ is pressed.
     #[test]
     fn mixed_design_trades_bound_for_gamma() {
         let m = noise_model();

@@ -203,7 +203,19 @@ def test_sampled_hinf_matches_cvxpy_and_its_frozen_norms(paper, hinf):
     # 2.4e-5 under on a 5 × 5 grid), and so is the ℓ2 gain of the loop as it runs with the
     # true ranges (the certified LPV loop but for θ held over each sample).
     assert v["grid: frozen Hinf norm / gamma - 1"] <= 0, v
+    # The run's ℓ2 gain is far under the worst case (measured 0.1 γ): a check that only an
+    # error of the bound by 10 times would fail.
     assert v["empirical l2 gain / gamma - 1 (rho true)"] < 0, v
+    # The frozen loops of the design's own methods are the sampled ones: spectral radius
+    # below 1 and the discrete norms under γ (not the continuous A + L C_y's).
+    g = d.frozen_grid(3)
+    assert g["stable"].all() and g["spectral_radius"].max() < 1, g
+    assert g["hinf"].max() <= d.gamma and g["hinf"].max() > 0.5 * d.gamma, g
+    assert np.abs(d.poles(*g[["r1", "r2"]].iloc[0])).max() < 1
+    from cislunar_nav.synthesis import crosscheck
+
+    with pytest.raises(InputError, match="per-sample SampledHinfDesign"):
+        crosscheck(d)
     # A γ 1 % under the certified one fails the frozen-norm check: the row can fail.
     low = dataclasses.replace(d, gamma=0.99 * d.gamma).verify(3)
     assert low.set_index("lmi")["value"]["grid: frozen Hinf norm / gamma - 1"] > 0
@@ -217,7 +229,8 @@ def test_sampled_hinf_is_the_continuous_optimum_as_dt_goes_to_zero(paper, hinf):
 
     c = synthesize(LpvModel(mu=sc.mu), sc.box, weights="noise", noise=noise,
                    polytope="surface", segments=(4, 6), max_speed=None)  # fmt: skip
-    assert 0 < hinf[0].gamma / c.gamma - 1 < 1e-2, (hinf[0].gamma, c.gamma)
+    # Measured 7.2e-4 on this 0.5-TU box (2.4e-4 on the 3-TU one).
+    assert 0 < hinf[0].gamma / c.gamma - 1 < 2e-3, (hinf[0].gamma, c.gamma)
 
 
 def test_sampled_mixed_design(paper, hinf):
@@ -234,9 +247,10 @@ def test_sampled_mixed_design(paper, hinf):
     assert (vertices > 0).all(), vertices[vertices <= 0]
     assert v["grid: min eigenvalue"] > 0 and v["C_z P^-1 C_z' - Z"] < 1e-6, v
     assert v["grid: frozen Hinf norm / gamma_bound - 1"] <= 0, v
-    # The output border is checked: the same P and L against half the γ fail at a vertex.
-    half = dataclasses.replace(mixed, gamma_bound=0.5 * mixed.gamma_bound).verify(3)
-    assert (half[half["lmi"].str.startswith("vertex")]["value"] < 0).any()
+    # The output border is checked, and tightly: the same P and L against a γ 0.1 % under
+    # the certified one fail at a vertex (measured −1.4e-8 there, +1.3e-11 at γ itself).
+    low = dataclasses.replace(mixed, gamma_bound=0.999 * mixed.gamma_bound).verify(3)
+    assert (low[low["lmi"].str.startswith("vertex")]["value"] < 0).any()
 
 
 def test_sampled_hinf_and_mixed_refuse_bad_input(paper):
@@ -244,6 +258,9 @@ def test_sampled_hinf_and_mixed_refuse_bad_input(paper):
     lpv = LpvModel(mu=sc.mu)
     with pytest.raises(InputError, match="dt is needed"):
         synthesize_sampled_hinf(lpv, sc.box)
+    for bad in (True, "abc"):
+        with pytest.raises((InputError, TypeError), match="dt"):
+            synthesize_sampled_hinf(lpv, sc.box, dt=bad, noise=noise)
     with pytest.raises(InputError, match="k must be finite and > 1, got 1.0"):
         synthesize_sampled_mixed(lpv, sc.box, 1.0, noise=noise)
     with pytest.raises(InputError, match="give k only"):

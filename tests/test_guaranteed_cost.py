@@ -252,6 +252,7 @@ def test_weighted_trace_design_matches_cvxpy(scenario, noise, design):
         ([1.0, -1.0, 1.0], "positive definite"),
         ([[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "symmetric"),
         ([1.0, 2.0], r"shape \(3,\) or \(3, 3\), got \(2,\)"),
+        ("abc", "3 numbers or a 3 x 3 matrix, got 'abc'"),
     ):
         with pytest.raises(InputError, match="position_weight.*" + msg):
             gc.synthesize_h2(lpv, scenario.box, noise=noise, position_weight=bad)

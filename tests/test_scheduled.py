@@ -225,8 +225,23 @@ def test_information_fit_matches_cvxpy(design):
     fits = {s: sg.fit_information(sch, theta, intensity, base, solver=s) for s in ("rust", "cvxpy")}
     (info, kept), (_, ref) = fits["rust"], fits["cvxpy"]
     assert 0 < kept < 1 and abs(kept / ref - 1) < 1e-3, (kept, ref)
-    lam, _ = sg._information_excess(info, theta, intensity)
-    assert lam <= 1 + 1e-12, lam
+    # The raw core fit, before `fit_information`'s division by λ: in the I − Lᵀ N L form it
+    # lands inside every sample's constraint to the solver's tolerance (measured λ − 1 =
+    # 2.8e-8; the old S̃⁻¹ − N form ended 1.8–2.8 % outside).
+    from cislunar_nav._core import _fit_information
+
+    inv = np.linalg.inv(intensity)
+    q = np.sqrt(np.median(np.diagonal(inv, axis1=1, axis2=2), axis=0))
+    raw, _ = _fit_information(
+        np.ascontiguousarray(theta),
+        np.ascontiguousarray(intensity * np.outer(q, q)),
+        np.ascontiguousarray(np.asarray(sch.corners(), dtype=float)),
+        np.ascontiguousarray(base / np.outer(q, q)),
+    )
+    lam, _ = sg._information_excess(np.asarray(raw) * np.outer(q, q), theta, intensity)
+    assert abs(lam - 1) < 1e-6, lam
+    with pytest.raises(InputError, match="tol must be in"):
+        _fit_information(theta, intensity, np.asarray(sch.corners(), dtype=float), base, 10, -1.0)
     for c in sch.corners():
         n = info[0] + np.tensordot(c, info[1:], axes=1)
         assert np.linalg.eigvalsh(n - base).min() >= -1e-6 * np.abs(base).max()

@@ -266,7 +266,8 @@ def _sampled_problem_inputs(
             raise InputError("dt is needed (or noise=NoiseSpec(..., dt))")
         dt = noise.dt
     bx = as_box(box)
-    return weighted_model(model, bx, weights, noise), bx, h2_options(options), float(dt)
+    dt = as_number(dt, "dt")
+    return weighted_model(model, bx, weights, noise), bx, h2_options(options), dt
 
 
 def synthesize_sampled(
@@ -394,6 +395,56 @@ class SampledHinfDesign(ObserverDesign):
         Bw[3:] = self.model.process_weight * np.eye(3)
         Ad, G = sampled_matrices(A, Bw, self.dt)
         return Ad + self.L @ C, np.hstack([G, self.L @ D[:, 3:]])
+
+    def poles(self, r1: float, r2: float) -> np.ndarray:
+        """Eigenvalues of the frozen *sampled* error dynamics A_cl = exp(A Δt) + L_d C_y
+        (`closed_loop`): stable inside the unit circle. (The continuous design's poles of
+        A + L C_y mean nothing for a per-sample gain.)
+
+        Parameters
+        ----------
+        r1, r2 : float
+            The frozen ranges (DU).
+
+        Returns
+        -------
+        ndarray (6,) of complex
+        """
+        m = self.model.matrices([r1, r2])
+        return np.linalg.eigvals(self.closed_loop(m.A, m.C_y, m.D_w)[0])
+
+    def frozen_grid(self, n: int = 41, *, norms: bool = True) -> pd.DataFrame:
+        """The frozen sampled loops on an n × n grid of the box: the spectral radius of A_cl
+        (``stable``: below 1) and, when asked, the discrete H∞ norm of (A_cl, B_cl, C_z) for the
+        held inputs (`frozen_hinf_norm`), which must not exceed γ.
+
+        Parameters
+        ----------
+        n : int
+            Points per range.
+        norms : bool
+            Also compute the H∞ norms (slower).
+
+        Returns
+        -------
+        DataFrame
+            r1, r2, spectral_radius, stable, hinf (NaN when unstable or not asked).
+        """
+        T = np.diag(np.asarray(self.scaling["T"], dtype=float))
+        b = self.box
+        rho = np.array(
+            [(x, y) for x in np.linspace(b[0], b[1], n) for y in np.linspace(b[2], b[3], n)]
+        )
+        m = self.model.matrices(rho)
+        rows = []
+        for k, (r1, r2) in enumerate(rho):
+            Acl, Bcl = self.closed_loop(m.A[k], m.C_y[k], m.D_w[k])
+            radius = float(np.abs(np.linalg.eigvals(Acl)).max())
+            hinf = frozen_hinf_norm(Acl, Bcl, T, self.dt) if norms and radius < 1 else np.nan
+            rows.append(
+                {"r1": r1, "r2": r2, "spectral_radius": radius, "stable": radius < 1, "hinf": hinf}
+            )
+        return pd.DataFrame(rows)
 
     def verify(self, n: int = 11, *, truth: Any = None) -> pd.DataFrame:  # type: ignore[override]
         """The certificate checked with NumPy, scipy and python-control, independently of the

@@ -456,7 +456,12 @@ def synthesize_h2(
     if position_weight is not None:
         if dmc is not None:
             raise InputError("position_weight is for the plain model: give dmc=None")
-        weight = np.asarray(position_weight, dtype=float)
+        try:
+            weight = np.asarray(position_weight, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(
+                f"position_weight must be 3 numbers or a 3 x 3 matrix, got {position_weight!r}"
+            ) from None
         if weight.shape == (3,):
             weight = np.diag(weight)
         if weight.shape != (3, 3):

@@ -464,6 +464,11 @@ def crosscheck(
     from ._progress import Progress
     from .synthesis_crosscheck import cvxpy_synthesis, frozen_grid
 
+    if getattr(design, "per_sample", False):
+        raise InputError(
+            f"crosscheck is for continuous designs, got a per-sample {type(design).__name__}: "
+            "use discrete_synthesis.cvxpy_sampled_hinf and its verify()"
+        )
     if isinstance(solvers, str) or not all(isinstance(x, str) for x in solvers):
         raise TypeError(f"solvers must be a sequence of solver names, got {solvers!r}")
     # grid² frozen systems: 1000 (10⁶ systems, ~600 times the default) bounds time and memory.

@@ -151,6 +151,12 @@ pub fn fit_information_py<'py>(
         )));
     }
     let base = Matrix6::from_fn(|i, j| b[(i, j)]);
+    // Clarabel panics on a tolerance it cannot use: the same range as a synthesis's `tol`.
+    if !(tol.is_finite() && tol > 0.0 && tol <= 1e-3) || max_iter == 0 {
+        return Err(input_error(format!(
+            "tol must be in (0, 1e-3] and max_iter positive, got tol = {tol}, max_iter = {max_iter}"
+        )));
+    }
     let settings = SolveSettings { max_iter, tol };
     let (n, status) = interruptible(py, || fit_information(&th, &inten, &cs, &base, &settings))?;
     Ok((mats6_out(py, &n), status))
