@@ -1,9 +1,11 @@
-"""Speed of the sampled-data H2 design, of the sensor-precision design and of the Kalman
-bound's LMIs, for ``make bench``: the Rust solve (Clarabel, decoupled blocks) against the same
-LMIs (full 6-state) in cvxpy + Clarabel, best of 3 each, on the paper scenario with the loop's
-noise (48-vertex surface polytope); the precision design for a required 10 km bound; the
-Kalman bound over the paper scenario's first TU, one run each (a minute in cvxpy), the LMIs'
-own time (`KalmanBound.lmi_time`: the same scaled data posed and solved)."""
+"""Speed of the sampled-data H2, H∞ and mixed designs, of the sensor-precision design and of
+the Kalman bound's LMIs, for ``make bench``: the Rust solve (Clarabel, decoupled blocks)
+against the same LMIs (full 6-state) in cvxpy + Clarabel, best of 3 each (of 2 for cvxpy on the
+sampled H∞ and mixed designs), on the paper scenario with the loop's noise (48-vertex surface
+polytope; the sampled H∞ design on the paper's weights and box); the precision design for a
+required 10 km bound; the Kalman bound over the paper scenario's first TU, one run each (a
+minute in cvxpy), the LMIs' own time (`KalmanBound.lmi_time`: the same scaled data posed and
+solved)."""
 
 from __future__ import annotations
 
@@ -22,7 +24,8 @@ from .timing import best_time
 
 
 def rows(sc: Scenario) -> list[dict[str, object]]:
-    """Rows "sampled H2 …" and "precision 10 km …" (seconds, bound or σ, cvxpy / Rust)."""
+    """Rows "sampled H2 …", "sampled H∞ (paper) …", "sampled mixed k=2 …" and "precision 10 km
+    …" (seconds, bound, γ or σ, cvxpy / Rust)."""
     noise = guaranteed_cost.loop_noise(sc)
     lpv = model.LpvModel(mu=sc.mu)
     km = guaranteed_cost.DU_KM
@@ -44,6 +47,37 @@ def rows(sc: Scenario) -> list[dict[str, object]]:
         }
     )
     out.append({"name": "sampled H2 speed-up (cvxpy / Rust)", "seconds": t_cvx / t_rust})
+
+    # The H∞ design at the sensor rate (paper weights and box, no disk) and the mixed one at
+    # γ ≤ 2 γ* (loop noise), each against the same δ-form LMIs from cvxpy.
+    paper = model.LpvModel.paper(sc.box, mu=sc.mu)
+
+    def sampled_hinf() -> discrete_synthesis.SampledHinfDesign:
+        return discrete_synthesis.synthesize_sampled_hinf(
+            paper, sc.box, dt=sc.dt, weights="paper", polytope="box"
+        )
+
+    def mixed() -> discrete_synthesis.SampledH2Design:
+        return discrete_synthesis.synthesize_sampled(
+            lpv, sc.box, noise=noise, gamma_bound=2.0 * star.gamma
+        )
+
+    h = sampled_hinf()
+    star = discrete_synthesis.synthesize_sampled_hinf(lpv, sc.box, noise=noise)
+    m = mixed()
+    for label, make, design, check, key in (
+        ("sampled H∞ (paper)", sampled_hinf, h, discrete_synthesis.cvxpy_sampled_hinf, "gamma"),
+        ("sampled mixed k=2", mixed, m, discrete_synthesis.cvxpy_sampled, "bound"),
+    ):
+        t_rust = best_time(make, 3)
+        ref = check(design)  # type: ignore[operator]
+        t_cvx = best_time(lambda check=check, design=design: check(design), 2)
+        value = design.gamma if key == "gamma" else design.rms_bound_km
+        other = ref["gamma"] if key == "gamma" else float(np.sqrt(ref["bound"])) * km
+        col = "gamma" if key == "gamma" else "bound [km]"
+        out.append({"name": f"{label}, Rust", "seconds": t_rust, col: value})
+        out.append({"name": f"{label}, cvxpy + Clarabel", "seconds": t_cvx, col: other})
+        out.append({"name": f"{label} speed-up (cvxpy / Rust)", "seconds": t_cvx / t_rust})
 
     # The orbit's range-noise factors once (a truth simulation), then the solve alone.
     p = sensing_precision.design_precision(sc, 10.0)
