@@ -571,6 +571,12 @@ def synthesize_sampled_hinf(
     return SampledHinfDesign(model=m, box=bx, options=opts, **out)
 
 
+def _per_sample_gain(sc: dict[str, Any], P: np.ndarray, Y: np.ndarray, dt: float) -> np.ndarray:
+    """L_d = Δt L_δ from a balanced δ-form solution: L_δ = (ω/η) T P̄⁻¹ Ȳ, as the core maps
+    the continuous gain back (``src/synthesis.rs``, `ScaledProblem::unscale`)."""
+    return np.diag(np.asarray(sc["T"])) @ np.linalg.solve(P, Y) * (sc["omega"] / sc["eta"]) * dt
+
+
 def cvxpy_sampled(design: SampledH2Design, solver: str = "CLARABEL", **solver_opts: Any) -> dict:
     """Solve a sampled design's LMIs again with cvxpy, on the full 6-state problem.
 
@@ -627,9 +633,7 @@ def cvxpy_sampled(design: SampledH2Design, solver: str = "CLARABEL", **solver_op
     _solve(prob, solver, settings, start, out)
     if P.value is None or Y.value is None or Z.value is None:
         return out
-    T = np.asarray(sc["T"])
-    l_delta = np.diag(T) @ np.linalg.solve(P.value, Y.value) * (sc["omega"] / sc["eta"])
-    out["L"] = l_delta * design.dt
+    out["L"] = _per_sample_gain(sc, P.value, Y.value, design.dt)
     out["bound"] = float(np.trace(Z.value)) * sc["p"] ** 2 * h * h
     return out
 
@@ -685,8 +689,6 @@ def cvxpy_sampled_hinf(
     _solve(prob, solver, settings, start, out)
     if P.value is None or Y.value is None or gamma.value is None:
         return out
-    T = np.asarray(sc["T"])
-    l_delta = np.diag(T) @ np.linalg.solve(P.value, Y.value) * (sc["omega"] / sc["eta"])
-    out["L"] = l_delta * design.dt
+    out["L"] = _per_sample_gain(sc, P.value, Y.value, design.dt)
     out["gamma"] = float(gamma.value) * sc["p"]
     return out
