@@ -29,16 +29,28 @@ __all__ = ["run"]
 
 
 def _rows(
-    sc: Scenario, names: list[str], design: object, counts: list[tuple[int, int]], repeats: int
+    sc: Scenario,
+    names: list[str],
+    design: object,
+    counts: list[tuple[int, int]],
+    repeats: int,
+    per_run_1: float = 0.0,
 ) -> list[dict[str, object]]:
+    """One row per (threads, runs) of `counts`, each the best of `repeats` with the counts
+    alternated (1, 2, 1, 2, …), so that a shared VM's slow spells fall on both thread counts
+    rather than on one; speed-up per run over the one-thread row (or `per_run_1`)."""
+    import time
+
+    best: dict[tuple[int, int], float] = {}
+    for _ in range(max(1, repeats)):
+        for threads, n_runs in counts:
+            t0 = time.perf_counter()
+            monte_carlo(sc, names, n_runs, designs={"paper": design}, n_threads=threads)
+            t = time.perf_counter() - t0
+            best[(threads, n_runs)] = min(best.get((threads, n_runs), float("inf")), t)
     rows: list[dict[str, object]] = []
-    per_run_1 = 0.0
     for threads, n_runs in counts:
-
-        def call(threads: int = threads, n_runs: int = n_runs) -> object:
-            return monte_carlo(sc, names, n_runs, designs={"paper": design}, n_threads=threads)
-
-        t = best_time(call, repeats)
+        t = best[(threads, n_runs)]
         per_run = t / n_runs
         if threads == 1:
             per_run_1 = per_run
@@ -53,7 +65,7 @@ def _rows(
                 "time [s]": t,
                 "per run [ms]": per_run * 1e3,
                 "speed-up": per_run_1 / per_run if per_run_1 else float("nan"),
-                "note": "",
+                "note": f"best of {max(1, repeats)}, alternated" if repeats > 1 else "",
             }
         )
     return rows
@@ -130,8 +142,10 @@ def run(
     threads = sorted({1, cores})
     rows = _rows(short, ["hinf:paper", "ekf", "ukf"], design, [(k, n_runs) for k in threads], 1)
     full = Scenario.paper()
-    counts = [(k, scaling_runs) for k in threads] + [(cores, full_runs)]
-    rows += _rows(full, ["hinf:paper", "ekf"], design, counts, repeats)
+    scaling = _rows(full, ["hinf:paper", "ekf"], design, [(k, scaling_runs) for k in threads], 3)
+    rows += scaling
+    one = next((float(r["per run [ms]"]) / 1e3 for r in scaling if r["threads"] == 1), 0.0)
+    rows += _rows(full, ["hinf:paper", "ekf"], design, [(cores, full_runs)], repeats, one)
     rows += run_sweep(duration=duration / 2, n_runs=n_runs // 4)
     return rows
 
