@@ -76,6 +76,12 @@ def sampled_matrices(A: np.ndarray, B_w: np.ndarray, dt: float) -> tuple[np.ndar
     return e[:n, :n], e[:n, n:]
 
 
+def _box_grid(box: tuple[float, float, float, float], n: int) -> np.ndarray:
+    """The n × n grid (r1, r2) of a range box that the `verify` and `frozen_grid` checks use."""
+    r1s, r2s = np.linspace(box[0], box[1], n), np.linspace(box[2], box[3], n)
+    return np.array([(a, c) for a in r1s for c in r2s])
+
+
 def frozen_hinf_norm(Acl: np.ndarray, Bcl: np.ndarray, T: np.ndarray, dt: float) -> float:
     """The H∞ norm of the frozen sampled error system (A_cl, B_cl, C_z) at interval dt
     (python-control with slycot, on the states balanced by the diagonal T: a similarity).
@@ -215,10 +221,7 @@ class SampledH2Design(H2Design):
         for k, th in enumerate(self.vertices):
             A, C, D = vertex_matrices(th)
             rows.append({"lmi": f"vertex {k}", "value": shift_lmi(*self._closed_loop(A, C, D))})
-        b = self.box
-        rho = np.array(
-            [(a, c) for a in np.linspace(b[0], b[1], n) for c in np.linspace(b[2], b[3], n)]
-        )
+        rho = _box_grid(self.box, n)
         m = self.model.matrices(rho)
         worst, radius, norm = np.inf, 0.0, 0.0
         for k in range(len(rho)):
@@ -431,10 +434,7 @@ class SampledHinfDesign(ObserverDesign):
             r1, r2, spectral_radius, stable, hinf (NaN when unstable or not asked).
         """
         T = np.diag(np.asarray(self.scaling["T"], dtype=float))
-        b = self.box
-        rho = np.array(
-            [(x, y) for x in np.linspace(b[0], b[1], n) for y in np.linspace(b[2], b[3], n)]
-        )
+        rho = _box_grid(self.box, n)
         m = self.model.matrices(rho)
         rows = []
         for k, (r1, r2) in enumerate(rho):
@@ -500,19 +500,16 @@ class SampledHinfDesign(ObserverDesign):
             rows.append(
                 {"lmi": f"vertex {k}", "value": shift_lmi(*self.closed_loop(*vertex_matrices(th)))}
             )
-        b = self.box
-        rho = np.array(
-            [(x, y) for x in np.linspace(b[0], b[1], n) for y in np.linspace(b[2], b[3], n)]
-        )
+        rho = _box_grid(self.box, n)
         m = self.model.matrices(rho)
-        worst, radius, norm = np.inf, 0.0, 0.0
-        for k in range(len(rho)):
-            Acl, Bcl = self.closed_loop(m.A[k], m.C_y[k], m.D_w[k])
-            worst = min(worst, shift_lmi(Acl, Bcl))
-            radius = max(radius, float(np.abs(np.linalg.eigvals(Acl)).max()))
-            norm = max(norm, frozen_hinf_norm(Acl, Bcl, Tm, self.dt))
+        worst = min(
+            shift_lmi(*self.closed_loop(m.A[k], m.C_y[k], m.D_w[k])) for k in range(len(rho))
+        )
+        # The spectral radii and frozen norms are `frozen_grid`'s, on the same grid.
+        grid = self.frozen_grid(n)
+        norm = float(grid["hinf"].max()) if grid["stable"].all() else math.inf
         rows.append({"lmi": "grid: min eigenvalue", "value": worst})
-        rows.append({"lmi": "grid: spectral radius", "value": radius})
+        rows.append({"lmi": "grid: spectral radius", "value": float(grid["spectral_radius"].max())})
         rows.append({"lmi": "grid: frozen Hinf norm / gamma - 1", "value": norm / self.gamma - 1})
         if truth is not None:
             from .synthesis_crosscheck import empirical_gain
@@ -571,6 +568,19 @@ def synthesize_sampled_hinf(
     return SampledHinfDesign(model=m, box=bx, options=opts, **out)
 
 
+def _solve_cross_check(
+    prob: Any, solver: str, solver_opts: dict[str, Any], start: float, key: str
+) -> dict[str, Any]:
+    """Solve a cross-check's cvxpy problem with `solver` at `synthesis_crosscheck`'s settings:
+    the result dict with `key` (the optimum) NaN, for the caller to fill from the variables."""
+    from .synthesis_crosscheck import SOLVER_SETTINGS, _solve
+
+    settings = {**SOLVER_SETTINGS.get(solver.upper(), {}), **solver_opts}
+    out: dict[str, Any] = {key: np.nan, "solver": solver, "settings": settings, "L": None}
+    _solve(prob, solver, settings, start, out)
+    return out
+
+
 def _per_sample_gain(sc: dict[str, Any], P: np.ndarray, Y: np.ndarray, dt: float) -> np.ndarray:
     """L_d = Δt L_δ from a balanced δ-form solution: L_δ = (ω/η) T P̄⁻¹ Ȳ, as the core maps
     the continuous gain back (``src/synthesis.rs``, `ScaledProblem::unscale`)."""
@@ -601,8 +611,6 @@ def cvxpy_sampled(design: SampledH2Design, solver: str = "CLARABEL", **solver_op
     """
     import cvxpy as cp
 
-    from .synthesis_crosscheck import SOLVER_SETTINGS, _solve
-
     start = time.perf_counter()
     data = _core._sampled_problem(design.model._spec(), design.box, design.options, design.dt)
     eps, sc = data["epsilon"], data["scaling"]
@@ -628,9 +636,7 @@ def cvxpy_sampled(design: SampledH2Design, solver: str = "CLARABEL", **solver_op
         n = G.shape[0]
         cons.append(0.5 * (G + G.T) << -eps * np.eye(n))
     prob = cp.Problem(cp.Minimize(cp.trace(Z)), cons)
-    settings = {**SOLVER_SETTINGS.get(solver.upper(), {}), **solver_opts}
-    out: dict[str, Any] = {"bound": np.nan, "solver": solver, "settings": settings, "L": None}
-    _solve(prob, solver, settings, start, out)
+    out = _solve_cross_check(prob, solver, solver_opts, start, "bound")
     if P.value is None or Y.value is None or Z.value is None:
         return out
     out["L"] = _per_sample_gain(sc, P.value, Y.value, design.dt)
@@ -663,8 +669,6 @@ def cvxpy_sampled_hinf(
     """
     import cvxpy as cp
 
-    from .synthesis_crosscheck import SOLVER_SETTINGS, _solve
-
     start = time.perf_counter()
     data = _core._sampled_problem(design.model._spec(), design.box, design.options, design.dt)
     eps, sc = data["epsilon"], data["scaling"]
@@ -684,9 +688,7 @@ def cvxpy_sampled_hinf(
                      [rdt * M.T, np.zeros((6, 9)), rdt * Cz.T, -P]])  # fmt: skip
         cons.append(0.5 * (G + G.T) << -eps * np.eye(24))
     prob = cp.Problem(cp.Minimize(gamma), cons)
-    settings = {**SOLVER_SETTINGS.get(solver.upper(), {}), **solver_opts}
-    out: dict[str, Any] = {"gamma": np.nan, "solver": solver, "settings": settings, "L": None}
-    _solve(prob, solver, settings, start, out)
+    out = _solve_cross_check(prob, solver, solver_opts, start, "gamma")
     if P.value is None or Y.value is None or gamma.value is None:
         return out
     out["L"] = _per_sample_gain(sc, P.value, Y.value, design.dt)
