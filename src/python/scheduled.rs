@@ -11,7 +11,6 @@ use super::errors::input_error;
 use super::interrupt::interruptible;
 use super::simulation::{run_observer, PyHinfObserver};
 use super::synthesis::{problem, scaling_dict, thetas_out, ModelSpec, SynthesisSpec};
-use crate::lmi::SolveSettings;
 use crate::scheduled_gain::{Schedule, ScheduledGain};
 use crate::scheduled_synthesis::{fit_information, synthesize_scheduled, OrbitRates};
 
@@ -143,21 +142,8 @@ pub fn fit_information_py<'py>(
     };
     let (th, cs) = (rows(&theta), rows(&corners));
     let inten = matrices6(&intensity, "intensity")?;
-    let b = base.as_array();
-    if b.shape() != [6, 6] {
-        return Err(input_error(format!(
-            "base must have shape (6, 6), got {:?}",
-            b.shape()
-        )));
-    }
-    let base = Matrix6::from_fn(|i, j| b[(i, j)]);
-    // Clarabel panics on a tolerance it cannot use: the same range as a synthesis's `tol`.
-    if !(tol.is_finite() && tol > 0.0 && tol <= 1e-3) || max_iter == 0 {
-        return Err(input_error(format!(
-            "tol must be in (0, 1e-3] and max_iter positive, got tol = {tol}, max_iter = {max_iter}"
-        )));
-    }
-    let settings = SolveSettings { max_iter, tol };
+    let base = super::scenario::matrix6(&base, "base")?;
+    let settings = super::synthesis::solve_settings(max_iter, tol)?;
     let (n, status) = interruptible(py, || fit_information(&th, &inten, &cs, &base, &settings))?;
     Ok((mats6_out(py, &n), status))
 }

@@ -72,6 +72,20 @@ pub(super) fn stack_out<'py>(
     Array3::from_shape_fn((ms.len(), r, c), |(k, i, j)| ms[k][(i, j)]).into_pyarray(py)
 }
 
+/// Clarabel's settings from the caller's, checked: `tol` in (0, MAX_SOLVER_TOL] (Clarabel
+/// panics on a tolerance it cannot use, and a looser one certifies nothing), `max_iter` > 0.
+pub(super) fn solve_settings(max_iter: u32, tol: f64) -> PyResult<SolveSettings> {
+    if !(tol.is_finite() && tol > 0.0 && tol <= MAX_SOLVER_TOL) {
+        return Err(input_error(format!(
+            "tol must be positive and at most {MAX_SOLVER_TOL:e}, got {tol:?}"
+        )));
+    }
+    if max_iter == 0 {
+        return Err(input_error("max_iter must be positive"));
+    }
+    Ok(SolveSettings { max_iter, tol })
+}
+
 pub(crate) fn thetas_out<'py>(py: Python<'py>, v: &[Theta]) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((v.len(), 5), |(k, i)| v[k].to_array()[i]).into_pyarray(py)
 }
@@ -149,14 +163,7 @@ impl SynthesisSpec<'_> {
         // still leave the paper's design certified (worst LMI eigenvalue −1e-5, γ within 0.1 %
         // of the 1e-9 optimum); at tol ≥ 1 the starting point passes the test and "Solved" after
         // 0 iterations returned an unstable gain. Above 1e-3 nothing is gained but risk.
-        if !(tol.is_finite() && tol > 0.0 && tol <= MAX_SOLVER_TOL) {
-            return Err(input_error(format!(
-                "tol must be positive and at most {MAX_SOLVER_TOL:e}, got {tol:?}"
-            )));
-        }
-        if max_iter == 0 {
-            return Err(input_error("max_iter must be positive"));
-        }
+        let settings = solve_settings(max_iter, tol)?;
         Ok(SynthesisOptions {
             decay_rate: self.decay_rate,
             disk_radius: self.disk_radius,
@@ -165,7 +172,7 @@ impl SynthesisSpec<'_> {
             polytope,
             scale_states: self.scale,
             decouple: self.decouple,
-            settings: SolveSettings { max_iter, tol },
+            settings,
         })
     }
 }
