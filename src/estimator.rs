@@ -218,6 +218,17 @@ pub(crate) fn head<const N: usize>(x: &SVector<f64, N>) -> Vector6<f64> {
     Vector6::from_fn(|i, _| x[i])
 }
 
+/// The measurement predicted at the prior x⁻ on all six channels, with R at x⁻: formed once
+/// per sample and shared by the gate and the update, which pick their channels from it (the
+/// gated EKF linearized three times per sample before: once per gated body, once for the
+/// update). Every entry is computed as the per-channel forms computed it, so the picks are
+/// the same numbers.
+struct Prior<const N: usize> {
+    zp: Vector6<f64>,
+    spread: Spread<N, 6>,
+    r: Matrix6<f64>,
+}
+
 /// The linearized measurement of channels `idx`: ẑ, and P_zz, P_xz from the sigma points or
 /// (EKF) H's position columns (the others are zero), from which [`Linearized::moments`] forms
 /// them only when they are used: the EKF's sequential update with the linear rule needs
@@ -380,8 +391,14 @@ impl Estimator {
             }
             let avail = channels(&ys[k], visible[k]);
             let sig = points.as_ref().map(|w| (w, sigmas.as_slice()));
-            let used = self.gate(&x, &p, sig, &ys[k], avail)?;
-            let (dx, p_kf, nis) = match self.update_used(&x, &p, sig, &ys[k], used)? {
+            let (used, updated) = if avail == (false, false) {
+                (avail, None)
+            } else {
+                let prior = self.prior(&x, sig)?;
+                let used = self.gate(&p, &prior, &ys[k], avail)?;
+                (used, self.update_used(&p, &prior, &ys[k], used)?)
+            };
+            let (dx, p_kf, nis) = match updated {
                 Some(u) => (u.dx, u.p, u.nis),
                 None => (SVector::zeros(), p, f64::NAN),
             };
@@ -552,64 +569,80 @@ impl Estimator {
         Ok(())
     }
 
-    fn linearize<const N: usize, const M: usize>(
+    /// The measurement at the prior x (the mean, or the sigma points drawn at it) on all six
+    /// channels, and R there ([`Prior`]).
+    fn prior<const N: usize>(
         &self,
         x: &SVector<f64, N>,
         sig: Option<(&Points, &[SVector<f64, N>])>,
-        idx: &[usize; M],
-    ) -> Linearized<N, M> {
+    ) -> Result<Prior<N>> {
         let sys = &self.model.sys;
-        let pick = |v: &Vector6<f64>| SVector::<f64, M>::from_fn(|i, _| v[idx[i]]);
-        match sig {
+        let x6 = head(x);
+        let r = self.model.r_at(&x6)?;
+        Ok(match sig {
             None => {
-                let x6 = head(x);
                 let h6 = measurement_jacobian(sys, &x6);
-                let hp = SMatrix::<f64, M, 3>::from_fn(|i, j| h6[(idx[i], j)]);
-                Linearized {
-                    zp: pick(&measurement_unchecked(sys, &x6)),
-                    spread: Spread::Jacobian(hp),
+                Prior {
+                    zp: measurement_unchecked(sys, &x6),
+                    spread: Spread::Jacobian(SMatrix::<f64, 6, 3>::from_fn(|i, j| h6[(i, j)])),
+                    r,
                 }
             }
             Some((w, sigmas)) => {
                 // At most 2 · 9 + 1 points; no allocation in the loop.
-                let mut zs = [SVector::<f64, M>::zeros(); 2 * crate::dmc::N_AUG + 1];
+                let mut zs = [Vector6::<f64>::zeros(); 2 * crate::dmc::N_AUG + 1];
                 for (zi, s) in zs.iter_mut().zip(sigmas) {
-                    *zi = pick(&measurement_unchecked(sys, &head(s)));
+                    *zi = measurement_unchecked(sys, &head(s));
                 }
-                let mut zp = SVector::<f64, M>::zeros();
+                let mut zp = Vector6::<f64>::zeros();
                 for (zi, wm) in zs.iter().zip(&w.wm) {
                     zp += zi * *wm;
                 }
-                let mut pzz = SMatrix::<f64, M, M>::zeros();
-                let mut pxz = SMatrix::<f64, N, M>::zeros();
+                let mut pzz = Matrix6::<f64>::zeros();
+                let mut pxz = SMatrix::<f64, N, 6>::zeros();
                 for i in 0..sigmas.len() {
                     let dz = zs[i] - zp;
                     pzz += dz * dz.transpose() * w.wc[i];
                     pxz += (sigmas[i] - x) * dz.transpose() * w.wc[i];
                 }
-                Linearized {
+                Prior {
                     zp,
                     spread: Spread::Sigma { pzz, pxz },
+                    r,
                 }
             }
-        }
+        })
     }
 
-    fn r_sub<const M: usize>(
-        &self,
-        x: &Vector6<f64>,
+    /// Channels `idx` of the prior's measurement, and their R.
+    fn linearize<const N: usize, const M: usize>(
+        prior: &Prior<N>,
         idx: &[usize; M],
-    ) -> Result<SMatrix<f64, M, M>> {
-        let r6 = self.model.r_at(x)?;
-        Ok(SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])]))
+    ) -> (Linearized<N, M>, SMatrix<f64, M, M>) {
+        let spread = match &prior.spread {
+            Spread::Jacobian(h) => {
+                Spread::Jacobian(SMatrix::<f64, M, 3>::from_fn(|i, j| h[(idx[i], j)]))
+            }
+            Spread::Sigma { pzz, pxz } => Spread::Sigma {
+                pzz: SMatrix::<f64, M, M>::from_fn(|i, j| pzz[(idx[i], idx[j])]),
+                pxz: SMatrix::<f64, N, M>::from_fn(|i, j| pxz[(i, idx[j])]),
+            },
+        };
+        let lin = Linearized {
+            zp: SVector::<f64, M>::from_fn(|i, _| prior.zp[idx[i]]),
+            spread,
+        };
+        (
+            lin,
+            SMatrix::<f64, M, M>::from_fn(|i, j| prior.r[(idx[i], idx[j])]),
+        )
     }
 
     /// The bodies that pass the gate among the available ones.
     fn gate<const N: usize>(
         &self,
-        x: &SVector<f64, N>,
         p: &SMatrix<f64, N, N>,
-        sig: Option<(&Points, &[SVector<f64, N>])>,
+        prior: &Prior<N>,
         z: &Vector6<f64>,
         avail: (bool, bool),
     ) -> Result<(bool, bool)> {
@@ -622,8 +655,7 @@ impl Estimator {
                 continue;
             }
             let idx = [3 * b, 3 * b + 1, 3 * b + 2];
-            let lin = self.linearize::<N, 3>(x, sig, &idx);
-            let r = self.r_sub(&head(x), &idx)?;
+            let (lin, r) = Self::linearize::<N, 3>(prior, &idx);
             let nu = Vector3::new(z[idx[0]], z[idx[1]], z[idx[2]]) - lin.zp;
             *k = gate_passes(&nu, &(lin.moments(p).0 + r), g)?;
         }
@@ -633,16 +665,15 @@ impl Estimator {
     /// The Kalman update on the used channels (None when no body is used).
     fn update_used<const N: usize>(
         &self,
-        x: &SVector<f64, N>,
         p: &SMatrix<f64, N, N>,
-        sig: Option<(&Points, &[SVector<f64, N>])>,
+        prior: &Prior<N>,
         z: &Vector6<f64>,
         used: (bool, bool),
     ) -> Result<Option<Updated<N>>> {
         match used {
-            (true, true) => self.update_parts::<N, 6>(x, p, sig, z, &[0, 1, 2, 3, 4, 5]),
-            (true, false) => self.update_parts::<N, 3>(x, p, sig, z, &[0, 1, 2]),
-            (false, true) => self.update_parts::<N, 3>(x, p, sig, z, &[3, 4, 5]),
+            (true, true) => self.update_parts::<N, 6>(p, prior, z, &[0, 1, 2, 3, 4, 5]),
+            (true, false) => self.update_parts::<N, 3>(p, prior, z, &[0, 1, 2]),
+            (false, true) => self.update_parts::<N, 3>(p, prior, z, &[3, 4, 5]),
             (false, false) => return Ok(None),
         }
         .map(Some)
@@ -657,20 +688,21 @@ impl Estimator {
         z: &Vector6<f64>,
         used: (bool, bool),
     ) -> Result<Option<Updated<N>>> {
-        self.update_used(x, p, None, z, used)
+        if used == (false, false) {
+            return Ok(None);
+        }
+        self.update_used(p, &self.prior(x, None)?, z, used)
     }
 
     /// The Kalman update with the rule's effective R on channels `idx`.
     fn update_parts<const N: usize, const M: usize>(
         &self,
-        x: &SVector<f64, N>,
         p: &SMatrix<f64, N, N>,
-        sig: Option<(&Points, &[SVector<f64, N>])>,
+        prior: &Prior<N>,
         z: &Vector6<f64>,
         idx: &[usize; M],
     ) -> Result<Updated<N>> {
-        let lin = self.linearize::<N, M>(x, sig, idx);
-        let r = self.r_sub(&head(x), idx)?;
+        let (lin, r) = Self::linearize::<N, M>(prior, idx);
         let nu = SVector::<f64, M>::from_fn(|i, _| z[idx[i]]) - lin.zp;
         let blocks: &[usize] = if M == 6 { &[0, 3] } else { &[0] };
         // The robust rules weigh ν against P_zz; the linear rule's R_eff is R.
@@ -733,5 +765,111 @@ impl Estimator {
             None => p - k * s * k.transpose(),
         };
         Ok((k * nu, p_new, nis, log_det))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integration::Tolerances;
+    use crate::sensing::noise::NoiseModel;
+
+    /// The channels the gate and the update pick from the one [`Prior`] of a sample are, to
+    /// the bit, what each formed on its own channels before: h(x⁻), H's rows and R (EKF); ẑ,
+    /// P_zz and P_xz of the sigma points (UKF, 6 and 9 states); per body and for both.
+    #[test]
+    fn picked_channels_are_the_per_channel_linearization() {
+        let model = FilterModel {
+            sys: Cr3bp::new(0.01215).unwrap(),
+            noise: NoiseModel::constant(1e-5, 2e-5).unwrap(),
+            process_sigma: 1e-6,
+            q: None,
+            r: None,
+            tol: Tolerances::default(),
+        };
+        let settings = EstimatorSettings {
+            base: Base::Ekf(StmMethod::Magnus),
+            dmc: None,
+            update: UpdateRule::Linear,
+            gate: None,
+            hinf: None,
+            imm: None,
+        };
+        let est = Estimator { model, settings };
+        let x6 = Vector6::new(1.0295, 0.001, -0.1868, 0.001, -0.119, 0.0);
+
+        fn check<const N: usize, const M: usize>(
+            est: &Estimator,
+            x: &SVector<f64, N>,
+            sig: Option<(&Points, &[SVector<f64, N>])>,
+            idx: &[usize; M],
+        ) {
+            let sys = &est.model.sys;
+            let prior = est.prior(x, sig).unwrap();
+            let (lin, r) = Estimator::linearize::<N, M>(&prior, idx);
+            let pick = |v: &Vector6<f64>| SVector::<f64, M>::from_fn(|i, _| v[idx[i]]);
+            let r6 = est.model.r_at(&head(x)).unwrap();
+            assert_eq!(
+                r,
+                SMatrix::<f64, M, M>::from_fn(|i, j| r6[(idx[i], idx[j])])
+            );
+            match (sig, &lin.spread) {
+                (None, Spread::Jacobian(hp)) => {
+                    let h6 = measurement_jacobian(sys, &head(x));
+                    assert_eq!(*hp, SMatrix::<f64, M, 3>::from_fn(|i, j| h6[(idx[i], j)]));
+                    assert_eq!(lin.zp, pick(&measurement_unchecked(sys, &head(x))));
+                }
+                (Some((w, sigmas)), Spread::Sigma { pzz, pxz }) => {
+                    // The per-channel sums of the sigma points, as the update formed them.
+                    let zs: Vec<SVector<f64, M>> = sigmas
+                        .iter()
+                        .map(|s| pick(&measurement_unchecked(sys, &head(s))))
+                        .collect();
+                    let mut zp = SVector::<f64, M>::zeros();
+                    for (zi, wm) in zs.iter().zip(&w.wm) {
+                        zp += zi * *wm;
+                    }
+                    let mut want_zz = SMatrix::<f64, M, M>::zeros();
+                    let mut want_xz = SMatrix::<f64, N, M>::zeros();
+                    for i in 0..sigmas.len() {
+                        let dz = zs[i] - zp;
+                        want_zz += dz * dz.transpose() * w.wc[i];
+                        want_xz += (sigmas[i] - x) * dz.transpose() * w.wc[i];
+                    }
+                    assert_eq!(lin.zp, zp);
+                    assert_eq!(*pzz, want_zz);
+                    assert_eq!(*pxz, want_xz);
+                }
+                _ => panic!("the prior's spread does not match the filter"),
+            }
+        }
+
+        for idx in [[0usize, 1, 2], [3, 4, 5]] {
+            check::<6, 3>(&est, &x6, None, &idx);
+        }
+        check::<6, 6>(&est, &x6, None, &[0, 1, 2, 3, 4, 5]);
+
+        let p6 = Matrix6::from_fn(|i, j| {
+            if i == j {
+                1e-6 * (1.0 + i as f64)
+            } else {
+                1e-8
+            }
+        });
+        let w6 = Points::new::<6>(1e-3, 2.0, 0.0).unwrap();
+        let mut s6 = vec![SVector::<f64, 6>::zeros(); 13];
+        w6.draw(&x6, &p6, &mut 0, &mut s6);
+        for idx in [[0usize, 1, 2], [3, 4, 5]] {
+            check::<6, 3>(&est, &x6, Some((&w6, &s6)), &idx);
+        }
+        check::<6, 6>(&est, &x6, Some((&w6, &s6)), &[0, 1, 2, 3, 4, 5]);
+
+        let x9 = SVector::<f64, 9>::from_fn(|i, _| if i < 6 { x6[i] } else { 1e-7 });
+        let p9 = SMatrix::<f64, 9, 9>::from_fn(|i, j| if i == j { 1e-6 } else { 1e-9 });
+        let w9 = Points::new::<9>(1e-3, 2.0, 0.0).unwrap();
+        let mut s9 = vec![SVector::<f64, 9>::zeros(); 19];
+        w9.draw(&x9, &p9, &mut 0, &mut s9);
+        check::<9, 3>(&est, &x9, Some((&w9, &s9)), &[3, 4, 5]);
+        check::<9, 6>(&est, &x9, Some((&w9, &s9)), &[0, 1, 2, 3, 4, 5]);
     }
 }
