@@ -391,20 +391,62 @@ pub fn phi1_taylor<const N: usize>(
     let mut v = *g;
     let mut sum = *g;
     let mut mass = l1(g);
-    for k in 1..=PHI1_TAYLOR_MAX_TERMS {
-        v = a * v * (1.0 / (k + 1) as f64);
+    for (k, &reciprocal) in RECIPROCALS[..=PHI1_TAYLOR_MAX_TERMS]
+        .iter()
+        .enumerate()
+        .skip(1)
+    {
+        v = a * v * reciprocal;
         sum += v;
         let size = l1(&v);
         mass += size;
-        let (t, q) = (n1 / (k + 2) as f64, n2 / ((k + 2) * (k + 2)) as f64);
         // vₖ = 0 ends the series exactly; else the tail bound against u/2 = ε/4 of the sum.
-        if size == 0.0 || (q < 1.0 && size * (q + t) / (1.0 - q) <= 0.25 * f64::EPSILON * l1(&sum))
-        {
+        if size == 0.0 || tail_is_below(size, n1, n2, k, || l1(&sum)) {
             let total = l1(&sum);
             return (total.is_finite() && mass <= PHI1_TAYLOR_MAX_MASS * total).then_some(sum);
         }
     }
     None
+}
+
+/// 1/(i + 1) for the series' divisors: a division by a small integer is rounded once,
+/// at compile time as at run time, so the terms are the numbers the loop's own divisions gave
+/// (three divisions per term were a large part of the series' time).
+const RECIPROCALS: [f64; PHI1_TAYLOR_MAX_TERMS + 2] = {
+    let mut r = [0.0; PHI1_TAYLOR_MAX_TERMS + 2];
+    let mut i = 0;
+    while i < r.len() {
+        r[i] = 1.0 / (i + 1) as f64;
+        i += 1;
+    }
+    r
+};
+
+/// [`phi1_taylor`]'s stopping test after term k, ‖vₖ‖ (q + t)/(1 − q) ≤ ε/4 · ‖sum‖ with
+/// t = ‖A‖/(k + 2) and q = ‖A²‖/(k + 2)², q < 1: decided exactly as the division form decides
+/// it. The form with reciprocals and no division differs from it by a few units of rounding
+/// (q < ½ keeps 1 − q from cancelling, and the threshold is kept far from the subnormals),
+/// so where it clears the threshold by a relative 1e-12 its answer is the division form's,
+/// and only the undecided rest takes the divisions.
+fn tail_is_below(size: f64, n1: f64, n2: f64, k: usize, total: impl Fn() -> f64) -> bool {
+    let r = RECIPROCALS[k + 1];
+    let (t, q) = (n1 * r, n2 * r * r);
+    if q < 0.5 {
+        let cut = 0.25 * f64::EPSILON * total() * (1.0 - q);
+        if cut > 1e-280 && cut.is_finite() {
+            let lhs = size * (q + t);
+            if lhs < cut * (1.0 - 1e-12) {
+                return true;
+            }
+            if lhs > cut * (1.0 + 1e-12) {
+                return false;
+            }
+        }
+    } else if q > 1.0 + 1e-12 {
+        return false;
+    }
+    let (t, q) = (n1 / (k + 2) as f64, n2 / ((k + 2) * (k + 2)) as f64);
+    q < 1.0 && size * (q + t) / (1.0 - q) <= 0.25 * f64::EPSILON * total()
 }
 
 /// Algorithm 2.3 of Higham 2005 (module notes) on any [`Square`]. Without `whole`, only the
@@ -528,6 +570,44 @@ mod tests {
             let r = expm(&Matrix2::new(0.0, -th, th, 0.0)).unwrap();
             let exact = Matrix2::new(th.cos(), -th.sin(), th.sin(), th.cos());
             assert!((r - exact).amax() < 4.0 * f64::EPSILON, "θ = {theta}");
+        }
+    }
+
+    /// The stopping test with reciprocals decides as the division form does: on random
+    /// norms and terms, on terms placed within a few ulps of the threshold (where the fast
+    /// form must hand over to the divisions) and at q near ½ and 1.
+    #[test]
+    fn phi1_tail_test_decides_as_the_division_form() {
+        let exact = |size: f64, n1: f64, n2: f64, k: usize, total: f64| {
+            let (t, q) = (n1 / (k + 2) as f64, n2 / ((k + 2) * (k + 2)) as f64);
+            q < 1.0 && size * (q + t) / (1.0 - q) <= 0.25 * f64::EPSILON * total
+        };
+        let mut rng = crate::random::Rng::new(7);
+        let mut near = 0;
+        for i in 0..200_000 {
+            let k =
+                1 + (rng.uniform() * PHI1_TAYLOR_MAX_TERMS as f64) as usize % PHI1_TAYLOR_MAX_TERMS;
+            let n2 = (rng.uniform() * 2.0 * ((k + 2) * (k + 2)) as f64).max(0.0);
+            let n1 = rng.uniform() * 40.0;
+            let total = 10f64.powf(rng.uniform() * 20.0 - 10.0);
+            let (t, q) = (n1 / (k + 2) as f64, n2 / ((k + 2) * (k + 2)) as f64);
+            // Every third term sits on the threshold, moved by up to 8 ulps either way.
+            let size = if i % 3 == 0 && q < 1.0 {
+                near += 1;
+                let at = 0.25 * f64::EPSILON * total * (1.0 - q) / (q + t);
+                at * (1.0 + (rng.uniform() - 0.5) * 16.0 * f64::EPSILON)
+            } else {
+                total * 10f64.powf(rng.uniform() * 8.0 - 22.0)
+            };
+            assert_eq!(
+                tail_is_below(size, n1, n2, k, || total),
+                exact(size, n1, n2, k, total),
+                "size {size:e}, n1 {n1}, n2 {n2}, k {k}, total {total:e}"
+            );
+        }
+        assert!(near > 25_000);
+        for (i, r) in RECIPROCALS.iter().enumerate() {
+            assert_eq!(*r, 1.0 / (i + 1) as f64);
         }
     }
 
