@@ -425,15 +425,17 @@ const RECIPROCALS: [f64; PHI1_TAYLOR_MAX_TERMS + 2] = {
 /// [`phi1_taylor`]'s stopping test after term k, ‖vₖ‖ (q + t)/(1 − q) ≤ ε/4 · ‖sum‖ with
 /// t = ‖A‖/(k + 2) and q = ‖A²‖/(k + 2)², q < 1: decided exactly as the division form decides
 /// it. The form with reciprocals and no division differs from it by a few units of rounding
-/// (q < ½ keeps 1 − q from cancelling, and the threshold is kept far from the subnormals),
-/// so where it clears the threshold by a relative 1e-12 its answer is the division form's,
-/// and only the undecided rest takes the divisions.
+/// (q < ½ keeps 1 − q from cancelling; the threshold and q + t are kept far from the
+/// subnormals, whose rounding is not relative, and from overflow), so where it clears the
+/// threshold by a relative 1e-12 its answer is the division form's, and only the undecided
+/// rest takes the divisions.
 fn tail_is_below(size: f64, n1: f64, n2: f64, k: usize, total: impl Fn() -> f64) -> bool {
     let r = RECIPROCALS[k + 1];
     let (t, q) = (n1 * r, n2 * r * r);
     if q < 0.5 {
         let cut = 0.25 * f64::EPSILON * total() * (1.0 - q);
-        if cut > 1e-280 && cut.is_finite() {
+        let normal = |v: f64| v > 1e-280 && v < 1e280;
+        if normal(cut) && (q + t == 0.0 || normal(q + t)) {
             let lhs = size * (q + t);
             if lhs < cut * (1.0 - 1e-12) {
                 return true;
@@ -574,8 +576,10 @@ mod tests {
     }
 
     /// The stopping test with reciprocals decides as the division form does: on random
-    /// norms and terms, on terms placed within a few ulps of the threshold (where the fast
-    /// form must hand over to the divisions) and at q near ½ and 1.
+    /// norms and terms; on terms placed within a few ulps of the threshold (where the fast
+    /// form must hand over to the divisions), with q near 1, with subnormal norms (whose
+    /// rounding is not relative) and with a threshold among the subnormals; and on 0, ∞ and
+    /// NaN terms.
     #[test]
     fn phi1_tail_test_decides_as_the_division_form() {
         let exact = |size: f64, n1: f64, n2: f64, k: usize, total: f64| {
@@ -584,28 +588,55 @@ mod tests {
         };
         let mut rng = crate::random::Rng::new(7);
         let mut near = 0;
-        for i in 0..200_000 {
+        for i in 0..400_000 {
             let k =
                 1 + (rng.uniform() * PHI1_TAYLOR_MAX_TERMS as f64) as usize % PHI1_TAYLOR_MAX_TERMS;
-            let n2 = (rng.uniform() * 2.0 * ((k + 2) * (k + 2)) as f64).max(0.0);
-            let n1 = rng.uniform() * 40.0;
-            let total = 10f64.powf(rng.uniform() * 20.0 - 10.0);
-            let (t, q) = (n1 / (k + 2) as f64, n2 / ((k + 2) * (k + 2)) as f64);
-            // Every third term sits on the threshold, moved by up to 8 ulps either way.
-            let size = if i % 3 == 0 && q < 1.0 {
+            let kk = ((k + 2) * (k + 2)) as f64;
+            let (mut n1, mut n2) = (rng.uniform() * 40.0, rng.uniform() * 2.0 * kk);
+            let mut total = 10f64.powf(rng.uniform() * 20.0 - 10.0);
+            match i % 5 {
+                // q within a relative 1e-15 … 1 below or above 1.
+                1 => n2 = kk * (1.0 + (rng.uniform() - 0.5) * 10f64.powf(-15.0 * rng.uniform())),
+                // Subnormal norms.
+                2 => {
+                    n1 = rng.uniform() * 1e-310;
+                    n2 = if rng.uniform() < 0.5 {
+                        0.0
+                    } else {
+                        rng.uniform() * 1e-312
+                    };
+                }
+                // A threshold among the subnormals.
+                3 => total = 10f64.powf(-300.0 - 20.0 * rng.uniform()),
+                _ => {}
+            }
+            let (t, q) = (n1 / (k + 2) as f64, n2 / kk);
+            let at = 0.25 * f64::EPSILON * total * (1.0 - q) / (q + t);
+            // Most terms sit on the threshold, moved by up to 8 ulps either way.
+            let size = if i % 7 != 6 && q < 1.0 && at.is_finite() && at > 0.0 {
                 near += 1;
-                let at = 0.25 * f64::EPSILON * total * (1.0 - q) / (q + t);
                 at * (1.0 + (rng.uniform() - 0.5) * 16.0 * f64::EPSILON)
             } else {
                 total * 10f64.powf(rng.uniform() * 8.0 - 22.0)
             };
+            for size in [size, 0.0, f64::INFINITY, f64::NAN] {
+                assert_eq!(
+                    tail_is_below(size, n1, n2, k, || total),
+                    exact(size, n1, n2, k, total),
+                    "size {size:e}, n1 {n1:e}, n2 {n2:e}, k {k}, total {total:e}"
+                );
+            }
+        }
+        // A subnormal t that n1 · (1/10) and n1 / 10 round to different numbers.
+        let (n1, k) = (5.690967e-317, 8);
+        let size = 0.25 * f64::EPSILON / (n1 / 10.0);
+        for s in [size * (1.0 - 1e-9), size, size * (1.0 + 1e-9)] {
             assert_eq!(
-                tail_is_below(size, n1, n2, k, || total),
-                exact(size, n1, n2, k, total),
-                "size {size:e}, n1 {n1}, n2 {n2}, k {k}, total {total:e}"
+                tail_is_below(s, n1, 0.0, k, || 1.0),
+                exact(s, n1, 0.0, k, 1.0)
             );
         }
-        assert!(near > 25_000);
+        assert!(near > 150_000, "{near} cases on the threshold");
         for (i, r) in RECIPROCALS.iter().enumerate() {
             assert_eq!(*r, 1.0 / (i + 1) as f64);
         }
