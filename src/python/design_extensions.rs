@@ -12,7 +12,7 @@ use super::interrupt::interruptible;
 use super::scenario::matrix6;
 use super::scheduled::matrices6;
 use super::synthesis::{
-    dmat_out, h2_dict, problem, scaling_dict, stack_out, thetas_out, ModelSpec, SynthesisSpec,
+    dmat_out, h2_dict, observer_dict, problem, scaling_dict, stack_out, ModelSpec, SynthesisSpec,
 };
 use crate::discrete_synthesis::{synthesize_sampled_h2, synthesize_sampled_hinf, SampledProblem};
 use crate::kalman_bound::{solve_kalman_bound, BoundPoint, BoundStart, KalmanBoundLmis};
@@ -62,16 +62,7 @@ pub fn synthesize_sampled_hinf_py<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (m, bx, opts) = problem(&model, box_, &options)?;
     let s = interruptible(py, || synthesize_sampled_hinf(&m, &bx, &opts, dt))?;
-    let design = s.design;
-    let d = PyDict::new(py);
-    d.set_item("L", mat_out(py, &design.l))?;
-    d.set_item("P", mat_out(py, &design.p))?;
-    d.set_item("gamma", design.gamma)?;
-    d.set_item("vertices", thetas_out(py, &design.vertices))?;
-    d.set_item("status", design.status)?;
-    d.set_item("iterations", design.iterations)?;
-    d.set_item("solve_time", design.solve_time)?;
-    d.set_item("scaling", scaling_dict(py, &design.scaling)?)?;
+    let d = observer_dict(py, &s.design, mat_out)?;
     d.set_item("dt", s.dt)?;
     Ok(d)
 }

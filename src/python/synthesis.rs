@@ -204,40 +204,32 @@ pub fn synthesize_py<'py>(
     dmc: Option<(f64, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (m, bx, opts) = problem(&model, box_, &options)?;
-    let d = PyDict::new(py);
-    let (gamma, report, vertices, scaling, accel) = if let Some((tau, sigma)) = dmc {
-        let gm = GaussMarkovAccel::new(tau, sigma)?;
-        let design = interruptible(py, || dmc_design::synthesize_hinf_dmc(&m, &bx, &opts, &gm))?;
-        d.set_item("L", dmat_out(py, &design.l))?;
-        d.set_item("P", dmat_out(py, &design.p))?;
-        let report = (design.status, design.iterations, design.solve_time);
-        (
-            design.gamma,
-            report,
-            design.vertices,
-            design.scaling,
-            design.accel,
-        )
-    } else {
+    let Some((tau, sigma)) = dmc else {
         let design = interruptible(py, || synthesis::synthesize(&m, &bx, &opts))?;
-        d.set_item("L", mat_out(py, &design.l))?;
-        d.set_item("P", mat_out(py, &design.p))?;
-        let report = (design.status, design.iterations, design.solve_time);
-        (
-            design.gamma,
-            report,
-            design.vertices,
-            design.scaling,
-            design.accel,
-        )
+        return observer_dict(py, &design, mat_out);
     };
-    d.set_item("gamma", gamma)?;
-    d.set_item("vertices", thetas_out(py, &vertices))?;
-    d.set_item("status", report.0)?;
-    d.set_item("iterations", report.1)?;
-    d.set_item("solve_time", report.2)?;
-    let sc = scaling_dict(py, &scaling)?;
-    if let Some(a) = accel {
+    let gm = GaussMarkovAccel::new(tau, sigma)?;
+    let design = interruptible(py, || dmc_design::synthesize_hinf_dmc(&m, &bx, &opts, &gm))?;
+    observer_dict(py, &design, dmat_out)
+}
+
+/// The dict of an H∞ design (`synthesize_py`'s and the sampled design's), L and P by `out`:
+/// `mat_out` on the plain model, `dmat_out` with acceleration states.
+pub(super) fn observer_dict<'py, M>(
+    py: Python<'py>,
+    design: &synthesis::ObserverDesign<M>,
+    out: fn(Python<'py>, &M) -> Bound<'py, PyArray2<f64>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("L", out(py, &design.l))?;
+    d.set_item("P", out(py, &design.p))?;
+    d.set_item("gamma", design.gamma)?;
+    d.set_item("vertices", thetas_out(py, &design.vertices))?;
+    d.set_item("status", design.status.as_str())?;
+    d.set_item("iterations", design.iterations)?;
+    d.set_item("solve_time", design.solve_time)?;
+    let sc = scaling_dict(py, &design.scaling)?;
+    if let Some(a) = design.accel {
         sc.set_item("accel_scale", a.scale)?;
     }
     d.set_item("scaling", sc)?;
