@@ -29,9 +29,12 @@ use crate::filters::{
 };
 use crate::hinf_filter::{correct, HinfSettings, OnInfeasible};
 use crate::imm::ImmSettings;
-use crate::integration::{flow_dop853, flow_taylor};
+use crate::integration::{flow_dop853, flow_taylor, flow_taylor_each};
 use crate::robust_update::{effective_r, gate_passes, UpdateRule};
 use crate::sensing::{measurement_jacobian, measurement_unchecked};
+
+/// Sigma points of the largest state (9: the DMC estimators), 2 · 9 + 1.
+const MAX_SIGMA: usize = 19;
 
 mod bank;
 
@@ -443,12 +446,26 @@ impl Estimator {
 
     /// The state flow over `dt` with the compensation acceleration `a` (zero: the CR3BP).
     fn flow(&self, x: &Vector6<f64>, a: &Vector3<f64>, dt: f64) -> Result<Vector6<f64>> {
-        let sys: &Cr3bp = &self.model.sys;
-        let c = self.settings.dmc.map_or(0.0, |d| 1.0 / d.tau);
-        if let Some(y) = flow_taylor(sys, x, a, c, dt, self.model.tol.max_step) {
+        let c = self.compensation_rate();
+        if let Some(y) = flow_taylor(&self.model.sys, x, a, c, dt, self.model.tol.max_step) {
             return Ok(y);
         }
-        let ode = Compensated { sys, a0: *a, c };
+        self.flow_dop853(x, a, dt)
+    }
+
+    /// The compensation's decay rate c = 1/τ (0 without DMC).
+    fn compensation_rate(&self) -> f64 {
+        self.settings.dmc.map_or(0.0, |d| 1.0 / d.tau)
+    }
+
+    /// [`Self::flow`] by DOP853 at the filter's tolerances, where the Taylor step declines.
+    fn flow_dop853(&self, x: &Vector6<f64>, a: &Vector3<f64>, dt: f64) -> Result<Vector6<f64>> {
+        let sys: &Cr3bp = &self.model.sys;
+        let ode = Compensated {
+            sys,
+            a0: *a,
+            c: self.compensation_rate(),
+        };
         flow_dop853(&ode, 0.0, x, dt, &self.model.tol, sys)
     }
 
@@ -536,13 +553,29 @@ impl Estimator {
     ) -> Result<()> {
         let (q, disc) = self.q_n::<N>(&self.model.sys.jacobian(&head(x)), dt);
         w.draw(x, p, fb, sigmas);
-        for s in sigmas.iter_mut() {
-            let a = if N > 6 {
-                Vector3::new(s[6], s[7], s[8])
-            } else {
-                Vector3::zeros()
+        // Every point's flight in one batch (`flow_taylor_each`, the same bits as one by one).
+        const { assert!(2 * N < MAX_SIGMA, "more sigma points than MAX_SIGMA") };
+        let n = sigmas.len();
+        let (mut x0, mut a0, mut out) = (
+            [Vector6::zeros(); MAX_SIGMA],
+            [Vector3::zeros(); MAX_SIGMA],
+            [None; MAX_SIGMA],
+        );
+        for (i, s) in sigmas.iter().enumerate() {
+            x0[i] = head(s);
+            if N > 6 {
+                a0[i] = Vector3::new(s[6], s[7], s[8]);
+            }
+        }
+        let sys: &Cr3bp = &self.model.sys;
+        let c = self.compensation_rate();
+        let max_step = self.model.tol.max_step;
+        flow_taylor_each(sys, &x0[..n], &a0[..n], c, dt, max_step, &mut out[..n]);
+        for (i, s) in sigmas.iter_mut().enumerate() {
+            let x1 = match out[i] {
+                Some(y) => y,
+                None => self.flow_dop853(&x0[i], &a0[i], dt)?,
             };
-            let x1 = self.flow(&head(s), &a, dt)?;
             for i in 0..6 {
                 s[i] = x1[i];
             }

@@ -32,7 +32,7 @@ use nalgebra::{Cholesky, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vec
 use crate::disturbance::{check_process_sigma, process_noise_matrix};
 use crate::dynamics::{augment_with_identity, magnus_stm, split_augmented, Cr3bp, Variational};
 use crate::error::{ensure, CoreError, Result};
-use crate::integration::{flow_dop853, flow_taylor, Tolerances};
+use crate::integration::{flow_dop853, flow_taylor, flow_taylor_each, Tolerances};
 use crate::limits::ensure_covariance;
 use crate::sensing::noise::NoiseModel;
 // The channels of one sample: a body is used when flagged visible and its three measurement
@@ -156,17 +156,27 @@ impl FilterModel {
     }
 }
 
-/// The state flow over `dt` (no STM).
-fn flow(m: &FilterModel, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
-    flow_of(&m.sys, &m.tol, x, dt)
-}
-
 /// One Taylor step exact to rounding ([`flow_taylor`]), DOP853 at `tol` where it declines.
 fn flow_of(sys: &Cr3bp, tol: &Tolerances, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
     match flow_taylor(sys, x, &Vector3::zeros(), 0.0, dt, tol.max_step) {
         Some(y) => Ok(y),
         None => flow_dop853(sys, 0.0, x, dt, tol, sys),
     }
+}
+
+/// [`flow_of`] for every sigma point: one batch of Taylor steps ([`flow_taylor_each`], the same
+/// bits as one by one), DOP853 for a point it declines.
+fn flow_points(m: &FilterModel, pts: &mut [Vector6<f64>; N_SIGMA], dt: f64) -> Result<()> {
+    let mut out = [None; N_SIGMA];
+    let a0 = [Vector3::zeros(); N_SIGMA];
+    flow_taylor_each(&m.sys, pts, &a0, 0.0, dt, m.tol.max_step, &mut out);
+    for (s, y) in pts.iter_mut().zip(out) {
+        *s = match y {
+            Some(y) => y,
+            None => flow_dop853(&m.sys, 0.0, s, dt, &m.tol, &m.sys)?,
+        };
+    }
+    Ok(())
 }
 
 /// The state and Φ over `dt`.
@@ -722,9 +732,7 @@ impl Ukf {
                 let dt = t[k] - t[k - 1];
                 let q = m.q_at(&m.sys.jacobian(&x), dt);
                 let mut f = w.sigma_points(&x, &p, &mut fb);
-                for s in f.iter_mut() {
-                    *s = flow(m, s, dt)?;
-                }
+                flow_points(m, &mut f, dt)?;
                 let mut xm = Vector6::zeros();
                 for (i, s) in f.iter().enumerate() {
                     xm += s * w.wm[i];
@@ -954,7 +962,7 @@ mod tests {
         let (mut t, mut ys, mut xt) = (Vec::new(), Vec::new(), x_true);
         for k in 0..n {
             if k > 0 {
-                xt = flow(&m, &xt, dt).unwrap();
+                xt = flow_of(&m.sys, &m.tol, &xt, dt).unwrap();
             }
             t.push(k as f64 * dt);
             let y = measurement_unchecked(&m.sys, &xt);
@@ -1012,7 +1020,7 @@ mod tests {
         let mut xt = x_true;
         for k in 0..n {
             if k > 0 {
-                xt = flow(&m, &xt, dt).unwrap();
+                xt = flow_of(&m.sys, &m.tol, &xt, dt).unwrap();
             }
             t.push(k as f64 * dt);
             let mut y = measurement_unchecked(&m.sys, &xt);

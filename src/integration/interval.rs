@@ -13,7 +13,7 @@ use std::cell::RefCell;
 use nalgebra::{SVector, Vector3, Vector6};
 
 use super::dop853::Stages;
-use super::taylor::Jet;
+use super::taylor::{Jet, Jets, FLOW_LEN};
 use super::{all_finite, solve_dop853, OdeSystem, Tolerances};
 use crate::dynamics::Cr3bp;
 use crate::error::Result;
@@ -22,7 +22,15 @@ thread_local! {
     // The filters' jet: `flow_decaying` writes every order it reads, so what an earlier
     // flight left in it never reaches a result (the same bits on any thread).
     static JET: RefCell<Jet> = RefCell::new(Jet::new());
+    // The batches' jet (`flow_taylor_each`), boxed: 8 lanes × 21 orders × 13 series, 17 KB.
+    static JETS: RefCell<Box<Jets<LANES, FLOW_LEN>>> = RefCell::new(Box::default());
 }
+
+/// States flown side by side by [`flow_taylor_each`]: eight lanes, two AVX-512 or four SSE2
+/// registers per coefficient. Measured on the flights of one sample interval of the NRHO
+/// (a scratch benchmark, one thread): 62–65 ns per state in lanes of eight against 135–155 ns
+/// one by one; four lanes 72–75 ns, twelve 67–70 ns.
+pub const LANES: usize = 8;
 
 /// The CR3BP state at offset `h` from `x0` with the acceleration a₀ e^(−c t) added (c = 0: a
 /// held one; a₀ = 0: the CR3BP), by one Taylor step exact to double precision
@@ -47,6 +55,43 @@ pub fn flow_taylor(
         return None;
     }
     JET.with(|jet| jet.borrow_mut().flow_decaying(sys, x0, a0, c, h))
+}
+
+/// [`flow_taylor`] for many states over the same `h`, each with its own a₀ (the UKF's sigma
+/// points): `out[i]` is `flow_taylor(sys, &x0[i], &a0[i], c, h, max_step)` to the bit
+/// ([`Jets::flow_batch`], [`LANES`] states at a time; a last, partial batch is padded with
+/// copies of its last state, whose results are dropped).
+///
+/// # Panics
+/// If `x0`, `a0` and `out` differ in length (the caller's own arrays, not user data).
+pub fn flow_taylor_each(
+    sys: &Cr3bp,
+    x0: &[Vector6<f64>],
+    a0: &[Vector3<f64>],
+    c: f64,
+    h: f64,
+    max_step: f64,
+    out: &mut [Option<Vector6<f64>>],
+) {
+    assert!(x0.len() == a0.len() && x0.len() == out.len());
+    if h.is_nan() || h.abs() > max_step {
+        out.fill(None);
+        return;
+    }
+    JETS.with(|jets| {
+        let jets = &mut **jets.borrow_mut();
+        for ((x, a), o) in x0
+            .chunks(LANES)
+            .zip(a0.chunks(LANES))
+            .zip(out.chunks_mut(LANES))
+        {
+            let xs: [Vector6<f64>; LANES] = std::array::from_fn(|l| x[l.min(x.len() - 1)]);
+            let as_: [Vector3<f64>; LANES] = std::array::from_fn(|l| a[l.min(a.len() - 1)]);
+            let mut res = [None; LANES];
+            jets.flow_batch(sys, &xs, &as_, c, h, &mut res);
+            o.copy_from_slice(&res[..o.len()]);
+        }
+    });
 }
 
 /// The state at `tf` of y' = f(t, y) from (t0, y0) by DOP853 (module notes): one step of
@@ -105,6 +150,68 @@ mod tests {
 
     fn paper_state() -> nalgebra::Vector6<f64> {
         nalgebra::Vector6::new(1.02950089, 0.0, -0.18680810, 0.0, -0.11898000, 0.0)
+    }
+
+    /// The batched flights are the single jet's, lane by lane, to the bit: sigma-point-like
+    /// clouds along a revolution (13 and 19 states: full and partial batches), each with its
+    /// own DMC acceleration, decaying (c = 1e4 per TU) and held (c = 0), and batches holding a
+    /// non-finite state, a state inside the Moon's convergence trouble (far too long a step)
+    /// and a span above `max_step`, whose lanes are `None` as the single jet's are.
+    #[test]
+    fn batched_flights_are_the_single_flights_to_the_bit() {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let dt = 10.0 / 375_699.0;
+        let tol = Tolerances::default();
+        let mut x = paper_state();
+        let (mut compared, mut orders) = (0, std::collections::BTreeSet::new());
+        for step in 0..60 {
+            for (n, c) in [(13, 0.0), (19, 1e4), (5, 0.0)] {
+                let x0: Vec<Vector6<f64>> = (0..n)
+                    .map(|i| x + Vector6::from_fn(|j, _| 1e-4 * ((i * 6 + j + step) as f64).sin()))
+                    .collect();
+                let a0: Vec<Vector3<f64>> = (0..n)
+                    .map(|i| Vector3::from_fn(|j, _| 1e-6 * ((i * 3 + j) as f64).cos()))
+                    .collect();
+                let mut out = vec![None; n];
+                flow_taylor_each(&sys, &x0, &a0, c, dt, tol.max_step, &mut out);
+                for i in 0..n {
+                    let one = flow_taylor(&sys, &x0[i], &a0[i], c, dt, tol.max_step);
+                    assert!(one.is_some());
+                    assert_eq!(out[i], one, "step {step}, n {n}, lane {i}");
+                    compared += 1;
+                }
+                JET.with(|j| orders.insert(j.borrow().order));
+            }
+            x = flow_dop853(&sys, 0.0, &x, 0.1, &tol, &sys).unwrap();
+        }
+        assert_eq!(compared, 60 * 37);
+        // The perilune passes need more orders than the apolune: the lanes stop at
+        // different orders across the revolution.
+        assert!(orders.len() >= 3, "{orders:?}");
+        // Lanes that fail beside lanes that fly.
+        let mut x0 = vec![paper_state(); 10];
+        x0[2][0] = f64::NAN;
+        x0[7] = Vector6::new(1.0 - 0.01215 + 1e-9, 0.0, 0.0, 0.0, 3.0, 0.0);
+        let a0 = vec![Vector3::zeros(); 10];
+        let mut out = vec![None; 10];
+        flow_taylor_each(&sys, &x0, &a0, 0.0, 0.05, tol.max_step, &mut out);
+        for i in 0..10 {
+            assert_eq!(
+                out[i],
+                flow_taylor(&sys, &x0[i], &a0[i], 0.0, 0.05, tol.max_step)
+            );
+        }
+        assert!(out[2].is_none() && out[7].is_none() && out[0].is_some());
+        flow_taylor_each(
+            &sys,
+            &x0,
+            &a0,
+            0.0,
+            2.0 * tol.max_step,
+            tol.max_step,
+            &mut out,
+        );
+        assert!(out.iter().all(Option::is_none));
     }
 
     /// Over a 10-s sample interval (2.66e-5 TU) the adaptive solver's first step reaches tf,

@@ -50,18 +50,28 @@ pub fn taylor_order(tol: f64) -> usize {
     }
 }
 
-/// The normalised Taylor coefficients of the six state components up to an order:
-/// `c[i][k]` = (d^k y_i/dt^k)/k!.
+/// Orders held by a batch of one-step flights ([`Jets::flow_batch`]).
+pub const FLOW_LEN: usize = FLOW_MAX_ORDER + 1;
+
+/// The normalised Taylor coefficients of the six state components, orders 0..L − 1, for N
+/// states at once (lanes): `c[i][k][l]` = (d^k y_i/dt^k)/k! of lane l. One recurrence
+/// ([`Jets::next_order`]) serves the single jet ([`Jet`], N = 1) and the batches of flights
+/// ([`Jets::flow_batch`]): each lane's operations are the single jet's, in the same order, so
+/// every lane has the single jet's bits; the lanes are independent chains that the compiler
+/// advances side by side (vector instructions, overlapped latencies).
 #[derive(Clone)]
-pub struct Jet {
-    /// Coefficients per component (x, y, z, vx, vy, vz), orders 0..=order.
-    pub c: [[f64; LEN]; 6],
+pub struct Jets<const N: usize, const L: usize> {
+    /// Coefficients per component (x, y, z, vx, vy, vz), per order, per lane.
+    pub c: [[[f64; N]; L]; 6],
     /// Highest order filled.
     pub order: usize,
-    w: Work,
+    w: Work<N, L>,
 }
 
-impl Default for Jet {
+/// The jet of one state, up to [`MAX_ORDER`]: the adaptive integrator's and the flights'.
+pub type Jet = Jets<1, LEN>;
+
+impl<const N: usize, const L: usize> Default for Jets<N, L> {
     fn default() -> Self {
         Self::new()
     }
@@ -69,17 +79,17 @@ impl Default for Jet {
 
 /// Scratch series of the decomposition (stack only).
 #[derive(Clone)]
-struct Work {
-    x1: [f64; LEN],
-    x2: [f64; LEN],
-    s1: [f64; LEN],
-    s2: [f64; LEN],
-    g1: [f64; LEN],
-    g2: [f64; LEN],
-    a: [f64; LEN],
+struct Work<const N: usize, const L: usize> {
+    x1: [[f64; N]; L],
+    x2: [[f64; N]; L],
+    s1: [[f64; N]; L],
+    s2: [[f64; N]; L],
+    g1: [[f64; N]; L],
+    g2: [[f64; N]; L],
+    a: [[f64; N]; L],
     /// 1/S₁ and 1/S₂ at order 0 (the power recurrences divide by them at every order).
-    inv_s1: f64,
-    inv_s2: f64,
+    inv_s1: [f64; N],
+    inv_s2: [f64; N],
 }
 
 // Reference forms of the recurrences used (fused) in `Jet::fill`; the tests check them on
@@ -124,56 +134,34 @@ fn power_k(s: &[f64; LEN], w: &[f64; LEN], alpha: f64, k: usize, inv_s0: f64) ->
     acc * inv_s0 / kf
 }
 
-impl Jet {
-    /// An empty jet (all zeros), to be filled by [`Jet::fill`].
+impl<const N: usize, const L: usize> Jets<N, L> {
+    /// An empty jet (all zeros), to be filled by [`Jet::fill`] or a flight.
     pub fn new() -> Self {
+        let z = [[0.0; N]; L];
         Self {
-            c: [[0.0; LEN]; 6],
+            c: [z; 6],
             order: 0,
             w: Work {
-                x1: [0.0; LEN],
-                x2: [0.0; LEN],
-                s1: [0.0; LEN],
-                s2: [0.0; LEN],
-                g1: [0.0; LEN],
-                g2: [0.0; LEN],
-                a: [0.0; LEN],
-                inv_s1: 0.0,
-                inv_s2: 0.0,
+                x1: z,
+                x2: z,
+                s1: z,
+                s2: z,
+                g1: z,
+                g2: z,
+                a: z,
+                inv_s1: [0.0; N],
+                inv_s2: [0.0; N],
             },
         }
     }
 
-    /// The jet of the CR3BP flow through `x0` up to `order` (≤ [`MAX_ORDER`]).
-    pub fn compute(sys: &Cr3bp, x0: &Vector6<f64>, order: usize) -> Self {
-        let mut jet = Self::new();
-        jet.fill(sys, x0, order);
-        jet
-    }
-
-    /// Recomputes the jet in place for the state `x0` up to `order` (≤ [`MAX_ORDER`]). Only
-    /// orders 0..=order are written and read, so nothing needs clearing between steps.
-    pub fn fill(&mut self, sys: &Cr3bp, x0: &Vector6<f64>, order: usize) {
-        assert!((1..=MAX_ORDER).contains(&order), "order out of range");
-        self.start(x0);
-        for k in 0..order {
-            self.next_order(sys.mu(), k, None);
-        }
-    }
-
-    /// Order 0 of the jet: the state `x0`.
-    fn start(&mut self, x0: &Vector6<f64>) {
-        self.order = 0;
-        for (ci, &v) in self.c.iter_mut().zip(x0.iter()) {
-            ci[0] = v;
-        }
-    }
-
     /// From the positions and velocities of order k (orders 0..=k known), the accelerations
-    /// of order k and so the state's order k + 1. `accel` is the order-k coefficient of an
-    /// acceleration added to (ẍ, ÿ, z̈) (a constant one enters order 0 alone).
-    #[inline]
-    fn next_order(&mut self, mu: f64, k: usize, accel: Option<&Vector3<f64>>) {
+    /// of order k and so the state's order k + 1, in every lane. `accel` is the order-k
+    /// coefficient of an acceleration added to (ẍ, ÿ, z̈), per lane (a constant one enters
+    /// order 0 alone). Inlined into each caller, so that the lane loops of a batch are
+    /// compiled for its N.
+    #[inline(always)]
+    fn next_order(&mut self, mu: f64, k: usize, accel: Option<&[[f64; 3]; N]>) {
         let m1 = 1.0 - mu;
         const ALPHA: f64 = -1.5;
         self.order = k + 1;
@@ -189,78 +177,215 @@ impl Jet {
             inv_s2,
         } = &mut self.w;
         let [cx, cy, cz, cvx, cvy, cvz] = &mut self.c;
-        {
-            // Positions and velocities at order k are known; the acceleration at order k
-            // follows. Independent sums share one loop (parallel accumulation chains).
-            x1[k] = cx[k] + if k == 0 { mu } else { 0.0 };
-            x2[k] = cx[k] + if k == 0 { mu - 1.0 } else { 0.0 };
-            // Squares X1², X2², y², z² by symmetry. S2 from X2 itself, not S1 − 2 X1 + 1:
-            // near the Moon that shortcut cancels away the digits of S2.
-            let (mut q1, mut q2, mut qy, mut qz) = (0.0, 0.0, 0.0, 0.0);
-            for j in 0..k.div_ceil(2) {
-                let l = k - j;
-                q1 += x1[j] * x1[l];
-                q2 += x2[j] * x2[l];
-                qy += cy[j] * cy[l];
-                qz += cz[j] * cz[l];
+        // Positions and velocities at order k are known; the acceleration at order k
+        // follows. Independent sums share one loop (parallel accumulation chains).
+        let (o1, o2) = if k == 0 { (mu, mu - 1.0) } else { (0.0, 0.0) };
+        for l in 0..N {
+            x1[k][l] = cx[k][l] + o1;
+            x2[k][l] = cx[k][l] + o2;
+        }
+        // Squares X1², X2², y², z² by symmetry. S2 from X2 itself, not S1 − 2 X1 + 1:
+        // near the Moon that shortcut cancels away the digits of S2.
+        let (mut q1, mut q2, mut qy, mut qz) = ([0.0; N], [0.0; N], [0.0; N], [0.0; N]);
+        for j in 0..k.div_ceil(2) {
+            let m = k - j;
+            for l in 0..N {
+                q1[l] += x1[j][l] * x1[m][l];
+                q2[l] += x2[j][l] * x2[m][l];
+                qy[l] += cy[j][l] * cy[m][l];
+                qz[l] += cz[j][l] * cz[m][l];
             }
-            let (mut q1, mut q2, mut q) = (2.0 * q1, 2.0 * q2, 2.0 * (qy + qz));
+        }
+        for l in 0..N {
+            let (mut r1, mut r2, mut q) = (2.0 * q1[l], 2.0 * q2[l], 2.0 * (qy[l] + qz[l]));
             if k.is_multiple_of(2) {
                 let m = k / 2;
-                q1 += x1[m] * x1[m];
-                q2 += x2[m] * x2[m];
-                q += cy[m] * cy[m] + cz[m] * cz[m];
+                r1 += x1[m][l] * x1[m][l];
+                r2 += x2[m][l] * x2[m][l];
+                q += cy[m][l] * cy[m][l] + cz[m][l] * cz[m][l];
             }
-            s1[k] = q1 + q;
-            s2[k] = q2 + q;
-            // G_i = S_i^(−3/2) by the power recurrence.
-            if k == 0 {
-                *inv_s1 = 1.0 / s1[0];
-                *inv_s2 = 1.0 / s2[0];
-                g1[0] = *inv_s1 * inv_s1.sqrt();
-                g2[0] = *inv_s2 * inv_s2.sqrt();
-            } else {
-                let kf = k as f64;
-                let (mut p1, mut p2) = (0.0, 0.0);
-                for j in 0..k {
-                    let wgt = ALPHA * kf - (ALPHA + 1.0) * j as f64;
-                    p1 += wgt * s1[k - j] * g1[j];
-                    p2 += wgt * s2[k - j] * g2[j];
-                }
-                g1[k] = p1 * *inv_s1 / kf;
-                g2[k] = p2 * *inv_s2 / kf;
-            }
-            a[k] = m1 * g1[k] + mu * g2[k];
-            // B = (1−μ) G1 X1 + μ G2 X2, A y, A z.
-            let (mut b1, mut b2, mut py, mut pz) = (0.0, 0.0, 0.0, 0.0);
-            let lhs = g1[..=k].iter().zip(&g2[..=k]).zip(&a[..=k]);
-            let rhs = x1[..=k]
-                .iter()
-                .zip(&x2[..=k])
-                .zip(cy[..=k].iter().zip(&cz[..=k]))
-                .rev();
-            for (((g1j, g2j), aj), ((x1l, x2l), (cyl, czl))) in lhs.zip(rhs) {
-                b1 += g1j * x1l;
-                b2 += g2j * x2l;
-                py += aj * cyl;
-                pz += aj * czl;
-            }
-            let mut ax = 2.0 * cvy[k] + cx[k] - (m1 * b1 + mu * b2);
-            let mut ay = -2.0 * cvx[k] + cy[k] - py;
-            let mut az = -pz;
-            if let Some(d) = accel {
-                ax += d[0];
-                ay += d[1];
-                az += d[2];
-            }
-            let inv = 1.0 / (k as f64 + 1.0);
-            cx[k + 1] = cvx[k] * inv;
-            cy[k + 1] = cvy[k] * inv;
-            cz[k + 1] = cvz[k] * inv;
-            cvx[k + 1] = ax * inv;
-            cvy[k + 1] = ay * inv;
-            cvz[k + 1] = az * inv;
+            s1[k][l] = r1 + q;
+            s2[k][l] = r2 + q;
         }
+        // G_i = S_i^(−3/2) by the power recurrence.
+        if k == 0 {
+            for l in 0..N {
+                inv_s1[l] = 1.0 / s1[0][l];
+                inv_s2[l] = 1.0 / s2[0][l];
+                g1[0][l] = inv_s1[l] * inv_s1[l].sqrt();
+                g2[0][l] = inv_s2[l] * inv_s2[l].sqrt();
+            }
+        } else {
+            let kf = k as f64;
+            let (mut p1, mut p2) = ([0.0; N], [0.0; N]);
+            for j in 0..k {
+                let wgt = ALPHA * kf - (ALPHA + 1.0) * j as f64;
+                for l in 0..N {
+                    p1[l] += wgt * s1[k - j][l] * g1[j][l];
+                    p2[l] += wgt * s2[k - j][l] * g2[j][l];
+                }
+            }
+            for l in 0..N {
+                g1[k][l] = p1[l] * inv_s1[l] / kf;
+                g2[k][l] = p2[l] * inv_s2[l] / kf;
+            }
+        }
+        for l in 0..N {
+            a[k][l] = m1 * g1[k][l] + mu * g2[k][l];
+        }
+        // B = (1−μ) G1 X1 + μ G2 X2, A y, A z.
+        let (mut b1, mut b2, mut py, mut pz) = ([0.0; N], [0.0; N], [0.0; N], [0.0; N]);
+        for j in 0..=k {
+            let m = k - j;
+            for l in 0..N {
+                b1[l] += g1[j][l] * x1[m][l];
+                b2[l] += g2[j][l] * x2[m][l];
+                py[l] += a[j][l] * cy[m][l];
+                pz[l] += a[j][l] * cz[m][l];
+            }
+        }
+        let inv = 1.0 / (k as f64 + 1.0);
+        for l in 0..N {
+            let mut ax = 2.0 * cvy[k][l] + cx[k][l] - (m1 * b1[l] + mu * b2[l]);
+            let mut ay = -2.0 * cvx[k][l] + cy[k][l] - py[l];
+            let mut az = -pz[l];
+            if let Some(d) = accel {
+                ax += d[l][0];
+                ay += d[l][1];
+                az += d[l][2];
+            }
+            cx[k + 1][l] = cvx[k][l] * inv;
+            cy[k + 1][l] = cvy[k][l] * inv;
+            cz[k + 1][l] = cvz[k][l] * inv;
+            cvx[k + 1][l] = ax * inv;
+            cvy[k + 1][l] = ay * inv;
+            cvz[k + 1][l] = az * inv;
+        }
+    }
+
+    /// ‖coefficients of order k‖∞ of lane l over the six components.
+    #[inline(always)]
+    fn lane_norm_inf(&self, k: usize, l: usize) -> f64 {
+        self.c.iter().fold(0.0f64, |m, ci| m.max(ci[k][l].abs()))
+    }
+
+    /// The series of lane l summed at time offset h up to order p (Horner).
+    #[inline(always)]
+    fn lane_eval(&self, l: usize, p: usize, h: f64) -> Vector6<f64> {
+        Vector6::from_fn(|i, _| {
+            let ci = &self.c[i];
+            ci[..p].iter().rev().fold(ci[p][l], |acc, v| acc * h + v[l])
+        })
+    }
+
+    /// [`Jet::flow_decaying`] for N states at once, each with its own a₀ and the same c and h:
+    /// `out[l]` is the single jet's result for lane l, to the bit (the same order rule per
+    /// lane; the batch computes orders until every lane has stopped, and a lane's result uses
+    /// only the orders up to its own). `None` where the single jet gives `None`.
+    #[inline(always)]
+    pub fn flow_batch(
+        &mut self,
+        sys: &Cr3bp,
+        x0: &[Vector6<f64>; N],
+        a0: &[Vector3<f64>; N],
+        c: f64,
+        h: f64,
+        out: &mut [Option<Vector6<f64>>; N],
+    ) {
+        const {
+            assert!(
+                L > FLOW_MAX_ORDER,
+                "a flight needs FLOW_MAX_ORDER + 1 orders"
+            )
+        };
+        self.order = 0;
+        let mut floor = [0.0; N];
+        for l in 0..N {
+            for (ci, v) in self.c.iter_mut().zip(x0[l].iter()) {
+                ci[0][l] = *v;
+            }
+            floor[l] = 0.5 * f64::EPSILON * self.lane_norm_inf(0, l).max(1.0);
+        }
+        let mut ak: [[f64; 3]; N] = std::array::from_fn(|l| [a0[l][0], a0[l][1], a0[l][2]]);
+        let mut below = [0u8; N];
+        let mut open = [true; N];
+        let mut left = N;
+        let mut hk = 1.0;
+        for k in 0..FLOW_MAX_ORDER {
+            // A constant acceleration has no term above order 0 (nothing added there, so the
+            // held-disturbance step keeps its bits).
+            self.next_order(sys.mu(), k, (k == 0 || c != 0.0).then_some(&ak));
+            // ak *= −c/(k+1) as the single jet's Vector3 does it: one factor, three products.
+            let f = -c / (k as f64 + 1.0);
+            for a in ak.iter_mut() {
+                for v in a.iter_mut() {
+                    *v *= f;
+                }
+            }
+            hk *= h.abs();
+            for l in 0..N {
+                if !open[l] {
+                    continue;
+                }
+                let term = self.lane_norm_inf(k + 1, l) * hk;
+                let done = if !term.is_finite() {
+                    Some(None)
+                } else {
+                    below[l] = if term <= floor[l] { below[l] + 1 } else { 0 };
+                    (below[l] == 2).then(|| {
+                        let y = self.lane_eval(l, k + 1, h);
+                        y.iter().all(|v| v.is_finite()).then_some(y)
+                    })
+                };
+                if let Some(y) = done {
+                    out[l] = y;
+                    open[l] = false;
+                    left -= 1;
+                }
+            }
+            if left == 0 {
+                return;
+            }
+        }
+        for l in 0..N {
+            if open[l] {
+                out[l] = None;
+            }
+        }
+    }
+}
+
+impl<const L: usize> Jets<1, L> {
+    /// The jet of the CR3BP flow through `x0` up to `order` (≤ [`MAX_ORDER`]).
+    pub fn compute(sys: &Cr3bp, x0: &Vector6<f64>, order: usize) -> Self {
+        let mut jet = Self::new();
+        jet.fill(sys, x0, order);
+        jet
+    }
+
+    /// Recomputes the jet in place for the state `x0` up to `order` (≤ [`MAX_ORDER`]). Only
+    /// orders 0..=order are written and read, so nothing needs clearing between steps.
+    pub fn fill(&mut self, sys: &Cr3bp, x0: &Vector6<f64>, order: usize) {
+        assert!((1..=MAX_ORDER).contains(&order), "order out of range");
+        self.start(x0);
+        for k in 0..order {
+            self.next_order_one(sys.mu(), k, None);
+        }
+    }
+
+    /// Order 0 of the jet: the state `x0`.
+    fn start(&mut self, x0: &Vector6<f64>) {
+        self.order = 0;
+        for (ci, &v) in self.c.iter_mut().zip(x0.iter()) {
+            ci[0][0] = v;
+        }
+    }
+
+    /// The single jet's order k + 1 ([`Jets::next_order`] in its one lane).
+    #[inline]
+    fn next_order_one(&mut self, mu: f64, k: usize, accel: Option<&Vector3<f64>>) {
+        let d = accel.map(|a| [[a[0], a[1], a[2]]]);
+        self.next_order(mu, k, d.as_ref());
     }
 
     /// The state at offset h from a state carried as hi + lo (a double-double: `lo` holds the
@@ -284,8 +409,12 @@ impl Jet {
         for i in 0..6 {
             let ci = &self.c[i];
             // Σ_{k=1}^{p} c_k h^k = h (c_1 + h (c_2 + …)).
-            let inc = ci[1..p].iter().rev().fold(ci[p], |acc, &v| acc * h + v) * h;
-            let (s, e) = two_sum(ci[0], inc);
+            let inc = ci[1..p]
+                .iter()
+                .rev()
+                .fold(ci[p][0], |acc, v| acc * h + v[0])
+                * h;
+            let (s, e) = two_sum(ci[0][0], inc);
             let (a, b) = fast_two_sum(s, e + (lo[i] + h * dlo[i]));
             hi_new[i] = a;
             lo_new[i] = b;
@@ -295,7 +424,7 @@ impl Jet {
 
     /// ‖coefficients of order k‖∞ over the six components.
     pub fn norm_inf(&self, k: usize) -> f64 {
-        self.c.iter().fold(0.0f64, |m, ci| m.max(ci[k].abs()))
+        self.lane_norm_inf(k, 0)
     }
 
     /// The state at offset `h` from `x0` of the CR3BP with the constant acceleration `accel`
@@ -329,38 +458,15 @@ impl Jet {
         c: f64,
         h: f64,
     ) -> Option<Vector6<f64>> {
-        self.start(x0);
-        let floor = 0.5 * f64::EPSILON * self.norm_inf(0).max(1.0);
-        let mut hk = 1.0;
-        let mut below = 0;
-        let mut ak = *a0;
-        for k in 0..FLOW_MAX_ORDER {
-            // A constant acceleration has no term above order 0 (nothing added there, so the
-            // held-disturbance step keeps its bits).
-            self.next_order(sys.mu(), k, (k == 0 || c != 0.0).then_some(&ak));
-            ak *= -c / (k as f64 + 1.0);
-            hk *= h.abs();
-            let term = self.norm_inf(k + 1) * hk;
-            if !term.is_finite() {
-                return None;
-            }
-            below = if term <= floor { below + 1 } else { 0 };
-            if below == 2 {
-                let y = self.eval(h);
-                return y.iter().all(|v| v.is_finite()).then_some(y);
-            }
-        }
-        None
+        let mut out = [None];
+        self.flow_batch(sys, &[*x0], &[*a0], c, h, &mut out);
+        out[0]
     }
 
     /// The series summed at time offset h (Horner).
     #[inline]
     pub fn eval(&self, h: f64) -> Vector6<f64> {
-        let p = self.order;
-        Vector6::from_fn(|i, _| {
-            let ci = &self.c[i];
-            ci[..p].iter().rev().fold(ci[p], |acc, &v| acc * h + v)
-        })
+        self.lane_eval(0, self.order, h)
     }
 
     /// Step size of heyoka / Jorba & Zou for tolerance ε (positive; may be infinite when the
@@ -597,14 +703,17 @@ mod tests {
         let jet = Jet::compute(&sys, &x, 4);
         let f = sys.eom(&x);
         for i in 0..6 {
-            assert!((jet.c[i][1] - f[i]).abs() < 1e-14, "order 1, component {i}");
+            assert!(
+                (jet.c[i][1][0] - f[i]).abs() < 1e-14,
+                "order 1, component {i}"
+            );
         }
         // Order 2: f'(x) f / 2 from the analytic Jacobian.
         let j = sys.jacobian(&x);
         let f2 = j * f / 2.0;
         for i in 0..6 {
             assert!(
-                (jet.c[i][2] - f2[i]).abs() < 1e-13,
+                (jet.c[i][2][0] - f2[i]).abs() < 1e-13,
                 "order 2, component {i}"
             );
         }
@@ -620,14 +729,14 @@ mod tests {
             let jp = Jet::compute(&sys, &xp, 2);
             let jm = Jet::compute(&sys, &xm, 2);
             for r in 0..6 {
-                dc2[r] += (jp.c[r][2] - jm.c[r][2]) / (2.0 * d) * fi;
+                dc2[r] += (jp.c[r][2][0] - jm.c[r][2][0]) / (2.0 * d) * fi;
             }
         }
         for r in 0..6 {
             assert!(
-                (3.0 * jet.c[r][3] - dc2[r]).abs() < 1e-7,
+                (3.0 * jet.c[r][3][0] - dc2[r]).abs() < 1e-7,
                 "order 3, component {r}: {} vs {}",
-                3.0 * jet.c[r][3],
+                3.0 * jet.c[r][3][0],
                 dc2[r]
             );
         }
