@@ -171,9 +171,16 @@ pub fn smallest_feasible_gamma(
     ensure(lo > 0.0 && hi > lo && hi.is_finite(), || {
         format!("need 0 < gamma_min < gamma_max < inf, got {lo} and {hi}")
     })?;
-    ensure(rel_tol > 0.0 && rel_tol < 1.0, || {
-        format!("rel_tol must be in (0, 1), got {rel_tol}")
-    })?;
+    // Below ~1e-16 the bisection would stop at two neighbouring floats and never end.
+    ensure(
+        (crate::limits::MIN_BISECTION_RTOL..1.0).contains(&rel_tol),
+        || {
+            format!(
+                "rel_tol must be in [{:e}, 1), got {rel_tol:e}",
+                crate::limits::MIN_BISECTION_RTOL
+            )
+        },
+    )?;
     ensure(feasible(hi)?, || {
         format!("the H-infinity filter is infeasible already at gamma_max = {hi}")
     })?;

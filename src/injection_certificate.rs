@@ -140,9 +140,16 @@ pub fn smallest_certified_alpha(
     ensure(lo.is_finite() && lo > 0.0 && lo < 1.0, || {
         format!("the lower end of the search must lie in (0, 1), got {lo}")
     })?;
-    ensure(rtol.is_finite() && rtol > 0.0, || {
-        format!("rtol must be positive and finite, got {rtol}")
-    })?;
+    // Below ~1e-16 the bisection would stop at two neighbouring floats and never end.
+    ensure(
+        rtol.is_finite() && rtol >= crate::limits::MIN_BISECTION_RTOL,
+        || {
+            format!(
+                "rtol must be finite and at least {:e}, got {rtol:e}",
+                crate::limits::MIN_BISECTION_RTOL
+            )
+        },
+    )?;
     let certify = |a: f64| match sector_certificate(model, bx, opts, l, a) {
         Ok(c) => Ok(Some(c)),
         Err(CoreError::Synthesis(_)) => Ok(None),

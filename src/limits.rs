@@ -11,6 +11,11 @@
 
 use crate::error::{CoreError, Result};
 
+/// The smallest relative tolerance of a bisection on a positive parameter (the H∞ filter's γ,
+/// the injection certificate's α): the two ends must stay more than one float apart (a ratio
+/// of 1 + 2.2e-16), and each decision is an LMI solve good to ~1e-9 anyway.
+pub const MIN_BISECTION_RTOL: f64 = 1e-12;
+
 /// Largest stored output of one call: 2 GiB. The estimates count what the output holds while
 /// it is handed over (see each caller), so the peak of a call stays near this.
 pub const MAX_STORED_OUTPUT_BYTES: usize = 2 << 30;

@@ -583,7 +583,17 @@ impl LmiProblem {
             .map_err(|e| CoreError::InvalidInput(format!("solver settings: {e}")))?;
         let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, st)
             .map_err(|e| CoreError::Solver(format!("setup failed: {e}")))?;
-        solver.solve();
+        // Clarabel panics on some numerical breakdowns (an eigenvalue routine's `expect`):
+        // an error here, never a panic across the binding.
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| solver.solve())).map_err(
+            |_| {
+                CoreError::Solver(
+                    "Clarabel stopped on a numerical failure inside the solver (a looser tol \
+                     may solve it)"
+                        .to_string(),
+                )
+            },
+        )?;
         let status = solver.solution.status;
         Ok(LmiSolution {
             x: solver.solution.x.clone(),

@@ -126,6 +126,66 @@ def test_the_loosest_allowed_tolerance_still_certifies():
     assert (d.verify()["max_eig"] < 0).all()
 
 
+# -- 4b. a tolerance finer than the solver reaches, a bisection finer than a float, a NaN epoch
+@pytest.mark.parametrize("tol", [1e-17, 1e-300])
+def test_tight_solver_tolerance_is_refused(tol):
+    # tol = 1e-17 made Clarabel panic on the noise bound (an eigenvalue routine's `expect`),
+    # a PanicException; every LMI binding now takes its tolerance through one check.
+    from cislunar_nav.sensing import range_noise as rn
+
+    st = np.stack([np.eye(6), 2 * np.eye(6), np.diag([1.0, 2, 3, 4, 5, 6])])
+    with pytest.raises(cn.InputError, match=rf"tol must lie in .*got {tol!r}"):
+        rn.full_bound(st, tol=tol)
+    with pytest.raises(cn.InputError, match=rf"tol must lie in .*got {tol!r}"):
+        synthesis.synthesize(model.LpvModel.paper(), orbits.PAPER_TABLE_I, tol=tol, max_speed=None)
+
+
+def test_the_tightest_allowed_tolerance_solves_or_says_why():
+    # At 1e-12 Clarabel may stop short, but with a status, never a panic.
+    from cislunar_nav.sensing import range_noise as rn
+
+    st = np.stack([np.eye(6), 2 * np.eye(6), np.diag([1.0, 2, 3, 4, 5, 6])])
+    try:
+        bound = rn.full_bound(st, tol=1e-12)
+    except cn.SynthesisError:
+        return
+    assert np.all(np.linalg.eigvalsh(bound - st[1]) > -1e-9)
+
+
+def test_bisections_finer_than_a_float_are_refused():
+    # rel_tol = 1e-17 bisected forever between two neighbouring floats (γ of the H∞ filter;
+    # the injection certificate's α had the same loop).
+    from cislunar_nav.filters.estimator import EstimatorSettings, smallest_feasible_gamma
+    from cislunar_nav.simulation import Scenario, simulate
+
+    sc = Scenario(duration=0.02)
+    truth = simulate(sc, seed=1)
+    settings = EstimatorSettings(gamma=1e-2)
+    with pytest.raises(cn.InputError, match=r"rel_tol must be in \[1e-12, 1\), got 1e-17"):
+        smallest_feasible_gamma(truth, settings, rel_tol=1e-17, scenario=sc)
+    paper = Scenario.paper()
+    d = synthesis.synthesize(model.LpvModel.paper(), paper.box, max_speed=paper.max_speed)
+    with pytest.raises(cn.InputError, match="rtol must be finite and at least 1e-12, got 1e-17"):
+        cn.filters.smallest_certified_alpha(d, rtol=1e-17)
+
+
+def test_a_nan_epoch_is_named():
+    # min/max over the epochs passed over a NaN, and the SPK reader panicked on it.
+    from cislunar_nav.ephemeris import Ephemeris
+
+    e = Ephemeris()
+    x = np.array([[1.1, 0.0, 0.1, 0.0, 0.2, 0.0]] * 2)
+    calls = [
+        lambda: e.to_rotating([0.0, np.nan], x),
+        lambda: e.to_inertial([0.0, np.nan], x),
+        lambda: e.directions_to_rotating([0.0, np.nan], x[:, :3]),
+        lambda: e.directions_to_inertial([0.0, np.nan], x[:, :3]),
+    ]
+    for call in calls:
+        with pytest.raises(cn.InputError, match=r"epochs\[1\] = NaN"):
+            call()
+
+
 # -- 5. strict types for Scenario fields -----------------------------------------------------
 @pytest.mark.parametrize(
     "field, value",

@@ -84,15 +84,8 @@ pub fn noise_bound_py<'py>(
     tol: f64,
 ) -> PyResult<NoiseBoundOut<'py>> {
     let s = matrices6(&samples, "samples")?;
-    if !(tol.is_finite() && tol > 0.0 && tol <= 1e-3) {
-        return Err(input_error(format!(
-            "tol must be positive and at most 1e-3, got {tol:?}"
-        )));
-    }
-    let settings = crate::lmi::SolveSettings {
-        tol,
-        ..Default::default()
-    };
+    let settings =
+        super::synthesis::solve_settings(crate::lmi::SolveSettings::default().max_iter, tol)?;
     let b = super::interrupt::interruptible(py, || {
         crate::guaranteed_cost::noise_bound(&s, every, margin, &settings)
     })?;

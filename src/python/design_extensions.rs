@@ -16,7 +16,6 @@ use super::synthesis::{
 };
 use crate::discrete_synthesis::{synthesize_sampled_h2, synthesize_sampled_hinf, SampledProblem};
 use crate::kalman_bound::{solve_kalman_bound, BoundPoint, BoundStart, KalmanBoundLmis};
-use crate::lmi::SolveSettings;
 use crate::sensing_precision::{synthesize_precision, PrecisionSpec};
 
 /// What a precision design must meet: `sensing_precision.design_precision`'s
@@ -194,10 +193,7 @@ pub fn kalman_bound_lmis_py<'py>(
         margin: spec.margin,
         z_margin: spec.z_margin,
     };
-    let settings = SolveSettings {
-        max_iter: spec.max_iter,
-        tol: spec.tol,
-    };
+    let settings = super::synthesis::solve_settings(spec.max_iter, spec.tol)?;
     let sol = interruptible(py, || solve_kalman_bound(&lmis, &settings))?;
     let d = PyDict::new(py);
     d.set_item("Y", mats6_out(py, &sol.y))?;

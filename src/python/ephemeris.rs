@@ -74,8 +74,16 @@ fn epochs(ets: &PyArrayLike1<'_, f64, AllowTypeChange>) -> Vec<f64> {
     ets.as_array().iter().copied().collect()
 }
 
-/// Refuses epochs outside the span the ephemeris covers (from their extremes).
+/// Refuses a non-finite epoch (named by its index: `f64::min` would pass over a NaN, and the
+/// SPK reader panics on one) and epochs outside the span the ephemeris covers (from their
+/// extremes).
 fn check_epochs(src: &dyn crate::ephemeris::EphemerisSource, ets: &[f64]) -> PyResult<()> {
+    if let Some(i) = ets.iter().position(|e| !e.is_finite()) {
+        return Err(input_error(format!(
+            "epochs must be finite, got epochs[{i}] = {}",
+            ets[i]
+        )));
+    }
     if let (Some(a), Some(b)) = (
         ets.iter().copied().reduce(f64::min),
         ets.iter().copied().reduce(f64::max),

@@ -72,12 +72,13 @@ pub(super) fn stack_out<'py>(
     Array3::from_shape_fn((ms.len(), r, c), |(k, i, j)| ms[k][(i, j)]).into_pyarray(py)
 }
 
-/// Clarabel's settings from the caller's, checked: `tol` in (0, MAX_SOLVER_TOL] (Clarabel
-/// panics on a tolerance it cannot use, and a looser one certifies nothing), `max_iter` > 0.
+/// Clarabel's settings from the caller's, checked: `tol` in [MIN_SOLVER_TOL, MAX_SOLVER_TOL]
+/// (Clarabel panics on a tolerance it cannot reach in double precision, 1e-17 on the noise
+/// bound, and a looser one certifies nothing), `max_iter` > 0.
 pub(super) fn solve_settings(max_iter: u32, tol: f64) -> PyResult<SolveSettings> {
-    if !(tol.is_finite() && tol > 0.0 && tol <= MAX_SOLVER_TOL) {
+    if !(tol.is_finite() && (MIN_SOLVER_TOL..=MAX_SOLVER_TOL).contains(&tol)) {
         return Err(input_error(format!(
-            "tol must be positive and at most {MAX_SOLVER_TOL:e}, got {tol:?}"
+            "tol must lie in [{MIN_SOLVER_TOL:e}, {MAX_SOLVER_TOL:e}], got {tol:?}"
         )));
     }
     if max_iter == 0 {
@@ -148,6 +149,7 @@ pub fn lpv_matrices_py<'py>(
 
 /// Loosest solver tolerance a synthesis accepts (see `options`).
 const MAX_SOLVER_TOL: f64 = 1e-3;
+const MIN_SOLVER_TOL: f64 = 1e-12;
 
 impl SynthesisSpec<'_> {
     /// The core's options.
