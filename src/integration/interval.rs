@@ -155,8 +155,8 @@ mod tests {
     /// The batched flights are the single jet's, lane by lane, to the bit: sigma-point-like
     /// clouds along a revolution (13 and 19 states: full and partial batches), each with its
     /// own DMC acceleration, decaying (c = 1e4 per TU) and held (c = 0), and batches holding a
-    /// non-finite state, a state inside the Moon's convergence trouble (far too long a step)
-    /// and a span above `max_step`, whose lanes are `None` as the single jet's are.
+    /// non-finite state, a state 1e-9 DU from the Moon's centre (the series does not converge
+    /// over the step) and a span above `max_step`, whose lanes are `None` as the single jet's are.
     #[test]
     fn batched_flights_are_the_single_flights_to_the_bit() {
         let sys = Cr3bp::new(0.01215).unwrap();
