@@ -184,6 +184,9 @@ def test_a_nan_epoch_is_named():
     for call in calls:
         with pytest.raises(cn.InputError, match=r"epochs\[1\] = NaN"):
             call()
+    # numpy reads "NaT" as a date; the NaN it gave was refused later as "outside the ephemeris".
+    with pytest.raises(cn.InputError, match="epoch 'NaT' is not an ISO 8601 date"):
+        Ephemeris(epoch="NaT").body_states([0.0])
 
 
 # -- 5. strict types for Scenario fields -----------------------------------------------------

@@ -72,6 +72,8 @@ def tdb_seconds(epoch: str | float) -> float:
         t = np.datetime64(epoch.strip().removesuffix("TDB").strip(), "ns")
     except ValueError:
         raise InputError(f"epoch {epoch!r} is not an ISO 8601 date") from None
+    if np.isnat(t):  # numpy reads "NaT" (not a time) as a date
+        raise InputError(f"epoch {epoch!r} is not an ISO 8601 date")
     return float((t - _J2000) / np.timedelta64(1, "ns")) * 1e-9
 
 
