@@ -170,19 +170,21 @@ def test_bisections_finer_than_a_float_are_refused():
 
 
 def test_a_nan_epoch_is_named():
-    # min/max over the epochs passed over a NaN, and the SPK reader panicked on it.
+    # min/max over the epochs passed over a NaN, and the SPK reader panicked on it (the states
+    # were refused as "epochs [NaN, NaN] outside the ephemeris").
     from cislunar_nav.ephemeris import Ephemeris
 
     e = Ephemeris()
     x = np.array([[1.1, 0.0, 0.1, 0.0, 0.2, 0.0]] * 2)
     calls = [
+        lambda: e.body_states([0.0, np.nan]),
         lambda: e.to_rotating([0.0, np.nan], x),
         lambda: e.to_inertial([0.0, np.nan], x),
         lambda: e.directions_to_rotating([0.0, np.nan], x[:, :3]),
         lambda: e.directions_to_inertial([0.0, np.nan], x[:, :3]),
     ]
     for call in calls:
-        with pytest.raises(cn.InputError, match=r"epochs\[1\] = NaN"):
+        with pytest.raises(cn.InputError, match=r"t\[1\] must be finite, got NaN"):
             call()
     # numpy reads "NaT" as a date; the NaN it gave was refused later as "outside the ephemeris".
     with pytest.raises(cn.InputError, match="epoch 'NaT' is not an ISO 8601 date"):

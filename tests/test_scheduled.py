@@ -240,7 +240,7 @@ def test_information_fit_matches_cvxpy(design):
     )
     lam, _ = sg._information_excess(np.asarray(raw) * np.outer(q, q), theta, intensity)
     assert abs(lam - 1) < 1e-6, lam
-    with pytest.raises(InputError, match="tol must be positive and at most"):
+    with pytest.raises(InputError, match=r"tol must lie in \[1e-12, 1e-3\], got -1.0"):
         _fit_information(theta, intensity, np.asarray(sch.corners(), dtype=float), base, 10, -1.0)
     for c in sch.corners():
         n = info[0] + np.tensordot(c, info[1:], axes=1)

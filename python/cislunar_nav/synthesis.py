@@ -315,8 +315,9 @@ def synthesize(
     max_iter : int
         Clarabel's iteration limit.
     tol : float
-        Clarabel's gap and feasibility tolerance, in (0, 1e-3]: looser ones certify nothing
-        (at 1e3 the solver stopped at its starting point with an unstable gain).
+        Clarabel's gap and feasibility tolerance, in [1e-12, 1e-3]: looser ones certify
+        nothing (at 1e3 the solver stopped at its starting point with an unstable gain), and
+        tighter ones are beyond double precision (at 1e-17 Clarabel broke down).
     dmc : filters.Dmc, optional
         Design on the model with three first-order Gauss–Markov acceleration states appended
         (dynamic model compensation as augmented states, ``src/dmc_design.rs``): state

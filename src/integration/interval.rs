@@ -26,8 +26,8 @@ thread_local! {
     static JETS: RefCell<Box<Jets<LANES, FLOW_LEN>>> = RefCell::new(Box::default());
 }
 
-/// States flown side by side by [`flow_taylor_each`]: eight lanes, two AVX-512 or four SSE2
-/// registers per coefficient. Measured on the flights of one sample interval of the NRHO
+/// States flown side by side by [`flow_taylor_each`]: eight lanes, one AVX-512, two AVX2 or
+/// four SSE2 registers per coefficient. Measured on the flights of one sample interval of the NRHO
 /// (a scratch benchmark, one thread): 62–65 ns per state in lanes of eight against 135–155 ns
 /// one by one; four lanes 72–75 ns, twelve 67–70 ns.
 pub const LANES: usize = 8;
@@ -153,17 +153,27 @@ mod tests {
     }
 
     /// The batched flights are the single jet's, lane by lane, to the bit: sigma-point-like
-    /// clouds along a revolution (13 and 19 states: full and partial batches), each with its
-    /// own DMC acceleration, decaying (c = 1e4 per TU) and held (c = 0), and batches holding a
-    /// non-finite state, a state 1e-9 DU from the Moon's centre (the series does not converge
-    /// over the step) and a span above `max_step`, whose lanes are `None` as the single jet's are.
+    /// clouds along 3.7 revolutions (13 and 19 states: full and partial batches), each with
+    /// its own DMC acceleration, decaying (c = 1e4 per TU) and held (c = 0); batches mixing
+    /// the orbit's phases and accelerations of 1e-14 … 1e-1, whose single flights stop at
+    /// three or more orders (a batch that stopped every lane at its first lane's order fails
+    /// here; one that summed each lane past its own order would not, its extra terms being
+    /// below half an ulp); and batches holding
+    /// a non-finite state and a state 1e-9 DU from the Moon's centre (the series does not
+    /// converge over the step), whose lanes are `None` as the single jet's are, and a span
+    /// above a finite `max_step`.
     #[test]
     fn batched_flights_are_the_single_flights_to_the_bit() {
         let sys = Cr3bp::new(0.01215).unwrap();
         let dt = 10.0 / 375_699.0;
         let tol = Tolerances::default();
+        let single = |x: &Vector6<f64>, a: &Vector3<f64>, c: f64, h: f64, max_step: f64| {
+            let y = flow_taylor(&sys, x, a, c, h, max_step);
+            (y, JET.with(|j| j.borrow().order))
+        };
         let mut x = paper_state();
-        let (mut compared, mut orders) = (0, std::collections::BTreeSet::new());
+        let mut along = Vec::new();
+        let mut compared = 0;
         for step in 0..60 {
             for (n, c) in [(13, 0.0), (19, 1e4), (5, 0.0)] {
                 let x0: Vec<Vector6<f64>> = (0..n)
@@ -175,19 +185,34 @@ mod tests {
                 let mut out = vec![None; n];
                 flow_taylor_each(&sys, &x0, &a0, c, dt, tol.max_step, &mut out);
                 for i in 0..n {
-                    let one = flow_taylor(&sys, &x0[i], &a0[i], c, dt, tol.max_step);
+                    let (one, _) = single(&x0[i], &a0[i], c, dt, tol.max_step);
                     assert!(one.is_some());
                     assert_eq!(out[i], one, "step {step}, n {n}, lane {i}");
                     compared += 1;
                 }
-                JET.with(|j| orders.insert(j.borrow().order));
             }
+            along.push(x);
             x = flow_dop853(&sys, 0.0, &x, 0.1, &tol, &sys).unwrap();
         }
         assert_eq!(compared, 60 * 37);
-        // The perilune passes need more orders than the apolune: the lanes stop at
-        // different orders across the revolution.
-        assert!(orders.len() >= 3, "{orders:?}");
+        // Every phase of the orbit in one batch of 12 and one of 20 (a partial batch), with
+        // decaying accelerations from 1e-14 to 1e-1 DU/TU²: the larger ones need more orders.
+        for n in [12, 20] {
+            let x0: Vec<Vector6<f64>> = (0..n).map(|i| along[i * 59 / (n - 1)]).collect();
+            let a0: Vec<Vector3<f64>> = (0..n)
+                .map(|i| Vector3::repeat(10f64.powf(-14.0 + 13.0 * i as f64 / (n - 1) as f64)))
+                .collect();
+            let mut out = vec![None; n];
+            flow_taylor_each(&sys, &x0, &a0, 1e4, dt, tol.max_step, &mut out);
+            let mut orders = std::collections::BTreeSet::new();
+            for i in 0..n {
+                let (one, order) = single(&x0[i], &a0[i], 1e4, dt, tol.max_step);
+                assert!(one.is_some());
+                assert_eq!(out[i], one, "mixed batch of {n}, lane {i}");
+                orders.insert(order);
+            }
+            assert!(orders.len() >= 3, "orders in the batch: {orders:?}");
+        }
         // Lanes that fail beside lanes that fly.
         let mut x0 = vec![paper_state(); 10];
         x0[2][0] = f64::NAN;
@@ -196,22 +221,14 @@ mod tests {
         let mut out = vec![None; 10];
         flow_taylor_each(&sys, &x0, &a0, 0.0, 0.05, tol.max_step, &mut out);
         for i in 0..10 {
-            assert_eq!(
-                out[i],
-                flow_taylor(&sys, &x0[i], &a0[i], 0.0, 0.05, tol.max_step)
-            );
+            assert_eq!(out[i], single(&x0[i], &a0[i], 0.0, 0.05, tol.max_step).0);
         }
         assert!(out[2].is_none() && out[7].is_none() && out[0].is_some());
-        flow_taylor_each(
-            &sys,
-            &x0,
-            &a0,
-            0.0,
-            2.0 * tol.max_step,
-            tol.max_step,
-            &mut out,
-        );
+        // A span above a finite max_step is declined before any flight, as one by one.
+        flow_taylor_each(&sys, &x0, &a0, 0.0, 0.02, 0.01, &mut out);
         assert!(out.iter().all(Option::is_none));
+        assert!(single(&x0[0], &a0[0], 0.0, 0.02, 0.01).0.is_none());
+        assert!(single(&x0[0], &a0[0], 0.0, 0.02, 0.05).0.is_some());
     }
 
     /// Over a 10-s sample interval (2.66e-5 TU) the adaptive solver's first step reaches tf,

@@ -363,10 +363,11 @@ impl<const L: usize> Jets<1, L> {
         jet
     }
 
-    /// Recomputes the jet in place for the state `x0` up to `order` (≤ [`MAX_ORDER`]). Only
+    /// Recomputes the jet in place for the state `x0` up to `order` (< L; ≤ [`MAX_ORDER`] for
+    /// [`Jet`]). Only
     /// orders 0..=order are written and read, so nothing needs clearing between steps.
     pub fn fill(&mut self, sys: &Cr3bp, x0: &Vector6<f64>, order: usize) {
-        assert!((1..=MAX_ORDER).contains(&order), "order out of range");
+        assert!((1..L).contains(&order), "order out of range");
         self.start(x0);
         for k in 0..order {
             self.next_order_one(sys.mu(), k, None);

@@ -74,16 +74,22 @@ fn epochs(ets: &PyArrayLike1<'_, f64, AllowTypeChange>) -> Vec<f64> {
     ets.as_array().iter().copied().collect()
 }
 
-/// Refuses a non-finite epoch (named by its index: `f64::min` would pass over a NaN, and the
-/// SPK reader panics on one) and epochs outside the span the ephemeris covers (from their
-/// extremes).
-fn check_epochs(src: &dyn crate::ephemeris::EphemerisSource, ets: &[f64]) -> PyResult<()> {
-    if let Some(i) = ets.iter().position(|e| !e.is_finite()) {
-        return Err(input_error(format!(
-            "epochs must be finite, got epochs[{i}] = {}",
+/// Refuses a non-finite time, named as the caller's model times `t` by its index (the SPK
+/// reader panics on a NaN epoch, and `f64::min` over the epochs would pass over it).
+fn finite_times(ets: &[f64]) -> PyResult<()> {
+    match ets.iter().position(|e| !e.is_finite()) {
+        Some(i) => Err(input_error(format!(
+            "t[{i}] must be finite, got {}",
             ets[i]
-        )));
+        ))),
+        None => Ok(()),
     }
+}
+
+/// Refuses a non-finite epoch ([`finite_times`]) and epochs outside the span the ephemeris
+/// covers (from their extremes).
+fn check_epochs(src: &dyn crate::ephemeris::EphemerisSource, ets: &[f64]) -> PyResult<()> {
+    finite_times(ets)?;
     if let (Some(a), Some(b)) = (
         ets.iter().copied().reduce(f64::min),
         ets.iter().copied().reduce(f64::max),
@@ -103,6 +109,7 @@ pub fn ephemeris_states_py<'py>(
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let src = spec.open()?;
     let ets = epochs(&ets);
+    finite_times(&ets)?;
     let mut out = Array3::<f64>::zeros((ets.len(), 3, 6));
     for (k, &et) in ets.iter().enumerate() {
         src.as_dyn().check_span(et, et)?;
@@ -364,6 +371,7 @@ pub fn ephemeris_sample_py<'py>(
         iterations: 0,
     };
     let ts = epochs(&ts);
+    finite_times(&ts)?;
     let tol = Tolerances {
         rtol: options.rtol,
         atol: options.atol,

@@ -107,7 +107,8 @@ def smallest_certified_alpha(
     lo : float
         Lower end of the search, in (0, 1).
     rtol : float
-        Relative resolution of α.
+        Relative resolution of α, at least 1e-12 (a finer one would never end: the bracket
+        stops shrinking at two neighbouring floats).
 
     Returns
     -------

@@ -281,7 +281,8 @@ def smallest_feasible_gamma(
     gamma_range : (float, float)
         The bracket; its upper end must be feasible.
     rel_tol : float
-        Relative width at which the bisection stops.
+        Relative width at which the bisection stops, in [1e-12, 1) (a finer one would
+        never end: the bracket stops shrinking at two neighbouring floats).
     scenario, x0, P0 : optional
         As `estimator`.
 

@@ -342,7 +342,7 @@ def full_bound(st: np.ndarray, *, samples: int = 200, tol: float = 1e-8) -> np.n
     samples : int
         Most members the SDP is posed on (every ⌈N / samples⌉-th).
     tol : float
-        Clarabel's tolerance (at most 1e-3).
+        Clarabel's tolerance, in [1e-12, 1e-3].
 
     Returns
     -------
