@@ -186,6 +186,13 @@ def test_a_nan_epoch_is_named():
     for call in calls:
         with pytest.raises(cn.InputError, match=r"t\[1\] must be finite, got NaN"):
             call()
+    # The orbit's samples between patch points (`EphemerisOrbit.states_at`) were not checked.
+    from cislunar_nav import _core
+
+    options = {"rtol": 1e-10, "atol": 1e-10, "stm": False, "max_step": float("inf")}
+    with pytest.raises(cn.InputError, match=r"t\[1\] must be finite, got NaN"):
+        patch_times, ts = np.array([0.0, 0.1]), np.array([0.05, np.nan])
+        _core._ephemeris_sample(e._spec(), patch_times, x, ts, options)
     # numpy reads "NaT" as a date; the NaN it gave was refused later as "outside the ephemeris".
     with pytest.raises(cn.InputError, match="epoch 'NaT' is not an ISO 8601 date"):
         Ephemeris(epoch="NaT").body_states([0.0])
