@@ -263,6 +263,15 @@ impl<const N: usize, const L: usize> Jets<N, L> {
         }
     }
 
+    /// Order 0 of lane l: the state `x0` (the jet's order is reset to 0).
+    #[inline(always)]
+    fn start_lane(&mut self, l: usize, x0: &Vector6<f64>) {
+        self.order = 0;
+        for (ci, v) in self.c.iter_mut().zip(x0.iter()) {
+            ci[0][l] = *v;
+        }
+    }
+
     /// ‖coefficients of order k‖∞ of lane l over the six components.
     #[inline(always)]
     fn lane_norm_inf(&self, k: usize, l: usize) -> f64 {
@@ -298,18 +307,14 @@ impl<const N: usize, const L: usize> Jets<N, L> {
                 "a flight needs FLOW_MAX_ORDER + 1 orders"
             )
         };
-        self.order = 0;
         let mut floor = [0.0; N];
         for l in 0..N {
-            for (ci, v) in self.c.iter_mut().zip(x0[l].iter()) {
-                ci[0][l] = *v;
-            }
+            self.start_lane(l, &x0[l]);
             floor[l] = 0.5 * f64::EPSILON * self.lane_norm_inf(0, l).max(1.0);
         }
         let mut ak: [[f64; 3]; N] = std::array::from_fn(|l| [a0[l][0], a0[l][1], a0[l][2]]);
         let mut below = [0u8; N];
         let mut open = [true; N];
-        let mut left = N;
         let mut hk = 1.0;
         for k in 0..FLOW_MAX_ORDER {
             // A constant acceleration has no term above order 0 (nothing added there, so the
@@ -340,10 +345,9 @@ impl<const N: usize, const L: usize> Jets<N, L> {
                 if let Some(y) = done {
                     out[l] = y;
                     open[l] = false;
-                    left -= 1;
                 }
             }
-            if left == 0 {
+            if !open.contains(&true) {
                 return;
             }
         }
@@ -364,21 +368,13 @@ impl<const L: usize> Jets<1, L> {
     }
 
     /// Recomputes the jet in place for the state `x0` up to `order` (< L; ≤ [`MAX_ORDER`] for
-    /// [`Jet`]). Only
-    /// orders 0..=order are written and read, so nothing needs clearing between steps.
+    /// [`Jet`]). Only orders 0..=order are written and read, so nothing needs clearing
+    /// between steps.
     pub fn fill(&mut self, sys: &Cr3bp, x0: &Vector6<f64>, order: usize) {
         assert!((1..L).contains(&order), "order out of range");
-        self.start(x0);
+        self.start_lane(0, x0);
         for k in 0..order {
             self.next_order_one(sys.mu(), k, None);
-        }
-    }
-
-    /// Order 0 of the jet: the state `x0`.
-    fn start(&mut self, x0: &Vector6<f64>) {
-        self.order = 0;
-        for (ci, &v) in self.c.iter_mut().zip(x0.iter()) {
-            ci[0][0] = v;
         }
     }
 

@@ -76,7 +76,7 @@ pub(super) fn stack_out<'py>(
 /// (Clarabel panics on a tolerance it cannot reach in double precision, 1e-17 on the noise
 /// bound, and a looser one certifies nothing), `max_iter` > 0.
 pub(super) fn solve_settings(max_iter: u32, tol: f64) -> PyResult<SolveSettings> {
-    if !(tol.is_finite() && (MIN_SOLVER_TOL..=MAX_SOLVER_TOL).contains(&tol)) {
+    if !(MIN_SOLVER_TOL..=MAX_SOLVER_TOL).contains(&tol) {
         return Err(input_error(format!(
             "tol must lie in [{MIN_SOLVER_TOL:e}, {MAX_SOLVER_TOL:e}], got {tol:?}"
         )));
@@ -149,6 +149,7 @@ pub fn lpv_matrices_py<'py>(
 
 /// Loosest solver tolerance a synthesis accepts (see `options`).
 const MAX_SOLVER_TOL: f64 = 1e-3;
+/// Tightest one: below it Clarabel cannot converge in double precision (1e-17 made it panic).
 const MIN_SOLVER_TOL: f64 = 1e-12;
 
 impl SynthesisSpec<'_> {
