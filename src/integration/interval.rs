@@ -78,20 +78,81 @@ pub fn flow_taylor_each(
         out.fill(None);
         return;
     }
-    JETS.with(|jets| {
-        let jets = &mut **jets.borrow_mut();
-        for ((x, a), o) in x0
-            .chunks(LANES)
-            .zip(a0.chunks(LANES))
-            .zip(out.chunks_mut(LANES))
-        {
-            let xs: [Vector6<f64>; LANES] = std::array::from_fn(|l| x[l.min(x.len() - 1)]);
-            let as_: [Vector3<f64>; LANES] = std::array::from_fn(|l| a[l.min(a.len() - 1)]);
-            let mut res = [None; LANES];
-            jets.flow_batch(sys, &xs, &as_, c, h, &mut res);
-            o.copy_from_slice(&res[..o.len()]);
-        }
-    });
+    let batch = Batch { sys, x0, a0, c, h };
+    #[cfg(target_arch = "x86_64")]
+    if wide_lanes() {
+        JETS.with(|jets| {
+            // SAFETY: the CPU has every feature `fly_avx512` is compiled for (`wide_lanes`).
+            unsafe { fly_avx512(&mut jets.borrow_mut(), &batch, out) }
+        });
+        return;
+    }
+    JETS.with(|jets| fly(&mut jets.borrow_mut(), &batch, out));
+}
+
+/// One call's flights (the arguments of [`flow_taylor_each`]).
+struct Batch<'a> {
+    sys: &'a Cr3bp,
+    x0: &'a [Vector6<f64>],
+    a0: &'a [Vector3<f64>],
+    c: f64,
+    h: f64,
+}
+
+/// The batches of [`flow_taylor_each`]; inlined into the baseline caller and into
+/// [`fly_avx512`], so that the lane loops of [`Jets::flow_batch`] are compiled for each.
+#[inline(always)]
+fn fly(jets: &mut Jets<LANES, FLOW_LEN>, b: &Batch, out: &mut [Option<Vector6<f64>>]) {
+    let n = LANES;
+    for ((x, a), o) in b.x0.chunks(n).zip(b.a0.chunks(n)).zip(out.chunks_mut(n)) {
+        let xs: [Vector6<f64>; LANES] = std::array::from_fn(|l| x[l.min(x.len() - 1)]);
+        let as_: [Vector3<f64>; LANES] = std::array::from_fn(|l| a[l.min(a.len() - 1)]);
+        let mut res = [None; LANES];
+        jets.flow_batch(b.sys, &xs, &as_, b.c, b.h, &mut res);
+        o.copy_from_slice(&res[..o.len()]);
+    }
+}
+
+/// The AVX-512 features of [`fly_avx512`] (x86-64-v4's set).
+#[cfg(target_arch = "x86_64")]
+fn has_avx512() -> bool {
+    std::is_x86_feature_detected!("avx512f")
+        && std::is_x86_feature_detected!("avx512dq")
+        && std::is_x86_feature_detected!("avx512vl")
+        && std::is_x86_feature_detected!("avx512bw")
+        && std::is_x86_feature_detected!("avx512cd")
+}
+
+/// Whether the batches take [`fly_avx512`]: the CPU has AVX-512 and
+/// `CISLUNAR_NAV_NO_AVX512` is unset (the switch compares the two copies on one machine).
+/// Read once per process.
+#[cfg(target_arch = "x86_64")]
+fn wide_lanes() -> bool {
+    static WIDE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *WIDE.get_or_init(|| has_avx512() && std::env::var_os("CISLUNAR_NAV_NO_AVX512").is_none())
+}
+
+/// [`fly`] compiled for AVX-512: each of the jet's lane loops is one 8-wide instruction
+/// instead of four SSE2 ones. Measured (a scratch benchmark, one thread, the UKF's 13 points
+/// over one 10-s interval of the NRHO): 652 ns a call against 979 ns for the baseline copy;
+/// batches of 16 lanes took 616 ns, of 24 843 ns, and for 19 points with a decaying
+/// acceleration (the DMC's) eight lanes were the fastest (1 266 ns; 16 lanes 1 918, 24 lanes
+/// 1 335), so the copy keeps [`LANES`]. The same bits as the baseline copy: the same operations in
+/// the same order, each correctly rounded in either width (additions, products, quotients
+/// and square roots are IEEE operations lane by lane, and rustc contracts no a·b + c into a
+/// fused one, although the feature set includes FMA).
+/// `batched_flights_are_the_same_bits_in_either_width` compares the two.
+///
+/// # Safety
+/// The CPU must have the features enabled here ([`has_avx512`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx512cd")]
+unsafe fn fly_avx512(
+    jets: &mut Jets<LANES, FLOW_LEN>,
+    b: &Batch,
+    out: &mut [Option<Vector6<f64>>],
+) {
+    fly(jets, b, out)
 }
 
 /// The state at `tf` of y' = f(t, y) from (t0, y0) by DOP853 (module notes): one step of
@@ -229,6 +290,59 @@ mod tests {
         assert!(out.iter().all(Option::is_none));
         assert!(single(&x0[0], &a0[0], 0.0, 0.02, 0.01).0.is_none());
         assert!(single(&x0[0], &a0[0], 0.0, 0.02, 0.05).0.is_some());
+    }
+
+    /// The AVX-512 copy of the batches and the baseline one give the same bits, on states
+    /// over the whole orbit with held, decaying and large accelerations (orders 3 and up),
+    /// partial batches, and lanes that fail. [`flow_taylor_each`] takes the AVX-512 copy
+    /// where the CPU has it, so the test above compares that copy with the single jet; this
+    /// one compares the two copies. Skipped (with a note) on a CPU without AVX-512.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn batched_flights_are_the_same_bits_in_either_width() {
+        if !has_avx512() {
+            eprintln!("no AVX-512 on this CPU: only the baseline copy runs here");
+            return;
+        }
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let tol = Tolerances::default();
+        let dt = 10.0 / 375_699.0;
+        let mut jets = Box::<Jets<LANES, FLOW_LEN>>::default();
+        let mut x = paper_state();
+        let mut compared = 0;
+        for step in 0..80 {
+            for (n, c, scale) in [
+                (13, 0.0, 1e-6),
+                (19, 1e4, 1e-6),
+                (5, 0.0, 0.0),
+                (20, 1e4, 1e-1),
+            ] {
+                let mut x0: Vec<Vector6<f64>> = (0..n)
+                    .map(|i| x + Vector6::from_fn(|j, _| 1e-4 * ((i * 6 + j + step) as f64).sin()))
+                    .collect();
+                if step % 10 == 3 {
+                    x0[1][2] = f64::NAN;
+                }
+                let a0: Vec<Vector3<f64>> = (0..n)
+                    .map(|i| Vector3::from_fn(|j, _| scale * ((i * 3 + j) as f64).cos()))
+                    .collect();
+                let batch = Batch {
+                    sys: &sys,
+                    x0: &x0,
+                    a0: &a0,
+                    c,
+                    h: dt,
+                };
+                let (mut base, mut wide) = (vec![None; n], vec![None; n]);
+                fly(&mut jets, &batch, &mut base);
+                // SAFETY: the CPU has AVX-512 (checked above).
+                unsafe { fly_avx512(&mut jets, &batch, &mut wide) };
+                assert_eq!(base, wide, "step {step}, batch of {n}");
+                compared += base.iter().filter(|y| y.is_some()).count();
+            }
+            x = flow_dop853(&sys, 0.0, &x, 0.08, &tol, &sys).unwrap();
+        }
+        assert!(compared > 80 * 55, "flights compared: {compared}");
     }
 
     /// Over a 10-s sample interval (2.66e-5 TU) the adaptive solver's first step reaches tf,
