@@ -1,6 +1,6 @@
 """The certified bound on the EKF's covariance over the paper scenario, against the EKF as it
 runs (issue 14; ``python -m benchmarks.kalman_bound [runs]``, about a minute of synthesis
-and 1 minute per 10 runs).
+and 1.5 minutes per 10 runs).
 
 `kalman_bound.certify_kalman` bounds the Kalman–Bucy covariance along the reference orbit by
 P̄(t) (Riccati comparison, module notes). This script certifies the paper scenario's 3 TU,
@@ -12,7 +12,10 @@ runs of the scenario (seed 0, runs 0 … runs − 1, with process noise) and rep
   under the bound at every sample;
 - the share of samples (every 25th) where (1) evaluated at the run's own estimate is
   positive (`KalmanBound.lmi_along`): where the run has left the tube the certificate
-  covers.
+  covers;
+- ``inflation``: the largest κ over the run of `KalmanBound.inflation_along`, the factor by
+  which the certificate carried along the run's own geometry widens P̄ (P ≼ κ P̄; 1 inside
+  the tube).
 
 Nothing is asserted; the tables are printed.
 """
@@ -50,7 +53,8 @@ def main(runs: int = 20) -> None:
         f"pooled EKF RMS over {runs} runs: {pooled:.2f} km against the bound "
         f"{bound.bound_km:.2f} km ({bound.bound_km / pooled:.2f} ×); check_run max "
         f"{table['check_run'].max():.5f}; runs leaving the tube somewhere: "
-        f"{int((table['outside_tube'] > 0).sum())} of {runs}"
+        f"{int((table['outside_tube'] > 0).sum())} of {runs}; largest inflation κ "
+        f"{table['inflation'].max():.5f} (P ≼ κ P̄ along every run's own geometry)"
     )
 
 

@@ -107,11 +107,16 @@ def test_verify_passes_on_the_synthesis_and_a_finer_grid(bound, reference):
     assert 1.0 < bound.bound_km < 50.0
 
 
-def test_the_riccati_flow_stays_under_the_bound(bound, reference):
-    """Ṗ = A P + P Aᵀ − P M P + Q_c integrated by scipy (LSODA, rtol 1e-7) along the
-    reference from P0 over the first 0.2 TU (a minute of Python right-hand sides for all 0.5):
-    P(t) ≼ P̄(t) at every output time (the comparison theorem the certificate rests on; 1e-5
-    above 1 is the integration's error, far below what a wrong bound would show)."""
+@pytest.fixture(scope="module")
+def riccati_flow(bound, reference):
+    return _riccati_flow(bound, reference, SC)
+
+
+def _riccati_flow(bound, reference, scenario):
+    """Ṗ = A P + P Aᵀ − P M P + Q_c integrated by scipy (LSODA, rtol 1e-8) along the
+    reference from P0 over the horizon, (A, M) held from each reference sample back to the
+    previous one, M of `scenario`'s noise and Δt; output at 200 of the reference's sample
+    times."""
     sys_ = Cr3bp(SC.mu)
     t_ref = reference.t
 
@@ -122,13 +127,14 @@ def test_the_riccati_flow_stays_under_the_bound(bound, reference):
         P = p.reshape(6, 6)
         x = state(t)
         A = np.asarray(sys_.jacobian(x))
-        M = kb._information_rate(sys_, SC, x, SC.dt)
+        M = kb._information_rate(sys_, scenario, x, scenario.dt)
         return (A @ P + P @ A.T - P @ M @ P + bound.q_c).ravel()
 
-    t_out = np.linspace(0, bound.horizon, 200)
+    idx = np.linspace(0, t_ref.size - 1, 200).astype(int)
+    t_out = t_ref[idx]
     sol = scipy.integrate.solve_ivp(
         rhs,
-        (0, bound.horizon),
+        (t_out[0], t_out[-1]),
         default_P0(SC).ravel(),
         t_eval=t_out,
         rtol=1e-8,
@@ -136,7 +142,14 @@ def test_the_riccati_flow_stays_under_the_bound(bound, reference):
         method="LSODA",
     )
     assert sol.success
-    P = sol.y.T.reshape(-1, 6, 6)
+    return idx, t_out, sol.y.T.reshape(-1, 6, 6)
+
+
+def test_the_riccati_flow_stays_under_the_bound(bound, riccati_flow):
+    """P(t) ≼ P̄(t) at every output time of the Riccati flow (the comparison theorem the
+    certificate rests on; 1e-5 above 1 is the integration's error, far below what a wrong
+    bound would show)."""
+    _, t_out, P = riccati_flow
     worst = bound.check_run(t_out, P)
     assert worst <= 1.0 + 1e-5, worst
     # Not vacuous: the flow comes close to the bound somewhere (within a factor of 10).
@@ -193,6 +206,40 @@ def test_a_chained_bound_is_continuous_verified_and_near_the_joint_one(bound, ch
     assert chained.bound <= 1.25 * bound.bound
     truth = simulate(SC)
     assert chained.check_run(truth.t, kalman.ekf(truth, backend="rust").P) <= 1.0
+
+
+def test_the_inflation_carries_the_certificate_outside_the_tube(bound, reference, riccati_flow):
+    """`inflation_along` (the comparison with Ỹ = c Y, κ = 1/c). Along the reference, inside
+    the tube, κ = 1 at every sample. Outside it: bearings sampled every 15 s instead of 10 s
+    give two thirds of the information rate M the bound was certified for, so the Riccati
+    flow integrated by scipy with that M leaves P̄ (check_run 1.29, well above the 1e-5 of
+    the integration's error) and κ = 1 fails; it stays under κ P̄ at every output time, κ
+    computed along the same geometry with that M (κ grown at half the rate gives 1.04 and
+    fails, at a tenth 1.18). P̄ / 4 (Y × 4) does not
+    dominate P0: κ starts at P0's excess, and the flow stays under κ P̄ / 4.
+    `riccati_rate_along` has the sign of `lmi_along` (a Schur complement of the same
+    matrix)."""
+    sys_ = Cr3bp(SC.mu)
+    kappa = bound.inflation_along(sys_, SC, reference.t, reference.states)
+    assert np.all(kappa == 1.0)
+    sparse = SC.replace(dt_seconds=1.5 * SC.dt_seconds)
+    idx, t_out, P = _riccati_flow(bound, reference, sparse)
+    kappa = bound.inflation_along(sys_, sparse, reference.t, reference.states)
+    assert bound.check_run(t_out, P) > 1.2
+    assert bound.check_run(t_out, P, inflation=kappa[idx]) <= 1.0 + 1e-5
+    idx, t_out, P = riccati_flow
+    tight = dataclasses.replace(bound, Y=4.0 * bound.Y)
+    kappa = tight.inflation_along(sys_, SC, reference.t, reference.states)
+    assert tight.check_run(t_out, P) > 3.9
+    assert tight.check_run(t_out, P, inflation=kappa[idx]) <= 1.0 + 1e-5
+    np.testing.assert_allclose(kappa[0], tight.check_run(t_out[:1], P[:1]), rtol=1e-12)
+    k = np.arange(0, reference.t.size, 97)
+    for b in (bound, tight):
+        lam = b.riccati_rate_along(sys_, SC, reference.t[k], reference.states[k])
+        along = [
+            b.lmi_along(sys_, SC, reference.t[i : i + 1], reference.states[i : i + 1]) for i in k
+        ]
+        np.testing.assert_array_equal(lam > 0, np.asarray(along) > 0)
 
 
 def test_the_lmi_along_a_run_flags_a_bound_that_is_too_tight(bound, reference):

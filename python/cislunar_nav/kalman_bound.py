@@ -286,8 +286,98 @@ class KalmanBound:
         ]
         return self.lmi_max_eig(pts)
 
-    def check_run(self, t: np.ndarray, P: np.ndarray) -> float:
-        """max over samples of λ_max(P̄(t)^{-½} P_k P̄(t)^{-½}).
+    def riccati_rate_along(
+        self, system: Cr3bp, scenario: Any, t: np.ndarray, states: np.ndarray
+    ) -> np.ndarray:
+        """λ(t_k) = λ_max(C⁻¹ (Ẏ + Y A + Aᵀ Y − M + Y Q_c Y) C⁻ᵀ) with Y = C Cᵀ, at a run's
+        own geometry ((A, M) at `states`): the Schur complement of (1) relative to P̄, in 1/TU.
+        It has the sign of `lmi_along` (≤ 0 where (1) holds), and where it is positive it is
+        the rate at which Y outruns the information the run's geometry gives
+        (`inflation_along`).
+
+        Parameters
+        ----------
+        system : Cr3bp
+        scenario : simulation.Scenario
+            Its noise model and Δt give M.
+        t : ndarray (N,)
+            Times (TU) inside the certified horizon.
+        states : ndarray (N, 6)
+            The run's states at `t` (an EKF's estimates: the geometry its P is computed at).
+
+        Returns
+        -------
+        ndarray (N,)
+        """
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        xs = np.asarray(states, dtype=float).reshape(-1, 6)
+        if xs.shape[0] != tt.size:
+            raise InputError(f"states must have one row per time ({tt.size}), got {xs.shape}")
+        y = self.Y_at(tt)
+        j = np.clip(np.searchsorted(self.nodes, tt, side="right") - 1, 0, self.nodes.size - 2)
+        yd = (self.Y[j + 1] - self.Y[j]) / (self.nodes[j + 1] - self.nodes[j])[:, None, None]
+        dt = float(scenario.dt)
+        a = np.array([np.asarray(system.jacobian(x)) for x in xs])
+        m = np.array([_information_rate(system, scenario, x, dt) for x in xs])
+        ya = y @ a
+        r = yd + ya + np.swapaxes(ya, 1, 2) - m + y @ self.q_c @ y
+        ci = np.linalg.inv(np.linalg.cholesky(0.5 * (y + np.swapaxes(y, 1, 2))))
+        s = ci @ r @ np.swapaxes(ci, 1, 2)
+        return np.linalg.eigvalsh(0.5 * (s + np.swapaxes(s, 1, 2)))[:, -1]
+
+    def inflation_along(
+        self,
+        system: Cr3bp,
+        scenario: Any,
+        t: np.ndarray,
+        states: np.ndarray,
+        p0: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """κ(t_k) ≥ 1 such that the Kalman–Bucy covariance along the run's own geometry obeys
+        P(t) ≼ κ(t) P̄(t), wherever the run goes: the certificate carried outside the tube.
+
+        With λ(t) from `riccati_rate_along` and Ỹ = c Y, 0 < c ≤ 1:
+        dỸ/dt − F(Ỹ) = c (Ẏ − F(Y)) − (1 − c) M − c (1 − c) Y Q_c Y + ċ Y ≼ (λ c + ċ) Y,
+        where Ψ̇ = F(Ψ) = M − Ψ A − Aᵀ Ψ − Ψ Q_c Ψ is the information Ψ = P⁻¹ (M ≽ 0 and
+        Y Q_c Y ≽ 0 drop out with the right sign because c ≤ 1). So c with ċ = −λ c, held at 1
+        where λ ≤ 0 would raise it above, keeps Ỹ ≼ Ψ by the same comparison theorem as (1),
+        and κ = 1/c. It starts at κ(0) = max(1, λ_max(P̄(0)^{-½} P0 P̄(0)^{-½})), grows only
+        while the run is outside the tube, and shrinks back at the rate of (1)'s slack once the
+        run is inside again. Between samples λ is taken as the larger of its two ends (the
+        geometry is sampled at the run's own samples, not covered between them, as
+        `lmi_along`'s).
+
+        Parameters
+        ----------
+        system : Cr3bp
+        scenario : simulation.Scenario
+        t : ndarray (N,)
+            Increasing times (TU) inside the certified horizon, t[0] the start of the run.
+        states : ndarray (N, 6)
+            The run's states at `t` (an EKF's estimates).
+        p0 : ndarray (6, 6), optional
+            The run's initial covariance; the bound's `sigma0` (which P̄(0) dominates) by
+            default.
+
+        Returns
+        -------
+        ndarray (N,)
+            κ at each sample: `check_run(t, P, inflation=κ)` ≤ 1 is the run's certificate.
+        """
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        if tt.size > 1 and not np.all(np.diff(tt) > 0):
+            raise InputError("t must be increasing")
+        lam = self.riccati_rate_along(system, scenario, tt, states)
+        start = self.check_run(tt[:1], (self.sigma0 if p0 is None else p0)[None])
+        log_c = np.empty(tt.size)
+        log_c[0] = -math.log(max(1.0, start))
+        grow = np.maximum(lam[:-1], lam[1:]) * np.diff(tt)
+        for k, g in enumerate(grow):
+            log_c[k + 1] = min(0.0, log_c[k] - g)
+        return np.exp(-log_c)
+
+    def check_run(self, t: np.ndarray, P: np.ndarray, inflation: np.ndarray | None = None) -> float:
+        """max over samples of λ_max(P̄(t)^{-½} P_k P̄(t)^{-½}) / κ_k.
 
         Parameters
         ----------
@@ -295,16 +385,21 @@ class KalmanBound:
             Times (TU) inside the certified horizon.
         P : ndarray (N, 6, 6)
             A run's covariances at `t` (an EKF's ``Estimate.P``).
+        inflation : ndarray (N,), optional
+            κ_k of `inflation_along` (1 by default: the bound inside the tube).
 
         Returns
         -------
         float
-            ≤ 1 when every P_k lies under the bound.
+            ≤ 1 when every P_k lies under κ_k P̄.
         """
         y = self.Y_at(t)
         c = np.linalg.cholesky(y)  # Y = C Cᵀ: Cᵀ P C has the eigenvalues of P̄^{-½} P P̄^{-½}
         s = np.einsum("kji,kjl,klm->kim", c, np.asarray(P, dtype=float), c)
-        return float(np.linalg.eigvalsh(0.5 * (s + np.swapaxes(s, 1, 2))).max())
+        top = np.linalg.eigvalsh(0.5 * (s + np.swapaxes(s, 1, 2)))[:, -1]
+        if inflation is not None:
+            top = top / np.asarray(inflation, dtype=float)
+        return float(top.max())
 
     def against_runs(self, scenario: Any, runs: int = 20, stride: int = 25) -> pd.DataFrame:
         """The bound against the EKF as it runs: runs 0 … `runs` − 1 of `scenario` (its
@@ -327,7 +422,10 @@ class KalmanBound:
             (√ time mean of its tr P_pos, what `bound_km` bounds), ``check_run`` (≤ 1 when its
             P lies under P̄ at every sample) and ``outside_tube`` (the share of the checked
             samples where (1) at the EKF's own estimate is positive, `lmi_along`: there the
-            run has left the geometry the certificate covers).
+            run has left the geometry the certificate covers), and ``inflation``, the largest
+            κ of `inflation_along` over the run's samples at the EKF's own estimates: its
+            covariance is certified under κ P̄ wherever the run went (1 for a run that stayed
+            in the tube).
         """
         from .filters import kalman
         from .simulation import simulate
@@ -345,6 +443,7 @@ class KalmanBound:
                 self.lmi_along(system, scenario, truth.t[i : i + 1], est.x[i : i + 1]) for i in k
             ]
             trace = np.trace(est.P[:, :3, :3], axis1=1, axis2=2).mean()
+            kappa = self.inflation_along(system, scenario, truth.t, est.x, est.P[0])
             rows.append(
                 {
                     "run": run,
@@ -352,6 +451,7 @@ class KalmanBound:
                     "trace_km": float(np.sqrt(trace) * DU_KM),
                     "check_run": self.check_run(truth.t, est.P),
                     "outside_tube": float(np.mean(np.asarray(along) > 0)),
+                    "inflation": float(kappa.max()),
                 }
             )
         return pd.DataFrame(rows)
