@@ -4,7 +4,7 @@ and 1.5 minutes per 10 runs).
 
 `kalman_bound.certify_kalman` bounds the Kalman–Bucy covariance along the reference orbit by
 P̄(t) (Riccati comparison, module notes). This script certifies the paper scenario's 3 TU,
-prints `verify` (every LMI re-checked, relative to P̄), then runs the native EKF on `runs`
+prints `verify` (every LMI re-checked, relative to Y⁻¹), then runs the native EKF on `runs`
 runs of the scenario (seed 0, runs 0 … runs − 1, with process noise) and reports per run:
 
 - the EKF's RMS position error, and √(time mean of tr P_pos), its own covariance's figure;
@@ -14,7 +14,7 @@ runs of the scenario (seed 0, runs 0 … runs − 1, with process noise) and rep
   positive (`KalmanBound.lmi_along`): where the run has left the tube the certificate
   covers;
 - ``inflation``: the largest κ over the run of `KalmanBound.inflation_along`, the factor by
-  which the certificate carried along the run's own geometry widens P̄ (P ≼ κ P̄; 1 inside
+  which the certificate carried along the run's own geometry widens Y⁻¹ (P ≼ κ Y⁻¹; 1 inside
   the tube).
 
 Nothing is asserted; the tables are printed.
@@ -54,7 +54,7 @@ def main(runs: int = 20) -> None:
         f"{bound.bound_km:.2f} km ({bound.bound_km / pooled:.2f} ×); check_run max "
         f"{table['check_run'].max():.5f}; runs leaving the tube somewhere: "
         f"{int((table['outside_tube'] > 0).sum())} of {runs}; largest inflation κ "
-        f"{table['inflation'].max():.5f} (P ≼ κ P̄ along every run's own geometry)"
+        f"{table['inflation'].max():.5f} (P ≼ κ Y⁻¹ along every run's own geometry)"
     )
 
 

@@ -101,10 +101,16 @@ def test_an_unknown_solver_is_named():
 
 
 def test_verify_passes_on_the_synthesis_and_a_finer_grid(bound, reference):
+    """The solved Y meets (1) at every synthesis point (every segment's rate ≤ 0), so the
+    certified P̄ is Y⁻¹ itself (κ = 1 exactly) and verify passes on a finer grid too."""
     fine = kb.lmi_points(SC, reference, bound.nodes, 37, 0.0, ends_only=False)
     table = bound.verify(fine)
     assert table["ok"].all(), table
     assert 1.0 < bound.bound_km < 50.0
+    assert bound.rates.max() < 0
+    t = np.linspace(0, bound.horizon, 50)
+    np.testing.assert_array_equal(bound.kappa_at(t), 1.0)
+    np.testing.assert_array_equal(bound.P_at(t), np.linalg.inv(bound.Y_at(t)))
 
 
 @pytest.fixture(scope="module")
@@ -202,6 +208,7 @@ def test_a_chained_bound_is_continuous_verified_and_near_the_joint_one(bound, ch
     fine = kb.lmi_points(SC, reference, chained.nodes, 37, 0.0, ends_only=False)
     table = chained.verify(fine)
     assert table["ok"].all(), table
+    assert chained.rates.max() < 0  # Y meets (1) at every synthesis point: κ = 1
     assert chained.bound >= bound.bound * (1 - 1e-3)
     assert chained.bound <= 1.25 * bound.bound
     truth = simulate(SC)
@@ -230,9 +237,10 @@ def test_the_inflation_carries_the_certificate_outside_the_tube(bound, reference
     idx, t_out, P = riccati_flow
     tight = dataclasses.replace(bound, Y=4.0 * bound.Y)
     kappa = tight.inflation_along(sys_, SC, reference.t, reference.states)
-    assert tight.check_run(t_out, P) > 3.9
+    assert tight.check_run(t_out, P, inflation=np.ones(t_out.size)) > 3.9
     assert tight.check_run(t_out, P, inflation=kappa[idx]) <= 1.0 + 1e-5
-    np.testing.assert_allclose(kappa[0], tight.check_run(t_out[:1], P[:1]), rtol=1e-12)
+    start = tight.check_run(t_out[:1], P[:1], inflation=np.ones(1))
+    np.testing.assert_allclose(kappa[0], start, rtol=1e-12)
     k = np.arange(0, reference.t.size, 97)
     for b in (bound, tight):
         lam = b.riccati_rate_along(sys_, SC, reference.t[k], reference.states[k])
@@ -240,6 +248,54 @@ def test_the_inflation_carries_the_certificate_outside_the_tube(bound, reference
             b.lmi_along(sys_, SC, reference.t[i : i + 1], reference.states[i : i + 1]) for i in k
         ]
         np.testing.assert_array_equal(lam > 0, np.asarray(along) > 0)
+
+
+def test_the_tubes_kappa_carries_a_y_that_falls_short(bound, reference, riccati_flow):
+    """`kappa_at`: Y doubled from the middle node on (Y⁻¹ halved there, reached by a ramp over
+    the segment before) still dominates P0 (κ(0) = 1) but fails (1) on the later segments.
+    The Riccati flow leaves Y⁻¹ (check_run with κ = 1: above 1.5) and stays under κ Y⁻¹ with
+    κ from the synthesis points' rates alone; `verify`'s κ row flags it (κ > 1.05)."""
+    idx, t_out, P = riccati_flow
+    y = bound.Y.copy()
+    half = bound.nodes.size // 2
+    y[half:] *= 2.0
+    broken = dataclasses.replace(bound, Y=y)
+    assert broken.kappa_at(t_out[:1])[0] == 1.0
+    assert broken.rates[: half - 1].max() < 0 < broken.rates[half - 1 :].max()
+    assert broken.check_run(t_out, P, inflation=np.ones(t_out.size)) > 1.5
+    assert broken.check_run(t_out, P) <= 1.0 + 1e-5
+    fine = kb.lmi_points(SC, reference, bound.nodes, 5, 0.0, ends_only=False)
+    table = broken.verify(fine).set_index("check")
+    assert not table["ok"].iloc[0] and table["value"].iloc[0] > 1.05
+
+
+def test_the_rates_are_the_generalized_eigenvalues_and_have_the_lmis_sign(bound):
+    """`_rates` at the synthesis points is the largest eigenvalue of the pencil
+    (Ẏ + Y A + Aᵀ Y − M + Y Q_c Y, Y) by scipy, has the sign of `lmi_max_eig` (the block LMI,
+    of which it is the Schur complement), and `segment_rates` is its maximum per segment;
+    checked for the solved Y and for Y × 4 (positive rates)."""
+    for b in (bound, dataclasses.replace(bound, Y=4.0 * bound.Y)):
+        pts = b.points[::7]
+        seg = np.array([p[0] for p in pts])
+        u = np.array([p[1] for p in pts])
+        got = b._rates(seg, u, np.array([p[2] for p in pts]), np.array([p[3] for p in pts]))
+        for (j, uu, A, M), lam in zip(pts, got, strict=True):
+            h = b.nodes[j + 1] - b.nodes[j]
+            Y = (1 - uu) * b.Y[j] + uu * b.Y[j + 1]
+            R = (b.Y[j + 1] - b.Y[j]) / h + Y @ A + A.T @ Y - M + Y @ b.q_c @ Y
+            ref = scipy.linalg.eigh(0.5 * (R + R.T), 0.5 * (Y + Y.T), eigvals_only=True).max()
+            assert lam == pytest.approx(ref, rel=1e-8, abs=1e-10)
+            assert (lam > 0) == (b.lmi_max_eig([(j, uu, A, M)]) > 0)
+        plain = np.full(b.nodes.size - 1, -np.inf)
+        every = b._rates(
+            np.array([p[0] for p in b.points]),
+            np.array([p[1] for p in b.points]),
+            np.array([p[2] for p in b.points]),
+            np.array([p[3] for p in b.points]),
+        )
+        for (j, *_), lam in zip(b.points, every, strict=True):
+            plain[j] = max(plain[j], lam)
+        np.testing.assert_array_equal(b.rates, plain)
 
 
 def test_the_lmi_along_a_run_flags_a_bound_that_is_too_tight(bound, reference):

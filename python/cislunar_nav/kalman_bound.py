@@ -36,7 +36,8 @@ The reference's own geometry between two samples is not in that hull exactly; `v
 checks it on a grid three times finer. The objective is the time mean of tr Z over the
 horizon (trapezoid at the nodes) with [Z_k, E; Eᵀ, Y_k] ≽ 0, E the position rows. Since
 Y(t)⁻¹ is convex along a linear Y, this mean is above that of tr P̄_pos(t). The reported
-`bound` is the time mean of tr P̄_pos computed from Y itself, and `bound_km` its square root.
+`bound` is the time mean of tr P̄_pos computed from P̄ = κ Y⁻¹ itself (κ = 1 where Y meets
+(1) at every synthesis point, `KalmanBound.kappa_at`), and `bound_km` its square root.
 P(0) = P0 enters as Y(0) ≼ P0⁻¹.
 
 **Numerics.** The state is scaled by √diag of the covariance at the start, and Z is in km².
@@ -66,6 +67,11 @@ layer (src/kalman_bound.rs, Clarabel in Rust, the default) or from cvxpy (Clarab
   second perilune, 80 km off the reference). So those runs leave the certified tube there,
   yet their covariance stays under P̄ at every sample. Wider tubes (1 000 s of timing, or
   ±100 km along the Moon's radial) did not solve.
+- Where the solver's Y falls short of (1) at a synthesis point ("almost solved"), the
+  certificate carries it: P̄ = κ Y⁻¹ with κ grown at the shortfall's rate from there on
+  (`KalmanBound.kappa_at`; today's 3-TU bound: κ = 1.035 from one point after the first
+  perilune). A run outside the tube gets its own κ along its geometry
+  (`KalmanBound.inflation_along`; at most 1.09 over the 20 runs).
 - The discrete EKF differs from Kalman–Bucy to first order in ‖A‖Δt (3.5e-3 at perilune over
   10 s). The EKF's P is its error covariance to first order in the error (its NEES is 0.99
   inside the 95 % band on the paper scenario). Neither is part of the certificate.
@@ -98,8 +104,12 @@ _B = np.vstack([np.zeros((3, 3)), np.eye(3)])
 
 #: The margin of every LMI (1), of order one after the balancing: Clarabel ends these
 #: problems "optimal_inaccurate", meeting them to ~1e-6 over 3 TU (a margin of 1e-6 left a
-#: Y violating (1) by 1e-4 at two perilune points), so 1e-5 leaves `verify` a strict sign.
+#: Y violating (1) by 1e-4 at two perilune points), so 1e-5 leaves a strict sign wherever the
+#: solver converges; where it falls short, `KalmanBound.kappa_at` carries the shortfall.
 _MARGIN = 1e-5
+#: The largest inflation κ of the solved Y⁻¹ that `verify` passes (`KalmanBound.kappa_at`):
+#: a solver that fell short by more has not returned the design its objective minimized.
+_KAPPA_LIMIT = 1.05
 #: The margin of the objective's [Z, E; Eᵀ, Y] ≽ 0 (it only shapes the objective).
 _Z_MARGIN = 1e-6
 
@@ -109,7 +119,8 @@ Point = tuple[int, float, np.ndarray, np.ndarray]
 
 @dataclass(frozen=True)
 class KalmanBound:
-    """P̄(t) = Y(t)⁻¹ with Y linear between `nodes` (module notes), original units.
+    """P̄(t) = κ(t) Y(t)⁻¹ with Y linear between `nodes` (module notes), original units; κ = 1
+    wherever the solved Y meets (1) at the synthesis points (`kappa_at`).
 
     Attributes
     ----------
@@ -120,8 +131,8 @@ class KalmanBound:
     Z : ndarray (K + 1, 3, 3)
         The objective's auxiliary Z_k ≽ E Y_k⁻¹ Eᵀ (DU², to the solver's tolerance).
     bound : float
-        Time mean of tr P̄_pos over the horizon (DU², from Y): the certified bound on the
-        time mean of the filter's position variance tr P_pos.
+        Time mean of tr P̄_pos over the horizon (DU², from P̄ = κ Y⁻¹): the certified bound
+        on the time mean of the filter's position variance tr P_pos.
     scale : ndarray (6,)
         The state scaling of the first piece's LMIs (√diag P0; a later piece is scaled by
         the covariance it starts from).
@@ -152,6 +163,26 @@ class KalmanBound:
     status: str
     solve_time: float
     lmi_time: float
+    #: Per segment, the rate λ_j the certificate needs (1/TU, `segment_rates`; ≤ 0 where the
+    #: solved Y meets (1) at every synthesis point of the segment). Derived, not passed.
+    rates: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
+    #: log c at the nodes (`kappa_at`). Derived, not passed.
+    _log_c: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        try:
+            rates = self.segment_rates()
+            p0 = np.linalg.cholesky(0.5 * (self.sigma0 + self.sigma0.T))
+        except np.linalg.LinAlgError as err:
+            raise SynthesisError(f"the bound's Y is not positive definite ({err})") from err
+        object.__setattr__(self, "rates", rates)
+        start = float(np.linalg.eigvalsh(p0.T @ self.Y[0] @ p0).max())
+        log_c = np.empty(self.nodes.size)
+        # P̄(0) ≽ P0 is Y(0) ≼ P0⁻¹, i.e. λ_max(P0^½ Y(0) P0^½) ≤ 1; beyond it κ(0) is its excess.
+        log_c[0] = min(0.0, -math.log(start))
+        for j, (lam, h) in enumerate(zip(rates, np.diff(self.nodes), strict=True)):
+            log_c[j + 1] = log_c[j] - max(lam, 0.0) * h
+        object.__setattr__(self, "_log_c", log_c)
 
     @property
     def horizon(self) -> float:
@@ -192,8 +223,78 @@ class KalmanBound:
         s = np.clip((tt - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j]), 0.0, 1.0)
         return (1 - s)[:, None, None] * self.Y[j] + s[:, None, None] * self.Y[j + 1]
 
+    def kappa_at(self, t: np.ndarray) -> np.ndarray:
+        """κ(t) = 1/c(t) ≥ 1, the inflation of Y(t)⁻¹ that the certificate carries where the
+        solved Y falls short of (1) (`segment_rates`; 1 wherever it does not).
+
+        The argument of `inflation_along`, over the whole tube: on segment j, (1)'s Schur
+        complement Ẏ − F(Y) ≼ λ_j Y holds at every synthesis point, i.e. at each sampled
+        (A, M) at both ends. Ẏ − F(Y(u)) − λ_j Y(u) is affine in (A, M) and matrix-convex in
+        the position u along the segment (Y(u) Q_c Y(u) with Y affine in u), so it then holds
+        at every time of the segment for every (A, M) in the samples' hull. With
+        ċ = −max(λ_j, 0) c from c(0) = min(1, 1/λ_max(P0^½ Y(0) P0^½)), c Y satisfies the
+        comparison, and P(t) ≼ κ(t) Y(t)⁻¹ = `P_at`(t). κ never falls back here (a run's
+        `inflation_along` lets it, sample by sample), so `verify`'s finer grid checks one
+        rate per segment.
+
+        Parameters
+        ----------
+        t : array_like (N,)
+            Times (TU) inside the certified horizon.
+
+        Returns
+        -------
+        ndarray (N,)
+        """
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        self.Y_at(tt)  # the horizon check
+        j = np.clip(np.searchsorted(self.nodes, tt, side="right") - 1, 0, self.nodes.size - 2)
+        elapsed = tt - self.nodes[j]
+        # +∞ (a segment without points) from its first instant on, not ∞ · 0 at its node.
+        grown = np.where(elapsed > 0, np.maximum(self.rates[j], 0.0) * elapsed, 0.0)
+        return np.exp(grown - self._log_c[j])
+
+    def segment_rates(self) -> np.ndarray:
+        """Per segment j, λ_j = max over its synthesis points (`points`) of
+        λ_max(C⁻¹ (Ẏ + Y A + Aᵀ Y − M + Y Q_c Y) C⁻ᵀ), Y = C Cᵀ at the point: the smallest λ
+        with Ẏ − F(Y) ≼ λ Y there (F the information's rate, `inflation_along`). ≤ 0 where
+        the solved Y meets (1) at all of them; +∞ for a segment without points (nothing is
+        certified there). The hull argument of `kappa_at` needs each sample at both ends of
+        its segment (u = 0 and 1), as `lmi_points` gives them by default (``ends_only``).
+
+        Returns
+        -------
+        ndarray (K,)
+        """
+        rates = np.full(self.nodes.size - 1, np.inf)
+        if not self.points:
+            return rates
+        seg = np.array([p[0] for p in self.points])
+        u = np.array([p[1] for p in self.points])
+        lam = self._rates(
+            seg, u, np.array([p[2] for p in self.points]), np.array([p[3] for p in self.points])
+        )
+        rates[:] = -np.inf
+        np.maximum.at(rates, seg, lam)
+        covered = np.zeros(rates.size, dtype=bool)
+        covered[seg] = True
+        rates[~covered] = np.inf
+        return rates
+
+    def _rates(self, seg: np.ndarray, u: np.ndarray, a: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """λ_max(C⁻¹ (Ẏ + Y A + Aᵀ Y − M + Y Q_c Y) C⁻ᵀ) per (segment, u, A, M), Y = C Cᵀ."""
+        h = self.nodes[seg + 1] - self.nodes[seg]
+        y = (1 - u)[:, None, None] * self.Y[seg] + u[:, None, None] * self.Y[seg + 1]
+        yd = (self.Y[seg + 1] - self.Y[seg]) / h[:, None, None]
+        ya = y @ a
+        r = yd + ya + np.swapaxes(ya, 1, 2) - m + y @ self.q_c @ y
+        ci = np.linalg.inv(np.linalg.cholesky(0.5 * (y + np.swapaxes(y, 1, 2))))
+        s = ci @ r @ np.swapaxes(ci, 1, 2)
+        return np.linalg.eigvalsh(0.5 * (s + np.swapaxes(s, 1, 2)))[:, -1]
+
     def P_at(self, t: np.ndarray) -> np.ndarray:
-        """P̄(t) = Y(t)⁻¹.
+        """The certified P̄(t) = κ(t) Y(t)⁻¹ (`kappa_at`; κ = 1 wherever the solved Y meets
+        (1), so P̄ = Y⁻¹).
 
         Parameters
         ----------
@@ -204,7 +305,7 @@ class KalmanBound:
         -------
         ndarray (N, 6, 6)
         """
-        return np.linalg.inv(self.Y_at(t))
+        return self.kappa_at(t)[:, None, None] * np.linalg.inv(self.Y_at(t))
 
     def position_bound_km(self, t: np.ndarray) -> np.ndarray:
         """√tr P̄_pos(t) in km.
@@ -223,7 +324,7 @@ class KalmanBound:
 
     def lmi_max_eig(self, points: list[Point]) -> float:
         """Largest eigenvalue of (1) over `points` (segment j, position u ∈ [0, 1] in it, A,
-        M), relative to P̄ there: (1) after the congruence blkdiag(C⁻¹, I) with Y = C Cᵀ, i.e.
+        M), relative to Y⁻¹ there: (1) after the congruence blkdiag(C⁻¹, I) with Y = C Cᵀ, i.e.
         [C⁻¹(Ẏ + Y A + Aᵀ Y − M)C⁻ᵀ, Cᵀ G; Gᵀ C, −I], which has the sign of (1) and is of
         order one at every time whatever the size of P̄ (a value of −1e-3 is a margin of 1e-3
         of P̄'s own rate).
@@ -290,7 +391,8 @@ class KalmanBound:
         self, system: Cr3bp, scenario: Any, t: np.ndarray, states: np.ndarray
     ) -> np.ndarray:
         """λ(t_k) = λ_max(C⁻¹ (Ẏ + Y A + Aᵀ Y − M + Y Q_c Y) C⁻ᵀ) with Y = C Cᵀ, at a run's
-        own geometry ((A, M) at `states`): the Schur complement of (1) relative to P̄, in 1/TU.
+        own geometry ((A, M) at `states`): the Schur complement of (1) relative to Y⁻¹, in
+        1/TU.
         It has the sign of `lmi_along` (≤ 0 where (1) holds), and where it is positive it is
         the rate at which Y outruns the information the run's geometry gives
         (`inflation_along`).
@@ -313,17 +415,13 @@ class KalmanBound:
         xs = np.asarray(states, dtype=float).reshape(-1, 6)
         if xs.shape[0] != tt.size:
             raise InputError(f"states must have one row per time ({tt.size}), got {xs.shape}")
-        y = self.Y_at(tt)
+        self.Y_at(tt)  # the horizon check
         j = np.clip(np.searchsorted(self.nodes, tt, side="right") - 1, 0, self.nodes.size - 2)
-        yd = (self.Y[j + 1] - self.Y[j]) / (self.nodes[j + 1] - self.nodes[j])[:, None, None]
+        u = np.clip((tt - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j]), 0.0, 1.0)
         dt = float(scenario.dt)
         a = np.array([np.asarray(system.jacobian(x)) for x in xs])
         m = np.array([_information_rate(system, scenario, x, dt) for x in xs])
-        ya = y @ a
-        r = yd + ya + np.swapaxes(ya, 1, 2) - m + y @ self.q_c @ y
-        ci = np.linalg.inv(np.linalg.cholesky(0.5 * (y + np.swapaxes(y, 1, 2))))
-        s = ci @ r @ np.swapaxes(ci, 1, 2)
-        return np.linalg.eigvalsh(0.5 * (s + np.swapaxes(s, 1, 2)))[:, -1]
+        return self._rates(j, u, a, m)
 
     def inflation_along(
         self,
@@ -341,7 +439,7 @@ class KalmanBound:
         where Ψ̇ = F(Ψ) = M − Ψ A − Aᵀ Ψ − Ψ Q_c Ψ is the information Ψ = P⁻¹ (M ≽ 0 and
         Y Q_c Y ≽ 0 drop out with the right sign because c ≤ 1). So c with ċ = −λ c, held at 1
         where λ ≤ 0 would raise it above, keeps Ỹ ≼ Ψ by the same comparison theorem as (1),
-        and κ = 1/c. It starts at κ(0) = max(1, λ_max(P̄(0)^{-½} P0 P̄(0)^{-½})), grows only
+        and κ = 1/c. It starts at κ(0) = max(1, λ_max(P0^½ Y(0) P0^½)), grows only
         while the run is outside the tube, and shrinks back at the rate of (1)'s slack once the
         run is inside again. Between samples λ is taken as the larger of its two ends (the
         geometry is sampled at the run's own samples, not covered between them, as
@@ -363,12 +461,14 @@ class KalmanBound:
         -------
         ndarray (N,)
             κ at each sample: `check_run(t, P, inflation=κ)` ≤ 1 is the run's certificate.
+            It multiplies the solved Y⁻¹ and replaces the tube's `kappa_at` (λ along the
+            run already sees where Y falls short).
         """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         if tt.size > 1 and not np.all(np.diff(tt) > 0):
             raise InputError("t must be increasing")
         lam = self.riccati_rate_along(system, scenario, tt, states)
-        start = self.check_run(tt[:1], (self.sigma0 if p0 is None else p0)[None])
+        start = self._excess(tt[:1], (self.sigma0 if p0 is None else p0)[None])[0]
         log_c = np.empty(tt.size)
         log_c[0] = -math.log(max(1.0, start))
         grow = np.maximum(lam[:-1], lam[1:]) * np.diff(tt)
@@ -377,7 +477,8 @@ class KalmanBound:
         return np.exp(-log_c)
 
     def check_run(self, t: np.ndarray, P: np.ndarray, inflation: np.ndarray | None = None) -> float:
-        """max over samples of λ_max(P̄(t)^{-½} P_k P̄(t)^{-½}) / κ_k.
+        """max over samples of λ_max(Y^{½} P_k Y^{½}) / κ_k: ≤ 1 when every P_k lies under
+        κ_k Y(t_k)⁻¹.
 
         Parameters
         ----------
@@ -386,20 +487,23 @@ class KalmanBound:
         P : ndarray (N, 6, 6)
             A run's covariances at `t` (an EKF's ``Estimate.P``).
         inflation : ndarray (N,), optional
-            κ_k of `inflation_along` (1 by default: the bound inside the tube).
+            κ_k of `inflation_along` (the certificate carried along the run's own geometry);
+            by default the tube's `kappa_at` (P̄ = `P_at`).
 
         Returns
         -------
         float
-            ≤ 1 when every P_k lies under κ_k P̄.
+            ≤ 1 when every P_k lies under its certified bound.
         """
+        kappa = self.kappa_at(t) if inflation is None else np.asarray(inflation, dtype=float)
+        return float((self._excess(t, P) / kappa).max())
+
+    def _excess(self, t: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """λ_max(Y(t_k)^{½} P_k Y(t_k)^{½}) per sample."""
         y = self.Y_at(t)
-        c = np.linalg.cholesky(y)  # Y = C Cᵀ: Cᵀ P C has the eigenvalues of P̄^{-½} P P̄^{-½}
+        c = np.linalg.cholesky(y)  # Y = C Cᵀ: Cᵀ P C has the eigenvalues of Y^½ P Y^½
         s = np.einsum("kji,kjl,klm->kim", c, np.asarray(P, dtype=float), c)
-        top = np.linalg.eigvalsh(0.5 * (s + np.swapaxes(s, 1, 2)))[:, -1]
-        if inflation is not None:
-            top = top / np.asarray(inflation, dtype=float)
-        return float(top.max())
+        return np.linalg.eigvalsh(0.5 * (s + np.swapaxes(s, 1, 2)))[:, -1]
 
     def against_runs(self, scenario: Any, runs: int = 20, stride: int = 25) -> pd.DataFrame:
         """The bound against the EKF as it runs: runs 0 … `runs` − 1 of `scenario` (its
@@ -424,7 +528,7 @@ class KalmanBound:
             samples where (1) at the EKF's own estimate is positive, `lmi_along`: there the
             run has left the geometry the certificate covers), and ``inflation``, the largest
             κ of `inflation_along` over the run's samples at the EKF's own estimates: its
-            covariance is certified under κ P̄ wherever the run went (1 for a run that stayed
+            covariance is certified under κ Y⁻¹ wherever the run went (1 for a run that stayed
             in the tube).
         """
         from .filters import kalman
@@ -457,12 +561,14 @@ class KalmanBound:
         return pd.DataFrame(rows)
 
     def verify(self, fine: list[Point], *, scenario: Any = None, runs: int = 20) -> pd.DataFrame:
-        """The LMIs re-checked in NumPy: (1) at the synthesis' points and at `fine` (for
-        instance ``lmi_points(..., ends_only=False)`` on a finer grid: the geometry at its own
-        time inside the segment, which the solver never saw and which the hull of the
-        synthesis' samples need not contain exactly),
-        and P̄(0) ≽ P0. (The node LMIs [Z_k, E; Eᵀ, Y_k] ≽ 0 only shape the objective:
-        `bound` is computed from Y itself.) With `scenario`, the EKF on `runs` simulated runs
+        """The LMIs re-checked in NumPy: (1) at the synthesis' points, through the inflation
+        κ they require (`kappa_at`: at most `_KAPPA_LIMIT`), and at `fine` (for instance
+        ``lmi_points(..., ends_only=False)`` on a finer grid: the geometry at its own time
+        inside the segment, which the solver never saw and which the hull of the synthesis'
+        samples need not contain exactly: its rate must not exceed the one its segment's κ
+        carries, i.e. (1) must hold there where κ is 1), and P̄(0) ≽ P0. (The node LMIs
+        [Z_k, E; Eᵀ, Y_k] ≽ 0 only shape the objective: `bound` is computed from P̄ itself.)
+        With `scenario`, the EKF on `runs` simulated runs
         (`against_runs`): the largest `check_run` (≤ 1) and the pooled RMS over the bound (≤ 1;
         the bound is of the covariance, the error follows through the EKF's consistency).
 
@@ -478,13 +584,31 @@ class KalmanBound:
         Returns
         -------
         DataFrame
-            check, value, limit, ok: every check strict (the synthesis keeps a margin of
-            `_MARGIN` on LMIs of order one, above the solver's accuracy). The LMI rows are
-            `lmi_max_eig`'s, relative to P̄.
+            check, value, limit, ok. The synthesis points pass through κ (`kappa_at`, at
+            most `_KAPPA_LIMIT`); the finer grid's rates are `riccati_rate_along`'s, relative
+            to Y⁻¹, each against its segment's.
         """
+        if not fine:
+            raise InputError("fine must hold at least one point (segment, u, A, M)")
+        seg = np.array([p[0] for p in fine], dtype=int)
+        rate = self._rates(
+            seg,
+            np.array([p[1] for p in fine]),
+            np.array([p[2] for p in fine]),
+            np.array([p[3] for p in fine]),
+        )
+        above = rate - np.maximum(self.rates[seg], 0.0)
         rows = [
-            ("(1) at the synthesis points: max eig", self.lmi_max_eig(self.points), 0.0),
-            ("(1) on the finer grid: max eig", self.lmi_max_eig(fine), 0.0),
+            (
+                "synthesis points: κ their rates require (P̄ = κ Y⁻¹, 1 where Y meets (1))",
+                float(np.exp(-self._log_c[-1])),
+                _KAPPA_LIMIT,
+            ),
+            (
+                "(1) on the finer grid: max rate above its segment's κ rate (1/TU)",
+                float(above.max()),
+                0.0,
+            ),
         ]
         p0 = np.linalg.cholesky(self.sigma0)
         top = float(np.linalg.eigvalsh(p0.T @ self.Y[0] @ p0).max())
@@ -829,7 +953,10 @@ def solve_bound(
         scale=scale,
         points=points,
         q_c=process_sigma**2 * dt * (_B @ _B.T),
-        sigma0=s0,
+        # A chained piece starts from the previous piece's Y, not P0: its own κ starts at 1
+        # (to rounding). The stitched bound keeps the first piece's sigma0 and carries κ
+        # across the cut.
+        sigma0=s0 if y_start is None else np.linalg.inv(0.5 * (y_start + y_start.T)),
         status=status,
         solve_time=time.perf_counter() - start,
         lmi_time=lmi_time,
@@ -932,7 +1059,7 @@ def _solve_cvxpy(lmis: dict[str, Any], solver: str) -> tuple[np.ndarray, np.ndar
     with warnings.catch_warnings():
         # Clarabel often ends these "optimal_inaccurate" (its tolerances met to ~1e-8 but not
         # the 1e-8 gap): the LMIs keep a margin, the status is returned and `verify`
-        # re-checks every LMI strictly, so cvxpy's warning adds nothing.
+        # re-checks every LMI (κ carries a shortfall), so cvxpy's warning adds nothing.
         warnings.filterwarnings("ignore", message="Solution may be inaccurate")
         try:
             prob.solve(solver=solver)
@@ -948,7 +1075,7 @@ def _solve_cvxpy(lmis: dict[str, Any], solver: str) -> tuple[np.ndarray, np.ndar
 
 
 def _time_mean_bound(b: KalmanBound) -> float:
-    """The certified figure from P̄ = Y⁻¹ itself (not from Z, which the solver meets only to
+    """The certified figure from P̄ = κ Y⁻¹ itself (not from Z, which the solver meets only to
     its tolerance where Y is nearly singular): the time mean of tr P̄_pos, 64 points per
     segment (P̄ is smooth between nodes)."""
     nodes = b.nodes

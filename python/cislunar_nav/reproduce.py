@@ -395,7 +395,7 @@ def reproduce(
 def _kalman_bound(sc: Scenario) -> Any:
     """The certified bound on the EKF's covariance over the scenario's horizon: 12
     phase-uniform segments per TU (36 over the paper's 3 TU, split to 0.05 TU: 82 nodes,
-    11.96 km; `benchmarks.kalman_bound`)."""
+    12.15 km certified, 11.96 km from the solved Y alone; `benchmarks.kalman_bound`)."""
     from .kalman_bound import certify_kalman
 
     return certify_kalman(sc, max(2, round(12 * float(sc.duration))))
