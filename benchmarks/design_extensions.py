@@ -120,7 +120,7 @@ def kalman_bound_rows(sc: Scenario) -> list[dict[str, object]]:
                 "seconds": b.lmi_time,
                 "bound [km]": b.bound_km,
                 "status": b.status,
-                "verify max eig": float(b.verify(fine)["value"].iloc[1]),
+                "verify finer-grid rate": float(b.verify(fine)["value"].iloc[1]),
             }
         )
     out.append(
