@@ -211,6 +211,12 @@ class KalmanBound:
         InputError
             A time outside the horizon.
         """
+        _, j, s = self._locate(t)
+        return (1 - s)[:, None, None] * self.Y[j] + s[:, None, None] * self.Y[j + 1]
+
+    def _locate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The times as an array, each one's segment j and position u ∈ [0, 1] in it;
+        `InputError` for a time outside the horizon."""
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         # 1e-9 TU: a run's last sample time equals the horizon up to rounding.
         t0 = float(self.nodes[0])
@@ -220,8 +226,8 @@ class KalmanBound:
                 f"[{tt.min()}, {tt.max()}]"
             )
         j = np.clip(np.searchsorted(self.nodes, tt, side="right") - 1, 0, self.nodes.size - 2)
-        s = np.clip((tt - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j]), 0.0, 1.0)
-        return (1 - s)[:, None, None] * self.Y[j] + s[:, None, None] * self.Y[j + 1]
+        u = np.clip((tt - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j]), 0.0, 1.0)
+        return tt, j, u
 
     def kappa_at(self, t: np.ndarray) -> np.ndarray:
         """κ(t) = 1/c(t) ≥ 1, the inflation of Y(t)⁻¹ that the certificate carries where the
@@ -246,9 +252,7 @@ class KalmanBound:
         -------
         ndarray (N,)
         """
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
-        self.Y_at(tt)  # the horizon check
-        j = np.clip(np.searchsorted(self.nodes, tt, side="right") - 1, 0, self.nodes.size - 2)
+        tt, j, _ = self._locate(t)
         elapsed = tt - self.nodes[j]
         # +∞ (a segment without points) from its first instant on, not ∞ · 0 at its node.
         grown = np.where(elapsed > 0, np.maximum(self.rates[j], 0.0) * elapsed, 0.0)
@@ -373,9 +377,7 @@ class KalmanBound:
         float
             The largest eigenvalue over the samples (`lmi_max_eig`).
         """
-        tt = np.asarray(t, dtype=float)
-        j = np.clip(np.searchsorted(self.nodes, tt, side="right") - 1, 0, self.nodes.size - 2)
-        u = np.clip((tt - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j]), 0.0, 1.0)
+        _, j, u = self._locate(t)
         pts = [
             (
                 int(jj),
@@ -411,13 +413,10 @@ class KalmanBound:
         -------
         ndarray (N,)
         """
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        tt, j, u = self._locate(t)
         xs = np.asarray(states, dtype=float).reshape(-1, 6)
         if xs.shape[0] != tt.size:
             raise InputError(f"states must have one row per time ({tt.size}), got {xs.shape}")
-        self.Y_at(tt)  # the horizon check
-        j = np.clip(np.searchsorted(self.nodes, tt, side="right") - 1, 0, self.nodes.size - 2)
-        u = np.clip((tt - self.nodes[j]) / (self.nodes[j + 1] - self.nodes[j]), 0.0, 1.0)
         dt = float(scenario.dt)
         a = np.array([np.asarray(system.jacobian(x)) for x in xs])
         m = np.array([_information_rate(system, scenario, x, dt) for x in xs])
