@@ -10,9 +10,9 @@ runs of the scenario (seed 0, runs 0 … runs − 1, with process noise) and rep
 - the EKF's RMS position error, and √(time mean of tr P_pos), its own covariance's figure;
 - ``check_run``: max over the samples of λ_max(P̄^{-½} P_k P̄^{-½}), ≤ 1 when the EKF's P is
   under the bound at every sample;
-- the share of samples (every 25th) where (1) evaluated at the run's own estimate is
-  positive (`KalmanBound.lmi_along`): where the run has left the tube the certificate
-  covers;
+- the share of samples (every 25th) where (1)'s rate at the run's own estimate exceeds what
+  the tube's κ carries there (`KalmanBound.riccati_rate_along`; where κ = 1, where (1) is
+  positive): where the run has left the tube the certificate covers;
 - ``inflation``: the largest κ over the run of `KalmanBound.inflation_along`, the factor by
   which the certificate carried along the run's own geometry widens Y⁻¹ (P ≼ κ Y⁻¹; 1 inside
   the tube).

@@ -194,6 +194,8 @@ def test_verify_with_runs_is_the_ekf_against_the_bound(bound, reference):
     system = Cr3bp(SC.mu)
     k = np.arange(0, truth.t.size, 25)
     along = [bound.lmi_along(system, SC, truth.t[i : i + 1], est.x[i : i + 1]) for i in k]
+    # The bound's κ is 1 (every rate ≤ 0), so outside means (1) positive there.
+    assert bound.rates.max() < 0
     assert runs["outside_tube"][1] == np.mean(np.asarray(along) > 0)
 
 

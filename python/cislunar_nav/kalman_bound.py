@@ -524,8 +524,10 @@ class KalmanBound:
             One row per run: ``rms_km`` (the EKF's RMS position error), ``trace_km``
             (√ time mean of its tr P_pos, what `bound_km` bounds), ``check_run`` (≤ 1 when its
             P lies under P̄ at every sample) and ``outside_tube`` (the share of the checked
-            samples where (1) at the EKF's own estimate is positive, `lmi_along`: there the
-            run has left the geometry the certificate covers), and ``inflation``, the largest
+            samples where (1)'s rate at the EKF's own estimate, `riccati_rate_along`, exceeds
+            the one the tube's κ carries on that segment, max(λ_j, 0): there the run has left
+            the geometry the certificate covers; where κ = 1, where (1) is positive, as
+            `lmi_along` says), and ``inflation``, the largest
             κ of `inflation_along` over the run's samples at the EKF's own estimates: its
             covariance is certified under κ Y⁻¹ wherever the run went (1 for a run that stayed
             in the tube).
@@ -542,9 +544,8 @@ class KalmanBound:
             est = kalman.ekf(truth, backend="rust")
             e = (est.x[:, :3] - truth.states[:, :3]) * DU_KM
             k = np.arange(0, truth.t.size, int(stride))
-            along = [
-                self.lmi_along(system, scenario, truth.t[i : i + 1], est.x[i : i + 1]) for i in k
-            ]
+            rate = self.riccati_rate_along(system, scenario, truth.t[k], est.x[k])
+            outside = rate > np.maximum(self.rates[self._locate(truth.t[k])[1]], 0.0)
             trace = np.trace(est.P[:, :3, :3], axis1=1, axis2=2).mean()
             kappa = self.inflation_along(system, scenario, truth.t, est.x, est.P[0])
             rows.append(
@@ -553,7 +554,7 @@ class KalmanBound:
                     "rms_km": float(np.sqrt((e**2).sum(axis=1).mean())),
                     "trace_km": float(np.sqrt(trace) * DU_KM),
                     "check_run": self.check_run(truth.t, est.P),
-                    "outside_tube": float(np.mean(np.asarray(along) > 0)),
+                    "outside_tube": float(np.mean(outside)),
                     "inflation": float(kappa.max()),
                 }
             )
