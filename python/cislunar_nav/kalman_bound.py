@@ -172,16 +172,13 @@ class KalmanBound:
     def __post_init__(self) -> None:
         try:
             rates = self.segment_rates()
-            p0 = np.linalg.cholesky(0.5 * (self.sigma0 + self.sigma0.T))
+            start = self._excess(self.nodes[:1], self.sigma0[None])[0]
         except np.linalg.LinAlgError as err:
             raise SynthesisError(f"the bound's Y is not positive definite ({err})") from err
         object.__setattr__(self, "rates", rates)
-        start = float(np.linalg.eigvalsh(p0.T @ self.Y[0] @ p0).max())
-        log_c = np.empty(self.nodes.size)
         # P̄(0) ≽ P0 is Y(0) ≼ P0⁻¹, i.e. λ_max(P0^½ Y(0) P0^½) ≤ 1; beyond it κ(0) is its excess.
-        log_c[0] = min(0.0, -math.log(start))
-        for j, (lam, h) in enumerate(zip(rates, np.diff(self.nodes), strict=True)):
-            log_c[j + 1] = log_c[j] - max(lam, 0.0) * h
+        grown = np.cumsum(np.maximum(rates, 0.0) * np.diff(self.nodes))
+        log_c = min(0.0, -math.log(start)) - np.concatenate([[0.0], grown])
         object.__setattr__(self, "_log_c", log_c)
 
     @property
@@ -273,17 +270,22 @@ class KalmanBound:
         rates = np.full(self.nodes.size - 1, np.inf)
         if not self.points:
             return rates
-        seg = np.array([p[0] for p in self.points])
-        u = np.array([p[1] for p in self.points])
-        lam = self._rates(
-            seg, u, np.array([p[2] for p in self.points]), np.array([p[3] for p in self.points])
-        )
+        seg, lam = self._point_rates(self.points)
         rates[:] = -np.inf
         np.maximum.at(rates, seg, lam)
         covered = np.zeros(rates.size, dtype=bool)
         covered[seg] = True
         rates[~covered] = np.inf
         return rates
+
+    def _point_rates(self, points: list[Point]) -> tuple[np.ndarray, np.ndarray]:
+        """Each point's segment and `_rates` at it."""
+        seg = np.array([p[0] for p in points], dtype=int)
+        u = np.array([p[1] for p in points], dtype=float)
+        lam = self._rates(
+            seg, u, np.array([p[2] for p in points]), np.array([p[3] for p in points])
+        )
+        return seg, lam
 
     def _rates(self, seg: np.ndarray, u: np.ndarray, a: np.ndarray, m: np.ndarray) -> np.ndarray:
         """λ_max(C⁻¹ (Ẏ + Y A + Aᵀ Y − M + Y Q_c Y) C⁻ᵀ) per (segment, u, A, M), Y = C Cᵀ."""
@@ -590,13 +592,7 @@ class KalmanBound:
         """
         if not fine:
             raise InputError("fine must hold at least one point (segment, u, A, M)")
-        seg = np.array([p[0] for p in fine], dtype=int)
-        rate = self._rates(
-            seg,
-            np.array([p[1] for p in fine]),
-            np.array([p[2] for p in fine]),
-            np.array([p[3] for p in fine]),
-        )
+        seg, rate = self._point_rates(fine)
         above = rate - np.maximum(self.rates[seg], 0.0)
         rows = [
             (
@@ -610,8 +606,7 @@ class KalmanBound:
                 0.0,
             ),
         ]
-        p0 = np.linalg.cholesky(self.sigma0)
-        top = float(np.linalg.eigvalsh(p0.T @ self.Y[0] @ p0).max())
+        top = float(self._excess(self.nodes[:1], self.sigma0[None])[0])
         rows.append(("initial condition: max eig of P0^1/2 Y(0) P0^1/2", top, 1.0))
         if scenario is not None:
             sim = self.against_runs(scenario, runs)

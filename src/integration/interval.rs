@@ -103,8 +103,8 @@ struct Batch<'a> {
 /// [`fly_avx512`], so that the lane loops of [`Jets::flow_batch`] are compiled for each.
 #[inline(always)]
 fn fly(jets: &mut Jets<LANES, FLOW_LEN>, b: &Batch, out: &mut [Option<Vector6<f64>>]) {
-    let n = LANES;
-    for ((x, a), o) in b.x0.chunks(n).zip(b.a0.chunks(n)).zip(out.chunks_mut(n)) {
+    let chunks = b.x0.chunks(LANES).zip(b.a0.chunks(LANES));
+    for ((x, a), o) in chunks.zip(out.chunks_mut(LANES)) {
         let xs: [Vector6<f64>; LANES] = std::array::from_fn(|l| x[l.min(x.len() - 1)]);
         let as_: [Vector3<f64>; LANES] = std::array::from_fn(|l| a[l.min(a.len() - 1)]);
         let mut res = [None; LANES];
