@@ -92,10 +92,11 @@ def truth_error() -> float:
 
 
 def run(
-    duration: float = 0.3, repeats: int = 3, runs: int = 4, full_truth: bool = True
+    duration: float = 0.3, repeats: int = 3, runs: int = 8, full_truth: bool = True
 ) -> list[dict[str, object]]:
     """One row per item of the budget: ns per sample and its share of the H∞ + EKF study,
-    and (`full_truth`) the truth's accuracy over the full scenario."""
+    and (`full_truth`) the truth's accuracy over the full scenario. `runs` = 8 is one
+    lockstep group, as a long study's worker takes them (src/trade.rs `group_size`)."""
     sc = Scenario.paper(duration=duration)
     n = sc.n_samples
     truth = simulate(sc)

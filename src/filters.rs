@@ -42,6 +42,9 @@ use crate::sensing::{
     check_measurements, check_samples, measurement_jacobian, measurement_unchecked,
 };
 
+mod lockstep;
+pub use lockstep::EkfRunInputs;
+
 /// Number of Merwe sigma points for the 6-state (2n + 1).
 pub const N_SIGMA: usize = 13;
 
@@ -158,7 +161,19 @@ impl FilterModel {
 
 /// One Taylor step exact to rounding ([`flow_taylor`]), DOP853 at `tol` where it declines.
 fn flow_of(sys: &Cr3bp, tol: &Tolerances, x: &Vector6<f64>, dt: f64) -> Result<Vector6<f64>> {
-    match flow_taylor(sys, x, &Vector3::zeros(), 0.0, dt, tol.max_step) {
+    let taylor = flow_taylor(sys, x, &Vector3::zeros(), 0.0, dt, tol.max_step);
+    flown_or_dop853(sys, tol, x, dt, taylor)
+}
+
+/// The Taylor step's result, or DOP853 at `tol` from `x` over `dt` where it declined.
+fn flown_or_dop853(
+    sys: &Cr3bp,
+    tol: &Tolerances,
+    x: &Vector6<f64>,
+    dt: f64,
+    taylor: Option<Vector6<f64>>,
+) -> Result<Vector6<f64>> {
+    match taylor {
         Some(y) => Ok(y),
         None => flow_dop853(sys, 0.0, x, dt, tol, sys),
     }
@@ -171,10 +186,7 @@ fn flow_points(m: &FilterModel, pts: &mut [Vector6<f64>; N_SIGMA], dt: f64) -> R
     let a0 = [Vector3::zeros(); N_SIGMA];
     flow_taylor_each(&m.sys, pts, &a0, 0.0, dt, m.tol.max_step, &mut out);
     for (s, y) in pts.iter_mut().zip(out) {
-        *s = match y {
-            Some(y) => y,
-            None => flow_dop853(&m.sys, 0.0, s, dt, &m.tol, &m.sys)?,
-        };
+        *s = flown_or_dop853(&m.sys, &m.tol, s, dt, y)?;
     }
     Ok(())
 }
@@ -220,12 +232,26 @@ pub fn predict_with_stm(
     stm: StmMethod,
 ) -> Result<(Vector6<f64>, Matrix6<f64>)> {
     if stm == StmMethod::Magnus {
-        let x1 = flow_of(sys, tol, x, dt)?;
-        if let Some(phi) = magnus_stm(sys, x, a, &x1, dt) {
-            return Ok((x1, phi));
-        }
+        return magnus_on_arc(sys, tol, x, a, flow_of(sys, tol, x, dt)?, dt);
     }
     flow_stm(sys, tol, x, dt)
+}
+
+/// [`predict_with_stm`]'s Magnus path once the state is flown to `x1`: Φ by [`magnus_stm`]
+/// on that arc, or, for an arc too long for the expansion, the state and Φ of the
+/// variational equations.
+fn magnus_on_arc(
+    sys: &Cr3bp,
+    tol: &Tolerances,
+    x: &Vector6<f64>,
+    a: &Matrix6<f64>,
+    x1: Vector6<f64>,
+    dt: f64,
+) -> Result<(Vector6<f64>, Matrix6<f64>)> {
+    match magnus_stm(sys, x, a, &x1, dt) {
+        Some(phi) => Ok((x1, phi)),
+        None => flow_stm(sys, tol, x, dt),
+    }
 }
 
 /// Checks the arrays of a run (the filterpy references call it too, `check_filter_inputs`).
@@ -555,24 +581,50 @@ impl Ekf {
         let m = &self.model;
         m.check()?;
         check_run(&m.sys, x0, p0, t, ys, visible)?;
-        let n = t.len();
         let (mut x, mut p) = (*x0, *p0);
-        for k in 0..n {
+        for k in 0..t.len() {
             crate::cancel::check()?;
             if k > 0 {
                 let dt = t[k] - t[k - 1];
                 // One Jacobian at x for Q and the Magnus Φ.
                 let a = m.sys.jacobian(&x);
-                let q = m.q_at(&a, dt);
-                let (xn, f) = predict_with_stm(&m.sys, &m.tol, &x, &a, dt, self.stm)?;
-                x = xn;
-                p = sym(&(f * p * f.transpose() + q));
+                let pred = predict_with_stm(&m.sys, &m.tol, &x, &a, dt, self.stm)?;
+                (x, p) = self.propagate(pred, &p, &a, dt);
             }
-            let used = channels(&ys[k], visible[k]);
-            let nis = dispatch!(used, ekf_update, m, &mut x, &mut p, &ys[k]).transpose()?;
-            visit(&x, &p, nis.unwrap_or(f64::NAN), used);
+            let (nis, used) = self.correct(&mut x, &mut p, &ys[k], visible[k])?;
+            visit(&x, &p, nis, used);
         }
         Ok(())
+    }
+
+    /// The prediction's covariance step: the predicted state and F = Φ (`pred`), and
+    /// F P Fᵀ + Q(A, dt) with A the Jacobian at the prior state.
+    #[inline]
+    fn propagate(
+        &self,
+        pred: (Vector6<f64>, Matrix6<f64>),
+        p: &Matrix6<f64>,
+        a: &Matrix6<f64>,
+        dt: f64,
+    ) -> (Vector6<f64>, Matrix6<f64>) {
+        let (x, f) = pred;
+        let q = self.model.q_at(a, dt);
+        (x, sym(&(f * p * f.transpose() + q)))
+    }
+
+    /// The update with sample `y` on its visible channels: the NIS (NaN when both bodies are
+    /// hidden and the update is skipped) and the channels used.
+    #[inline]
+    fn correct(
+        &self,
+        x: &mut Vector6<f64>,
+        p: &mut Matrix6<f64>,
+        y: &Vector6<f64>,
+        visible: (bool, bool),
+    ) -> Result<(f64, (bool, bool))> {
+        let used = channels(y, visible);
+        let nis = dispatch!(used, ekf_update, &self.model, x, p, y).transpose()?;
+        Ok((nis.unwrap_or(f64::NAN), used))
     }
 }
 
@@ -758,11 +810,11 @@ impl Ukf {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::random::Rng;
 
-    fn model() -> FilterModel {
+    pub(crate) fn model() -> FilterModel {
         FilterModel {
             sys: Cr3bp::new(0.01215).unwrap(),
             noise: NoiseModel::constant(1e-5, 2e-5).unwrap(),

@@ -22,7 +22,7 @@
 use nalgebra::{Vector3, Vector6};
 
 use crate::dynamics::Cr3bp;
-use crate::ephemeris::truth::{EphemerisTruth, ForcedEphemeris};
+use crate::ephemeris::truth::{EphemerisTruth, ForcedEphemeris, TruthSample};
 use crate::error::{ensure, Result};
 use crate::integration::taylor::Jet;
 use crate::integration::{self, OdeSystem, Tolerances};
@@ -254,7 +254,7 @@ impl SimulationConfig {
 }
 
 /// Bytes a [`Truth`] holds per sample (the output cap counts them).
-const TRUTH_SAMPLE_BYTES: usize = std::mem::size_of::<f64>()
+pub(crate) const TRUTH_SAMPLE_BYTES: usize = std::mem::size_of::<f64>()
     + 2 * std::mem::size_of::<Vector6<f64>>()
     + std::mem::size_of::<Vector3<f64>>()
     + std::mem::size_of::<u8>()
@@ -342,14 +342,8 @@ pub fn simulate_into(
 ) -> Result<()> {
     cfg.validate(sys)?;
     let n = cfg.n_samples();
-    let mut rng = Rng::stream(seed, run);
-    let mut fault_rng = Rng::derived(seed, run, FAULT_STREAM);
-    let nominal_draw = FaultDraw {
-        dropped: false,
-        scale: (1.0, 1.0),
-    };
+    let mut draws = Draws::new(seed, run);
     out.clear(n, cfg.range);
-    let mut g = Vector6::<f64>::zeros();
     let mut jet = Jet::new();
     let mut x = cfg.x0;
     // The ephemeris truth flies the inertial state `xi` and is seen in its rotating frame,
@@ -371,58 +365,10 @@ pub fn simulate_into(
             }
             None => None,
         };
-        let (r1, r2) = match &sample {
-            // Physical ranges in DU: the rotating frame's unit is the real distance l.
-            Some(s) => {
-                let (a, b) = geometry.ranges(&x);
-                (a * s.frame.l, b * s.frame.l)
-            }
-            None => sys.ranges(&x),
-        };
-        ensure(
-            r1 > cfg.visibility.earth_radius && r2 > cfg.visibility.moon_radius,
-            || format!("the trajectory hits a primary before t = {t} (r1 = {r1}, r2 = {r2})"),
-        )?;
-        // Measurement of sample k.
-        let (s1, s2) = cfg.noise.sigmas(r1, r2)?;
-        next_driving(&mut g, k, cfg.correlation, &mut rng);
-        let fault = if cfg.faults.is_random() {
-            cfg.faults.draw(&mut fault_rng)
-        } else {
-            nominal_draw
-        };
-        let mut y = measurement_unchecked(geometry, &x);
-        cfg.faults.apply_bias(&mut y);
-        noisy_row(
-            y.as_mut_slice(),
-            s1 * fault.scale.0,
-            s2 * fault.scale.1,
-            &g,
-            cfg.mode,
-        );
-        let mut code = match &sample {
-            Some(s) => visibility_code_in(&s.geometry, &cfg.visibility, t, &x),
-            None => visibility_code(sys, &cfg.visibility, t, &x),
-        };
-        if fault.dropped {
-            code |= DROPPED;
-        }
-        let visible = (code & EARTH_HIDDEN == 0, code & MOON_HIDDEN == 0);
-        if !visible.0 {
-            y.fixed_rows_mut::<3>(0).fill(f64::NAN);
-        }
-        if !visible.1 {
-            y.fixed_rows_mut::<3>(3).fill(f64::NAN);
-        }
-        out.ranges.push(solve_sample(&y, &cfg.range, visible, None));
-        out.t.push(t);
-        out.states.push(x);
-        out.measurements.push(y);
-        out.visibility.push(code);
-        out.sigmas.push((s1, s2));
+        observe(sys, geometry, cfg, sample.as_ref(), k, &x, &mut draws, out)?;
         // Disturbance and flight to the next sample.
         if k + 1 < n {
-            let d = cfg.process.draw(&mut rng);
+            let d = cfg.process.draw(&mut draws.rng);
             let t1 = (k + 1) as f64 * cfg.dt;
             if let (Some(e), Some(s)) = (&cfg.ephemeris, &sample) {
                 let forced = ForcedEphemeris {
@@ -451,6 +397,182 @@ pub fn simulate_into(
     Ok(())
 }
 
+/// Runs `runs` (streams (seed, run)) into `outs`, one truth per run, advanced in lockstep:
+/// each sample interval's flights are one batch of Taylor steps
+/// ([`integration::flow_taylor_each`], [`integration::LANES`] at a time) instead of one step
+/// per run. Each run's truth, and its error if it fails, is [`simulate_into`]'s to the bit
+/// (the batch is the one-by-one step to the bit, and every run draws from its own streams in
+/// the same order); a run that fails stops there and the others go on. Truths other than the
+/// CR3BP's (bicircular, unmodeled, ephemeris: DOP853 between samples) are simulated one by
+/// one.
+///
+/// # Panics
+/// If `runs` and `outs` differ in length (the caller's own arrays).
+pub fn simulate_group_into(
+    sys: &Cr3bp,
+    cfg: &SimulationConfig,
+    seed: u64,
+    runs: &[u64],
+    outs: &mut [Truth],
+) -> Vec<Result<()>> {
+    assert_eq!(runs.len(), outs.len());
+    if !cfg.truth.is_cr3bp() || cfg.ephemeris.is_some() {
+        let each = runs.iter().zip(outs.iter_mut());
+        return each
+            .map(|(&run, out)| simulate_into(sys, cfg, seed, run, out))
+            .collect();
+    }
+    if let Err(e) = cfg.validate(sys) {
+        return vec![Err(e); runs.len()];
+    }
+    let n = cfg.n_samples();
+    let mut status: Vec<Result<()>> = vec![Ok(()); runs.len()];
+    let mut draws: Vec<Draws> = runs.iter().map(|&run| Draws::new(seed, run)).collect();
+    let mut xs = vec![cfg.x0; runs.len()];
+    for out in outs.iter_mut() {
+        out.clear(n, cfg.range);
+    }
+    // The live runs' states and disturbances of one interval, gathered for the batch.
+    let (mut x0, mut a0, mut flown) = (Vec::new(), Vec::new(), Vec::new());
+    let mut live = Vec::with_capacity(runs.len());
+    for k in 0..n {
+        if let Err(e) = crate::cancel::check() {
+            for s in status.iter_mut().filter(|s| s.is_ok()) {
+                *s = Err(e.clone());
+            }
+            break;
+        }
+        let t = k as f64 * cfg.dt;
+        live.clear();
+        for (i, out) in outs.iter_mut().enumerate() {
+            if status[i].is_ok() {
+                status[i] = observe(sys, sys, cfg, None, k, &xs[i], &mut draws[i], out);
+                if status[i].is_ok() {
+                    live.push(i);
+                }
+            }
+        }
+        if k + 1 == n || live.is_empty() {
+            continue;
+        }
+        let t1 = (k + 1) as f64 * cfg.dt;
+        x0.clear();
+        a0.clear();
+        for &i in &live {
+            let d = cfg.process.draw(&mut draws[i].rng);
+            outs[i].process.push(d);
+            x0.push(xs[i]);
+            a0.push(d);
+        }
+        // `fly_cr3bp`'s step, batched: the same h, the same test of `max_step`.
+        flown.clear();
+        flown.resize(live.len(), None);
+        integration::flow_taylor_each(sys, &x0, &a0, 0.0, t1 - t, cfg.tol.max_step, &mut flown);
+        for (j, &i) in live.iter().enumerate() {
+            match flown[j] {
+                Some(y) => xs[i] = y,
+                None => {
+                    let forced = Forced { sys, accel: a0[j] };
+                    match integration::flow_dop853(&forced, t, &x0[j], t1, &cfg.tol, sys) {
+                        Ok(y) => xs[i] = y,
+                        Err(e) => status[i] = Err(e),
+                    }
+                }
+            }
+        }
+    }
+    status
+}
+
+/// A run's generators (module notes): the main stream (bearing noise, then the disturbance,
+/// per sample), the faults' own stream, and the noise's driving vector.
+struct Draws {
+    rng: Rng,
+    fault_rng: Rng,
+    g: Vector6<f64>,
+}
+
+impl Draws {
+    fn new(seed: u64, run: u64) -> Self {
+        Self {
+            rng: Rng::stream(seed, run),
+            fault_rng: Rng::derived(seed, run, FAULT_STREAM),
+            g: Vector6::zeros(),
+        }
+    }
+}
+
+/// Sample k of a run at the true state `x`: its measurement with noise and faults, its
+/// visibility code, σ pair and range solve, pushed onto `out` (with t and x). `geometry` is
+/// the CR3BP the bearings are taken in (the ephemeris's rotating frame for `sample`, else
+/// `sys`). Fails when the trajectory is inside a primary.
+#[allow(clippy::too_many_arguments)]
+fn observe(
+    sys: &Cr3bp,
+    geometry: &Cr3bp,
+    cfg: &SimulationConfig,
+    sample: Option<&TruthSample>,
+    k: usize,
+    x: &Vector6<f64>,
+    draws: &mut Draws,
+    out: &mut Truth,
+) -> Result<()> {
+    const NOMINAL_DRAW: FaultDraw = FaultDraw {
+        dropped: false,
+        scale: (1.0, 1.0),
+    };
+    let t = k as f64 * cfg.dt;
+    let (r1, r2) = match sample {
+        // Physical ranges in DU: the rotating frame's unit is the real distance l.
+        Some(s) => {
+            let (a, b) = geometry.ranges(x);
+            (a * s.frame.l, b * s.frame.l)
+        }
+        None => sys.ranges(x),
+    };
+    ensure(
+        r1 > cfg.visibility.earth_radius && r2 > cfg.visibility.moon_radius,
+        || format!("the trajectory hits a primary before t = {t} (r1 = {r1}, r2 = {r2})"),
+    )?;
+    let (s1, s2) = cfg.noise.sigmas(r1, r2)?;
+    next_driving(&mut draws.g, k, cfg.correlation, &mut draws.rng);
+    let fault = if cfg.faults.is_random() {
+        cfg.faults.draw(&mut draws.fault_rng)
+    } else {
+        NOMINAL_DRAW
+    };
+    let mut y = measurement_unchecked(geometry, x);
+    cfg.faults.apply_bias(&mut y);
+    noisy_row(
+        y.as_mut_slice(),
+        s1 * fault.scale.0,
+        s2 * fault.scale.1,
+        &draws.g,
+        cfg.mode,
+    );
+    let mut code = match sample {
+        Some(s) => visibility_code_in(&s.geometry, &cfg.visibility, t, x),
+        None => visibility_code(sys, &cfg.visibility, t, x),
+    };
+    if fault.dropped {
+        code |= DROPPED;
+    }
+    let visible = (code & EARTH_HIDDEN == 0, code & MOON_HIDDEN == 0);
+    if !visible.0 {
+        y.fixed_rows_mut::<3>(0).fill(f64::NAN);
+    }
+    if !visible.1 {
+        y.fixed_rows_mut::<3>(3).fill(f64::NAN);
+    }
+    out.ranges.push(solve_sample(&y, &cfg.range, visible, None));
+    out.t.push(t);
+    out.states.push(*x);
+    out.measurements.push(y);
+    out.visibility.push(code);
+    out.sigmas.push((s1, s2));
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -474,6 +596,75 @@ mod tests {
             faults: MeasurementFaults::default(),
             ephemeris: None,
         }
+    }
+
+    /// The lockstep group is each run simulated alone, to the bit: with dropped samples (the
+    /// faults' stream), with the batch's DOP853 fallback (`max_step` below Δt), and with runs
+    /// that fail (a Moon radius between the runs' closest approaches), whose error is the one
+    /// run's and which do not stop the others.
+    #[test]
+    fn a_group_is_its_runs_one_by_one() {
+        let sys = Cr3bp::new(0.01215).unwrap();
+        let runs = [3, 0, 7, 11, 5, 2, 9, 4, 8, 1];
+        let check = |cfg: &SimulationConfig, runs: &[u64]| {
+            let mut outs = vec![Truth::default(); runs.len()];
+            // Reused buffers hold an earlier, longer group's samples.
+            let mut long = cfg.clone();
+            long.duration *= 1.5;
+            simulate_group_into(&sys, &long, 1, runs, &mut outs);
+            let status = simulate_group_into(&sys, cfg, 1, runs, &mut outs);
+            let mut failed = 0;
+            for ((&run, st), out) in runs.iter().zip(&status).zip(&outs) {
+                let mut alone = Truth::default();
+                let expected = simulate_into(&sys, cfg, 1, run, &mut alone);
+                assert_eq!(st, &expected, "run {run}");
+                failed += st.is_err() as usize;
+                assert_eq!(out.states, alone.states, "run {run}");
+                assert_eq!(out.process, alone.process, "run {run}");
+                assert_eq!(out.visibility, alone.visibility, "run {run}");
+                assert_eq!(out.t, alone.t, "run {run}");
+                assert_eq!(out.sigmas, alone.sigmas, "run {run}");
+                let same_ranges = out.ranges.len() == alone.ranges.len()
+                    && out.ranges.iter().zip(&alone.ranges).all(|(a, b)| {
+                        a.r1.to_bits() == b.r1.to_bits() && a.r2.to_bits() == b.r2.to_bits()
+                    });
+                assert!(same_ranges, "run {run}");
+                // Hidden components are NaN: compare bits.
+                let bits = |v: &[Vector6<f64>]| -> Vec<u64> {
+                    v.iter()
+                        .flat_map(|y| y.iter().map(|c| c.to_bits()))
+                        .collect()
+                };
+                assert_eq!(
+                    bits(&out.measurements),
+                    bits(&alone.measurements),
+                    "run {run}"
+                );
+            }
+            failed
+        };
+        let mut cfg = config();
+        cfg.faults.dropout_probability = 0.3;
+        assert_eq!(check(&cfg, &runs), 0);
+        assert_eq!(check(&cfg, &runs[..3]), 0);
+        let mut slow = config();
+        slow.tol.max_step = 0.5 * slow.dt;
+        assert_eq!(check(&slow, &runs[..4]), 0);
+        // The runs' closest approaches to the Moon differ by their disturbances.
+        let closest: Vec<f64> = runs
+            .iter()
+            .map(|&run| {
+                let tr = simulate(&sys, &config(), 1, run).unwrap();
+                let r2 = tr.states.iter().map(|x| sys.ranges(x).1);
+                r2.fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let mut sorted = closest.clone();
+        sorted.sort_by(f64::total_cmp);
+        assert!(sorted[4] < sorted[5]);
+        let mut hits = config();
+        hits.visibility.moon_radius = 0.5 * (sorted[4] + sorted[5]);
+        assert_eq!(check(&hits, &runs), 5);
     }
 
     #[test]

@@ -27,13 +27,13 @@ use rayon::prelude::*;
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
 use crate::estimator::Estimator;
-use crate::filters::{Ekf, Ukf};
+use crate::filters::{Ekf, EkfRunInputs, Ukf};
 use crate::observer::HinfObserver;
 use crate::random::Rng;
 use crate::sensing::visibility::{EARTH_HIDDEN, MOON_HIDDEN};
 #[cfg(test)]
 use crate::simulation::simulate;
-use crate::simulation::{simulate_into, SimulationConfig, Truth};
+use crate::simulation::{simulate_group_into, SimulationConfig, Truth, TRUTH_SAMPLE_BYTES};
 
 mod budget;
 mod run_metrics;
@@ -255,6 +255,55 @@ pub fn fixed_estimate(cfg: &SimulationConfig, x0_error: &Vector6<f64>) -> Result
     Ok(cfg.first_state()? - x0_error)
 }
 
+/// A filter's metrics on one truth, accumulated as its estimates arrive, and its errors when
+/// the study keeps them (else none: no history is stored).
+struct Recorder {
+    acc: MetricsAccumulator,
+    keep: bool,
+    kept: Vec<Vector6<f64>>,
+    k: usize,
+    n: usize,
+}
+
+impl Recorder {
+    fn new(f: &TradeFilter, s: &TradeSettings, n: usize) -> Self {
+        let covariance = !matches!(f, TradeFilter::Hinf(_));
+        let keep = s.errors.keep;
+        Self {
+            acc: MetricsAccumulator::new(covariance, s.nees_bounds, s.divergence_threshold),
+            keep,
+            kept: Vec::with_capacity(if keep { n } else { 0 }),
+            k: 0,
+            n,
+        }
+    }
+
+    /// The estimate of the next sample of the truth `states`.
+    #[inline]
+    fn add(&mut self, states: &[Vector6<f64>], x: &Vector6<f64>, p: Option<&Matrix6<f64>>) {
+        let e = states[self.k] - x;
+        self.acc.add(&e, p);
+        if self.keep {
+            self.kept.push(e);
+        }
+        self.k += 1;
+    }
+
+    /// The metrics once the filter has ended with `out`: a divergence (an integration failure,
+    /// an H∞ existence condition) gives the failed metrics and NaN errors, any other error is
+    /// the run's.
+    fn finish(self, out: Result<()>) -> Result<(RunMetrics, Vec<Vector6<f64>>)> {
+        match out {
+            Ok(()) => Ok((self.acc.finish(), self.kept)),
+            Err(err) if is_divergence(&err) => {
+                let nan = if self.keep { self.n } else { 0 };
+                Ok((failed(), vec![Vector6::repeat(f64::NAN); nan]))
+            }
+            Err(err) => Err(err),
+        }
+    }
+}
+
 /// Filter `f` on truth `tr`: its metrics, and its errors when the study keeps them (else an
 /// empty vector: the metrics are accumulated sample by sample, no history is stored).
 fn run_filter(
@@ -264,46 +313,72 @@ fn run_filter(
     s: &TradeSettings,
     x0_hat: &Vector6<f64>,
 ) -> Result<(RunMetrics, Vec<Vector6<f64>>)> {
-    let keep = s.errors.keep;
-    let covariance = !matches!(f, TradeFilter::Hinf(_));
-    let mut acc = MetricsAccumulator::new(covariance, s.nees_bounds, s.divergence_threshold);
-    let mut kept = Vec::with_capacity(if keep { tr.t.len() } else { 0 });
-    let mut k = 0;
-    let mut add = |x: &Vector6<f64>, p: Option<&Matrix6<f64>>| {
-        let e = tr.states[k] - x;
-        acc.add(&e, p);
-        if keep {
-            kept.push(e);
-        }
-        k += 1;
-    };
+    let mut rec = Recorder::new(f, s, tr.t.len());
+    let st = &tr.states;
     let (t, ys) = (&tr.t, &tr.measurements);
     let out = match f {
         TradeFilter::Hinf(obs) => {
             // The truth's range solve is the observer's when their settings agree.
             let solved = (obs.range_settings() == &tr.range_settings).then_some(&tr.ranges[..]);
             obs.run_each(x0_hat, t, ys, visible, (None, None), solved, |x, _, _| {
-                add(x, None)
+                rec.add(st, x, None)
             })
         }
-        TradeFilter::Ekf(kf) => {
-            kf.run_each(x0_hat, &s.p0, t, ys, visible, |x, p, _, _| add(x, Some(p)))
-        }
+        TradeFilter::Ekf(kf) => kf.run_each(x0_hat, &s.p0, t, ys, visible, |x, p, _, _| {
+            rec.add(st, x, Some(p))
+        }),
         TradeFilter::Ukf(kf) => kf
-            .run_each(x0_hat, &s.p0, t, ys, visible, |x, p, _, _| add(x, Some(p)))
+            .run_each(x0_hat, &s.p0, t, ys, visible, |x, p, _, _| {
+                rec.add(st, x, Some(p))
+            })
             .map(|_| ()),
         TradeFilter::Estimator(kf) => kf
-            .run_each(x0_hat, &s.p0, t, ys, visible, |r| add(&r.x, Some(&r.p)))
+            .run_each(x0_hat, &s.p0, t, ys, visible, |r| {
+                rec.add(st, &r.x, Some(&r.p))
+            })
             .map(|_| ()),
     };
-    match out {
-        Ok(()) => Ok((acc.finish(), kept)),
-        Err(err) if is_divergence(&err) => {
-            let nan = if keep { tr.t.len() } else { 0 };
-            Ok((failed(), vec![Vector6::repeat(f64::NAN); nan]))
-        }
-        Err(err) => Err(err),
-    }
+    rec.finish(out)
+}
+
+/// [`run_filter`] on the runs `live` of a group (their truths, flags and initial estimates),
+/// in that order: the native EKF advances them in lockstep ([`Ekf::run_group_each`]), the
+/// other filters take them one by one. The same numbers as [`run_filter`] run by run.
+fn run_filter_group(
+    f: &TradeFilter,
+    group: &GroupBuffers,
+    s: &TradeSettings,
+    x0_hat: &[Vector6<f64>],
+    live: &[usize],
+) -> Vec<Result<(RunMetrics, Vec<Vector6<f64>>)>> {
+    let TradeFilter::Ekf(kf) = f else {
+        let each = live.iter().map(|&i| {
+            let (tr, vis) = (&group.truths[i], &group.visible[i]);
+            run_filter(f, tr, vis, s, &x0_hat[i])
+        });
+        return each.collect();
+    };
+    let Some(&first) = live.first() else {
+        return Vec::new();
+    };
+    let inputs: Vec<EkfRunInputs> = live
+        .iter()
+        .map(|&i| EkfRunInputs {
+            x0: &x0_hat[i],
+            ys: &group.truths[i].measurements,
+            visible: &group.visible[i],
+        })
+        .collect();
+    // The runs of a study share the truth's times.
+    let t = &group.truths[first].t;
+    let mut recs: Vec<Recorder> = live.iter().map(|_| Recorder::new(f, s, t.len())).collect();
+    let status = kf.run_group_each(&s.p0, t, &inputs, |j, x, p, _, _| {
+        recs[j].add(&group.truths[live[j]].states, x, Some(p))
+    });
+    recs.into_iter()
+        .zip(status)
+        .map(|(rec, out)| rec.finish(out))
+        .collect()
 }
 
 /// Each sample's (Earth, Moon) visible flags, into `out`.
@@ -323,13 +398,14 @@ fn visibility_flags(tr: &Truth) -> Vec<(bool, bool)> {
     out
 }
 
-/// What a run holds per sample, kept by a worker across its runs ([`study_run_in`]): the
-/// truth and the visible flags. Reused, they are allocated once per worker instead of once
-/// per run (about 20 MB per 3-TU run of fresh pages, 7 % of a run's time in page faults).
+/// What a group of runs holds per sample, kept by a worker across its groups
+/// ([`study_group_in`]): each run's truth and visible flags. Reused, they are allocated a few
+/// times per worker instead of once per run (about 20 MB per 3-TU run of fresh pages, 7 % of
+/// a run's time in page faults).
 #[derive(Debug, Default)]
-pub struct RunBuffers {
-    truth: Truth,
-    visible: Vec<(bool, bool)>,
+pub struct GroupBuffers {
+    truths: Vec<Truth>,
+    visible: Vec<Vec<(bool, bool)>>,
 }
 
 /// Run `run` of a study: the truth with stream (seed, run), then every filter on it.
@@ -341,37 +417,87 @@ pub fn study_run(
     seed: u64,
     run: u64,
 ) -> Result<RunResult> {
-    study_run_in(&mut RunBuffers::default(), sys, cfg, filters, s, seed, run)
+    let mut buf = GroupBuffers::default();
+    let mut out = study_group_in(&mut buf, sys, cfg, filters, s, seed, run..run + 1);
+    out.pop().expect("one run, one result")
 }
 
-/// [`study_run`] in a worker's buffers (the same numbers).
-pub fn study_run_in(
-    buf: &mut RunBuffers,
+/// Runs `runs` of a study (each [`study_run`], to the bit) in a worker's buffers, advanced in
+/// lockstep: their truths ([`simulate_group_into`]) and their native EKFs
+/// ([`Ekf::run_group_each`]) fly each sample interval as one batch of Taylor steps, the other
+/// filters go run by run. One result per run, in order; a run's error is the first of its
+/// truth, its initial estimate and its filters in order, as [`study_run`] would give it.
+pub fn study_group_in(
+    buf: &mut GroupBuffers,
     sys: &Cr3bp,
     cfg: &SimulationConfig,
     filters: &[TradeFilter],
     s: &TradeSettings,
     seed: u64,
-    run: u64,
-) -> Result<RunResult> {
-    crate::cancel::check()?;
-    simulate_into(sys, cfg, seed, run, &mut buf.truth)?;
-    let tr = &buf.truth;
-    visibility_flags_into(tr, &mut buf.visible);
-    let mut out = RunResult {
-        metrics: Vec::with_capacity(filters.len()),
-        errors: Vec::new(),
-    };
-    let x0_hat = initial_estimate(cfg, s, seed, run)?;
-    for f in filters {
-        let (m, e) = run_filter(f, tr, &buf.visible, s, &x0_hat)?;
-        out.metrics.push(m);
-        if s.errors.keep {
-            out.errors.push(s.errors.keep_of(e));
+    runs: std::ops::Range<u64>,
+) -> Vec<Result<RunResult>> {
+    let ids: Vec<u64> = runs.collect();
+    if let Err(e) = crate::cancel::check() {
+        return vec![Err(e); ids.len()];
+    }
+    buf.truths.resize_with(ids.len(), Truth::default);
+    buf.visible.resize_with(ids.len(), Vec::new);
+    let mut status = simulate_group_into(sys, cfg, seed, &ids, &mut buf.truths[..ids.len()]);
+    let mut x0_hat = vec![Vector6::zeros(); ids.len()];
+    let mut out: Vec<RunResult> = (0..ids.len())
+        .map(|_| RunResult {
+            metrics: Vec::with_capacity(filters.len()),
+            errors: Vec::new(),
+        })
+        .collect();
+    for (i, &run) in ids.iter().enumerate() {
+        if status[i].is_ok() {
+            visibility_flags_into(&buf.truths[i], &mut buf.visible[i]);
+            match initial_estimate(cfg, s, seed, run) {
+                Ok(x) => x0_hat[i] = x,
+                Err(e) => status[i] = Err(e),
+            }
         }
     }
-    Ok(out)
+    let mut live: Vec<usize> = Vec::with_capacity(ids.len());
+    for f in filters {
+        live.clear();
+        live.extend((0..ids.len()).filter(|&i| status[i].is_ok()));
+        for (&i, res) in live.iter().zip(run_filter_group(f, buf, s, &x0_hat, &live)) {
+            match res {
+                Ok((m, e)) => {
+                    out[i].metrics.push(m);
+                    if s.errors.keep {
+                        out[i].errors.push(s.errors.keep_of(e));
+                    }
+                }
+                Err(e) => status[i] = Err(e),
+            }
+        }
+    }
+    status
+        .into_iter()
+        .zip(out)
+        .map(|(st, r)| st.map(|()| r))
+        .collect()
 }
+
+/// Runs per lockstep group of a study of `n_runs` on `threads` workers: up to
+/// [`LANES`](crate::integration::LANES) (the batch's width), with a number of groups that is a
+/// multiple of `threads` so that the workers finish together (40 runs on 2 threads: 6 groups
+/// of 7 or fewer, not 5 of 8), and at most [`GROUP_TRUTH_BYTES`] of truths per group (a long
+/// run's truths are large). The results do not depend on it: a group's runs are single runs
+/// to the bit.
+pub fn group_size(n_runs: u64, threads: usize, n_samples: usize) -> u64 {
+    let lanes = crate::integration::LANES as u64;
+    let threads = threads.max(1) as u64;
+    let groups = threads * n_runs.div_ceil(threads * lanes);
+    let by_memory = (GROUP_TRUTH_BYTES / (n_samples.max(1) * TRUTH_SAMPLE_BYTES)).max(1) as u64;
+    n_runs.div_ceil(groups).clamp(1, lanes.min(by_memory))
+}
+
+/// The most truth memory a lockstep group holds (8 runs of 3 TU at 10 s hold 170 MB).
+const GROUP_TRUTH_BYTES: usize = 256 << 20;
 
 /// Checks a study's filters, settings and truth configuration.
 pub(crate) fn check_study(
@@ -444,15 +570,23 @@ pub fn monte_carlo(
         &format!("a study of n_runs = {n_runs}"),
         "use fewer n_runs (split the study with first_run) or do not keep the errors",
     )?;
-    // Each worker reuses its buffers across the runs it takes (rayon calls the init once
-    // per split of the range, a few times per thread); they are freed with the study.
+    // Groups of runs in lockstep (`study_group_in`); each worker reuses its buffers across
+    // the groups it takes (rayon calls the init once per split of the range, a few times per
+    // thread); they are freed with the study.
     let work = || {
-        (first_run..end)
+        let size = group_size(n_runs, rayon::current_num_threads(), cfg.n_samples());
+        let groups = n_runs.div_ceil(size);
+        let per_group = (0..groups)
             .into_par_iter()
-            .map_init(RunBuffers::default, |buf, k| {
-                study_run_in(buf, sys, cfg, filters, s, seed, k)
+            .map_init(GroupBuffers::default, |buf, j| {
+                let lo = first_run + j * size;
+                let runs = lo..(lo + size).min(end);
+                study_group_in(buf, sys, cfg, filters, s, seed, runs)
+                    .into_iter()
+                    .collect::<Result<Vec<_>>>()
             })
-            .collect::<Result<Vec<_>>>()
+            .collect::<Result<Vec<_>>>()?;
+        Ok(per_group.into_iter().flatten().collect())
     };
     crate::parallel::with_threads(n_threads, work)
 }
@@ -520,6 +654,57 @@ pub(crate) mod tests {
             },
         };
         (sys, cfg, filters, s)
+    }
+
+    /// A study's lockstep groups are its runs one by one (`study_run`), to the bit, whatever
+    /// the threads' count cuts them into; a refused initial estimate fails each run of a
+    /// group as it fails the run alone, and the study with it.
+    #[test]
+    fn groups_are_single_runs() {
+        let (sys, cfg, filters, mut s) = setup();
+        s.errors.every = 3;
+        let alone: Vec<RunResult> = (5..16)
+            .map(|run| study_run(&sys, &cfg, &filters, &s, 3, run).unwrap())
+            .collect();
+        for threads in [1, 2] {
+            let study = monte_carlo(&sys, &cfg, &filters, &s, 3, 5, 11, Some(threads)).unwrap();
+            for (a, b) in study.iter().zip(&alone) {
+                assert_eq!((&a.metrics, &a.errors), (&b.metrics, &b.errors));
+            }
+        }
+        let mut buf = GroupBuffers::default();
+        let group = study_group_in(&mut buf, &sys, &cfg, &filters, &s, 3, 7..10);
+        for (r, b) in group.iter().zip(&alone[2..5]) {
+            assert_eq!(r.as_ref().unwrap().metrics, b.metrics);
+        }
+        // A drawn initial estimate needs P0 positive definite: every run of the group fails
+        // alike, and the study reports it.
+        s.initial_error = InitialError::Drawn;
+        s.p0[(0, 0)] = -1.0;
+        let group = study_group_in(&mut buf, &sys, &cfg, &filters, &s, 3, 7..10);
+        let alone = study_run(&sys, &cfg, &filters, &s, 3, 8).unwrap_err();
+        assert!(group.iter().all(|r| r.as_ref().unwrap_err() == &alone));
+        assert!(monte_carlo(&sys, &cfg, &filters, &s, 3, 0, 4, Some(2)).is_err());
+    }
+
+    /// Groups fill the batch's lanes, come in multiples of the threads' count, and hold at
+    /// most `GROUP_TRUTH_BYTES` of truths.
+    #[test]
+    fn group_sizes() {
+        let n = 112_559;
+        assert_eq!(group_size(1000, 2, n), 8);
+        assert_eq!(group_size(1000, 1, n), 8);
+        // 40 runs on 2 threads: 6 groups (of 7 and one of 5), not 5 of 8.
+        assert_eq!(group_size(40, 2, n), 7);
+        assert_eq!(group_size(40, 1, n), 8);
+        assert_eq!(group_size(20, 2, n), 5);
+        // 3 runs on 2 threads: one group per thread.
+        assert_eq!(group_size(3, 2, n), 2);
+        assert_eq!(group_size(1, 4, n), 1);
+        // 30 TU at 10 s: 1.1 million samples, 208 MB a truth; 6 and 15 TU.
+        assert_eq!(group_size(1000, 2, 10 * n), 1);
+        assert_eq!(group_size(1000, 2, 2 * n), 6);
+        assert_eq!(group_size(1000, 2, 5 * n), 2);
     }
 
     #[test]

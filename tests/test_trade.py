@@ -167,6 +167,17 @@ def test_decimated_float32_histories_and_what_they_cost(design, study):
         full, ["ekf"], 1000, keep_errors=True, errors_every=10, errors_dtype="float32"
     )
     assert small["errors"] == 1000 * -(-full.n_samples // 10) * 6 * 4
+
+    # In flight: one lockstep group of up to 8 runs per thread (src/trade.rs `group_size`),
+    # fewer for long runs, whose truths are large (256 MiB per group).
+    def in_flight(sc: Scenario, n_runs: int, threads: int) -> float:
+        one = trade.study_memory(sc, ["ekf"], 1, n_threads=1)["working set"]
+        return trade.study_memory(sc, ["ekf"], n_runs, n_threads=threads)["working set"] / one
+
+    assert in_flight(full, 1000, 2) == 16
+    assert in_flight(full, 40, 2) == 14
+    assert in_flight(full, 3, 2) == 3
+    assert in_flight(full.replace(duration=30.0), 1000, 2) == 2
     with pytest.raises(ValueError, match="errors_every"):
         trade.monte_carlo(SHORT, ["ekf"], 1, keep_errors=True, errors_every=0)
     with pytest.raises(ValueError, match="errors_dtype.*float16"):

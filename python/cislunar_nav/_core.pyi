@@ -795,6 +795,11 @@ def _monte_carlo(system: Cr3bp, truth: _TruthSpec, study: _StudySpec) -> dict[st
     12), nees_mean, nees_inside, diverged (runs, filters), errors (runs, filters, samples, 6)
     or None."""
 
+_LOCKSTEP_RUNS: int
+
+def _study_group_size(n_runs: int, n_threads: int, n_samples: int) -> int:
+    """Runs per lockstep group of a study (src/trade.rs `group_size`)."""
+
 def _time_study(system: Cr3bp, truth: _TruthSpec, study: _StudySpec) -> dict[str, Any]:
     """Seconds per phase of the study's runs on the calling thread: samples, study, truth,
     bookkeeping, filters and metrics (one per filter)."""

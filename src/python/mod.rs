@@ -71,6 +71,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(arc_schedule::synthesize_periodic_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::monte_carlo_py, m)?)?;
     m.add_function(wrap_pyfunction!(trade::time_study_py, m)?)?;
+    m.add_function(wrap_pyfunction!(trade::study_group_size_py, m)?)?;
+    // Runs a study advances in lockstep at most (`trade::study_group_in`): its progress
+    // chunks are multiples of it.
+    m.add("_LOCKSTEP_RUNS", crate::integration::LANES)?;
     m.add_function(wrap_pyfunction!(pcrlb::pcrlb_py, m)?)?;
     m.add_function(wrap_pyfunction!(pcrlb::pcrlb_linear_py, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

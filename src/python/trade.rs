@@ -169,6 +169,12 @@ pub fn time_study_py<'py>(
     Ok(d)
 }
 
+/// Runs per lockstep group of a study (`trade::group_size`), for `study_memory`.
+#[pyfunction(name = "_study_group_size")]
+pub fn study_group_size_py(n_runs: u64, n_threads: usize, n_samples: usize) -> u64 {
+    trade::group_size(n_runs, n_threads, n_samples)
+}
+
 /// The kept error histories as one (runs, filters, kept samples, 6) array of their own type,
 /// filled run by run while each run's own copy is dropped, so that the peak is one copy of
 /// the histories, not two.

@@ -3,10 +3,11 @@
 //! a clock around each phase, so the parts are measured, not inferred by subtraction from
 //! separate calls.
 //!
-//! Per run: the whole run once (the study as it runs, in buffers reused across the runs as a
-//! worker of `monte_carlo` reuses them), then its phases again, each timed: the truth
-//! ([`simulate_into`]), the bookkeeping (visibility flags, the initial estimate, the result),
-//! and each filter with its streamed metrics. The metrics' own share is timed by replaying
+//! Per lockstep group of runs (as one worker of `monte_carlo` takes them, up to
+//! [`LANES`](crate::integration::LANES) runs): the whole group once (the study as it runs, in
+//! buffers reused across the groups as a worker reuses them), then its phases again, each
+//! timed: the truths ([`simulate_group_into`]), the bookkeeping (visibility flags, the initial
+//! estimates, the results), and each filter with its streamed metrics. The metrics' own share is timed by replaying
 //! the accumulator on that filter's errors (with P0 for a filter that has a covariance: the
 //! NEES solve's cost does not depend on P's values).
 //!
@@ -19,12 +20,12 @@ use cpu_clock::Instant;
 use nalgebra::Vector6;
 
 use super::{
-    check_study, initial_estimate, run_filter, study_run_in, visibility_flags, MetricsAccumulator,
-    RunBuffers, TradeFilter, TradeSettings,
+    check_study, group_size, initial_estimate, run_filter_group, study_group_in, visibility_flags,
+    GroupBuffers, MetricsAccumulator, TradeFilter, TradeSettings,
 };
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, Result};
-use crate::simulation::{simulate_into, SimulationConfig, Truth};
+use crate::simulation::{simulate_group_into, SimulationConfig, Truth};
 
 #[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 mod cpu_clock {
@@ -106,43 +107,61 @@ pub fn time_study(
     let mut replay = s.clone();
     replay.errors.keep = true;
     replay.errors.every = 1;
-    // The buffers a study's worker reuses across its runs (`monte_carlo`).
-    let mut buf = RunBuffers::default();
-    let mut tr = Truth::default();
-    for run in runs {
+    // The study's groups on one worker, and the buffers it reuses across them (`monte_carlo`).
+    let size = group_size(runs.end - runs.start, 1, cfg.n_samples());
+    let mut buf = GroupBuffers::default();
+    let mut tg = GroupBuffers::default();
+    let mut lo = runs.start;
+    while lo < runs.end {
+        let group = lo..(lo + size).min(runs.end);
+        lo = group.end;
+        let ids: Vec<u64> = group.clone().collect();
+
         let clock = Instant::now();
-        std::hint::black_box(study_run_in(&mut buf, sys, cfg, filters, s, seed, run)?);
+        let results = study_group_in(&mut buf, sys, cfg, filters, s, seed, group);
+        std::hint::black_box(results.into_iter().collect::<Result<Vec<_>>>()?);
         out.study += clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        simulate_into(sys, cfg, seed, run, &mut tr)?;
+        tg.truths.resize_with(ids.len(), Truth::default);
+        let status = simulate_group_into(sys, cfg, seed, &ids, &mut tg.truths);
         out.truth += clock.elapsed().as_secs_f64();
-        out.samples += tr.t.len();
+        status.into_iter().collect::<Result<Vec<_>>>()?;
+        out.samples += tg.truths.iter().map(|tr| tr.t.len()).sum::<usize>();
 
         let clock = Instant::now();
-        let visible = visibility_flags(&tr);
-        let x0_hat = initial_estimate(cfg, s, seed, run)?;
+        tg.visible = tg.truths.iter().map(visibility_flags).collect();
+        let x0_hat = ids
+            .iter()
+            .map(|&run| initial_estimate(cfg, s, seed, run))
+            .collect::<Result<Vec<_>>>()?;
+        let live: Vec<usize> = (0..ids.len()).collect();
         let mut results = Vec::with_capacity(filters.len());
         out.bookkeeping += clock.elapsed().as_secs_f64();
 
         for (i, f) in filters.iter().enumerate() {
             let clock = Instant::now();
-            let (m, e) = run_filter(f, &tr, &visible, s, &x0_hat)?;
+            let runs = run_filter_group(f, &tg, s, &x0_hat, &live);
             out.filters[i] += clock.elapsed().as_secs_f64();
             let clock = Instant::now();
-            results.push(std::hint::black_box((m, e)));
+            results.push(std::hint::black_box(
+                runs.into_iter().collect::<Result<Vec<_>>>()?,
+            ));
             out.bookkeeping += clock.elapsed().as_secs_f64();
 
-            let (_, errors) = run_filter(f, &tr, &visible, &replay, &x0_hat)?;
+            let replayed = run_filter_group(f, &tg, &replay, &x0_hat, &live);
             let p = (!matches!(f, TradeFilter::Hinf(_))).then_some(&s.p0);
-            let clock = Instant::now();
-            let mut acc =
-                MetricsAccumulator::new(p.is_some(), s.nees_bounds, s.divergence_threshold);
-            for e in &errors {
-                acc.add(std::hint::black_box(e as &Vector6<f64>), p);
+            for run in replayed {
+                let (_, errors) = run?;
+                let clock = Instant::now();
+                let mut acc =
+                    MetricsAccumulator::new(p.is_some(), s.nees_bounds, s.divergence_threshold);
+                for e in &errors {
+                    acc.add(std::hint::black_box(e as &Vector6<f64>), p);
+                }
+                std::hint::black_box(acc.finish());
+                out.metrics[i] += clock.elapsed().as_secs_f64();
             }
-            std::hint::black_box(acc.finish());
-            out.metrics[i] += clock.elapsed().as_secs_f64();
         }
         std::hint::black_box(results);
     }

@@ -3,8 +3,9 @@
 A study's result grows with the number of runs (one row of metrics per run and filter), not
 with runs × samples, unless error histories are kept: ``keep_errors=True`` stores
 n_runs × n_filters × ⌈n_samples / errors_every⌉ × 6 values of ``errors_dtype``. While it runs,
-each worker thread also holds one run's truth and filter outputs (released when the run is
-reduced to its metrics).
+each worker thread also holds the truths and filter outputs of one lockstep group of up to 8
+runs (released when the group is reduced to its metrics; fewer runs per group for long runs,
+whose truths are large).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import math
 import os
 from collections.abc import Sequence
 
+from .. import _core
 from .._arrays import as_count
 from .._core import InputError
 from ..simulation import Scenario
@@ -54,14 +56,15 @@ def study_memory(
     keep_errors, errors_every, errors_dtype
         As for `monte_carlo`.
     n_threads : int, optional
-        Worker threads (default all cores): each holds one run in flight.
+        Worker threads (default all cores): each holds one lockstep group of runs in flight.
 
     Returns
     -------
     dict of str to int
         ``"errors"``: the kept histories, exactly the returned array's ``nbytes``;
         ``"metrics"``: the result table (approximate); ``"working set"``: the runs in flight
-        (one per thread; an estimate from the sizes of the core's per-sample records);
+        (one lockstep group per thread; an estimate from the sizes of the core's per-sample
+        records);
         ``"total"``: their sum.
     """
     if errors_dtype not in _ITEM:
@@ -73,8 +76,11 @@ def study_memory(
     kept = math.ceil(n / int(errors_every)) if keep_errors else 0
     errors = n_runs * nf * kept * 6 * _ITEM[errors_dtype]
     per_filter = sum(_FILTER_BYTES.get(str(f).split(":")[0], 346) + _ERROR_BYTES for f in filters)
-    threads = min(n_threads or os.cpu_count() or 1, n_runs)
-    working = threads * n * (_TRUTH_BYTES + per_filter)
+    # Each worker holds one lockstep group of runs at a time (src/trade.rs `group_size`).
+    threads = n_threads or os.cpu_count() or 1
+    group = _core._study_group_size(n_runs, threads, n)
+    in_flight = min(n_runs, min(threads, -(-n_runs // group)) * group)
+    working = in_flight * n * (_TRUTH_BYTES + per_filter)
     metrics = n_runs * nf * _METRICS_BYTES
     return {
         "errors": errors,

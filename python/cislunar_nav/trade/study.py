@@ -132,8 +132,10 @@ def monte_carlo(
         steps = n_runs * scenario.n_samples * len(names)
         progress = n_runs > 1 and steps >= 10_000_000
     if progress and n_runs > 1:
-        # Chunks of whole runs, each still on all cores; at least one run per thread.
-        size = max(os.cpu_count() or 1, -(-n_runs // 50))
+        # Chunks of whole runs, each still on all cores, in whole lockstep groups for every
+        # thread (src/trade.rs `group_size`), about 50 of them.
+        unit = (n_threads or os.cpu_count() or 1) * _core._LOCKSTEP_RUNS
+        size = unit * -(-max(1, -(-n_runs // 50)) // unit)
         parts = []
         with Progress(n_runs, "monte_carlo", "run") as bar:
             for k0 in range(first_run, first_run + n_runs, size):
