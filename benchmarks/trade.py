@@ -132,10 +132,12 @@ def run(
     n_runs: int = 100,
     repeats: int = 1,
     full_runs: int = 1000,
-    scaling_runs: int = 40,
+    scaling_runs: int = 48,
 ) -> list[dict[str, object]]:
     """One row per study and thread count: runs, samples per run, study time, time per run,
-    speed-up per run over one thread."""
+    speed-up per run over one thread. `scaling_runs` = 48 is six lockstep groups of 8 on one
+    or two threads (src/trade.rs `group_size`), so that both thread counts fill their groups
+    and the two threads finish together."""
     cores = os.cpu_count() or 1
     short = Scenario.paper(duration=duration)
     design = synthesize(LpvModel.paper(), short.box, max_speed=short.max_speed)

@@ -403,8 +403,8 @@ pub fn simulate_into(
 /// per run. Each run's truth, and its error if it fails, is [`simulate_into`]'s to the bit
 /// (the batch is the one-by-one step to the bit, and every run draws from its own streams in
 /// the same order); a run that fails stops there and the others go on. Truths other than the
-/// CR3BP's (bicircular, unmodeled, ephemeris: DOP853 between samples) are simulated one by
-/// one.
+/// CR3BP's (bicircular, unmodeled, ephemeris: DOP853 between samples), and groups too small
+/// for a batch to pay ([`integration::MIN_BATCH`]), are simulated one by one.
 ///
 /// # Panics
 /// If `runs` and `outs` differ in length (the caller's own arrays).
@@ -416,7 +416,7 @@ pub fn simulate_group_into(
     outs: &mut [Truth],
 ) -> Vec<Result<()>> {
     assert_eq!(runs.len(), outs.len());
-    if !cfg.truth.is_cr3bp() || cfg.ephemeris.is_some() {
+    if !cfg.truth.is_cr3bp() || cfg.ephemeris.is_some() || runs.len() < integration::MIN_BATCH {
         let each = runs.iter().zip(outs.iter_mut());
         return each
             .map(|(&run, out)| simulate_into(sys, cfg, seed, run, out))
@@ -646,7 +646,8 @@ mod tests {
         let mut cfg = config();
         cfg.faults.dropout_probability = 0.3;
         assert_eq!(check(&cfg, &runs), 0);
-        assert_eq!(check(&cfg, &runs[..3]), 0);
+        assert_eq!(check(&cfg, &runs[..5]), 0);
+        assert_eq!(check(&cfg, &runs[..2]), 0);
         let mut slow = config();
         slow.tol.max_step = 0.5 * slow.dt;
         assert_eq!(check(&slow, &runs[..4]), 0);

@@ -12,7 +12,7 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 
 use super::{check_run, flown_or_dop853, magnus_on_arc, Ekf, StmMethod};
 use crate::error::Result;
-use crate::integration::flow_taylor_each;
+use crate::integration::{flow_taylor_each, MIN_BATCH};
 
 impl Ekf {
     /// [`Self::run_each`] for several runs over the same times `t`, advanced in lockstep: each
@@ -21,7 +21,8 @@ impl Ekf {
     /// (Φ, Q, F P Fᵀ + Q, the update) goes run by run. `visit` gets the run's index in `runs`
     /// first. Each run's estimates and error are [`Self::run_each`]'s to the bit (the batch is
     /// the one-by-one step to the bit); a run that fails stops there and the others go on.
-    /// With [`StmMethod::Variational`] (no mean flight to share) the runs go one by one.
+    /// With [`StmMethod::Variational`] (no mean flight to share), or fewer runs than a batch
+    /// pays for ([`MIN_BATCH`]), the runs go one by one.
     pub fn run_group_each(
         &self,
         p0: &Matrix6<f64>,
@@ -29,7 +30,7 @@ impl Ekf {
         runs: &[EkfRunInputs],
         mut visit: impl FnMut(usize, &Vector6<f64>, &Matrix6<f64>, f64, (bool, bool)),
     ) -> Vec<Result<()>> {
-        if self.stm != StmMethod::Magnus {
+        if self.stm != StmMethod::Magnus || runs.len() < MIN_BATCH {
             let each = runs.iter().enumerate();
             return each
                 .map(|(i, r)| {

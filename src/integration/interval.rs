@@ -32,6 +32,13 @@ thread_local! {
 /// one by one; four lanes 72–75 ns, twelve 67–70 ns.
 pub const LANES: usize = 8;
 
+/// The fewest states worth a batch of [`flow_taylor_each`]: a batch costs the same for one
+/// state as for [`LANES`] (its idle lanes are padded), about 330 ns per batch in the AVX-512
+/// copy and 490 ns in the baseline one against 135–155 ns per state one by one, so it pays
+/// from three states (AVX-512) or four (baseline). The lockstep groups of a study
+/// (`simulation::simulate_group_into`, `Ekf::run_group_each`) fly fewer one by one.
+pub const MIN_BATCH: usize = 4;
+
 /// The CR3BP state at offset `h` from `x0` with the acceleration a₀ e^(−c t) added (c = 0: a
 /// held one; a₀ = 0: the CR3BP), by one Taylor step exact to double precision
 /// ([`Jet::flow_decaying`], as the truth flies), on a jet kept per thread. `None` when |h|

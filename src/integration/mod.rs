@@ -24,7 +24,7 @@ use crate::dynamics::Cr3bp;
 use crate::error::{ensure, CoreError, Result};
 use crate::limits::{ensure_output_fits, max_stored_items};
 pub use events::{Event, EventKind};
-pub use interval::{flow_dop853, flow_taylor, flow_taylor_each, LANES};
+pub use interval::{flow_dop853, flow_taylor, flow_taylor_each, LANES, MIN_BATCH};
 pub use taylor::solve_taylor;
 
 pub use crate::ode::OdeSystem;

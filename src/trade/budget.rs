@@ -1,15 +1,16 @@
 //! Where a study's time goes, per phase, measured in the core on the calling thread (the
-//! per-sample budget of `make bench`): the same work as [`study_run`](super::study_run), with
-//! a clock around each phase, so the parts are measured, not inferred by subtraction from
-//! separate calls.
+//! per-sample budget of `make bench`): the same work as [`study_group_in`], with a clock
+//! around each phase, so the parts are measured, not inferred by subtraction from separate
+//! calls.
 //!
 //! Per lockstep group of runs (as one worker of `monte_carlo` takes them, up to
 //! [`LANES`](crate::integration::LANES) runs): the whole group once (the study as it runs, in
-//! buffers reused across the groups as a worker reuses them), then its phases again, each
-//! timed: the truths ([`simulate_group_into`]), the bookkeeping (visibility flags, the initial
-//! estimates, the results), and each filter with its streamed metrics. The metrics' own share is timed by replaying
-//! the accumulator on that filter's errors (with P0 for a filter that has a covariance: the
-//! NEES solve's cost does not depend on P's values).
+//! buffers reused across the groups as a worker reuses them, warmed by one untimed group),
+//! then its phases again, each timed: the truths ([`simulate_group_into`]), the bookkeeping
+//! (visibility flags, the initial estimates, the results), and each filter with its streamed
+//! metrics. The metrics' own share is timed by replaying the accumulator on that filter's
+//! errors (with P0 for a filter that has a covariance: the NEES solve's cost does not depend
+//! on P's values).
 //!
 //! On 64-bit Linux the clock is the calling thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`): on a
 //! shared machine the time a thread waits for a core is not counted, so the phases of one
@@ -107,10 +108,14 @@ pub fn time_study(
     let mut replay = s.clone();
     replay.errors.keep = true;
     replay.errors.every = 1;
-    // The study's groups on one worker, and the buffers it reuses across them (`monte_carlo`).
+    // The study's groups on one worker, and the buffers it reuses across them (`monte_carlo`),
+    // warmed by one untimed group as a worker's are after its first: a long study's first
+    // touch of its pages is a few groups among hundreds, here it would be one of one or two.
     let size = group_size(runs.end - runs.start, 1, cfg.n_samples());
     let mut buf = GroupBuffers::default();
     let mut tg = GroupBuffers::default();
+    let warm = runs.start..(runs.start + size).min(runs.end);
+    std::hint::black_box(study_group_in(&mut buf, sys, cfg, filters, s, seed, warm));
     let mut lo = runs.start;
     while lo < runs.end {
         let group = lo..(lo + size).min(runs.end);
