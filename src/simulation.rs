@@ -315,13 +315,29 @@ fn fly_cr3bp(
     tol: &Tolerances,
 ) -> Result<Vector6<f64>> {
     let h = t1 - t;
-    if h.abs() <= tol.max_step {
-        if let Some(y) = jet.flow_forced(sys, x, d, h) {
-            return Ok(y);
-        }
+    let taylor = if h.abs() <= tol.max_step {
+        jet.flow_forced(sys, x, d, h)
+    } else {
+        None
+    };
+    taylor_or_dop853(sys, t, x, d, t1, tol, taylor)
+}
+
+/// The Taylor step's result, or DOP853 at `tol` from (t, x) to t1 with `d` held where it
+/// declined ([`fly_cr3bp`]'s fallback, and the lockstep group's).
+fn taylor_or_dop853(
+    sys: &Cr3bp,
+    t: f64,
+    x: &Vector6<f64>,
+    d: &Vector3<f64>,
+    t1: f64,
+    tol: &Tolerances,
+    taylor: Option<Vector6<f64>>,
+) -> Result<Vector6<f64>> {
+    match taylor {
+        Some(y) => Ok(y),
+        None => integration::flow_dop853(&Forced { sys, accel: *d }, t, x, t1, tol, sys),
     }
-    let forced = Forced { sys, accel: *d };
-    integration::flow_dop853(&forced, t, x, t1, tol, sys)
 }
 
 /// Simulates one run with generator stream (seed, run).
@@ -452,32 +468,31 @@ pub fn simulate_group_into(
                 }
             }
         }
-        if k + 1 == n || live.is_empty() {
+        if live.is_empty() {
+            break;
+        }
+        if k + 1 == n {
             continue;
         }
         let t1 = (k + 1) as f64 * cfg.dt;
         x0.clear();
         a0.clear();
         for &i in &live {
-            let d = cfg.process.draw(&mut draws[i].rng);
-            outs[i].process.push(d);
             x0.push(xs[i]);
-            a0.push(d);
+            a0.push(cfg.process.draw(&mut draws[i].rng));
         }
         // `fly_cr3bp`'s step, batched: the same h, the same test of `max_step`.
         flown.clear();
         flown.resize(live.len(), None);
         integration::flow_taylor_each(sys, &x0, &a0, 0.0, t1 - t, cfg.tol.max_step, &mut flown);
         for (j, &i) in live.iter().enumerate() {
-            match flown[j] {
-                Some(y) => xs[i] = y,
-                None => {
-                    let forced = Forced { sys, accel: a0[j] };
-                    match integration::flow_dop853(&forced, t, &x0[j], t1, &cfg.tol, sys) {
-                        Ok(y) => xs[i] = y,
-                        Err(e) => status[i] = Err(e),
-                    }
+            // As `simulate_into`, the disturbance is recorded once its flight has succeeded.
+            match taylor_or_dop853(sys, t, &x0[j], &a0[j], t1, &cfg.tol, flown[j]) {
+                Ok(y) => {
+                    xs[i] = y;
+                    outs[i].process.push(a0[j]);
                 }
+                Err(e) => status[i] = Err(e),
             }
         }
     }
@@ -599,9 +614,10 @@ mod tests {
     }
 
     /// The lockstep group is each run simulated alone, to the bit: with dropped samples (the
-    /// faults' stream), with the batch's DOP853 fallback (`max_step` below Δt), and with runs
-    /// that fail (a Moon radius between the runs' closest approaches), whose error is the one
-    /// run's and which do not stop the others.
+    /// faults' stream), with the batch's DOP853 fallback (`max_step` below Δt) and that
+    /// fallback failing, and with runs that fail (a Moon radius between the runs' closest
+    /// approaches), whose error and records are the one run's and which do not stop the
+    /// others.
     #[test]
     fn a_group_is_its_runs_one_by_one() {
         let sys = Cr3bp::new(0.01215).unwrap();
@@ -647,10 +663,13 @@ mod tests {
         cfg.faults.dropout_probability = 0.3;
         assert_eq!(check(&cfg, &runs), 0);
         assert_eq!(check(&cfg, &runs[..5]), 0);
-        assert_eq!(check(&cfg, &runs[..2]), 0);
         let mut slow = config();
         slow.tol.max_step = 0.5 * slow.dt;
         assert_eq!(check(&slow, &runs[..4]), 0);
+        // The fallback failing (too few steps allowed) fails every run at its first flight,
+        // with the single run's error and records.
+        slow.tol.max_steps = 1;
+        assert_eq!(check(&slow, &runs[..4]), 4);
         // The runs' closest approaches to the Moon differ by their disturbances.
         let closest: Vec<f64> = runs
             .iter()

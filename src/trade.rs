@@ -22,6 +22,8 @@
 //! the ephemeris truth.
 
 use nalgebra::{Matrix6, Vector6};
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use rayon::prelude::*;
 
 use crate::dynamics::Cr3bp;
@@ -392,6 +394,7 @@ fn visibility_flags_into(tr: &Truth, out: &mut Vec<(bool, bool)>) {
 }
 
 /// Each sample's (Earth, Moon) visible flags.
+#[cfg(test)]
 fn visibility_flags(tr: &Truth) -> Vec<(bool, bool)> {
     let mut out = Vec::new();
     visibility_flags_into(tr, &mut out);
@@ -484,20 +487,31 @@ pub fn study_group_in(
 
 /// Runs per lockstep group of a study of `n_runs` on `threads` workers: up to
 /// [`LANES`](crate::integration::LANES) (the batch's width), with a number of groups that is a
-/// multiple of `threads` so that the workers finish together (40 runs on 2 threads: 6 groups
-/// of 7 or fewer, not 5 of 8), and at most [`GROUP_TRUTH_BYTES`] of truths per group (a long
-/// run's truths are large). The results do not depend on it: a group's runs are single runs
-/// to the bit.
+/// multiple of `threads` where the runs allow it, so that the workers finish together (40 runs
+/// on 2 threads: 6 groups of 7 or fewer, not 5 of 8), and truths of at most
+/// [`GROUP_TRUTH_BYTES`] per group and [`STUDY_TRUTH_BYTES`] over all workers (a long run's
+/// truths are large, and many workers hold many groups; one run per group at least). The
+/// results do not depend on it: a group's runs are single runs to the bit.
 pub fn group_size(n_runs: u64, threads: usize, n_samples: usize) -> u64 {
     let lanes = crate::integration::LANES as u64;
-    let threads = threads.max(1) as u64;
-    let groups = threads * n_runs.div_ceil(threads * lanes);
-    let by_memory = (GROUP_TRUTH_BYTES / (n_samples.max(1) * TRUTH_SAMPLE_BYTES)).max(1) as u64;
+    let threads = threads.max(1);
+    let t = threads as u64;
+    let groups = t
+        .saturating_mul(n_runs.div_ceil(t.saturating_mul(lanes)))
+        .max(1);
+    let truth = n_samples.max(1).saturating_mul(TRUTH_SAMPLE_BYTES);
+    let budget = GROUP_TRUTH_BYTES.min(STUDY_TRUTH_BYTES / threads);
+    let by_memory = (budget / truth).max(1) as u64;
     n_runs.div_ceil(groups).clamp(1, lanes.min(by_memory))
 }
 
 /// The most truth memory a lockstep group holds (8 runs of 3 TU at 10 s hold 170 MB).
 const GROUP_TRUTH_BYTES: usize = 256 << 20;
+
+/// The most truth memory the groups of all workers hold together, unless each holds one run:
+/// on 2 threads it allows groups of 8 three-TU runs, on 64 threads one run each, as before
+/// groups.
+const STUDY_TRUTH_BYTES: usize = 2 << 30;
 
 /// Checks a study's filters, settings and truth configuration.
 pub(crate) fn check_study(
@@ -576,16 +590,27 @@ pub fn monte_carlo(
     let work = || {
         let size = group_size(n_runs, rayon::current_num_threads(), cfg.n_samples());
         let groups = n_runs.div_ceil(size);
-        let per_group = (0..groups)
+        // The study's error is its first failing run's, in run order, on any thread count:
+        // every group below the lowest failed one so far is computed, the others skipped.
+        let failed = AtomicU64::new(u64::MAX);
+        let per_group: Vec<Result<Vec<RunResult>>> = (0..groups)
             .into_par_iter()
             .map_init(GroupBuffers::default, |buf, j| {
+                if j > failed.load(Ordering::Relaxed) {
+                    return Err(CoreError::InvalidInput("skipped".into()));
+                }
                 let lo = first_run + j * size;
                 let runs = lo..(lo + size).min(end);
-                study_group_in(buf, sys, cfg, filters, s, seed, runs)
+                let out = study_group_in(buf, sys, cfg, filters, s, seed, runs)
                     .into_iter()
-                    .collect::<Result<Vec<_>>>()
+                    .collect::<Result<Vec<_>>>();
+                if out.is_err() {
+                    failed.fetch_min(j, Ordering::Relaxed);
+                }
+                out
             })
-            .collect::<Result<Vec<_>>>()?;
+            .collect();
+        let per_group = per_group.into_iter().collect::<Result<Vec<_>>>()?;
         Ok(per_group.into_iter().flatten().collect())
     };
     crate::parallel::with_threads(n_threads, work)
@@ -657,38 +682,57 @@ pub(crate) mod tests {
     }
 
     /// A study's lockstep groups are its runs one by one (`study_run`), to the bit, whatever
-    /// the threads' count cuts them into; a refused initial estimate fails each run of a
-    /// group as it fails the run alone, and the study with it.
+    /// the threads' count cuts them into (1 thread: 8 + 3 runs, 2: 6 + 5, 3: 4 + 4 + 3).
+    /// Runs that fail (their truths inside a Moon radius set between the runs' closest
+    /// approaches) fail as alone and leave the others of their group as alone, and the
+    /// study's error is its first failing run's on any thread count.
     #[test]
     fn groups_are_single_runs() {
-        let (sys, cfg, filters, mut s) = setup();
+        let (sys, mut cfg, filters, mut s) = setup();
         s.errors.every = 3;
-        let alone: Vec<RunResult> = (5..16)
-            .map(|run| study_run(&sys, &cfg, &filters, &s, 3, run).unwrap())
-            .collect();
-        for threads in [1, 2] {
+        let alone = |cfg: &SimulationConfig, runs: std::ops::Range<u64>| -> Vec<_> {
+            runs.map(|run| study_run(&sys, cfg, &filters, &s, 3, run))
+                .collect()
+        };
+        let same = |a: &Result<RunResult>, b: &Result<RunResult>| match (a, b) {
+            (Ok(a), Ok(b)) => assert_eq!((&a.metrics, &a.errors), (&b.metrics, &b.errors)),
+            (a, b) => assert_eq!(a.as_ref().err(), b.as_ref().err()),
+        };
+        let expected = alone(&cfg, 5..16);
+        for threads in [1, 2, 3] {
             let study = monte_carlo(&sys, &cfg, &filters, &s, 3, 5, 11, Some(threads)).unwrap();
-            for (a, b) in study.iter().zip(&alone) {
-                assert_eq!((&a.metrics, &a.errors), (&b.metrics, &b.errors));
+            for (a, b) in study.into_iter().zip(&expected) {
+                same(&Ok(a), b);
             }
         }
+        let closest: Vec<f64> = (0..10)
+            .map(|run| {
+                let tr = simulate(&sys, &cfg, 3, run).unwrap();
+                let r2 = tr.states.iter().map(|x| sys.ranges(x).1);
+                r2.fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let mut sorted = closest.clone();
+        sorted.sort_by(f64::total_cmp);
+        assert!(sorted[4] < sorted[5]);
+        cfg.visibility.moon_radius = 0.5 * (sorted[4] + sorted[5]);
+        let expected = alone(&cfg, 0..10);
+        assert_eq!(expected.iter().filter(|r| r.is_err()).count(), 5);
         let mut buf = GroupBuffers::default();
-        let group = study_group_in(&mut buf, &sys, &cfg, &filters, &s, 3, 7..10);
-        for (r, b) in group.iter().zip(&alone[2..5]) {
-            assert_eq!(r.as_ref().unwrap().metrics, b.metrics);
+        let group = study_group_in(&mut buf, &sys, &cfg, &filters, &s, 3, 0..10);
+        assert_eq!(group.len(), 10);
+        for (a, b) in group.iter().zip(&expected) {
+            same(a, b);
         }
-        // A drawn initial estimate needs P0 positive definite: every run of the group fails
-        // alike, and the study reports it.
-        s.initial_error = InitialError::Drawn;
-        s.p0[(0, 0)] = -1.0;
-        let group = study_group_in(&mut buf, &sys, &cfg, &filters, &s, 3, 7..10);
-        let alone = study_run(&sys, &cfg, &filters, &s, 3, 8).unwrap_err();
-        assert!(group.iter().all(|r| r.as_ref().unwrap_err() == &alone));
-        assert!(monte_carlo(&sys, &cfg, &filters, &s, 3, 0, 4, Some(2)).is_err());
+        let first = expected.iter().find_map(|r| r.as_ref().err()).unwrap();
+        for threads in [1, 2, 3] {
+            let study = monte_carlo(&sys, &cfg, &filters, &s, 3, 0, 10, Some(threads));
+            assert_eq!(study.unwrap_err(), *first, "{threads} threads");
+        }
     }
 
     /// Groups fill the batch's lanes, come in multiples of the threads' count, and hold at
-    /// most `GROUP_TRUTH_BYTES` of truths.
+    /// most `GROUP_TRUTH_BYTES` of truths, `STUDY_TRUTH_BYTES` over all workers.
     #[test]
     fn group_sizes() {
         let n = 112_559;
@@ -701,6 +745,10 @@ pub(crate) mod tests {
         // 3 runs on 2 threads: one group per thread.
         assert_eq!(group_size(3, 2, n), 2);
         assert_eq!(group_size(1, 4, n), 1);
+        // 64 threads: 2 GiB of truths over all, one 3-TU run each.
+        assert_eq!(group_size(1000, 64, n), 1);
+        assert_eq!(group_size(0, 2, n), 1);
+        assert_eq!(group_size(u64::MAX, usize::MAX, usize::MAX), 1);
         // 30 TU at 10 s: 1.1 million samples, 208 MB a truth; 6 and 15 TU.
         assert_eq!(group_size(1000, 2, 10 * n), 1);
         assert_eq!(group_size(1000, 2, 2 * n), 6);

@@ -113,6 +113,19 @@ def test_progress_bar_gives_the_same_study(design, study, caplog):
     assert list(only["run"]) == [2, 3, 4]
 
 
+def test_progress_chunks_are_whole_groups_per_thread():
+    """Up to about 50 chunks, each a multiple of the threads, and of a lockstep group of 8
+    runs for every thread when the study has runs enough for one."""
+    from cislunar_nav.trade.study import _progress_chunk
+
+    assert _progress_chunk(1000, 2) == 32  # 32 chunks, 2 groups of 8 per thread
+    assert _progress_chunk(48, 2) == 16  # 3 chunks, one group of 8 per thread
+    assert _progress_chunk(10_000, 2) == 208  # 49 chunks
+    assert _progress_chunk(3, 1) == 1
+    assert _progress_chunk(100, 16) == 16  # fewer runs than 16 groups: 7 chunks
+    assert _progress_chunk(1000, 128) == 128
+
+
 def test_a_tight_threshold_flags_divergence():
     df = trade.monte_carlo(SHORT, ["ekf"], 1, divergence_threshold=1e-9)
     assert df["diverged"].all()
@@ -178,6 +191,9 @@ def test_decimated_float32_histories_and_what_they_cost(design, study):
     assert in_flight(full, 40, 2) == 14
     assert in_flight(full, 3, 2) == 3
     assert in_flight(full.replace(duration=30.0), 1000, 2) == 2
+    assert in_flight(full, 1000, 64) == 64
+    with pytest.raises(ValueError, match="n_threads"):
+        trade.study_memory(full, ["ekf"], 1, n_threads=-1)
     with pytest.raises(ValueError, match="errors_every"):
         trade.monte_carlo(SHORT, ["ekf"], 1, keep_errors=True, errors_every=0)
     with pytest.raises(ValueError, match="errors_dtype.*float16"):

@@ -186,8 +186,17 @@ mod tests {
                 match alone {
                     Ok(alone) => {
                         assert_eq!(status[i], Ok(()), "run {i}");
-                        assert_eq!((&runs[i].x, &runs[i].p), (&alone.x, &alone.p), "run {i}");
                         let bits = |v: &[f64]| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
+                        let flat = |v: &[_]| -> Vec<f64> {
+                            v.iter()
+                                .flat_map(|m: &Matrix6<f64>| m.iter().copied())
+                                .collect()
+                        };
+                        let flat6 = |v: &[Vector6<f64>]| -> Vec<f64> {
+                            v.iter().flat_map(|m| m.iter().copied()).collect()
+                        };
+                        assert_eq!(bits(&flat6(&runs[i].x)), bits(&flat6(&alone.x)), "x {i}");
+                        assert_eq!(bits(&flat(&runs[i].p)), bits(&flat(&alone.p)), "P {i}");
                         assert_eq!(bits(&runs[i].nis), bits(&alone.nis), "run {i}");
                         assert_eq!(runs[i].used, alone.used, "run {i}");
                     }

@@ -21,12 +21,12 @@ use cpu_clock::Instant;
 use nalgebra::Vector6;
 
 use super::{
-    check_study, group_size, initial_estimate, run_filter_group, study_group_in, visibility_flags,
-    GroupBuffers, MetricsAccumulator, TradeFilter, TradeSettings,
+    check_study, group_size, initial_estimate, run_filter_group, study_group_in,
+    visibility_flags_into, GroupBuffers, MetricsAccumulator, TradeFilter, TradeSettings,
 };
 use crate::dynamics::Cr3bp;
 use crate::error::{ensure, Result};
-use crate::simulation::{simulate_group_into, SimulationConfig, Truth};
+use crate::simulation::{simulate_group_into, SimulationConfig};
 
 #[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 mod cpu_clock {
@@ -113,7 +113,6 @@ pub fn time_study(
     // touch of its pages is a few groups among hundreds, here it would be one of one or two.
     let size = group_size(runs.end - runs.start, 1, cfg.n_samples());
     let mut buf = GroupBuffers::default();
-    let mut tg = GroupBuffers::default();
     let warm = runs.start..(runs.start + size).min(runs.end);
     std::hint::black_box(study_group_in(&mut buf, sys, cfg, filters, s, seed, warm));
     let mut lo = runs.start;
@@ -127,15 +126,18 @@ pub fn time_study(
         std::hint::black_box(results.into_iter().collect::<Result<Vec<_>>>()?);
         out.study += clock.elapsed().as_secs_f64();
 
+        // The phases again, in the same (warm) buffers.
         let clock = Instant::now();
-        tg.truths.resize_with(ids.len(), Truth::default);
-        let status = simulate_group_into(sys, cfg, seed, &ids, &mut tg.truths);
+        let status = simulate_group_into(sys, cfg, seed, &ids, &mut buf.truths[..ids.len()]);
         out.truth += clock.elapsed().as_secs_f64();
         status.into_iter().collect::<Result<Vec<_>>>()?;
-        out.samples += tg.truths.iter().map(|tr| tr.t.len()).sum::<usize>();
+        let truths = &buf.truths[..ids.len()];
+        out.samples += truths.iter().map(|tr| tr.t.len()).sum::<usize>();
 
         let clock = Instant::now();
-        tg.visible = tg.truths.iter().map(visibility_flags).collect();
+        for (tr, v) in truths.iter().zip(&mut buf.visible) {
+            visibility_flags_into(tr, v);
+        }
         let x0_hat = ids
             .iter()
             .map(|&run| initial_estimate(cfg, s, seed, run))
@@ -146,7 +148,7 @@ pub fn time_study(
 
         for (i, f) in filters.iter().enumerate() {
             let clock = Instant::now();
-            let runs = run_filter_group(f, &tg, s, &x0_hat, &live);
+            let runs = run_filter_group(f, &buf, s, &x0_hat, &live);
             out.filters[i] += clock.elapsed().as_secs_f64();
             let clock = Instant::now();
             results.push(std::hint::black_box(
@@ -154,7 +156,7 @@ pub fn time_study(
             ));
             out.bookkeeping += clock.elapsed().as_secs_f64();
 
-            let replayed = run_filter_group(f, &tg, &replay, &x0_hat, &live);
+            let replayed = run_filter_group(f, &buf, &replay, &x0_hat, &live);
             let p = (!matches!(f, TradeFilter::Hinf(_))).then_some(&s.p0);
             for run in replayed {
                 let (_, errors) = run?;

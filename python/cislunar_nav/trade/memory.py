@@ -22,8 +22,8 @@ from ..simulation import Scenario
 __all__ = ["study_memory"]
 
 # Bytes per sample of one run in flight (src/simulation.rs `Truth`: t, state, disturbance,
-# measurement, visibility code, σ pair, range sample; the visibility pairs of
-# src/trade.rs `RunBuffers`, which each worker reuses across its runs), and of each filter's
+# measurement, visibility code, σ pair, range sample; the visibility pairs of src/trade.rs
+# `GroupBuffers`, which each worker reuses across its lockstep groups), and of each filter's
 # output (src/filters.rs `FilterRun`: x, P, NIS, channels; the observer hands its estimates
 # to the metrics as it makes them and keeps none) with the error vector x − x̂ of the metrics.
 _TRUTH_BYTES = 8 + 48 + 24 + 48 + 1 + 16 + 40 + 2
@@ -77,6 +77,7 @@ def study_memory(
     errors = n_runs * nf * kept * 6 * _ITEM[errors_dtype]
     per_filter = sum(_FILTER_BYTES.get(str(f).split(":")[0], 346) + _ERROR_BYTES for f in filters)
     # Each worker holds one lockstep group of runs at a time (src/trade.rs `group_size`).
+    as_count(n_threads, "n_threads", allow_none=True)
     threads = n_threads or os.cpu_count() or 1
     group = _core._study_group_size(n_runs, threads, n)
     in_flight = min(n_runs, min(threads, -(-n_runs // group)) * group)

@@ -132,10 +132,7 @@ def monte_carlo(
         steps = n_runs * scenario.n_samples * len(names)
         progress = n_runs > 1 and steps >= 10_000_000
     if progress and n_runs > 1:
-        # Chunks of whole runs, each still on all cores, in whole lockstep groups for every
-        # thread (src/trade.rs `group_size`), about 50 of them.
-        unit = (n_threads or os.cpu_count() or 1) * _core._LOCKSTEP_RUNS
-        size = unit * -(-max(1, -(-n_runs // 50)) // unit)
+        size = _progress_chunk(n_runs, n_threads or os.cpu_count() or 1)
         parts = []
         with Progress(n_runs, "monte_carlo", "run") as bar:
             for k0 in range(first_run, first_run + n_runs, size):
@@ -197,6 +194,16 @@ def monte_carlo(
             )
         return df, out["errors"]
     return df
+
+
+def _progress_chunk(n_runs: int, threads: int) -> int:
+    """Runs per chunk of a study with progress: up to about 50 chunks, each still on all
+    cores, a multiple of the threads, and of a whole lockstep group of 8 runs for every thread
+    (src/trade.rs `group_size`) when the study has runs enough for one."""
+    want = max(threads, -(-n_runs // 50))
+    full = threads * _core._LOCKSTEP_RUNS
+    unit = full if n_runs >= full else threads
+    return unit * -(-want // unit)
 
 
 def _study_spec(
