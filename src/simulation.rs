@@ -589,7 +589,7 @@ fn observe(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::model::RangeBox;
     use crate::sensing::noise::ARCSEC;
@@ -671,20 +671,32 @@ mod tests {
         slow.tol.max_steps = 1;
         assert_eq!(check(&slow, &runs[..4]), 4);
         // The runs' closest approaches to the Moon differ by their disturbances.
-        let closest: Vec<f64> = runs
+        let mut hits = config();
+        hits.visibility.moon_radius = moon_radius_failing_half(&sys, &hits, 1, &runs);
+        assert_eq!(check(&hits, &runs), 5);
+    }
+
+    /// A Moon radius between the runs' closest approaches to the Moon (which their
+    /// disturbances make differ): with it, the half of `runs` (an even number) that comes
+    /// closest fails, the other half does not.
+    pub(crate) fn moon_radius_failing_half(
+        sys: &Cr3bp,
+        cfg: &SimulationConfig,
+        seed: u64,
+        runs: &[u64],
+    ) -> f64 {
+        let mut closest: Vec<f64> = runs
             .iter()
             .map(|&run| {
-                let tr = simulate(&sys, &config(), 1, run).unwrap();
+                let tr = simulate(sys, cfg, seed, run).unwrap();
                 let r2 = tr.states.iter().map(|x| sys.ranges(x).1);
                 r2.fold(f64::INFINITY, f64::min)
             })
             .collect();
-        let mut sorted = closest.clone();
-        sorted.sort_by(f64::total_cmp);
-        assert!(sorted[4] < sorted[5]);
-        let mut hits = config();
-        hits.visibility.moon_radius = 0.5 * (sorted[4] + sorted[5]);
-        assert_eq!(check(&hits, &runs), 5);
+        closest.sort_by(f64::total_cmp);
+        let h = runs.len() / 2;
+        assert!(runs.len().is_multiple_of(2) && closest[h - 1] < closest[h]);
+        0.5 * (closest[h - 1] + closest[h])
     }
 
     #[test]

@@ -625,6 +625,7 @@ pub(crate) mod tests {
     use crate::sensing::noise::{NoiseMode, NoiseModel, ARCSEC};
     use crate::sensing::range::{RangeSettings, RangeStatus};
     use crate::sensing::visibility::VisibilitySettings;
+    use crate::simulation::tests::moon_radius_failing_half;
     use crate::simulation::ProcessNoise;
 
     pub(crate) fn setup() -> (Cr3bp, SimulationConfig, Vec<TradeFilter>, TradeSettings) {
@@ -705,17 +706,8 @@ pub(crate) mod tests {
                 same(&Ok(a), b);
             }
         }
-        let closest: Vec<f64> = (0..10)
-            .map(|run| {
-                let tr = simulate(&sys, &cfg, 3, run).unwrap();
-                let r2 = tr.states.iter().map(|x| sys.ranges(x).1);
-                r2.fold(f64::INFINITY, f64::min)
-            })
-            .collect();
-        let mut sorted = closest.clone();
-        sorted.sort_by(f64::total_cmp);
-        assert!(sorted[4] < sorted[5]);
-        cfg.visibility.moon_radius = 0.5 * (sorted[4] + sorted[5]);
+        let runs: Vec<u64> = (0..10).collect();
+        cfg.visibility.moon_radius = moon_radius_failing_half(&sys, &cfg, 3, &runs);
         let expected = alone(&cfg, 0..10);
         assert_eq!(expected.iter().filter(|r| r.is_err()).count(), 5);
         let mut buf = GroupBuffers::default();
